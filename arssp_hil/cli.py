@@ -99,7 +99,8 @@ def cmd_run(args) -> int:
     protocol_module(args.protocol)
     profile = load_profile(args.profile, args.overrides)
     faults = schedule_from(profile.data["faults"], args.faults)
-    check_applicable(faults, args.bare, has_instruments=args.protocol != "paper-sim")
+    check_applicable(faults, "bare" if args.bare else profile.data["backend"],
+                     has_instruments=args.protocol != "paper-sim")
     out = args.out or default_run_dir(args.protocol)
     opts = RunOptions(protocol=args.protocol, profile=profile, out_dir=out, controller=args.controller,
                       decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,

@@ -11,21 +11,26 @@ from arssp_hil.drivers.serial_autocollimator import AutocollimatorDriver
 from arssp_hil.drivers.serial_turntable import TurntableDriver
 
 
-def test_devices_check_finds_and_identifies_every_device(capsys):
+def test_devices_check_finds_and_identifies_every_device(capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "250")  # one table row per line
     assert main(["devices", "check"]) == 0
     out = capsys.readouterr().out
     for node, axis in ((1, "roll"), (2, "pitch"), (3, "azimuth")):
-        assert re.search(rf"node {node} \({axis}\)\s*│\s*ok", out), out
-        assert re.search(rf"board {node} \({axis}\)\s*│\s*ok", out), out
+        assert re.search(rf"ok\s*│\s*amplifier node {node} \({axis}\)", out), out
+        assert re.search(rf"ok\s*│\s*sensor board {node} \({axis}\)", out), out
     assert "SWITCH ON DISABLED" in out and "PRE-OPERATIONAL" in out and "error" in out
     assert "TURNTABLE-TWIN-2AX" in out and "NORMAT5000" in out
 
 
-def test_devices_check_names_the_can_channel_it_cannot_open(capsys):
-    code = main(["devices", "check", "--profile", "lab"])  # the lab template's can0 is not on this machine
-    err = capsys.readouterr().err
-    assert code == 3
-    assert "CAN channel actuators (socketcan:can0)" in err and "Traceback" not in err
+def test_devices_check_lists_every_missing_device_of_the_lab_template(capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "250")
+    code = main(["devices", "check", "--profile", "lab"])  # nothing of the rig is on this machine
+    captured = capsys.readouterr()
+    assert code == 3 and "Traceback" not in captured.err
+    for device in ("CAN channel socketcan:can0", "CAN channel socketcan:can1", "turntable /dev/ttyUSB0",
+                   "autocollimator /dev/ttyUSB1"):
+        assert re.search(rf"missing\s*│\s*{device}", captured.out), captured.out
+    assert "it should carry actuators: amplifier nodes 1 (roll), 2 (pitch), 3 (azimuth)" in captured.out
 
 
 def test_sim_serve_prints_the_pty_paths_that_serial_clients_then_use(tmp_path):

@@ -15,8 +15,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from arssp_hil.model import Plant, PlantParams
-from arssp_hil.model.base_motion import Still
 from arssp_hil.protocols import metrics
 from arssp_hil.protocols.measurement import measure
 from arssp_hil.protocols.references import paper_sim_references
@@ -36,9 +34,8 @@ def run_variant(opts, variant, progress, stop, result: dict) -> None:
     prescribed_mode = data["plant"]["other_axes"] == "prescribed"
     prescribed = {0: refs[0], 2: refs[2]} if prescribed_mode else None
     controlled = (not prescribed_mode, True, not prescribed_mode)
-    plant = Plant(PlantParams.from_profile(data), Still(), prescribed=prescribed)
     n_cycles = int(round(cfg["duration_s"] / dt_s))
-    with VariantSession(opts, variant, result, stop, plant, controlled) as session:
+    with VariantSession(opts, variant, result, stop, controlled=controlled, prescribed=prescribed) as session:
         progress.start(variant.label, n_cycles)
         session.loop.run(n_cycles, refs, on_cycle=_status(progress))
         progress.finish()

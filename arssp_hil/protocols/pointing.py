@@ -22,7 +22,6 @@ import numpy as np
 from arssp_hil.errors import DeviceTimeout
 from arssp_hil.protocols.measurement import compare_notes, measure
 from arssp_hil.protocols.references import zero
-from arssp_hil.runtime.instruments import plant_on_turntable
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.units import deg_to_rad, rad_to_arcsec, rad_to_deg
 
@@ -36,10 +35,8 @@ def run_variant(opts, variant, progress, stop, result: dict) -> None:
     data = opts.profile.data
     cfg = data["protocols"]["pointing-accuracy"]
     dt_s = data["sample_time_s"]
-    with plant_on_turntable(opts, result) as (instruments, plant):
-        with VariantSession(opts, variant, result, stop, plant, measure="inertial",
-                            instruments=instruments) as session:
-            steps = _run_steps(session.loop, instruments, cfg, dt_s, progress, variant)
+    with VariantSession(opts, variant, result, stop, measure="inertial", instruments=True) as session:
+        steps = _run_steps(session.loop, session.instruments, cfg, dt_s, progress, variant)
     result["steps"] = steps
     result["measurements"] = [m.as_dict() for m in evaluate(steps, cfg)]
 

@@ -23,7 +23,6 @@ from arssp_hil import AXES
 from arssp_hil.protocols import metrics
 from arssp_hil.protocols.measurement import compare_notes, measure
 from arssp_hil.protocols.references import tracking_reference, zero
-from arssp_hil.runtime.instruments import plant_on_turntable
 from arssp_hil.runtime.recorder import read_cycles
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.units import deg_to_rad, rad_to_deg
@@ -39,12 +38,11 @@ def run_variant(opts, variant, progress, stop, result: dict) -> None:
     ref, segments = tracking_reference(deg_to_rad(cfg["amplitude_deg"]), cfg["segment_s"], cfg["sine_hz"])
     refs = tuple(ref if axis in cfg["axes"] else zero for axis in AXES)
     n_cycles = int(round(3 * cfg["segment_s"] / dt_s))
-    with plant_on_turntable(opts, result) as (instruments, plant):
-        with VariantSession(opts, variant, result, stop, plant, instruments=instruments) as session:
-            _excite(instruments.turntable, cfg["turntable_excitation"])
-            progress.start(f"{variant.label}: tracking", n_cycles)
-            session.loop.run(n_cycles, refs, on_cycle=_status(progress, cfg["axes"]))
-            progress.finish()
+    with VariantSession(opts, variant, result, stop, instruments=True) as session:
+        _excite(session.instruments.turntable, cfg["turntable_excitation"])
+        progress.start(f"{variant.label}: tracking", n_cycles)
+        session.loop.run(n_cycles, refs, on_cycle=_status(progress, cfg["axes"]))
+        progress.finish()
     result["segments"] = [{"axis": axis, "kind": kind, "t0_s": t0, "t1_s": t1}
                           for axis in cfg["axes"] for kind, t0, t1 in segments]
     result["measurements"] = [m.as_dict() for m in evaluate(Path(opts.out_dir) / result["data"], cfg)]

@@ -4,6 +4,8 @@ On a virtual profile the twins are started in this process first, so the check e
 drivers and wire protocols as on the rig. CAN: each amplifier is booted (NMT reset communication,
 boot-up, device type by SDO) and its NMT and CiA 402 states and error register are read; the sensor
 boards are sampled with one SYNC. Serial: the turntable and the autocollimator are identified.
+On an external profile every CAN channel and serial port is looked for first; a missing one is a
+`missing` row naming it (and, for a channel, the node and board IDs it should carry).
 Exit 0 when every device answered, 3 when one did not (each row says why).
 """
 
@@ -19,54 +21,71 @@ from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.drivers.serial_autocollimator import AutocollimatorDriver
 from arssp_hil.drivers.serial_turntable import TurntableDriver
 from arssp_hil.errors import BenchError
-from arssp_hil.runtime.instruments import resolve_serial_ports
+from arssp_hil.runtime.instruments import SERIAL_DEVICES
+from arssp_hil.runtime.presence import missing_can, serial_ports
 
 
 def check_devices(profile) -> int:
     data = profile.data
-    rows = []
     with ExitStack() as stack:
-        devices = None
         if data["backend"] == "virtual":
-            from arssp_hil.sim.serve import VirtualDevices
+            from arssp_hil.sim.bench import VirtualBench
 
-            devices = stack.enter_context(VirtualDevices(data))
-        bench = stack.enter_context(BenchCan(data))
-        for amp in bench.amplifiers:
-            try:
-                amp.boot()
-                rows.append(("amplifier", f"node {amp.node_id} ({amp.axis})", "ok",
-                             f"NMT {amp.node.nmt.state}, CiA 402 {amp.state()}, "
-                             f"error register 0x{int(amp.read(0x1001)):02X}"))
-            except BenchError as exc:
-                rows.append(("amplifier", f"node {amp.node_id} ({amp.axis})", "NO ANSWER", str(exc)))
-        cycle = bench.sync()
-        sample = bench.collect(cycle, 0.5)
-        for i, axis in enumerate(AXES):
-            missing = f"board:{axis}" in sample.missing
-            rows.append(("sensor board", f"board {data['devices']['sensor_boards']['board_ids'][axis]} ({axis})",
-                         "NO ANSWER" if missing else "ok",
-                         "no frame within 0.5 s of SYNC" if missing else
-                         f"encoder {sample.encoder_rad[i]:+.6f} rad, gyro {sample.gyro_rad_s[i]:+.6f} rad/s"))
-        ports = resolve_serial_ports(data, devices)
-        dev = data["devices"]
-        for name, cls in (("turntable", TurntableDriver), ("autocollimator", AutocollimatorDriver)):
-            try:
-                driver = cls.from_config(dev[name], port=ports[name])
-            except BenchError as exc:
-                rows.append((name, ports[name], "NO ANSWER", str(exc)))
-                continue
-            try:
-                info = driver.identify()
-                rows.append((name, ports[name], "ok", ", ".join(f"{k} {v}" for k, v in info.items() if k != "port")))
-            except BenchError as exc:
-                rows.append((name, ports[name], "NO ANSWER", str(exc)))
-            finally:
-                driver.close()
+            sim = stack.enter_context(VirtualBench(data))
+            ports, problems = {name: getattr(sim, name).slave_path for name in SERIAL_DEVICES}, []
+        else:
+            problems = missing_can(data)
+            ports = serial_ports(data, problems)
+        rows = [("missing", device, why) for device, why in problems]
+        if not any(device.startswith("CAN channel") for device, _ in problems):
+            rows += _can_rows(stack.enter_context(BenchCan(data)), data)
+        rows += _serial_rows(data, ports)
     table = Table(title=f"devices of profile {profile.name}", title_justify="left")
-    for col in ("device", "address", "state", "details"):
+    for col in ("state", "device", "details"):
         table.add_column(col)
     for row in rows:
         table.add_row(*row)
     Console(highlight=False, soft_wrap=True).print(table)
-    return 0 if all(r[2] == "ok" for r in rows) else 3
+    return 0 if all(r[0] == "ok" for r in rows) else 3
+
+
+def _can_rows(bench: BenchCan, data: dict) -> list[tuple[str, str, str]]:
+    rows = []
+    for amp in bench.amplifiers:
+        where = f"amplifier node {amp.node_id} ({amp.axis})"
+        try:
+            amp.boot()
+            rows.append(("ok", where, f"NMT {amp.node.nmt.state}, CiA 402 {amp.state()}, "
+                                      f"error register 0x{int(amp.read(0x1001)):02X}"))
+        except BenchError as exc:
+            rows.append(("NO ANSWER", where, str(exc)))
+    cycle = bench.sync()
+    sample = bench.collect(cycle, 0.5)
+    for i, axis in enumerate(AXES):
+        where = f"sensor board {data['devices']['sensor_boards']['board_ids'][axis]} ({axis})"
+        if f"board:{axis}" in sample.missing:
+            rows.append(("NO ANSWER", where, "no frame within 0.5 s of SYNC"))
+        else:
+            rows.append(("ok", where, f"encoder {sample.encoder_rad[i]:+.6f} rad, gyro {sample.gyro_rad_s[i]:+.6f} rad/s"))
+    return rows
+
+
+def _serial_rows(data: dict, ports: dict) -> list[tuple[str, str, str]]:
+    rows = []
+    for name, cls in (("turntable", TurntableDriver), ("autocollimator", AutocollimatorDriver)):
+        if name not in ports:
+            continue
+        where = f"{name} {ports[name]}"
+        try:
+            driver = cls.from_config(data["devices"][name], port=ports[name])
+        except BenchError as exc:
+            rows.append(("NO ANSWER", where, str(exc)))
+            continue
+        try:
+            info = driver.identify()
+            rows.append(("ok", where, ", ".join(f"{k} {v}" for k, v in info.items() if k != "port")))
+        except BenchError as exc:
+            rows.append(("NO ANSWER", where, str(exc)))
+        finally:
+            driver.close()
+    return rows

@@ -162,12 +162,19 @@ def schedule_from(profile_faults, cli_faults) -> list[ScheduledFault]:
     return sorted(faults, key=lambda f: f.at_s)
 
 
-def check_applicable(schedule, bare: bool, has_instruments: bool) -> None:
-    """Refuse, before anything starts, a fault whose twin this run will not have."""
+def check_applicable(schedule, backend: str, has_instruments: bool) -> None:
+    """Refuse, before anything starts, a fault whose twin this run will not have (`backend`: bare,
+    virtual or external)."""
     for fault in schedule:
         needs = FAULTS[fault.name].needs
-        if (needs == "can" and bare) or (needs != "can" and not has_instruments):
-            why = "--bare runs have no CAN twins" if needs == "can" else "this protocol uses no serial instruments"
+        why = None
+        if backend == "external":
+            why = "an external backend's devices are not twins in this process (inject faults on the virtual bench)"
+        elif needs == "can" and backend == "bare":
+            why = "--bare runs have no CAN twins"
+        elif needs != "can" and not has_instruments:
+            why = "this protocol uses no serial instruments"
+        if why:
             raise UsageError(f"fault {fault.name} needs the virtual {needs} twin: {why}")
 
 
@@ -188,11 +195,9 @@ class FaultInjector:
     account of every missing or stale frame the fault caused.
     """
 
-    def __init__(self, schedule, rig=None, turntable_twin=None, autocollimator_twin=None):
+    def __init__(self, schedule, targets: dict):
         self.pending = list(schedule)
-        self.rig = rig
-        self.turntable_twin = turntable_twin
-        self.autocollimator_twin = autocollimator_twin
+        self.targets = targets  # `can` (the CanRig), `turntable`, `autocollimator` twins; None: absent
         self.applied: list[dict] = []
         self._restore: list[tuple[float, object]] = []
         for fault in self.pending:
@@ -202,11 +207,11 @@ class FaultInjector:
         needs = FAULTS[fault.name].needs
         if needs == "serial":
             needs = fault.params["device"]
-        target = {"can": self.rig, "turntable": self.turntable_twin,
-                  "autocollimator": self.autocollimator_twin}[needs]
+        target = self.targets[needs]
         if target is None:
             raise UsageError(f"fault {fault.name} needs the virtual {needs} twin, which this run does not "
-                             "have (--bare runs have no CAN twins; paper-sim has no serial instruments)")
+                             "have (--bare runs have no CAN twins, an external backend has no twins in "
+                             "this process)")
         return target
 
     def __call__(self, loop) -> None:

@@ -1,69 +1,40 @@
 """The bench's serial instruments for one run: the two-axis turntable and the autocollimator.
 
-On a virtual profile (`port: virtual`) the twins are created here on ptys and the drivers open their
-slave paths like any serial port; the turntable twin is the plant's base motion and both twins advance
-in the bench's virtual time, once per plant step (`SteppedPlant`). On the rig the drivers open the
-profile's ports. Either way the protocol talks only to the drivers.
+`Instruments` opens the two drivers on the ports the backend names (`runtime/backend.py`): the twins'
+ptys on an in-process bench, the profile's ports (or a running `arssp-hil sim serve`'s, `port:
+auto`) on an external one. The protocol talks only to the drivers.
 """
 
 from __future__ import annotations
 
 import csv
 import json
-from contextlib import contextmanager
 from pathlib import Path
 
 from arssp_hil.drivers.serial_autocollimator import AutocollimatorDriver
 from arssp_hil.drivers.serial_turntable import TurntableDriver
-from arssp_hil.errors import UsageError
+from arssp_hil.errors import DeviceError, UsageError
 
 
-def resolve_serial_ports(data: dict, devices=None) -> dict:
-    """The turntable and autocollimator port paths: the profile's, a local twin's (`virtual`) or a
-    running `arssp-hil sim serve`'s (`auto`)."""
-    dev = data["devices"]
-    ports = {}
-    for name in ("turntable", "autocollimator"):
-        port = dev[name]["port"]
-        if port == "virtual":
-            port = getattr(devices, name).slave_path
-        elif port == "auto":
-            from arssp_hil.sim.serve import serve_state_path
-
-            path = serve_state_path()
-            if not path.exists():
-                raise UsageError(f"devices.{name}.port is 'auto' but no `arssp-hil sim serve` is running "
-                                 f"({path} not found)")
-            port = json.loads(path.read_text())[name]
-        ports[name] = port
-    return ports
+SERIAL_DEVICES = ("turntable", "autocollimator")
 
 
-class TwinBase:
-    """The turntable twin's table-top motion as a plant base motion (`sample(t) -> BaseState`)."""
+def resolve_serial_port(data: dict, name: str) -> str:
+    """The port of serial device `name` on an external backend: the profile's (a path or a pyserial
+    URL) or, for `auto`, the one a running `arssp-hil sim serve` published."""
+    port = data["devices"][name]["port"]
+    if port == "virtual":
+        raise UsageError(f"devices.{name}.port is 'virtual' (a twin in this process) but the profile's "
+                         "backend is external: name the port, or 'auto' for `arssp-hil sim serve`'s")
+    if port == "auto":
+        from arssp_hil.sim.serve import serve_state_path
 
-    def __init__(self, twin):
-        self.twin = twin
-
-    def sample(self, t_s):
-        return self.twin.base_state()
-
-
-class SteppedPlant:
-    """A plant whose every step also advances the serial twins by one control period."""
-
-    def __init__(self, plant, twins, dt_s):
-        self._plant = plant
-        self._twins = twins
-        self._dt_s = dt_s
-
-    def step(self, u_V):
-        self._plant.step(u_V)
-        for twin in self._twins:
-            twin.advance(self._dt_s)
-
-    def __getattr__(self, name):
-        return getattr(self._plant, name)
+        path = serve_state_path()
+        if not path.exists():
+            raise DeviceError(f"{name}: devices.{name}.port is 'auto' but no `arssp-hil sim serve` is "
+                              f"running ({path} not found)")
+        port = json.loads(path.read_text())[name]
+    return port
 
 
 class AutocollimatorRecorder:
@@ -97,46 +68,19 @@ class AutocollimatorRecorder:
 
 
 class Instruments:
-    """Turntable and autocollimator drivers (and their twins on a virtual bench)."""
+    """Turntable and autocollimator drivers on `ports` (`{"turntable": port, "autocollimator": port}`)."""
 
-    def __init__(self, data: dict, seed: int):
-        self.data = data
-        self.seed = seed
-        self.turntable_twin = None
-        self.autocollimator_twin = None
+    def __init__(self, data: dict, ports: dict):
+        dev = data["devices"]
         self.turntable = None
         self.autocollimator = None
-        dev = data["devices"]
-        self.virtual = dev["turntable"]["port"] == "virtual"
-        if self.virtual:
-            from arssp_hil.sim.serial_turntable import TurntableTwin
-
-            self.turntable_twin = TurntableTwin(seed=seed, baudrate=dev["turntable"]["baudrate"])
-
-    def base_motion(self):
-        """The plant's base motion: the turntable twin's table top (virtual bench only)."""
-        return TwinBase(self.turntable_twin)
-
-    def open(self, plant) -> SteppedPlant | object:
-        """Create the autocollimator twin looking at `plant`, open both drivers; the plant to step."""
-        dev = self.data["devices"]
-        tt, ac = dev["turntable"], dev["autocollimator"]
-        tt_port, ac_port = None, None
-        stepped = plant
-        if not self.virtual:
-            ports = resolve_serial_ports(self.data)
-            tt_port, ac_port = ports["turntable"], ports["autocollimator"]
-        if self.virtual:
-            from arssp_hil.sim.serial_autocollimator import AutocollimatorTwin
-
-            self.autocollimator_twin = AutocollimatorTwin(plant.boresight_error_rad, seed=self.seed,
-                                                          baudrate=ac["baudrate"], line_format=ac["line_format"])
-            tt_port, ac_port = self.turntable_twin.slave_path, self.autocollimator_twin.slave_path
-            stepped = SteppedPlant(plant, [self.turntable_twin, self.autocollimator_twin],
-                                   self.data["sample_time_s"])
-        self.turntable = TurntableDriver.from_config(tt, port=tt_port)
-        self.autocollimator = AutocollimatorDriver.from_config(ac, port=ac_port)
-        return stepped
+        try:
+            self.turntable = TurntableDriver.from_config(dev["turntable"], port=ports["turntable"])
+            self.autocollimator = AutocollimatorDriver.from_config(dev["autocollimator"],
+                                                                   port=ports["autocollimator"])
+        except BaseException:
+            self.close()
+            raise
 
     def end_state(self) -> dict:
         """The turntable's interlock and axis modes after `safe()` (what the bench left it in)."""
@@ -164,25 +108,6 @@ class Instruments:
                 pass
 
     def close(self) -> None:
-        for obj in (self.turntable, self.autocollimator, self.turntable_twin, self.autocollimator_twin):
-            if obj is not None:
-                obj.close()
-
-
-@contextmanager
-def plant_on_turntable(opts, result: dict):
-    """A protocol's plant standing on the turntable, with its instruments open: yields
-    (instruments, the plant to step). On the way out — whatever happened — the turntable is made
-    safe, and its end state and the serial drivers' counters go into the variant `result`."""
-    from arssp_hil.model import Plant, PlantParams
-
-    data = opts.profile.data
-    instruments = Instruments(data, opts.seed)
-    try:
-        plant = Plant(PlantParams.from_profile(data), instruments.base_motion())
-        yield instruments, instruments.open(plant)
-    finally:
-        instruments.safe()
-        result["turntable_end_state"] = instruments.end_state()
-        result["serial_counters"] = instruments.counters()
-        instruments.close()
+        for driver in (self.turntable, self.autocollimator):
+            if driver is not None:
+                driver.close()

@@ -1,9 +1,11 @@
 """One variant's bench session: backend, control law, estimator, supervisor, recorder and loop.
 
-`VariantSession` is a context manager. On the way out — normal end, safety trip, device fault or
-Ctrl-C alike — it quick-stops the amplifiers, closes the backend and the recorders (every recorded
-cycle reaches disk), and stores the loop statistics, end states and counters in the variant result.
-The protocol makes its serial instruments safe on its way out (`instruments.plant_on_turntable`).
+`VariantSession` is a context manager. It opens the backend (`runtime/backend.py`; with the
+turntable and autocollimator drivers when the protocol asks for `instruments`), and on the way out —
+normal end, safety trip, device fault or Ctrl-C alike — quick-stops the amplifiers, stops the
+turntable (interlock open) and the autocollimator, closes the backend and the recorders (every
+recorded cycle reaches disk), and stores the loop statistics, end states and counters in the
+variant result.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from pathlib import Path
 
 from arssp_hil.control import StateEstimator, build_control_law
 from arssp_hil.errors import BenchError
-from arssp_hil.runtime.bare_io import BareIO
+from arssp_hil.runtime.backend import open_backend
 from arssp_hil.runtime.faults import FaultInjector
 from arssp_hil.runtime.instruments import AutocollimatorRecorder
 from arssp_hil.runtime.loop import ControlLoop
@@ -29,16 +31,17 @@ class VariantSession:
 
     INSTRUMENT_POLL_CYCLES = 50  # every 50 ms of bench time: interlock read, autocollimator lines to disk
 
-    def __init__(self, opts, variant, result: dict, stop, plant, controlled=(True, True, True),
-                 measure: str = "axis", instruments=None):
+    def __init__(self, opts, variant, result: dict, stop, *, controlled=(True, True, True),
+                 measure: str = "axis", instruments: bool = False, prescribed=None):
         self.opts = opts
         self.variant = variant
         self.result = result
         self.stop = stop
-        self.plant = plant
         self.controlled = tuple(controlled)
         self.measure = measure
-        self.instruments = instruments
+        self.want_instruments = instruments
+        self.prescribed = prescribed
+        self.instruments = None
         self.injector = None
         self.ac_recorder = None
         self.backend = None
@@ -50,7 +53,9 @@ class VariantSession:
         dt_s = data["sample_time_s"]
         self.recorder = CycleRecorder(Path(self.opts.out_dir) / self.result["data"])
         try:
-            self.backend = self._open_backend()
+            self.backend = open_backend(self.opts, self.variant.slug, prescribed=self.prescribed,
+                                        instruments=self.want_instruments)
+            self.instruments = self.backend.instruments
             law = build_control_law(data, self.variant.controller, self.variant.decoupling,
                                     controlled=self.controlled, measure=self.measure)
             supervisor = Supervisor(data)
@@ -68,9 +73,7 @@ class VariantSession:
     def _add_hooks(self):
         inst = self.instruments
         if self.opts.faults:
-            self.injector = FaultInjector(self.opts.faults, rig=getattr(self.backend, "rig", None),
-                                          turntable_twin=inst.turntable_twin if inst else None,
-                                          autocollimator_twin=inst.autocollimator_twin if inst else None)
+            self.injector = FaultInjector(self.opts.faults, self.backend.fault_targets)
             self.loop.hooks.append(self.injector)
         if inst is not None:
             name = f"data/{self.variant.slug}-autocollimator.csv"
@@ -82,13 +85,6 @@ class VariantSession:
                     self.ac_recorder.poll(loop.t_s)
                     loop.supervisor.check_interlock(loop.t_s, inst.turntable.interlock_state() == "closed")
             self.loop.hooks.append(poll_instruments)
-
-    def _open_backend(self):
-        if self.opts.bare:
-            return BareBackend(self.plant)
-        from arssp_hil.runtime.virtual_backend import VirtualBackend
-
-        return VirtualBackend(self.opts, self.plant, Path(self.opts.out_dir) / f"can-{self.variant.slug}.log")
 
     def __exit__(self, exc_type, exc, tb):
         self._close(failing=exc_type is not None)
@@ -113,36 +109,17 @@ class VariantSession:
                                        "cycles": self.loop.completed}
             if self.injector is not None:
                 self.result["faults_injected"] = self.injector.applied
+            if self.ac_recorder is not None:
+                self.ac_recorder.close(self.loop.t_s)
+                self.result["autocollimator_samples_recorded"] = self.ac_recorder.rows
             if self.backend is not None:
+                self.result["backend"] = self.backend.kind
                 self.result["amplifier_end_states"] = self.backend.amplifier_states()
                 self.result["can_counters"] = self.backend.counters()
+                if self.instruments is not None:
+                    self.result["turntable_end_state"] = self.instruments.end_state()
+                    self.result["serial_counters"] = self.instruments.counters()
                 self.backend.close()
                 self.result["can_log"] = self.backend.can_log_name
             self.recorder.close()
             self.result["cycles_recorded"] = self.recorder.rows
-            if self.ac_recorder is not None:
-                self.ac_recorder.close(self.loop.t_s if self.loop else 0.0)
-                self.result["autocollimator_samples_recorded"] = self.ac_recorder.rows
-
-
-class BareBackend:
-    """The bare model: the plant stepped directly (`--bare`), no CAN buses (a protocol's serial
-    instruments, if it has any, still run on their ptys)."""
-
-    can_log_name = None
-
-    def __init__(self, plant):
-        self.io = BareIO(plant)
-        self.truth = plant
-
-    def safe_stop(self):
-        self.io.quick_stop()
-
-    def amplifier_states(self) -> dict:
-        return {}
-
-    def counters(self) -> dict:
-        return {}
-
-    def close(self):
-        self.io.close()

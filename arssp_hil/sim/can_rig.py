@@ -8,6 +8,10 @@ condition variable until cycle k's sample exists, then answer from it; so the re
 whatever order the two receive threads run in. The rig counts SYNCs itself; its time is the SYNC
 count (heartbeats every `heartbeat_ms / sample_time_s` SYNCs), never the wall clock.
 
+NMT reset node / reset communication of any of its nodes (every bench start-up sends it) restarts
+the rig when `on_reset` is set: the plant `on_reset()` returns, the SYNC count from zero, the
+boards' noise re-seeded — a served rig then starts each run as an in-process one does.
+
 Fault hooks (`runtime/faults.py`): `inject_fault` for one device, `link(channel)` for frame loss,
 delay and bus-off on the twins' side of a channel (`can_faults`), applied by rig cycle.
 """
@@ -52,6 +56,8 @@ class CanRig:
         self.boards: dict[str, VirtualSensorBoard] = {}
         self.network: VirtualTimeNetwork | None = None
         self.links = {name: LinkFaults(name, seed) for name in ("actuators", "sensors")}
+        self.on_reset = None  # () -> the plant to step from now on, called on NMT reset (sim/bench.py)
+        self.restarts = 0
 
     def start(self) -> "CanRig":
         """Open the twins' side of both channels and power the devices on (boot-up messages)."""
@@ -73,14 +79,35 @@ class CanRig:
             self.amplifiers[axis] = VirtualAmplifier(
                 self.network, int(dev["amplifiers"]["node_ids"][axis]), axis,
                 k_t_Nm_A=float(motors[axis]["k_t"]), R_ohm=float(motors[axis]["R_ohm"]))
-        for axis, message in load_board_messages(dev["sensor_boards"]["board_ids"]).values():
-            self.boards[axis] = VirtualSensorBoard(int(dev["sensor_boards"]["board_ids"][axis]), axis,
-                                                   message, self.data.get("sensors", {}), self.seed)
+        self._new_boards()
+        actuators.subscribe(0x000, self._on_nmt)  # routed before canopen's listener: before the nodes reboot
         actuators.subscribe(SYNC_COB_ID, self._on_actuators_sync)  # first: steps the plant
         sensors.subscribe(SYNC_COB_ID, self._on_sensors_sync)
         for amp in self.amplifiers.values():
             amp.boot()
         return self
+
+    def _new_boards(self) -> None:
+        dev = self.data["devices"]
+        for axis, message in load_board_messages(dev["sensor_boards"]["board_ids"]).values():
+            self.boards[axis] = VirtualSensorBoard(int(dev["sensor_boards"]["board_ids"][axis]), axis,
+                                                   message, self.data.get("sensors", {}), self.seed)
+
+    def _on_nmt(self, msg) -> None:
+        """NMT reset node / reset communication for one of our nodes (or all): with `on_reset` set,
+        a new plant from it, the SYNC count from zero and the boards' noise re-seeded."""
+        data = msg.data
+        node_ids = {amp.node_id for amp in self.amplifiers.values()}
+        if (self.on_reset is None or len(data) != 2 or data[0] not in (0x81, 0x82)
+                or (data[1] != 0 and data[1] not in node_ids)):
+            return
+        plant = self.on_reset()
+        with self._cond:
+            self.plant = plant
+            self.cycle = self._sensor_cycle = 0
+            self._samples.clear()
+            self._new_boards()
+            self.restarts += 1
 
     def stop(self) -> None:
         """Close the twins' channels (joins their receive threads). Idempotent."""

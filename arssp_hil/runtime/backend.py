@@ -1,0 +1,253 @@
+"""What a run's control loop runs on: one `Backend` base class, three kinds, one factory (SPEC §5).
+
+- `bare` (`--bare`): the plant model stepped directly by `BareIO`, no buses; the serial twins still
+  run on ptys for protocols that use the turntable and the autocollimator.
+- `virtual` (profile `backend: virtual`): the in-process virtual bench — the twins of `sim/bench.py`
+  on the profile's CAN channels and ptys — driven through `BenchCan` and the serial drivers exactly
+  as a rig would be.
+- `external` (profile `backend: external`): devices in another process (`arssp-hil sim serve`) or
+  the real rig. Only the drivers live here: no plant, so `truth` is None — the cycle CSV's truth
+  columns stay empty and the boresight is known from the autocollimator alone. Before anything
+  starts, every CAN channel and serial port is looked for (`presence.py`): what is missing is named
+  in one message (exit 3), and nothing is left running.
+
+Every kind gives `io` (the cycle I/O: `sync`, `collect`, `send_voltages`), `instruments` (the
+turntable and autocollimator drivers, when the protocol asked for them), `truth`, `fault_targets`,
+`safe_stop()`, `amplifier_states()`, `counters()` and `close()`. `open_backend` builds the one the
+profile and options name. Imports go one way: runtime → sim.
+
+Missing frames: realtime pacing holds the profile's `frame_deadline_ms`; a cycle whose frames miss it
+is counted and its values held (the supervisor trips after several in a row). In lockstep the bench
+waits instead: in process up to `VirtualBackend.FRAME_TIMEOUT_S` (the twins answer each SYNC; only a
+dead or fault-injected device takes that long, and its cycle is held and counted like a realtime
+miss), on an external backend up to `ExternalBackend.FRAME_TIMEOUT_S`, and a frame still missing
+then stops the run (`DeviceTimeout`, exit 3): an external device is never silently held.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from arssp_hil.drivers.can_bench import BenchCan
+from arssp_hil.errors import BenchError, DeviceTimeout
+from arssp_hil.runtime.bare_io import BareIO
+from arssp_hil.runtime.instruments import Instruments
+from arssp_hil.runtime.presence import require_present
+
+log = logging.getLogger(__name__)
+
+
+class CanIO:
+    """The cycle I/O the control loop drives, on top of `BenchCan`.
+
+    `frame_timeout_s`: how long `collect` waits for a cycle's frames (None: the profile's
+    `frame_deadline_ms`). `strict`: a frame still missing then raises `DeviceTimeout` instead of
+    being held.
+    """
+
+    def __init__(self, bench: BenchCan, frame_timeout_s: float | None, strict: bool = False):
+        self.bench = bench
+        self.frame_timeout_s = frame_timeout_s
+        self.strict = strict
+        self._last_encoder = np.zeros(3)
+        self._last_gyro = np.zeros(3)
+
+    def sync(self) -> int:
+        return self.bench.sync()
+
+    def collect(self, cycle: int):
+        sample = self.bench.collect(cycle, self.frame_timeout_s)
+        if sample.missing:
+            if self.strict:
+                raise DeviceTimeout(f"no frame from {', '.join(sample.missing)} for cycle {cycle} within "
+                                    f"{self.frame_timeout_s} s of SYNC (external lockstep waits for every "
+                                    "frame and holds none)")
+            enc = np.where(np.isnan(sample.encoder_rad), self._last_encoder, sample.encoder_rad)
+            gyro = np.where(np.isnan(sample.gyro_rad_s), self._last_gyro, sample.gyro_rad_s)
+            cur = np.nan_to_num(sample.current_A)
+            sample = type(sample)(sample.cycle, enc, gyro, cur, sample.statusword, sample.missing, sample.flags)
+        self._last_encoder, self._last_gyro = sample.encoder_rad, sample.gyro_rad_s
+        return sample
+
+    def send_voltages(self, u_V) -> None:
+        self.bench.send_voltages(u_V)
+
+
+class Backend:
+    """The base of the three kinds; see the module docstring for what each attribute holds."""
+
+    kind = ""
+
+    def __init__(self):
+        self.io = None
+        self.instruments: Instruments | None = None
+        self.can: BenchCan | None = None
+        self.can_log_name: str | None = None
+
+    @property
+    def truth(self):
+        """The simulated plant when it runs in this process (base angles, boresight), else None."""
+        return None
+
+    @property
+    def fault_targets(self) -> dict:
+        """The twins fault injection acts on: `can`, `turntable`, `autocollimator` (None: absent)."""
+        return {"can": None, "turntable": None, "autocollimator": None}
+
+    def _open_instruments(self, data: dict, ports: dict) -> None:
+        self.instruments = Instruments(data, ports)
+
+    def _open_can(self, opts, can_log_path: Path, frame_timeout_s: float, strict: bool) -> None:
+        self.can = BenchCan(opts.profile.data, log_path=can_log_path).open()
+        self.can_log_name = can_log_path.name
+        self.can.start()
+        lockstep = opts.pacing == "lockstep"
+        self.io = CanIO(self.can, frame_timeout_s if lockstep else None, strict=strict and lockstep)
+
+    def safe_stop(self) -> None:
+        """Quick-stop every amplifier, then stop the turntable (interlock open) and the
+        autocollimator stream. Every device is tried; the first amplifier failure is raised."""
+        try:
+            if self.can is not None and self.can.amplifiers:
+                self.can.quick_stop()
+        finally:
+            if self.instruments is not None:
+                self.instruments.safe()
+
+    def amplifier_states(self) -> dict:
+        """Each amplifier's CiA 402 state at the end, by axis (read by SDO from the drives)."""
+        if self.can is None:
+            return {}
+        states = {}
+        for amp in self.can.amplifiers:
+            try:
+                states[amp.axis] = amp.state()
+            except BenchError as exc:
+                states[amp.axis] = f"unknown ({exc})"
+        return states
+
+    def counters(self) -> dict:
+        """The bench's CAN counters: frames, violations, counter jumps, missed cycles, overruns."""
+        return dict(self.can.counters) if self.can is not None else {}
+
+    def close(self) -> None:
+        """Close the drivers (CAN channels, CAN log, serial ports). Idempotent."""
+        if self.can is not None:
+            self.can.close()
+        if self.instruments is not None:
+            self.instruments.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class _InProcess(Backend):
+    """A backend whose devices are the twins of a `VirtualBench` in this process."""
+
+    def __init__(self):
+        super().__init__()
+        self.sim = None
+
+    @property
+    def truth(self):
+        return self.sim.plant if self.sim is not None else None
+
+    @property
+    def fault_targets(self) -> dict:
+        return self.sim.fault_targets if self.sim is not None else super().fault_targets
+
+    def _open_bench(self, opts, can: bool, prescribed, instruments: bool) -> None:
+        from arssp_hil.sim.bench import VirtualBench
+
+        data = opts.profile.data
+        self.sim = VirtualBench(data, opts.seed, can=can, prescribed=prescribed)
+        if instruments:
+            self._open_instruments(data, {"turntable": self.sim.turntable.slave_path,
+                                          "autocollimator": self.sim.autocollimator.slave_path})
+
+    def close(self) -> None:
+        try:
+            super().close()
+        finally:
+            if self.sim is not None:
+                self.sim.close()
+
+
+class BareBackend(_InProcess):
+    """The plant model alone (`--bare`): stepped directly, no CAN buses."""
+
+    kind = "bare"
+
+    def __init__(self, opts, *, prescribed=None, instruments=False):
+        super().__init__()
+        try:
+            self._open_bench(opts, can=False, prescribed=prescribed, instruments=instruments)
+            self.io = BareIO(self.sim.stepped)
+        except BaseException:
+            self.close()
+            raise
+
+    def safe_stop(self) -> None:
+        self.io.quick_stop()
+        super().safe_stop()
+
+
+class VirtualBackend(_InProcess):
+    """The in-process virtual bench: the twins on the profile's CAN channels and ptys."""
+
+    kind = "virtual"
+    FRAME_TIMEOUT_S = 0.5  # lockstep: the twins answer at once; only a dead device takes this long
+
+    def __init__(self, opts, can_log_path: Path, *, prescribed=None, instruments=False):
+        super().__init__()
+        try:
+            self._open_bench(opts, can=True, prescribed=prescribed, instruments=instruments)
+            self._open_can(opts, can_log_path, self.FRAME_TIMEOUT_S, strict=False)
+        except BaseException:
+            self.close()
+            raise
+
+    def amplifier_states(self) -> dict:
+        """The virtual amplifiers' CiA 402 states by axis (what the motors ended in)."""
+        return {axis: amp.state for axis, amp in self.sim.rig.amplifiers.items()}
+
+
+class ExternalBackend(Backend):
+    """Devices in another process (`arssp-hil sim serve`) or the real rig: the drivers only."""
+
+    kind = "external"
+    FRAME_TIMEOUT_S = 10.0  # lockstep: a served device under emulation may take seconds; then exit 3
+
+    def __init__(self, opts, can_log_path: Path, *, prescribed=None, instruments=False):
+        super().__init__()
+        data = opts.profile.data
+        ports = require_present(data, serial=instruments)
+        try:
+            if instruments:
+                self._open_instruments(data, ports)
+            self._open_can(opts, can_log_path, self.FRAME_TIMEOUT_S, strict=True)
+        except BaseException:
+            self.close()
+            raise
+
+
+def backend_kind(opts) -> str:
+    """`bare`, `virtual` or `external`: what `open_backend` builds for these options."""
+    return "bare" if opts.bare else opts.profile.data["backend"]
+
+
+def open_backend(opts, variant_slug: str, *, prescribed=None, instruments: bool = False) -> Backend:
+    """The backend for one variant: `prescribed` (axis index → t_s -> (θ, θ', θ'')) axes that follow a
+    given motion; `instruments`: open the turntable and the autocollimator too."""
+    kind = backend_kind(opts)
+    if kind == "bare":
+        return BareBackend(opts, prescribed=prescribed, instruments=instruments)
+    log_path = Path(opts.out_dir) / f"can-{variant_slug}.log"
+    cls = VirtualBackend if kind == "virtual" else ExternalBackend
+    return cls(opts, log_path, prescribed=prescribed, instruments=instruments)

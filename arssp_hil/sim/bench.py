@@ -1,0 +1,123 @@
+"""The virtual bench, assembled in one place: the plant, its serial twins and (optionally) its CAN rig.
+
+The plant stands on the turntable twin (its base motion is the table top's), the autocollimator twin
+looks at the plant's boresight, and every plant step advances both twins by one control period
+(`SteppedPlant`), so all of them keep the bench's virtual time. With `can=True` the `CanRig` (three
+virtual amplifiers, three sensor boards) drives the plant, one step per actuators SYNC.
+
+Used by the in-process backends (`runtime/backend.py`: the bare model and the virtual bench) and by
+`arssp-hil sim serve` (`serve.py`). When a CANopen master resets the amplifiers' communication (NMT
+reset communication or reset node, as every bench start-up does), the rig calls `restart()`: a new
+plant at rest, and the rig's SYNC count and sensor noise from the start — so each run a master
+starts on a served bench sees the devices an in-process run builds afresh (several variants in one
+command included).
+Imports go one way: runtime → sim, never back.
+"""
+
+from __future__ import annotations
+
+from arssp_hil.model import Plant, PlantParams
+
+from .serial_autocollimator import AutocollimatorTwin
+from .serial_turntable import TurntableTwin
+
+
+class TwinBase:
+    """The turntable twin's table-top motion as a plant base motion (`sample(t) -> BaseState`)."""
+
+    def __init__(self, twin: TurntableTwin):
+        self.twin = twin
+
+    def sample(self, t_s):
+        return self.twin.base_state()
+
+
+class SteppedPlant:
+    """A plant whose every step also advances the serial twins by one control period."""
+
+    def __init__(self, plant, twins, dt_s):
+        self._plant = plant
+        self._twins = twins
+        self._dt_s = dt_s
+
+    def step(self, u_V):
+        self._plant.step(u_V)
+        for twin in self._twins:
+            twin.advance(self._dt_s)
+
+    def __getattr__(self, name):
+        return getattr(self._plant, name)
+
+
+class VirtualBench:
+    """Every virtual device of profile `data` around one plant (a context manager).
+
+    `plant` is the `Plant` (the simulated truth), `stepped` what the cycle I/O steps; `prescribed`
+    (axis index → t_s -> (θ, θ', θ'')) makes axes follow a given motion; `rig` is the `CanRig`
+    with `can=True`, else None. `turntable` and `autocollimator` are the serial twins (ptys).
+    """
+
+    def __init__(self, data: dict, seed: int = 0, *, can: bool = True, prescribed=None):
+        self.data, self.seed = data, seed
+        self._prescribed = prescribed
+        dev = data["devices"]
+        self.rig = None
+        self.autocollimator = None
+        self.turntable = TurntableTwin(seed=seed, baudrate=dev["turntable"]["baudrate"])
+        try:
+            self.plant = self._plant()
+            self.autocollimator = AutocollimatorTwin(lambda: self.plant.boresight_error_rad(), seed=seed,
+                                                     baudrate=dev["autocollimator"]["baudrate"],
+                                                     line_format=dev["autocollimator"]["line_format"])
+            self.stepped = self._stepped()
+            if can:
+                from .can_rig import CanRig
+
+                self.rig = CanRig(data, self.stepped, seed=seed)
+                self.rig.on_reset = self.restart
+                self.rig.start()
+        except BaseException:
+            self.close()
+            raise
+
+    def _plant(self) -> Plant:
+        return Plant(PlantParams.from_profile(self.data), TwinBase(self.turntable), prescribed=self._prescribed)
+
+    def _stepped(self) -> SteppedPlant:
+        return SteppedPlant(self.plant, [self.turntable, self.autocollimator], self.data["sample_time_s"])
+
+    def restart(self) -> SteppedPlant:
+        """A new plant at rest (the rig calls this on NMT reset communication); the one to step."""
+        self.plant = self._plant()
+        self.stepped = self._stepped()
+        return self.stepped
+
+    @property
+    def fault_targets(self) -> dict:
+        """What fault injection acts on: `can` (the rig), `turntable`, `autocollimator`."""
+        return {"can": self.rig, "turntable": self.turntable, "autocollimator": self.autocollimator}
+
+    def describe(self) -> dict:
+        """The devices' addresses: CAN channels, node and board IDs, pty paths."""
+        dev = self.data["devices"]
+        return {
+            "can": {role: f"{c['interface']}:{c['channel']}" for role, c in dev["can"].items()},
+            "amplifier_node_ids": dict(dev["amplifiers"]["node_ids"]),
+            "sensor_board_ids": dict(dev["sensor_boards"]["board_ids"]),
+            "turntable": self.turntable.slave_path,
+            "autocollimator": self.autocollimator.slave_path,
+        }
+
+    def close(self) -> None:
+        """Stop the rig (joins its receive threads) and close the ptys. Idempotent."""
+        if self.rig is not None:
+            self.rig.stop()
+        for twin in (self.turntable, self.autocollimator):
+            if twin is not None:
+                twin.close()
+
+    def __enter__(self) -> "VirtualBench":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,100 @@
+"""Every protocol on the external backend (SPEC §5, issue #15): `arssp-hil sim serve --profile vcan`
+in one process, `arssp-hil run … --profile vcan` in another, over SocketCAN vcan0/vcan1 and ptys —
+and the same run on the in-process bench (`sim` profile), which it must agree with.
+
+Kept short (the VM emulates its CPU: one simulated second takes about a minute there).
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from arssp_hil.runtime.recorder import read_cycles
+
+pytestmark = [pytest.mark.socketcan,
+              pytest.mark.skipif(not os.path.exists("/sys/class/net/vcan0"), reason="no vcan0 here (run tools/vcan-vm)")]
+
+PAPER_SIM = ["paper-sim", "--controller", "smc-cmac", "--decoupling", "compare",
+             "--set", "protocols.paper-sim.duration_s=0.6", "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.6]"]
+POINTING = ["pointing-accuracy", "--set", "protocols.pointing-accuracy.axes=[pitch]",
+            "--set", "protocols.pointing-accuracy.beta_deg=[-1.0,0.0,1.0]",
+            "--set", "protocols.pointing-accuracy.settle_s=0.2", "--set", "protocols.pointing-accuracy.window_s=0.2"]
+TRACKING = ["tracking", "--set", "protocols.tracking.segment_s=1.0", "--set", "protocols.tracking.axes=[pitch]"]
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    """`sim serve --profile vcan` in its own process for the whole module (its runtime dir private)."""
+    runtime_dir = tmp_path_factory.mktemp("xdg")
+    env = {**os.environ, "XDG_RUNTIME_DIR": str(runtime_dir)}
+    proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "sim", "serve", "--profile", "vcan"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+                            cwd=runtime_dir)
+    lines = []
+    for line in proc.stdout:  # the banner; under emulation the imports alone can take a minute
+        lines.append(line)
+        if "serving until Ctrl-C" in line:
+            break
+    assert proc.poll() is None, "".join(lines)
+    yield env
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(120) == 0
+
+
+def run(env, out, profile, args):
+    """`arssp-hil run` in a process of its own; (exit code, record, stderr)."""
+    done = subprocess.run([sys.executable, "-m", "arssp_hil", "run", *args, "--profile", profile, "--quiet",
+                           "--out", str(out)], env=env, capture_output=True, text=True, timeout=1500)
+    record = json.loads((out / "record.json").read_text())
+    assert done.returncode == record["exit_code"], done.stderr
+    return done.returncode, record, done.stderr
+
+
+def both(served, tmp_path, args):
+    """The protocol on the external backend and on the in-process bench."""
+    ext = run(served, tmp_path / "external", "vcan", args)
+    own = run(served, tmp_path / "in-process", "sim", args)
+    assert ext[0] in (0, 1), ext[2]
+    assert own[0] in (0, 1), own[2]
+    assert ext[1]["backend"] == "external" and own[1]["backend"] == "virtual"
+    return ext[1], own[1]
+
+
+def test_paper_sim_external_agrees_with_in_process(served, tmp_path):
+    """Two variants in one command: the served plant restarts on each start-up's NMT reset, and
+    the prescribed roll/azimuth motion reaches it (cyclic synchronous position)."""
+    ext, own = both(served, tmp_path, PAPER_SIM)
+    assert [v["slug"] for v in ext["variants"]] == [v["slug"] for v in own["variants"]]
+    for ve, vo in zip(ext["variants"], own["variants"]):
+        a = read_cycles(tmp_path / "external" / ve["data"])
+        b = read_cycles(tmp_path / "in-process" / vo["data"])
+        assert len(a["t_s"]) == len(b["t_s"]) == 600
+        for axis in ("roll", "pitch", "azimuth"):
+            assert np.max(np.abs(a[f"theta_{axis}_rad"] - b[f"theta_{axis}_rad"])) <= 1e-6, axis
+        assert np.max(np.abs(a["theta_roll_rad"])) > np.radians(1.0)  # the roll step reached the served plant
+        assert np.all(np.isnan(a["boresight_x_rad"])) and not np.any(np.isnan(b["boresight_x_rad"]))
+        for me, mo in zip(ve["measurements"], vo["measurements"]):
+            assert me["name"] == mo["name"]
+            assert me["value"] == pytest.approx(mo["value"], rel=1e-6, abs=1e-12), me["name"]
+
+
+def test_pointing_external_agrees_with_in_process(served, tmp_path):
+    ext, own = both(served, tmp_path, POINTING)
+    steps_e, steps_o = ext["variants"][0]["steps"], own["variants"][0]["steps"]
+    assert [(s["axis"], s["beta_deg"]) for s in steps_e] == [("pitch", -1.0), ("pitch", 0.0), ("pitch", 1.0)]
+    for se, so in zip(steps_e, steps_o):
+        assert se["samples"] >= 4
+        sigma_mean = max(se["spread_arcsec"], so["spread_arcsec"]) / np.sqrt(se["samples"])
+        assert abs(se["error_arcsec"] - so["error_arcsec"]) <= 3 * sigma_mean + 0.01, (se, so)
+
+
+def test_tracking_external_agrees_with_in_process(served, tmp_path):
+    ext, own = both(served, tmp_path, TRACKING)
+    for me, mo in zip(ext["measurements"], own["measurements"]):
+        assert me["name"] == mo["name"]
+        assert me["value"] == pytest.approx(mo["value"], rel=0.05, abs=1e-4), me["name"]

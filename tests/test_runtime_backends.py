@@ -1,0 +1,71 @@
+"""The backend kinds and how a run stops when an external backend's devices are not there."""
+
+import ast
+import json
+import threading
+from pathlib import Path
+
+import pytest
+
+from arssp_hil.cli import main
+from conftest import HAVE_VCAN
+
+PACKAGE = Path(__file__).resolve().parents[1] / "arssp_hil"
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+        elif isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+    return names
+
+
+def test_sim_never_imports_runtime():
+    """Imports go one way, runtime → sim: the virtual bench knows nothing of the bench's runtime."""
+    offenders = {p.name: sorted(m for m in _imports(p) if m.startswith("arssp_hil.runtime"))
+                 for p in (PACKAGE / "sim").glob("*.py")}
+    assert {name: mods for name, mods in offenders.items() if mods} == {}
+
+
+def _run(tmp_path, capsys, *args):
+    out = tmp_path / "run"
+    code = main(["run", *args, "--quiet", "--out", str(out)])
+    err = capsys.readouterr().err
+    return code, err, json.loads((out / "record.json").read_text())
+
+
+def test_lab_profile_with_nothing_connected_names_every_missing_device(tmp_path, capsys):
+    code, err, record = _run(tmp_path, capsys, "pointing-accuracy", "--profile", "lab")
+    assert code == 3 and record["exit_code"] == 3 and "Traceback" not in err
+    assert err.count("\n") == 1  # one message
+    for device in ("CAN channel socketcan:can0", "CAN channel socketcan:can1", "turntable /dev/ttyUSB0",
+                   "autocollimator /dev/ttyUSB1", "amplifier nodes 1 (roll), 2 (pitch), 3 (azimuth)",
+                   "sensor boards 1 (roll), 2 (pitch), 3 (azimuth)"):
+        assert device in err
+    assert record["faults"][0]["kind"] == "DeviceError"
+    assert not [t.name for t in threading.enumerate() if t.name.startswith("Notifier")]
+
+
+@pytest.mark.skipif(HAVE_VCAN, reason="vcan0 exists here")
+def test_vcan_profile_without_vcan_or_sim_serve_stops_cleanly(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))  # no `sim serve` state file there
+    code, err, _ = _run(tmp_path, capsys, "tracking", "--profile", "vcan")
+    assert code == 3 and "Traceback" not in err
+    assert "CAN channel socketcan:vcan0" in err and "CAN channel socketcan:vcan1" in err
+    assert "no `arssp-hil sim serve` is running" in err
+
+
+def test_a_virtual_port_on_an_external_profile_is_a_profile_error(tmp_path, capsys):
+    code, err, _ = _run(tmp_path, capsys, "pointing-accuracy", "--profile", "lab",
+                        "--set", "devices.turntable.port=virtual")
+    assert code == 2 and "devices.turntable.port is 'virtual'" in err
+
+
+def test_faults_are_refused_on_an_external_backend(capsys):
+    code = main(["run", "paper-sim", "--profile", "lab", "--fault", "board-mute:at_s=0.1", "--quiet",
+                 "--out", "/nonexistent/never-written"])
+    assert code == 2 and "external backend" in capsys.readouterr().err
