@@ -316,6 +316,17 @@ def test_lockstep_run_without_jitter_says_so_and_has_no_timing_plot(tmp_path):
     assert "| run | 1 | 600 | 0 | — | — | — |" in md
 
 
+def test_external_backend_run_says_it_has_no_simulated_truth(tmp_path):
+    run_dir = make_run(tmp_path, "pointing-accuracy", rows=300)
+    _edit_record(run_dir, lambda r: r.update(backend="external"))
+    render(run_dir)
+    assert ("| simulated truth | none: the devices are in another process or the rig, so the truth columns are "
+            "empty and the boresight is known from the autocollimator alone |") in _md(run_dir)
+    _edit_record(run_dir, lambda r: r.update(backend="virtual"))
+    render(run_dir)
+    assert "| simulated truth | the simulated plant in this process" in _md(run_dir)
+
+
 def _corrupt_json(run_dir):
     (run_dir / "record.json").write_text("{not json")
 

@@ -106,6 +106,14 @@ def _banner(run: Run) -> str | None:
     return text
 
 
+TRUTH = {  # what the cycle CSV's truth columns (base angles, boresight) hold, by backend
+    "bare": "the plant model in this process: base angles and boresight recorded",
+    "virtual": "the simulated plant in this process: base angles and boresight recorded",
+    "external": "none: the devices are in another process or the rig, so the truth columns are empty "
+                "and the boresight is known from the autocollimator alone",
+}
+
+
 def _facts(run: Run) -> Section:
     rec = run.record
     rows = [[key, fmt(rec.get(key))] for key in
@@ -113,6 +121,7 @@ def _facts(run: Run) -> Section:
     rows.append(["finished", fmt(rec.get("finished")) if rec.get("finished") else "— (did not finish)"])
     rows.append(["verdict", f"{run.verdict} (exit code {fmt(rec.get('exit_code'))})"])
     rows.append(["CAN log", fmt(rec.get("can_log"))])
+    rows.append(["simulated truth", TRUTH.get(rec.get("backend"), "—")])
     return Section("Run", [Table(["field", "value"], rows)])
 
 

@@ -1,0 +1,69 @@
+"""The external backend on this host: the devices are a `VirtualBench` that the bench does not own
+(as `sim serve` would run them, here on private python-can virtual channels and ptys), and the bench
+reaches them only through the profile's channels and ports. The same checks run across processes
+over SocketCAN in tests/test_external_backend_socketcan.py."""
+
+import json
+import uuid
+
+import numpy as np
+import pytest
+
+from arssp_hil.cli import main
+from arssp_hil.profile import load_profile
+from arssp_hil.runtime.backend import ExternalBackend
+from arssp_hil.runtime.recorder import read_cycles
+from arssp_hil.sim.bench import VirtualBench
+
+SHORT_PAPER_SIM = ["--set", "protocols.paper-sim.duration_s=0.6", "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.6]"]
+
+
+@pytest.fixture
+def devices():
+    """Served devices on private virtual channels; yields the `--set` overrides that point a run at them."""
+    tag = uuid.uuid4().hex[:8]
+    channels = [f"devices.can.actuators.channel=ext-act-{tag}", f"devices.can.sensors.channel=ext-sen-{tag}"]
+    with VirtualBench(load_profile("sim", channels).data) as bench:
+        ports = [f"devices.turntable.port={bench.turntable.slave_path}",
+                 f"devices.autocollimator.port={bench.autocollimator.slave_path}"]
+        sets = [item for pair in (("--set", s) for s in ["backend=external", *channels, *ports]) for item in pair]
+        yield bench, sets
+
+
+def run(tmp_path, name, *args):
+    out = tmp_path / name
+    code = main(["run", *args, "--quiet", "--out", str(out)])
+    record = json.loads((out / "record.json").read_text())
+    assert code == record["exit_code"]
+    return out, record
+
+
+def test_paper_sim_on_external_devices_matches_the_in_process_bench(devices, tmp_path):
+    bench, sets = devices
+    args = ["paper-sim", "--controller", "smc-cmac", "--decoupling", "compare", *SHORT_PAPER_SIM]
+    ext_dir, ext = run(tmp_path, "external", *args, *sets)
+    own_dir, own = run(tmp_path, "in-process", *args)
+    assert ext["backend"] == "external" and own["backend"] == "virtual"
+    assert ext["exit_code"] in (0, 1) and bench.rig.restarts >= 2  # a fresh plant for each variant
+    for ve, vo in zip(ext["variants"], own["variants"], strict=True):
+        a, b = read_cycles(ext_dir / ve["data"]), read_cycles(own_dir / vo["data"])
+        for axis in ("roll", "pitch", "azimuth"):
+            assert np.max(np.abs(a[f"theta_{axis}_rad"] - b[f"theta_{axis}_rad"])) <= 1e-6
+        assert np.all(np.isnan(a["boresight_x_rad"])) and np.all(np.isnan(a["base_roll_rad"]))
+        for me, mo in zip(ve["measurements"], vo["measurements"], strict=True):
+            assert me["value"] == pytest.approx(mo["value"], rel=1e-6, abs=1e-12), me["name"]
+
+
+def test_external_lockstep_stops_on_a_missing_frame_instead_of_holding_it(devices, tmp_path, monkeypatch):
+    bench, sets = devices
+    monkeypatch.setattr(ExternalBackend, "FRAME_TIMEOUT_S", 0.5)
+    bench.rig.bus_off("sensors", 1)  # the served boards are off the bus from the first SYNC on
+    out, record = run(tmp_path, "mute", "paper-sim", "--controller", "smc", "--decoupling", "on",
+                      *SHORT_PAPER_SIM, *sets)
+    assert record["exit_code"] == 3
+    fault = record["faults"][0]
+    assert fault["kind"] == "DeviceTimeout" and "board:roll, board:pitch, board:azimuth" in fault["message"]
+    assert "holds none" in fault["message"]
+    variant = record["variants"][0]
+    assert variant["cycles_recorded"] == 0 and variant["can_counters"]["missed_cycles"] == 1
+    assert set(variant["amplifier_end_states"].values()) == {"QUICK STOP ACTIVE"}
