@@ -2,7 +2,9 @@
 in one process, `arssp-hil run … --profile vcan` in another, over SocketCAN vcan0/vcan1 and ptys —
 and the same run on the in-process bench (`sim` profile), which it must agree with.
 
-Kept short (the VM emulates its CPU: one simulated second takes about a minute there).
+Kept short: the VM emulates its CPU, and one simulated second takes about a minute there. The three
+in-process reference runs start together when the module starts and run beside the external ones
+(the VM has the host's two cores), so the module costs about the external runs' time.
 """
 
 import json
@@ -46,33 +48,50 @@ def served(tmp_path_factory):
     assert proc.wait(120) == 0
 
 
-def run(env, out, profile, args):
-    """`arssp-hil run` in a process of its own; (exit code, record, stderr)."""
-    done = subprocess.run([sys.executable, "-m", "arssp_hil", "run", *args, "--profile", profile, "--quiet",
-                           "--out", str(out)], env=env, capture_output=True, text=True, timeout=1500)
+def start(env, out, profile, args):
+    """`arssp-hil run` in a process of its own; `finish` it for (exit code, record, stderr)."""
+    proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "run", *args, "--profile", profile, "--quiet",
+                             "--out", str(out)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    return proc, out
+
+
+def finish(started):
+    proc, out = started
+    _, err = proc.communicate(timeout=1500)
     record = json.loads((out / "record.json").read_text())
-    assert done.returncode == record["exit_code"], done.stderr
-    return done.returncode, record, done.stderr
+    assert proc.returncode == record["exit_code"], err
+    assert proc.returncode in (0, 1), err
+    return record
 
 
-def both(served, tmp_path, args):
-    """The protocol on the external backend and on the in-process bench."""
-    ext = run(served, tmp_path / "external", "vcan", args)
-    own = run(served, tmp_path / "in-process", "sim", args)
-    assert ext[0] in (0, 1), ext[2]
-    assert own[0] in (0, 1), own[2]
-    assert ext[1]["backend"] == "external" and own[1]["backend"] == "virtual"
-    return ext[1], own[1]
+@pytest.fixture(scope="module")
+def in_process(tmp_path_factory):
+    """The in-process reference run of each protocol (`sim` profile), started at once in the background."""
+    root = tmp_path_factory.mktemp("in-process")
+    runs = {name: start(dict(os.environ), root / name, "sim", args)
+            for name, args in (("paper-sim", PAPER_SIM), ("pointing", POINTING), ("tracking", TRACKING))}
+    yield runs
+    for proc, _ in runs.values():
+        proc.kill()
+        proc.wait()
 
 
-def test_paper_sim_external_agrees_with_in_process(served, tmp_path):
+def both(served, in_process, tmp_path, name, args):
+    """The protocol on the external backend, and its in-process reference: (records, run dirs)."""
+    ext = finish(start(served, tmp_path / "external", "vcan", args))
+    own = finish(in_process[name])
+    assert ext["backend"] == "external" and own["backend"] == "virtual"
+    return ext, own, tmp_path / "external", in_process[name][1]
+
+
+def test_paper_sim_external_agrees_with_in_process(served, in_process, tmp_path):
     """Two variants in one command: the served plant restarts on each start-up's NMT reset, and
     the prescribed roll/azimuth motion reaches it (cyclic synchronous position)."""
-    ext, own = both(served, tmp_path, PAPER_SIM)
+    ext, own, ext_dir, own_dir = both(served, in_process, tmp_path, "paper-sim", PAPER_SIM)
     assert [v["slug"] for v in ext["variants"]] == [v["slug"] for v in own["variants"]]
     for ve, vo in zip(ext["variants"], own["variants"]):
-        a = read_cycles(tmp_path / "external" / ve["data"])
-        b = read_cycles(tmp_path / "in-process" / vo["data"])
+        a, b = read_cycles(ext_dir / ve["data"]), read_cycles(own_dir / vo["data"])
         assert len(a["t_s"]) == len(b["t_s"]) == 600
         for axis in ("roll", "pitch", "azimuth"):
             assert np.max(np.abs(a[f"theta_{axis}_rad"] - b[f"theta_{axis}_rad"])) <= 1e-6, axis
@@ -83,8 +102,8 @@ def test_paper_sim_external_agrees_with_in_process(served, tmp_path):
             assert me["value"] == pytest.approx(mo["value"], rel=1e-6, abs=1e-12), me["name"]
 
 
-def test_pointing_external_agrees_with_in_process(served, tmp_path):
-    ext, own = both(served, tmp_path, POINTING)
+def test_pointing_external_agrees_with_in_process(served, in_process, tmp_path):
+    ext, own, _, _ = both(served, in_process, tmp_path, "pointing", POINTING)
     steps_e, steps_o = ext["variants"][0]["steps"], own["variants"][0]["steps"]
     assert [(s["axis"], s["beta_deg"]) for s in steps_e] == [("pitch", -1.0), ("pitch", 0.0), ("pitch", 1.0)]
     for se, so in zip(steps_e, steps_o):
@@ -93,8 +112,8 @@ def test_pointing_external_agrees_with_in_process(served, tmp_path):
         assert abs(se["error_arcsec"] - so["error_arcsec"]) <= 3 * sigma_mean + 0.01, (se, so)
 
 
-def test_tracking_external_agrees_with_in_process(served, tmp_path):
-    ext, own = both(served, tmp_path, TRACKING)
+def test_tracking_external_agrees_with_in_process(served, in_process, tmp_path):
+    ext, own, _, _ = both(served, in_process, tmp_path, "tracking", TRACKING)
     for me, mo in zip(ext["measurements"], own["measurements"]):
         assert me["name"] == mo["name"]
         assert me["value"] == pytest.approx(mo["value"], rel=0.05, abs=1e-4), me["name"]

@@ -11,7 +11,13 @@
   starts, every CAN channel and serial port is looked for (`presence.py`): what is missing is named
   in one message (exit 3), and nothing is left running.
 
-Every kind gives `io` (the cycle I/O: `sync`, `collect`, `send_voltages`), `instruments` (the
+Prescribed axes (paper-sim's roll and azimuth, `prescribed`: axis index → t_s -> (θ, θ', θ'')): the
+bare model builds them into its plant; on the CAN backends their drives run in cyclic synchronous
+position (CiA 402 mode 8) and the loop sends each period the reference's angle and rate for the end
+of the coming period, so the motion reaches a served plant over CAN exactly as it reaches the
+in-process one (the twin drive follows it as an ideal position drive, drivers/README.md).
+
+Every kind gives `io` (the cycle I/O: `sync`, `collect`, `send_voltages(u_V, targets)`), `instruments` (the
 turntable and autocollimator drivers, when the protocol asked for them), `truth`, `fault_targets`,
 `safe_stop()`, `amplifier_states()`, `counters()` and `close()`. `open_backend` builds the one the
 profile and options name. Imports go one way: runtime → sim.
@@ -31,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from arssp_hil import AXES
 from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.errors import BenchError, DeviceTimeout
 from arssp_hil.runtime.bare_io import BareIO
@@ -72,8 +79,8 @@ class CanIO:
         self._last_encoder, self._last_gyro = sample.encoder_rad, sample.gyro_rad_s
         return sample
 
-    def send_voltages(self, u_V) -> None:
-        self.bench.send_voltages(u_V)
+    def send_voltages(self, u_V, targets=None) -> None:
+        self.bench.send_voltages(u_V, targets)
 
 
 class Backend:
@@ -100,8 +107,9 @@ class Backend:
     def _open_instruments(self, data: dict, ports: dict) -> None:
         self.instruments = Instruments(data, ports)
 
-    def _open_can(self, opts, can_log_path: Path, frame_timeout_s: float, strict: bool) -> None:
-        self.can = BenchCan(opts.profile.data, log_path=can_log_path).open()
+    def _open_can(self, opts, can_log_path: Path, frame_timeout_s: float, strict: bool, prescribed) -> None:
+        csp_axes = tuple(AXES[j] for j in sorted(prescribed or {}))
+        self.can = BenchCan(opts.profile.data, log_path=can_log_path, csp_axes=csp_axes).open()
         self.can_log_name = can_log_path.name
         self.can.start()
         lockstep = opts.pacing == "lockstep"
@@ -207,8 +215,8 @@ class VirtualBackend(_InProcess):
     def __init__(self, opts, can_log_path: Path, *, prescribed=None, instruments=False):
         super().__init__()
         try:
-            self._open_bench(opts, can=True, prescribed=prescribed, instruments=instruments)
-            self._open_can(opts, can_log_path, self.FRAME_TIMEOUT_S, strict=False)
+            self._open_bench(opts, can=True, prescribed=None, instruments=instruments)
+            self._open_can(opts, can_log_path, self.FRAME_TIMEOUT_S, strict=False, prescribed=prescribed)
         except BaseException:
             self.close()
             raise
@@ -231,7 +239,7 @@ class ExternalBackend(Backend):
         try:
             if instruments:
                 self._open_instruments(data, ports)
-            self._open_can(opts, can_log_path, self.FRAME_TIMEOUT_S, strict=True)
+            self._open_can(opts, can_log_path, self.FRAME_TIMEOUT_S, strict=True, prescribed=prescribed)
         except BaseException:
             self.close()
             raise

@@ -30,9 +30,6 @@ class BareIO:
         self.cycle = 0
         self._u_V = np.zeros(3)
 
-    def start(self):
-        pass
-
     def sync(self) -> int:
         self.plant.step(self._u_V)
         self.cycle += 1
@@ -41,7 +38,8 @@ class BareIO:
     def collect(self, cycle: int) -> CycleSample:
         return CycleSample(self.plant.encoder_angles(), self.plant.gyro_rates(), np.array(self.plant.current_A))
 
-    def send_voltages(self, u_V) -> None:
+    def send_voltages(self, u_V, targets=None) -> None:
+        """`targets` (for prescribed axes) is not needed: the bare plant has the prescription itself."""
         self._u_V = np.array(u_V, dtype=float)
 
     def quick_stop(self) -> None:

@@ -1,7 +1,8 @@
 """The SYNC-driven control cycle (SPEC §5), one code path for every backend and pacing.
 
 Each cycle: pace → SYNC → read the cycle's frames (with a deadline) → supervisor → state estimate →
-references → control law → supervisor on the command → RPDOs out → one recorded row.
+references → control law → supervisor on the command → RPDOs out (voltages, and for prescribed axes
+the reference for the end of the coming period) → one recorded row.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from arssp_hil.protocols.references import evaluate
 class ControlLoop:
     """Runs control cycles on a cycle I/O (`BareIO` or the CAN facade) and records each one."""
 
-    def __init__(self, io, law, estimator, supervisor, recorder, pacer, dt_s, truth=None):
+    def __init__(self, io, law, estimator, supervisor, recorder, pacer, dt_s, truth=None, prescribed=None):
         self.io = io
         self.law = law
         self.estimator = estimator
@@ -23,6 +24,7 @@ class ControlLoop:
         self.pacer = pacer
         self.dt_s = dt_s
         self.truth = truth  # the in-process plant when there is one: base angles and boresight to record
+        self.prescribed = dict(prescribed or {})  # axis index → t_s -> (θ, θ', θ''): CSP targets to send
         self.cycle = 0  # SYNCs sent
         self.completed = 0  # cycles run to the end and recorded
         self.last_u_V = np.zeros(3)
@@ -55,11 +57,20 @@ class ControlLoop:
         u = self.law.step(r, est)
         self.supervisor.check_command(t, u)
         self.supervisor.check_motion(t, sample.encoder_rad, u)
-        self.io.send_voltages(u)
+        self.io.send_voltages(u, self._targets(t + self.dt_s))
         self.last_u_V = u
         self.last_estimate = est
         self.recorder.write(self._row(t, r, sample, est, u))
         self.completed += 1
+
+    def _targets(self, t_end_s):
+        """(angle_rad (3,), rate_rad_s (3,)) of the prescribed axes at the end of the coming period."""
+        if not self.prescribed:
+            return None
+        angle, rate = np.zeros(3), np.zeros(3)
+        for j, fn in self.prescribed.items():
+            angle[j], rate[j], _ = fn(t_end_s)
+        return angle, rate
 
     def _row(self, t, r, sample, est, u):
         if self.truth is not None:

@@ -62,7 +62,7 @@ class VariantSession:
             self.stop.attach(supervisor)
             pacer = make_pacer(self.opts.pacing, dt_s, self.opts.rt_priority, self.opts.cpu)
             self.loop = ControlLoop(self.backend.io, law, StateEstimator(dt_s), supervisor, self.recorder,
-                                    pacer, dt_s, truth=self.backend.truth)
+                                    pacer, dt_s, truth=self.backend.truth, prescribed=self.prescribed)
             self._add_hooks()
             pacer.start()
         except BaseException:
