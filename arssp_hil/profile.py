@@ -230,6 +230,7 @@ SCHEMA = {
             "heartbeat_ms": Num(positive=True), "bench_heartbeat_ms": Num(positive=True),
             "rpdo_timeout_ms": Num(positive=True), "current_limit_A": Num(positive=True),
             "boot_timeout_s": Num(positive=True),
+            "mode": Opt(Str(("voltage", "cst"))),
         },
         "sensor_boards": {"board_ids": _per_axis(Num(low=0, high=15, integer=True)),
                           "frame_deadline_ms": Num(positive=True)},

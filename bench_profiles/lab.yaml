@@ -25,6 +25,7 @@ devices:
     rpdo_timeout_ms: 20
     current_limit_A: 8.0                        # below the motor's continuous rating
     boot_timeout_s: 5.0
+    mode: voltage                               # cst for a drive without a voltage mode (see sim.yaml)
   sensor_boards:
     board_ids: {roll: 1, pitch: 2, azimuth: 3}
     frame_deadline_ms: 0.9

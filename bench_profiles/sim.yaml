@@ -82,6 +82,14 @@ devices:
     rpdo_timeout_ms: 20          # an amplifier that hears no RPDO for this long drops to a safe state
     current_limit_A: 12.0
     boot_timeout_s: 2.0
+    # How the control law's voltage reaches the motors (drivers/README.md, "Modes"):
+    #   voltage  the drive's manufacturer voltage mode (0x6060 = -1): the voltage as is (default)
+    #   cst      cyclic synchronous torque (10), as off-the-shelf CiA 402 drives (EPOS4, Elmo, Copley,
+    #            Technosoft) take it: the bench converts the voltage to motor torque by the nominal
+    #            motor model at the measured encoder rate, in ‰ of the drive's rated torque 0x6076
+    # Axes a protocol moves as prescribed motion (paper-sim's roll and azimuth) run cyclic synchronous
+    # position (8) whatever this says.
+    mode: voltage
   sensor_boards:
     board_ids: {roll: 1, pitch: 2, azimuth: 3}
     frame_deadline_ms: 0.9       # all of a cycle's frames must be in within this after SYNC

@@ -1,17 +1,23 @@
 """Bench-side driver of one CiA 402 axis amplifier (`amplifier.eds`) on the actuators channel.
 
-Start-up (`boot`, `configure`, `enable`) uses NMT and SDO through a canopen `RemoteNode`; the cyclic
-traffic does not: RPDO1 (controlword, target voltage mV) is packed and TPDO1 (statusword, actual
-current mA) unpacked with `struct.Struct`s precomputed from the EDS PDO mappings, one preallocated
-`can.Message` per node, no OD or SDO look-up per frame.
+Start-up (`boot`, `configure`, `enable`) uses NMT and SDO through a canopen `RemoteNode`.
+`configure` writes the RPDO1/TPDO1 mapping of the driver's mode of operation (`PDO_MAPPINGS`) by
+the CiA 301 procedure and reads every entry back; the cyclic traffic does not touch the OD: RPDO1
+is packed and TPDO1 unpacked with `struct.Struct`s precomputed from that mapping, one preallocated
+`can.Message` per node. Modes: manufacturer voltage (-1), cyclic synchronous torque (10, the demand
+in ‰ of the drive's motor rated torque 0x6076, clipped to ±rated and counted) and cyclic
+synchronous position (8, target position + velocity offset in µrad and µrad/s, no controlword in
+the PDO: the state machine is driven by SDO).
 
 EMCY frames become typed `AmplifierFault`s (by error code, with the node ID) appended to `faults`
 in the receive thread; the caller decides when to raise them (`BenchCan.collect` does).
 An amplifier that does not boot or answer SDO raises `DeviceTimeout` naming its node ID within
-`BOOT_TIMEOUT_S` / `SDO_TIMEOUT_S`; state changes are confirmed by reading the statusword back
-within `STATE_TIMEOUT_S`. All three are class constants, overridable per instance.
+`BOOT_TIMEOUT_S` / `SDO_TIMEOUT_S`; an SDO abort or a mapping that reads back other than written
+raises `DeviceError` naming node and object; state changes are confirmed by reading the statusword
+back within `STATE_TIMEOUT_S`. The timeouts are class constants, overridable per instance.
 """
 
+import functools
 import logging
 import struct
 import threading
@@ -23,7 +29,7 @@ from canopen.emcy import EmcyError
 from canopen.objectdictionary import ODVariable
 from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
-from arssp_hil.errors import DeviceError, DeviceTimeout, ProtocolViolation
+from arssp_hil.errors import DeviceError, DeviceTimeout, ProtocolViolation, SafetyTrip, UsageError
 
 from . import can_cia402 as cia402
 from . import files
@@ -32,44 +38,74 @@ from .can_errors import AmplifierFault, TxBufferFull, amplifier_fault
 
 log = logging.getLogger(__name__)
 
-RPDO1_OBJECTS = (0x6040, 0x2000)  # controlword, target voltage (mV)
-TPDO1_OBJECTS = (0x6041, 0x2001)  # statusword, actual current (mA)
 NMT_RESET_COMMUNICATION = 0x82
 NMT_START = 0x01
 NMT_PRE_OPERATIONAL = 0x80
+PDO_INVALID = 0x80000000       # COB-ID bit 31: the PDO does not exist (CiA 301)
+SYNCHRONOUS = 1                # transmission type: on every SYNC
+POSITION_UNIT = 0xFA100000     # 0x60A8: prefix 10^-6, radian (CiA 303-2 unit 0x10)
+VELOCITY_UNIT = 0xFA100300     # 0x60A9: prefix 10^-6, radian per second (unit 0x03)
+RATED_PERMILLE = 1000          # 0x6071 full scale: ±1000 ‰ = ±0x6076
+_INT32 = 2**31 - 1
+
+# mode of operation -> (RPDO1 objects, TPDO1 objects), each mapped whole (sub-index 0)
+PDO_MAPPINGS = {
+    cia402.MODE_VOLTAGE: ((0x6040, 0x2000), (0x6041, 0x2001)),            # controlword, mV
+    cia402.MODE_CYCLIC_SYNC_TORQUE: ((0x6040, 0x6071), (0x6041, 0x2001)),  # controlword, ‰
+    cia402.MODE_CYCLIC_SYNC_POSITION: ((0x607A, 0x60B1), (0x6041, 0x2001)),  # µrad, µrad/s
+}
 
 
-def pdo_struct(od: canopen.ObjectDictionary, map_index: int, expected: tuple[int, ...]) -> struct.Struct:
-    """The little-endian struct of one PDO mapping record; DeviceError if it maps other objects."""
-    record = od[map_index]
-    entries = [record[sub].default for sub in range(1, record[0].default + 1)]
-    indices = tuple(entry >> 16 for entry in entries)
-    if indices != expected:
-        raise DeviceError(f"amplifier.eds 0x{map_index:04X}: maps {[hex(i) for i in indices]}, "
-                          f"the driver expects {[hex(i) for i in expected]}")
-    fmt = "".join(ODVariable.STRUCT_TYPES[od[i].data_type].format.lstrip("<") for i in indices)
-    return struct.Struct("<" + fmt)
+@functools.cache
+def eds() -> canopen.ObjectDictionary:
+    """The amplifier EDS as parsed for node 1 (data types and defaults; COB-IDs are per node)."""
+    return canopen.import_od(str(files.path("amplifier.eds")), 1)
+
+
+def mapping_entry(od: canopen.ObjectDictionary, index: int) -> int:
+    """The CiA 301 mapping entry of object `index` (sub-index 0): index << 16 | 0 << 8 | bits."""
+    return index << 16 | len(od[index])
+
+
+def pdo_struct(od: canopen.ObjectDictionary, objects) -> struct.Struct:
+    """The little-endian struct of a PDO carrying `objects` (indices, sub-index 0) in this order."""
+    return struct.Struct("<" + "".join(ODVariable.STRUCT_TYPES[od[i].data_type].format.lstrip("<")
+                                       for i in objects))
+
+
+def mode_pdo_bytes(mode: int) -> tuple[int, int]:
+    """(RPDO1 bytes, TPDO1 bytes) of the mapping `mode` uses."""
+    rpdo, tpdo = PDO_MAPPINGS[mode]
+    return pdo_struct(eds(), rpdo).size, pdo_struct(eds(), tpdo).size
 
 
 class AmplifierDriver:
-    """One amplifier: node `node_id` driving `axis`, on `network` (a `CanopenNetwork`)."""
+    """One amplifier: node `node_id` driving `axis` in `mode` (a `cia402.MODE_*`), on `network`
+    (a `CanopenNetwork`)."""
 
     BOOT_TIMEOUT_S = 2.0
     SDO_TIMEOUT_S = 0.3
     STATE_TIMEOUT_S = 0.5
 
-    def __init__(self, network: canopen.Network, channel: CanChannel, node_id: int, axis: str):
-        self.node_id, self.axis, self.channel = node_id, axis, channel
+    def __init__(self, network: canopen.Network, channel: CanChannel, node_id: int, axis: str,
+                 mode: int = cia402.MODE_VOLTAGE):
+        if mode not in PDO_MAPPINGS:
+            raise UsageError(f"amplifier node {node_id} ({axis}): mode of operation {mode} is not one "
+                             f"of {sorted(PDO_MAPPINGS)}")
+        self.node_id, self.axis, self.channel, self.mode = node_id, axis, channel, mode
         od = canopen.import_od(str(files.path("amplifier.eds")), node_id)
         self.node = canopen.RemoteNode(node_id, od)
         network.add_node(self.node)
         self.rpdo_cob_id = od[0x1400][1].default & 0x7FF
         self.tpdo_cob_id = od[0x1800][1].default & 0x7FF
-        self._rpdo_struct = pdo_struct(od, 0x1600, RPDO1_OBJECTS)
-        self.tpdo_struct = pdo_struct(od, 0x1A00, TPDO1_OBJECTS)
+        self.rpdo_objects, self.tpdo_objects = PDO_MAPPINGS[mode]
+        self._rpdo_struct = pdo_struct(od, self.rpdo_objects)
+        self.tpdo_struct = pdo_struct(od, self.tpdo_objects)
         self._rpdo_msg = can.Message(arbitration_id=self.rpdo_cob_id, is_extended_id=False,
                                      data=bytes(self._rpdo_struct.size))
         self.cyclic_controlword = cia402.CW_ENABLE_OPERATION
+        self.rated_torque_Nm: float | None = None  # 0x6076, read by `configure` in CST
+        self.torque_clips = 0
         self.faults: list[AmplifierFault] = []
         self._booted = threading.Event()
         self.node.nmt.add_heartbeat_callback(self._on_heartbeat)
@@ -131,9 +167,9 @@ class AmplifierDriver:
                               f"0x{device_type:08X} is not a CiA 402 drive")
 
     def configure(self, *, heartbeat_ms: int, bench_node_id: int, bench_heartbeat_ms: int,
-                  rpdo_timeout_ms: int, voltage_limit_V: float, current_limit_A: float,
-                  mode: int = cia402.MODE_VOLTAGE) -> None:
-        """SDO configuration: heartbeat producer/consumer, RPDO timeout, limits, mode of operation.
+                  rpdo_timeout_ms: int, voltage_limit_V: float, current_limit_A: float) -> None:
+        """SDO configuration: heartbeat producer/consumer, RPDO timeout, limits, the PDO mapping of
+        the driver's mode (written and read back), the mode's units, the mode of operation.
 
         The consumer timeout (0x1016:1) is twice the bench's heartbeat period.
         """
@@ -142,11 +178,43 @@ class AmplifierDriver:
         self._sdo(0x2010, value=int(rpdo_timeout_ms))
         self._sdo(0x2002, value=int(round(voltage_limit_V * 1000)))
         self._sdo(0x2003, value=int(round(current_limit_A * 1000)))
-        self._sdo(0x6060, value=int(mode))
+        self._map_pdo(0x1400, 0x1600, self.rpdo_cob_id, self.rpdo_objects)
+        self._map_pdo(0x1800, 0x1A00, self.tpdo_cob_id, self.tpdo_objects)
+        if self.mode == cia402.MODE_CYCLIC_SYNC_TORQUE:
+            rated_mNm = int(self._sdo(0x6076))
+            if rated_mNm <= 0:
+                raise DeviceError(f"amplifier node {self.node_id} ({self.axis}): motor rated torque "
+                                  f"0x6076 is {rated_mNm} mN·m; cyclic synchronous torque needs > 0")
+            self.rated_torque_Nm = rated_mNm * 1e-3
+        if self.mode == cia402.MODE_CYCLIC_SYNC_POSITION:
+            for index, unit, name in ((0x60A8, POSITION_UNIT, "µrad"), (0x60A9, VELOCITY_UNIT, "µrad/s")):
+                shown = int(self._sdo(index))
+                if shown != unit:
+                    raise DeviceError(f"amplifier node {self.node_id} ({self.axis}): 0x{index:04X} "
+                                      f"is 0x{shown:08X}, the bench sends {name} (0x{unit:08X})")
+        self._sdo(0x6060, value=int(self.mode))
         shown = int(self._sdo(0x6061))
-        if shown != mode:
+        if shown != self.mode:
             raise DeviceError(f"amplifier node {self.node_id} ({self.axis}): mode of operation "
-                              f"{mode} requested, 0x6061 shows {shown}")
+                              f"{self.mode} requested, 0x6061 shows {shown}")
+
+    def _map_pdo(self, comm_index: int, map_index: int, cob_id: int, objects) -> None:
+        """CiA 301 mapping procedure by SDO — invalidate the PDO (COB-ID bit 31), sub0 = 0, the
+        entries, sub0 = n, synchronous transmission, re-validate — then every entry read back."""
+        entries = [mapping_entry(self.node.object_dictionary, index) for index in objects]
+        final = {(comm_index, 1): cob_id, (comm_index, 2): SYNCHRONOUS, (map_index, 0): len(entries),
+                 **{(map_index, sub): entry for sub, entry in enumerate(entries, 1)}}
+        steps = [((comm_index, 1), cob_id | PDO_INVALID), ((map_index, 0), 0),
+                 *(((map_index, sub), entry) for sub, entry in enumerate(entries, 1)),
+                 ((map_index, 0), len(entries)), ((comm_index, 2), SYNCHRONOUS), ((comm_index, 1), cob_id)]
+        for (index, subindex), value in steps:
+            self._sdo(index, subindex, value)
+        for (index, subindex), value in final.items():
+            shown = int(self._sdo(index, subindex))
+            if shown != value:
+                raise DeviceError(f"amplifier node {self.node_id} ({self.axis}): 0x{index:04X}:{subindex} "
+                                  f"reads back 0x{shown:08X} after 0x{value:08X} was written (PDO "
+                                  f"mapping not taken)")
 
     def nmt(self, command: int) -> None:
         """Send an NMT command to this node (`NMT_START`, `NMT_PRE_OPERATIONAL`, ...)."""
@@ -182,16 +250,22 @@ class AmplifierDriver:
         self._command(cia402.CW_ENABLE_OPERATION, cia402.OPERATION_ENABLED)
 
     def _override_pending_rpdo(self, controlword: int) -> None:
-        """Replace the RPDO the drive holds for its next SYNC (it would re-enable it) with 0 V."""
+        """Replace the RPDO the drive holds for its next SYNC (it would re-enable it) with a zero
+        demand. In CSP the RPDO carries no controlword (nothing to replace)."""
         self.cyclic_controlword = controlword
+        if self.mode == cia402.MODE_CYCLIC_SYNC_POSITION:
+            return
+        msg = (self.rpdo_torque(0.0) if self.mode == cia402.MODE_CYCLIC_SYNC_TORQUE
+               else self.rpdo_voltage(0.0))
         try:
-            self.channel.send(self.rpdo(0.0))
+            self.channel.send(msg)
         except TxBufferFull as exc:  # the SDO that follows is the confirmed path
             log.warning("%s", exc)
 
     def quick_stop(self) -> None:
-        """Quick stop: an RPDO with quick stop and 0 V (so no older RPDO re-enables the drive at the
-        next SYNC), then the controlword by SDO (immediate, confirmed); later cyclic RPDOs keep it."""
+        """Quick stop: an RPDO with quick stop and a zero demand (so no older RPDO re-enables the
+        drive at the next SYNC), then the controlword by SDO (immediate, confirmed); later cyclic
+        RPDOs keep it."""
         self._override_pending_rpdo(cia402.CW_QUICK_STOP)
         self._sdo(0x6040, value=cia402.CW_QUICK_STOP)
 
@@ -203,16 +277,45 @@ class AmplifierDriver:
         self._command(cia402.CW_DISABLE_VOLTAGE, cia402.SWITCH_ON_DISABLED)
 
     # --- cyclic -------------------------------------------------------------------------------
-    def rpdo(self, u_V: float) -> can.Message:
-        """RPDO1 carrying the cyclic controlword and `u_V` (rounded to mV)."""
+    def _need(self, mode: int) -> None:
+        if self.mode != mode:
+            raise UsageError(f"amplifier node {self.node_id} ({self.axis}): runs mode {self.mode}, "
+                             f"not {mode}")
+
+    def rpdo_voltage(self, u_V: float) -> can.Message:
+        """Voltage mode: RPDO1 with the cyclic controlword and `u_V` (rounded to mV)."""
+        self._need(cia402.MODE_VOLTAGE)
         msg = self._rpdo_msg
         msg.data = bytearray(self._rpdo_struct.pack(self.cyclic_controlword, int(round(u_V * 1000.0))))
+        return msg
+
+    def rpdo_torque(self, torque_Nm: float) -> can.Message:
+        """CST: RPDO1 with the cyclic controlword and the motor torque demand `torque_Nm` in ‰ of
+        the rated torque, clipped to ±rated (each clipped demand counts in `torque_clips`)."""
+        self._need(cia402.MODE_CYCLIC_SYNC_TORQUE)
+        permille = int(round(torque_Nm / self.rated_torque_Nm * RATED_PERMILLE))
+        if abs(permille) > RATED_PERMILLE:
+            self.torque_clips += 1
+            permille = RATED_PERMILLE if permille > 0 else -RATED_PERMILLE
+        msg = self._rpdo_msg
+        msg.data = bytearray(self._rpdo_struct.pack(self.cyclic_controlword, permille))
+        return msg
+
+    def rpdo_position(self, position_rad: float, velocity_rad_s: float) -> can.Message:
+        """CSP: RPDO1 with the target position and velocity offset (rounded to µrad, µrad/s)."""
+        self._need(cia402.MODE_CYCLIC_SYNC_POSITION)
+        position_urad, velocity_urad_s = int(round(position_rad * 1e6)), int(round(velocity_rad_s * 1e6))
+        if abs(position_urad) > _INT32 or abs(velocity_urad_s) > _INT32:
+            raise SafetyTrip(f"amplifier node {self.node_id} ({self.axis}): CSP target {position_rad} rad, "
+                             f"{velocity_rad_s} rad/s is beyond the drive's INTEGER32 µrad range")
+        msg = self._rpdo_msg
+        msg.data = bytearray(self._rpdo_struct.pack(position_urad, velocity_urad_s))
         return msg
 
     def decode_tpdo(self, data: bytes) -> tuple[int, float]:
         """TPDO1 → (statusword, actual current A); ProtocolViolation for a frame of another length."""
         if len(data) != self.tpdo_struct.size:
-            raise ProtocolViolation(f"amplifier node {self.node_id} ({self.axis}): TPDO1 of {len(data)} bytes, "
-                                    f"expected {self.tpdo_struct.size}")
-        statusword, current_mA = self.tpdo_struct.unpack(data)
-        return statusword, current_mA * 1e-3
+            raise ProtocolViolation(f"amplifier node {self.node_id} ({self.axis}): TPDO1 of "
+                                    f"{len(data)} bytes, expected {self.tpdo_struct.size}")
+        statusword, current_A = self.tpdo_struct.unpack(data)
+        return statusword, current_A * 1e-3

@@ -3,7 +3,12 @@
 Per cycle the runtime calls `sync()` (SYNC with counter on both channels, the bench heartbeat when
 due), `collect(cycle, timeout_s)` (waits for the cycle's three TPDO1s and three board frames with
 its own deadline: a Notifier timeout does not fire for one missing frame among others) and
-`send_voltages(u_V)` (three RPDO1s, applied by the amplifiers at the next SYNC).
+`send_voltages(u_V, targets)` (three RPDO1s, applied by the amplifiers at the next SYNC).
+
+Modes per axis: the axes named in `csp_axes` run cyclic synchronous position (their RPDO carries
+the target for the end of the coming period), the others the profile's `devices.amplifiers.mode`:
+`voltage` (the law's voltage as is) or `cst` (the voltage turned into the motor torque the static
+motor law gives at the measured encoder rate, `motor_torque_Nm`, in ‰ of the drive's rated torque).
 
 Faults: EMCY frames are collected in the receive thread; `collect` raises the first not yet raised
 as a typed `AmplifierFault` (naming node and axis); the caller then calls `quick_stop()`. A bus error
@@ -25,10 +30,11 @@ import can
 import numpy as np
 
 from arssp_hil import AXES
+from arssp_hil.control.nominal import AxisNominal
 from arssp_hil.errors import ProtocolViolation, SafetyTrip, UsageError
 
 from . import can_cia402 as cia402
-from .can_amplifier import NMT_PRE_OPERATIONAL, NMT_START, AmplifierDriver
+from .can_amplifier import NMT_PRE_OPERATIONAL, NMT_START, AmplifierDriver, mode_pdo_bytes
 from .can_channel import CanChannel, CanopenNetwork, CanRecorder
 from .can_errors import AmplifierFault, TxBufferFull
 from .can_load import check_bus_load
@@ -52,22 +58,38 @@ class CycleSample:
     flags: tuple[str, ...]
 
 
+def motor_torque_Nm(motor: AxisNominal, u_V: float, rate_rad_s: float) -> float:
+    """The motor torque voltage `u_V` gives at axis rate `rate_rad_s` by the static motor law
+    (SPEC §2, L = 0): k_t (u − k_e n θ')/R — the CST demand equivalent to that voltage."""
+    return motor.k_t * (u_V - motor.k_e * motor.n * rate_rad_s) / motor.R_ohm
+
+
 def sync_counter(cycle: int) -> int:
     """The SYNC counter byte of cycle `cycle` (1..240, CiA 301 0x1019 = 240)."""
     return (cycle - 1) % 240 + 1
 
 
 class BenchCan:
-    """Both CAN channels of the bench, built from profile `data` (its `devices` section)."""
+    """Both CAN channels of the bench, built from profile `data` (its `devices` section); the
+    amplifiers of `csp_axes` (axis names) run cyclic synchronous position, the others the
+    profile's `devices.amplifiers.mode`."""
 
     BENCH_NODE_ID = 0x7F
 
-    def __init__(self, data: dict, *, log_path=None):
-        self.loads = check_bus_load(data)
+    def __init__(self, data: dict, *, log_path=None, csp_axes=()):
+        unknown = sorted(set(csp_axes) - set(AXES))
+        if unknown:
+            raise UsageError(f"BenchCan csp_axes: unknown axes {unknown}; known: {', '.join(AXES)}")
         dev = data["devices"]
+        self._amp_cfg = dev["amplifiers"]
+        mode = cia402.MODES[self._amp_cfg.get("mode", "voltage")]
+        self.modes = tuple(cia402.MODE_CYCLIC_SYNC_POSITION if axis in csp_axes else mode for axis in AXES)
+        self.loads = check_bus_load(data, [mode_pdo_bytes(m) for m in self.modes])
+        self._csp = [i for i, m in enumerate(self.modes) if m == cia402.MODE_CYCLIC_SYNC_POSITION]
+        self._motors = ([AxisNominal.from_profile(data, axis) for axis in AXES]
+                        if cia402.MODE_CYCLIC_SYNC_TORQUE in self.modes else [])
         self.dt_s = float(data["sample_time_s"])
         self._can_cfg = dev["can"]
-        self._amp_cfg = dev["amplifiers"]
         self._board_ids = {axis: int(dev["sensor_boards"]["board_ids"][axis]) for axis in AXES}
         self._voltage_limits_V = [float(data["axes"][axis]["voltage_limit_V"]) for axis in AXES]
         self.frame_deadline_s = float(dev["sensor_boards"]["frame_deadline_ms"]) * 1e-3
@@ -84,6 +106,9 @@ class BenchCan:
         self._raised = [0, 0, 0]
         self.missed_cycles = self.missed_frames = self.stale_frames = 0
         self.tpdo_violations = 0
+        self.encoder_rate_rad_s = np.zeros(3)  # backward difference of the last two encoder samples
+        self._last_encoder = np.full(3, np.nan)
+        self._last_encoder_cycle = 0
         self._new_slot(0)
 
     # --- set-up ---------------------------------------------------------------------------------
@@ -101,7 +126,8 @@ class BenchCan:
         network = CanopenNetwork(self.actuators)
         self.amplifiers = []
         for i, axis in enumerate(AXES):
-            amp = AmplifierDriver(network, self.actuators, int(self._amp_cfg["node_ids"][axis]), axis)
+            amp = AmplifierDriver(network, self.actuators, int(self._amp_cfg["node_ids"][axis]), axis,
+                                  self.modes[i])
             amp.BOOT_TIMEOUT_S = float(self._amp_cfg.get("boot_timeout_s", amp.BOOT_TIMEOUT_S))
             self.actuators.subscribe(amp.tpdo_cob_id, partial(self._on_tpdo, i))
             self.amplifiers.append(amp)
@@ -111,7 +137,7 @@ class BenchCan:
         return self
 
     def start(self) -> None:
-        """Boot, configure (SDO) and enable every amplifier in voltage mode, NMT OPERATIONAL."""
+        """Boot, configure (SDO, PDO mapping of its mode) and enable every amplifier, NMT OPERATIONAL."""
         cfg = self._amp_cfg
         for i, amp in enumerate(self.amplifiers):
             amp.boot()
@@ -119,7 +145,7 @@ class BenchCan:
                           bench_heartbeat_ms=int(cfg["bench_heartbeat_ms"]),
                           rpdo_timeout_ms=int(cfg["rpdo_timeout_ms"]),
                           voltage_limit_V=self._voltage_limits_V[i],
-                          current_limit_A=float(cfg["current_limit_A"]), mode=cia402.MODE_VOLTAGE)
+                          current_limit_A=float(cfg["current_limit_A"]))
             amp.nmt(NMT_START)
             amp.enable()
 
@@ -208,11 +234,20 @@ class BenchCan:
                                  tuple(self._flags))
         self.actuators.check()
         self.sensors.check()
+        self._update_encoder_rate(cycle, sample.encoder_rad)
         self._raise_new_fault()
         if sample.missing:
             self.missed_cycles += 1
             self.missed_frames += len(sample.missing)
         return sample
+
+    def _update_encoder_rate(self, cycle: int, encoder_rad: np.ndarray) -> None:
+        """Rate from this and the previous cycle's encoder angles; held where either is missing."""
+        if self._last_encoder_cycle == cycle - 1:
+            both = np.isfinite(encoder_rad) & np.isfinite(self._last_encoder)
+            self.encoder_rate_rad_s = np.where(both, (encoder_rad - self._last_encoder) / self.dt_s,
+                                               self.encoder_rate_rad_s)
+        self._last_encoder, self._last_encoder_cycle = encoder_rad, cycle
 
     def _raise_new_fault(self) -> None:
         for i, amp in enumerate(self.amplifiers):
@@ -220,13 +255,32 @@ class BenchCan:
                 self._raised[i] += 1
                 raise amp.faults[self._raised[i] - 1]
 
-    def send_voltages(self, u_V) -> None:
-        """RPDO1 to each amplifier: the cyclic controlword and the voltage (V, sent as mV)."""
+    def send_voltages(self, u_V, targets=None) -> None:
+        """RPDO1 to each amplifier, applied at the next SYNC: voltage axes get `u_V` (V, sent as mV);
+        CST axes the motor torque `u_V` gives at the measured encoder rate (`motor_torque_Nm`);
+        CSP axes `targets` = (position_rad (3,), velocity_rad_s (3,)), the state for the END of
+        the coming period (read only at the CSP axes' indices; required when there are any)."""
         u = np.asarray(u_V, dtype=float)
         if u.shape != (3,) or not np.all(np.isfinite(u)):
             raise SafetyTrip(f"voltage command {u!r} is not three finite numbers")
-        for amp, u_i in zip(self.amplifiers, u):
-            self._send(self.actuators, amp.rpdo(float(u_i)))
+        if self._csp:
+            if targets is None:
+                raise UsageError(f"send_voltages: {', '.join(AXES[i] for i in self._csp)} run in CSP: "
+                                 f"pass targets=(position_rad, velocity_rad_s)")
+            position, velocity = (np.asarray(x, dtype=float) for x in targets)
+            if (position.shape != (3,) or velocity.shape != (3,)
+                    or not np.all(np.isfinite(position[self._csp]) & np.isfinite(velocity[self._csp]))):
+                raise SafetyTrip(f"CSP targets {position!r}, {velocity!r} are not finite for "
+                                 f"{', '.join(AXES[i] for i in self._csp)}")
+        for i, (amp, mode) in enumerate(zip(self.amplifiers, self.modes)):
+            if mode == cia402.MODE_VOLTAGE:
+                msg = amp.rpdo_voltage(float(u[i]))
+            elif mode == cia402.MODE_CYCLIC_SYNC_TORQUE:
+                msg = amp.rpdo_torque(motor_torque_Nm(self._motors[i], float(u[i]),
+                                                      float(self.encoder_rate_rad_s[i])))
+            else:
+                msg = amp.rpdo_position(float(position[i]), float(velocity[i]))
+            self._send(self.actuators, msg)
 
     # --- stopping -------------------------------------------------------------------------------
     def _each_amplifier(self, action) -> None:
@@ -282,4 +336,5 @@ class BenchCan:
             "missed_frames": self.missed_frames,
             "stale_frames": self.stale_frames,
             "faults": len(self.faults),
+            "torque_clips": sum(amp.torque_clips for amp in self.amplifiers),
         }

@@ -38,7 +38,9 @@ SW_INTERNAL_LIMIT = 0x0800
 
 # Modes of operation 0x6060 / 0x6061.
 MODE_VOLTAGE = -1          # manufacturer-specific: armature voltage from 0x2000 (mV)
-MODE_CYCLIC_SYNC_TORQUE = 10
+MODE_CYCLIC_SYNC_POSITION = 8   # target position 0x607A (µrad) + velocity offset 0x60B1 (µrad/s)
+MODE_CYCLIC_SYNC_TORQUE = 10    # target torque 0x6071 (‰ of the motor rated torque 0x6076)
+MODES = {"voltage": MODE_VOLTAGE, "cst": MODE_CYCLIC_SYNC_TORQUE, "csp": MODE_CYCLIC_SYNC_POSITION}
 
 
 def state_of(statusword: int) -> str:

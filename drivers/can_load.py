@@ -3,7 +3,8 @@
 Per control period each channel carries: one SYNC (1 byte: the SYNC counter) and, depending on what
 sits on it, one RPDO1 and one TPDO1 per amplifier, one frame per sensor board, and the heartbeats
 (amplifiers' 0x1017 period and the bench's own, averaged over the period). SDO and EMCY traffic is
-acyclic and left out. Frame sizes come from the EDS PDO mappings and the DBC.
+acyclic and left out. Frame sizes come from the DBC and, for the PDOs, from the mappings the bench
+writes (`amplifier_pdo_bytes`) or else the EDS default mappings.
 
 Bits per classic 11-bit data frame with n data bytes, worst-case bit stuffing (Tindell/Davis):
 47 + 8n + floor((34 + 8n - 1) / 4) — SOF through IFS, stuff bits over the 34 + 8n stuffable bits.
@@ -44,21 +45,24 @@ def _board_bytes(board_ids) -> int:
     return total
 
 
-def check_bus_load(data: dict) -> dict[str, float]:
+def check_bus_load(data: dict, amplifier_pdo_bytes=None) -> dict[str, float]:
     """Load fraction per channel name (``actuators``, ``sensors``); ProfileError above 80 %.
 
-    Two channel entries naming the same interface and channel are one bus: their traffic adds up,
-    reported under both names.
+    `amplifier_pdo_bytes`: (RPDO1 bytes, TPDO1 bytes) per amplifier, as mapped for its mode;
+    default: every amplifier with the EDS default mapping. Two channel entries naming the same
+    interface and channel are one bus: their traffic adds up, reported under both names.
     """
     dev = data["devices"]
     dt_s = float(data["sample_time_s"])
     amps, boards = dev["amplifiers"], dev["sensor_boards"]
-    od = canopen.import_od(str(files.path("amplifier.eds")), 1)
     n_amps = len(amps["node_ids"])
+    if amplifier_pdo_bytes is None:
+        od = canopen.import_od(str(files.path("amplifier.eds")), 1)
+        amplifier_pdo_bytes = [(pdo_bytes(od, 0x1600), pdo_bytes(od, 0x1A00))] * n_amps
     heartbeat_bits = frame_bits(1) * dt_s * 1000.0 * (
         n_amps / float(amps["heartbeat_ms"]) + 1.0 / float(amps["bench_heartbeat_ms"]))
     per_role = {
-        "actuators": n_amps * (frame_bits(pdo_bytes(od, 0x1600)) + frame_bits(pdo_bytes(od, 0x1A00)))
+        "actuators": sum(frame_bits(rx) + frame_bits(tx) for rx, tx in amplifier_pdo_bytes)
         + heartbeat_bits,
         "sensors": _board_bytes(boards["board_ids"].values()),
     }
@@ -76,7 +80,9 @@ def check_bus_load(data: dict) -> dict[str, float]:
         if load > MAX_LOAD:
             problems.append(f"devices.can.{'+'.join(roles)}: bus load {load:.0%} on {interface}:"
                             f"{channel} ({bits:.0f} bits per {dt_s * 1e3:g} ms at {bitrate:g} bit/s) "
-                            f"exceeds {MAX_LOAD:.0%}; put actuators and sensors on separate channels")
+                            f"exceeds {MAX_LOAD:.0%}; "
+                            + ("put actuators and sensors on separate channels" if len(roles) > 1
+                               else "lengthen sample_time_s or send shorter PDOs"))
     if problems:
         raise ProfileError(problems)
     return loads

@@ -29,7 +29,11 @@ def rig(can_profile):
 class StillPlant:
     """A plant that does not move: keeps the twin's SYNC handling cheap for the timer-driven client."""
 
-    current_A = np.zeros(3)
+    t_s = 0.0
+    theta = theta_dot = current_A = np.zeros(3)
+
+    def __init__(self):
+        self.prescribed = {}
 
     def step(self, u_V):
         pass

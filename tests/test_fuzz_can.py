@@ -5,6 +5,7 @@ CiA 402 state machine always sits in a valid state (hypothesis, derandomized).""
 
 import copy
 import math
+import struct
 import time
 import uuid
 
@@ -19,12 +20,13 @@ from hypothesis import strategies as st
 from arssp_hil import AXES
 from arssp_hil.drivers import can_cia402 as cia402
 from arssp_hil.drivers import files
-from arssp_hil.drivers.can_amplifier import RPDO1_OBJECTS, TPDO1_OBJECTS, AmplifierDriver, pdo_struct
+from arssp_hil.drivers.can_amplifier import PDO_MAPPINGS, AmplifierDriver, mapping_entry, pdo_struct
 from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.drivers.can_channel import CanChannel, _Dispatcher
 from arssp_hil.drivers.can_errors import AmplifierFault
 from arssp_hil.drivers.can_sensor_boards import SYNC_COB_ID, SensorBoardDriver, next_counter
 from arssp_hil.errors import ProtocolViolation
+from arssp_hil.model.motor import MotorParams
 from arssp_hil.profile import load_profile
 from arssp_hil.sim.can_amplifier import VirtualAmplifier
 from arssp_hil.sim.can_network import VirtualTimeNetwork
@@ -45,8 +47,7 @@ BOARD_FRAMES = {0x100 + b: axis for axis, b in BOARD_IDS.items()}
 TPDO_IDS = {0x180 + n: axis for axis, n in NODE_IDS.items()}
 EMCY_IDS = {0x80 + n: axis for axis, n in NODE_IDS.items()}
 _OD = canopen.import_od(str(files.path("amplifier.eds")), 1)
-TPDO = pdo_struct(_OD, 0x1A00, TPDO1_OBJECTS)  # statusword, actual current mA
-RPDO = pdo_struct(_OD, 0x1600, RPDO1_OBJECTS)  # controlword, target voltage mV
+RPDO, TPDO = (pdo_struct(_OD, objects) for objects in PDO_MAPPINGS[cia402.MODE_VOLTAGE])  # cw + mV; sw + mA
 
 
 def frame(can_id, data, *, remote=False, error=False):
@@ -159,11 +160,15 @@ rpdo_payload = st.one_of(
     st.builds(RPDO.pack,
               st.one_of(st.sampled_from([0x00, 0x02, 0x06, 0x07, 0x0F, 0x80, 0x8F, 0x0B, 0x1F]),
                         st.integers(0, 0xFFFF)),
-              st.one_of(st.integers(-40_000, 40_000), st.integers(-(2**31), 2**31 - 1))))
+              st.one_of(st.integers(-40_000, 40_000), st.integers(-(2**31), 2**31 - 1))),
+    st.builds(struct.Struct("<ll").pack, st.integers(-(2**31), 2**31 - 1), st.integers(-(2**31), 2**31 - 1)),
+    st.builds(struct.Struct("<Hh").pack, st.sampled_from([0x00, 0x02, 0x06, 0x07, 0x0F]),
+              st.integers(-2**15, 2**15 - 1)))
 twin_event = st.one_of(
+    st.tuples(st.just("remap"), st.sampled_from(sorted(PDO_MAPPINGS))),
     st.tuples(st.just("rpdo"), rpdo_payload),
     st.tuples(st.just("sdo-controlword"), st.integers(0, 0xFFFF)),
-    st.tuples(st.just("sdo-mode"), st.sampled_from([-1, 0, 10, 1, 127, -128])),
+    st.tuples(st.just("sdo-mode"), st.sampled_from([-1, 0, 8, 10, 1, 127, -128])),
     st.tuples(st.just("nmt-any"), st.binary(max_size=3)),
     st.tuples(st.just("nmt"), st.tuples(st.sampled_from([0x01, 0x02, 0x80, 0x81, 0x82]),
                                         st.sampled_from([0, 1, 2])).map(bytes)),
@@ -180,7 +185,7 @@ def test_the_twin_s_cia402_state_machine_stays_valid_under_any_rpdo_and_controlw
         del network[1]
     network.subscribers.clear()
     network.tasks.clear()
-    amp = VirtualAmplifier(network, 1, "roll")
+    amp = VirtualAmplifier(network, 1, "roll", MotorParams(**SIM["plant"]["motors"]["roll"]))
     amp.boot()
     network.notify(0, bytearray([0x01, 1]), 0.0)  # NMT start: PDOs are processed
     for kind, value in events:
@@ -192,7 +197,15 @@ def test_the_twin_s_cia402_state_machine_stays_valid_under_any_rpdo_and_controlw
             try:
                 amp.node.sdo[0x6060].raw = value
             except SdoAbortedError:
-                assert value not in (-1, 0, 10)
+                assert value not in (-1, 0, 8, 10)
+        elif kind == "remap":  # the CiA 301 procedure for another mode's RPDO1 mapping
+            sdo, objects = amp.node.sdo, PDO_MAPPINGS[value][0]
+            sdo[0x1400][1].raw = 0x80000201
+            sdo[0x1600][0].raw = 0
+            for sub, index in enumerate(objects, 1):
+                sdo[0x1600][sub].raw = mapping_entry(_OD, index)
+            sdo[0x1600][0].raw = len(objects)
+            sdo[0x1400][1].raw = 0x201
         elif kind == "nmt":
             network.notify(0, bytearray(value), 0.0)
         elif kind == "nmt-any":  # the twin's own NMT handler (canopen's NmtSlave wants 2 bytes itself)
@@ -200,10 +213,15 @@ def test_the_twin_s_cia402_state_machine_stays_valid_under_any_rpdo_and_controlw
         elif kind == "fault":
             amp.inject_fault(value)
         else:
-            u_V = amp.begin_cycle()
+            u_V = amp.begin_cycle(0.0, 0.01, value / 40.0)
             assert math.isfinite(u_V) and abs(u_V) <= amp.voltage_limit_V
             if amp.state != cia402.OPERATION_ENABLED:
                 assert u_V == 0.0
+            csp = amp.state == cia402.OPERATION_ENABLED and amp.mode == cia402.MODE_CYCLIC_SYNC_POSITION
+            assert (amp.trajectory is not None) == csp
+            if csp:
+                assert amp.trajectory(0.0)[:2] == (0.01, value / 40.0) and u_V == 0.0
+                assert all(math.isfinite(x) for x in amp.trajectory(amp.network.dt_s))
             amp.end_cycle(value)
         assert amp.state in cia402.STATE_BITS and amp.state != cia402.NOT_READY
         assert cia402.state_of(amp.statusword) == amp.state

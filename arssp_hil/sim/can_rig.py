@@ -1,9 +1,14 @@
 """`CanRig`: the three virtual amplifiers and three virtual boards on the profile's CAN channels,
 driven by one plant that advances exactly one step per actuators SYNC (SPEC §5).
 
-On actuators SYNC k: every amplifier applies its last RPDO (`begin_cycle`), the plant steps once
-with those voltages, the state after the step is kept as cycle k's sample, the amplifiers send
-TPDO1 (`end_cycle`) and the virtual-time heartbeats tick. On sensors SYNC k the boards wait on a
+On actuators SYNC k: every amplifier applies its last RPDO (`begin_cycle`, told the plant time and
+its axis's angle and rate at that SYNC), the plant steps once with those voltages, the state after
+the step is kept as cycle k's sample, the amplifiers send TPDO1 (`end_cycle`) and the virtual-time
+heartbeats tick. An amplifier OPERATION ENABLED in cyclic synchronous position moves its axis as
+an ideal position drive: for that step the rig sets `plant.prescribed[j]` to the drive's
+`trajectory` (a cubic Hermite over the period) and removes it again when the drive is not (only
+the prescriptions the rig set itself; the plant clears its per-step cache at each step, so
+changing `prescribed` between steps is safe). On sensors SYNC k the boards wait on a
 condition variable until cycle k's sample exists, then answer from it; so the result is the same
 whatever order the two receive threads run in. The rig counts SYNCs itself; its time is the SYNC
 count (heartbeats every `heartbeat_ms / sample_time_s` SYNCs), never the wall clock.
@@ -20,6 +25,7 @@ import numpy as np
 from arssp_hil import AXES
 from arssp_hil.drivers.can_channel import CanChannel
 from arssp_hil.drivers.can_sensor_boards import SYNC_COB_ID, load_board_messages
+from arssp_hil.model.motor import MotorParams
 
 from .can_amplifier import EMCY_CODES, VirtualAmplifier
 from .can_faults import LinkFaults, Window
@@ -35,8 +41,9 @@ _KEEP_SAMPLES = 64
 
 
 class CanRig:
-    """Virtual CAN devices for profile `data` around `plant` (`step(u_V)`, `current_A`,
-    `encoder_angles()`, `gyro_rates()`); `seed` seeds the boards' noise."""
+    """Virtual CAN devices for profile `data` around `plant` (`step(u_V)`, `t_s`, `theta`,
+    `theta_dot`, `prescribed`, `current_A`, `encoder_angles()`, `gyro_rates()`: a `Plant` or a
+    wrapper forwarding those); `seed` seeds the boards' noise."""
 
     PLANT_WAIT_S = 1.0  # a board gives up on a cycle whose actuators SYNC never came
 
@@ -52,6 +59,7 @@ class CanRig:
         self.boards: dict[str, VirtualSensorBoard] = {}
         self.network: VirtualTimeNetwork | None = None
         self.links = {name: LinkFaults(name, seed) for name in ("actuators", "sensors")}
+        self._prescribing: set[int] = set()  # axes whose plant.prescribed entry the rig set
 
     def start(self) -> "CanRig":
         """Open the twins' side of both channels and power the devices on (boot-up messages)."""
@@ -71,8 +79,7 @@ class CanRig:
         motors = self.data["plant"]["motors"]
         for axis in AXES:
             self.amplifiers[axis] = VirtualAmplifier(
-                self.network, int(dev["amplifiers"]["node_ids"][axis]), axis,
-                k_t_Nm_A=float(motors[axis]["k_t"]), R_ohm=float(motors[axis]["R_ohm"]))
+                self.network, int(dev["amplifiers"]["node_ids"][axis]), axis, MotorParams(**motors[axis]))
         for axis, message in load_board_messages(dev["sensor_boards"]["board_ids"]).values():
             self.boards[axis] = VirtualSensorBoard(int(dev["sensor_boards"]["board_ids"][axis]), axis,
                                                    message, self.data.get("sensors", {}), self.seed)
@@ -124,8 +131,18 @@ class CanRig:
 
     def _on_actuators_sync(self, msg) -> None:
         amps = list(self.amplifiers.values())
-        u_V = np.array([amp.begin_cycle() for amp in amps])
-        self.plant.step(u_V)
+        plant = self.plant
+        t_s, theta, rate = float(plant.t_s), plant.theta, plant.theta_dot
+        u_V = np.zeros(3)
+        for j, amp in enumerate(amps):
+            u_V[j] = amp.begin_cycle(t_s, float(theta[j]), float(rate[j]))
+            if amp.trajectory is not None:
+                plant.prescribed[j] = amp.trajectory
+                self._prescribing.add(j)
+            elif j in self._prescribing:
+                del plant.prescribed[j]
+                self._prescribing.discard(j)
+        plant.step(u_V)
         current_A = np.array(self.plant.current_A, dtype=float)
         sample = (np.array(self.plant.encoder_angles(), dtype=float),
                   np.array(self.plant.gyro_rates(), dtype=float))
