@@ -8,7 +8,8 @@ its own deadline: a Notifier timeout does not fire for one missing frame among o
 Modes per axis: the axes named in `csp_axes` run cyclic synchronous position (their RPDO carries
 the target for the end of the coming period), the others the profile's `devices.amplifiers.mode`:
 `voltage` (the law's voltage as is) or `cst` (the voltage turned into the motor torque the static
-motor law gives at the measured encoder rate, `motor_torque_Nm`, in ‰ of the drive's rated torque).
+motor law gives at the axis rate measured by the encoders, `motor_torque_Nm`, in ‰ of the drive's
+rated torque).
 
 Faults: EMCY frames are collected in the receive thread; `collect` raises the first not yet raised
 as a typed `AmplifierFault` (naming node and axis); the caller then calls `quick_stop()`. A bus error
@@ -106,8 +107,8 @@ class BenchCan:
         self._raised = [0, 0, 0]
         self.missed_cycles = self.missed_frames = self.stale_frames = 0
         self.tpdo_violations = 0
-        self.encoder_rate_rad_s = np.zeros(3)  # backward difference of the last two encoder samples
-        self._last_encoder = np.full(3, np.nan)
+        self.encoder_rate_rad_s = np.zeros(3)  # axis rates from the encoder angles (CST conversion)
+        self._earlier_encoder = (np.full(3, np.nan), np.full(3, np.nan))  # cycles k-1, k-2
         self._last_encoder_cycle = 0
         self._new_slot(0)
 
@@ -242,12 +243,16 @@ class BenchCan:
         return sample
 
     def _update_encoder_rate(self, cycle: int, encoder_rad: np.ndarray) -> None:
-        """Rate from this and the previous cycle's encoder angles; held where either is missing."""
-        if self._last_encoder_cycle == cycle - 1:
-            both = np.isfinite(encoder_rad) & np.isfinite(self._last_encoder)
-            self.encoder_rate_rad_s = np.where(both, (encoder_rad - self._last_encoder) / self.dt_s,
-                                               self.encoder_rate_rad_s)
-        self._last_encoder, self._last_encoder_cycle = encoder_rad, cycle
+        """Axis rate at this sample: the second-order backward difference (3θ_k − 4θ_k−1 + θ_k−2)
+        / 2dt where the last three cycles' angles are in, first-order where two are, else held."""
+        if self._last_encoder_cycle != cycle - 1:
+            self._earlier_encoder = (np.full(3, np.nan), np.full(3, np.nan))
+        previous, before = self._earlier_encoder
+        second = (3.0 * encoder_rad - 4.0 * previous + before) / (2.0 * self.dt_s)
+        first = (encoder_rad - previous) / self.dt_s
+        self.encoder_rate_rad_s = np.where(np.isfinite(second), second,
+                                           np.where(np.isfinite(first), first, self.encoder_rate_rad_s))
+        self._earlier_encoder, self._last_encoder_cycle = (encoder_rad, previous), cycle
 
     def _raise_new_fault(self) -> None:
         for i, amp in enumerate(self.amplifiers):

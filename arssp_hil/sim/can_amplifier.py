@@ -29,9 +29,10 @@ Behaviour (what a bench engineer can rely on; all timing in SYNC periods, never 
   8 cyclic synchronous position: an ideal position drive, 0 V. Over the period that starts at the
      SYNC where it applies a target (0x607A µrad, 0x60B1 µrad/s) the axis follows the cubic Hermite
      from its position and rate at that SYNC to (target, velocity offset) — `trajectory`, which the
-     rig prescribes to the plant. Targets are taken only while OPERATION ENABLED (ignored otherwise);
-     on entering OPERATION ENABLED (or CSP) it holds its actual position until the first target; a
-     SYNC without a new target re-applies the last.
+     rig prescribes to the plant. A target counts only at a SYNC where the drive is OPERATION ENABLED
+     in CSP and only if it came after the drive entered that: on entering it the drive drops older
+     targets and holds its actual position until the first new one; a SYNC without a new target
+     re-applies the last.
 - RPDO timeout (0x2010 ms): armed by the first RPDO after OPERATION ENABLED; that many SYNCs without
   an RPDO → EMCY 0x8250 and the 0x6007 abort-connection reaction (default 3: quick stop → 0 V).
 - Heartbeat producer 0x1017 (virtual time, see `can_network`); consumer 0x1016:1 of the bench's
@@ -265,7 +266,7 @@ class VirtualAmplifier:
         elif index in (0x1600, 0x1A00):
             self._write_mapping(index, subindex, value)
         elif index in _TARGETS:
-            self._stage_targets({index: value})
+            self._staged_targets[index] = value
         elif index == 0x2010:
             self.rpdo_timeout_cycles = round(value * 1e-3 / self.network.dt_s)
         elif index == 0x1016 and subindex == 1:
@@ -281,7 +282,7 @@ class VirtualAmplifier:
             if value not in _MODES:
                 raise SdoAbortedError(SDO_ABORT_VALUE_RANGE)
             if value == cia402.MODE_CYCLIC_SYNC_POSITION != self.mode:
-                self._hold_position = True
+                self._enter_position_control()
             self.mode = value
         elif index == 0x2000:
             self.target_mV = value
@@ -296,10 +297,11 @@ class VirtualAmplifier:
         elif index == 0x6007:
             self.abort_option = value
 
-    def _stage_targets(self, targets: dict) -> None:
-        """CSP targets for the next SYNC; ignored unless OPERATION ENABLED in CSP."""
-        if self.state == cia402.OPERATION_ENABLED and self.mode == cia402.MODE_CYCLIC_SYNC_POSITION:
-            self._staged_targets.update(targets)
+    def _enter_position_control(self) -> None:
+        """Entering OPERATION ENABLED or CSP: targets from before are void; hold the actual position
+        until the first new one."""
+        self._staged_targets.clear()
+        self._hold_position = True
 
     def _set_consumer(self, node_id: int, time_ms: int) -> None:
         if self._consumer_cob_id is not None:
@@ -388,7 +390,7 @@ class VirtualAmplifier:
             self.bad_rpdos += 1
             return
         values = list(zip(self._rpdo.objects, self._rpdo.layout.unpack(data)))
-        self._stage_targets({i: v for (i, _), v in values if i in _TARGETS})
+        self._staged_targets.update((i, v) for (i, _), v in values if i in _TARGETS)
         self._pending_rpdo = [(i, v) for (i, _), v in values if i not in _TARGETS]
         self._rpdo_received = True
 
@@ -417,8 +419,7 @@ class VirtualAmplifier:
         if new is not None:
             if new == cia402.OPERATION_ENABLED and self.state != new:
                 self._since_rpdo = None
-                self._staged_targets.clear()
-                self._hold_position = True
+                self._enter_position_control()
             self.state = new
 
     def _fault(self, code: int, emcy: bool = True) -> None:
@@ -496,9 +497,9 @@ class VirtualAmplifier:
         return self.applied_V
 
     def _position_segment(self, t_s: float, position_rad: float, rate_rad_s: float):
-        staged, self._staged_targets = self._staged_targets, {}
         if self.state != cia402.OPERATION_ENABLED or self.mode != cia402.MODE_CYCLIC_SYNC_POSITION:
-            return None
+            return None   # targets received meanwhile are voided on entering (`_enter_position_control`)
+        staged, self._staged_targets = self._staged_targets, {}
         if self._hold_position:
             self._hold_position = False
             self.target_position_rad, self.velocity_offset_rad_s = position_rad, 0.0
