@@ -8,8 +8,10 @@ import can
 import numpy as np
 import pytest
 
+from arssp_hil import AXES
 from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.errors import ProfileError, SafetyTrip, UsageError
+from arssp_hil.profile import load_profile
 from arssp_hil.model.base_motion import Still
 from arssp_hil.model.plant import Plant, PlantParams
 from arssp_hil.sim.can_rig import CanRig
@@ -103,3 +105,37 @@ def test_bad_calls_are_typed_errors(quiet):
         bench.collect(cycle, timeout_s=1.0)
         with pytest.raises(SafetyTrip, match="not three finite numbers"):
             bench.send_voltages([0.0, float("nan"), 0.0])
+
+
+def test_bad_csp_calls_are_typed_errors(quiet):
+    with pytest.raises(UsageError, match=r"csp_axes: unknown axes \['yaw'\]"):
+        BenchCan(quiet, csp_axes=("roll", "yaw"))
+    plant = Plant(PlantParams.from_profile(quiet), Still())
+    with CanRig(quiet, plant), BenchCan(quiet, csp_axes=("roll", "azimuth")) as bench:
+        bench.start()
+        bench.collect(bench.sync(), timeout_s=1.0)
+        with pytest.raises(UsageError, match="roll, azimuth run in CSP: pass targets"):
+            bench.send_voltages([0.0, 1.0, 0.0])
+        with pytest.raises(SafetyTrip, match="not finite for roll, azimuth"):
+            bench.send_voltages([0.0, 1.0, 0.0], targets=([0.0, 0.0, float("nan")], [0.0] * 3))
+        with pytest.raises(SafetyTrip, match=r"node 1 \(roll\): CSP target 3000.0 rad.*INTEGER32"):
+            bench.send_voltages([0.0, 1.0, 0.0], targets=([3000.0, 0.0, 0.0], [0.0] * 3))
+        bench.send_voltages([0.0, 1.0, 0.0], targets=([0.0, float("nan"), 0.0], [0.0] * 3))  # pitch: unused
+
+
+def test_the_bus_load_counts_the_pdos_of_each_axis_s_mode(quiet):
+    voltage = BenchCan(quiet).loads["actuators"]
+    two_csp = BenchCan(quiet, csp_axes=("roll", "azimuth")).loads["actuators"]
+    quiet["devices"]["amplifiers"]["mode"] = "cst"
+    cst = BenchCan(quiet).loads["actuators"]
+    assert cst < voltage < two_csp < 0.8       # RPDO1 of 4, 6 and 8 bytes
+    with pytest.raises(ProfileError, match=r"devices\.can\.actuators: bus load 82%.*lengthen sample_time_s"):
+        BenchCan(quiet, csp_axes=AXES)
+
+
+def test_the_amplifier_mode_is_validated_with_one_message_naming_the_field():
+    assert load_profile("sim").data["devices"]["amplifiers"]["mode"] == "voltage"
+    assert load_profile("sim", ["devices.amplifiers.mode=cst"]).data["devices"]["amplifiers"]["mode"] == "cst"
+    with pytest.raises(ProfileError) as err:
+        load_profile("sim", ["devices.amplifiers.mode=csp"])
+    assert err.value.problems == ["devices.amplifiers.mode: unknown value 'csp'; expected one of voltage, cst"]

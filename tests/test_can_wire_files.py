@@ -8,7 +8,10 @@ import cantools
 import pytest
 from canopen.objectdictionary import INTEGER8, INTEGER16, INTEGER32, UNSIGNED16, UNSIGNED32
 
+from arssp_hil import AXES
 from arssp_hil.drivers import files
+from arssp_hil.drivers.can_amplifier import POSITION_UNIT, VELOCITY_UNIT
+from arssp_hil.profile import builtin_names, load_profile
 from arssp_hil.units import deg_to_rad
 
 
@@ -49,6 +52,21 @@ def test_eds_has_cia402_modes_limits_and_timeout_objects(od):
     assert od[0x2002].default == 24000 and od[0x2003].default == 12000   # mV, mA
     assert od[0x2010].data_type == UNSIGNED16 and od[0x2010].default == 0
     assert od[0x6007].default == 3                        # abort connection: quick stop
+
+
+def test_eds_has_the_csp_objects_in_microradians_and_int32_covers_every_axis(od, db):
+    assert od[0x6502].default & (1 << 7)                  # cyclic synchronous position
+    for index in (0x607A, 0x60B1):                        # target position, velocity offset
+        assert od[index].data_type == INTEGER32 and od[index].pdo_mappable
+    assert (od[0x60A8].default, od[0x60A9].default) == (POSITION_UNIT, VELOCITY_UNIT)
+    assert POSITION_UNIT >> 24 == VELOCITY_UNIT >> 24 == 0xFA             # 10^-6
+    assert (POSITION_UNIT >> 16) & 0xFF == (VELOCITY_UNIT >> 16) & 0xFF == 0x10   # radian
+    assert (VELOCITY_UNIT >> 8) & 0xFF == 0x03                             # per second
+    int32_max = 2**31 - 1                                 # ±2147 rad, ±2147 rad/s
+    widest_rad = max(deg_to_rad(abs(x)) for name in builtin_names()
+                     for axis in AXES for x in load_profile(name).data["axes"][axis]["limits_deg"])
+    fastest_rad_s = db.get_message_by_frame_id(0x101).get_signal_by_name("GyroRate").maximum
+    assert widest_rad * 1e6 < int32_max / 1000 and fastest_rad_s * 1e6 < int32_max / 100
 
 
 @pytest.mark.parametrize("board_id", [1, 2, 3])
