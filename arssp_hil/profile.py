@@ -19,6 +19,7 @@ from pathlib import Path
 import yaml
 
 from arssp_hil import AXES
+from arssp_hil.drivers.serial_port import port_problem
 from arssp_hil.errors import ProfileError
 
 DEFAULT_PROFILE = "sim"
@@ -64,6 +65,17 @@ class Str:
             problems.append(f"{path}: expected a string, got {_show(value)}")
         elif self.choices and value not in self.choices:
             problems.append(f"{path}: unknown value {value!r}; expected one of {', '.join(self.choices)}")
+
+
+@dataclass(frozen=True)
+class Port:
+    """A serial port: a device path, `virtual`, `auto`, or a pyserial URL (socket://HOST:PORT, rfc2217://…)."""
+
+    def check(self, value, path, problems):
+        if not isinstance(value, str):
+            problems.append(f"{path}: expected a device path or URL, got {_show(value)}")
+        elif problem := port_problem(value):
+            problems.append(f"{path}: {problem}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -195,7 +207,7 @@ def _with_overrides(block):
 
 _LIMITS = AnyMap(Vec(2, ordered=True))
 _CAN_CHANNEL = {"interface": Str(), "channel": Str(), "bitrate": Num(low=10_000, high=8_000_000, integer=True)}
-_SERIAL = {"port": Str(), "baudrate": Num(positive=True, integer=True), "timeout_s": Num(positive=True),
+_SERIAL = {"port": Port(), "baudrate": Num(positive=True, integer=True), "timeout_s": Num(positive=True),
            "framing": Opt(Str())}
 
 SCHEMA = {

@@ -41,3 +41,14 @@ instrument:
   resolution_arcsec: 0.01
   repeatability_arcsec: 0.04      # taken as the ±2σ spread of repeated readings at a fixed angle
   focal_length_mm: 300
+
+# What the bench's driver makes of a line in the measurement format whose reading is impossible: x or
+# y beyond the ±acquisition range whatever the status ("no signal" sends zeros), or a number that is
+# not the template's (sign, digits, the point and two decimals: the 0.01″ resolution). Such a line is
+# no reading — never a sample — and is counted (`bad_readings`); `in_a_row` of them in a row, or
+# `in_window` among the last `window_lines` measurement lines, raise a ProtocolViolation. A line whose
+# status says "outside accuracy range" or "no signal" is a reading, flagged invalid, not a violation.
+bad_readings:
+  in_a_row: 3           # 0.12 s of the 25 Hz stream: a failing instrument, not one bit error
+  in_window: 5
+  window_lines: 250     # 10 s of the stream

@@ -5,12 +5,22 @@ A background thread reads the port for as long as the driver is open. Each measu
 deque; the info line is kept for `identify()`. Bytes that do not form a known line (garbage, a line cut
 short and run into the next, an overlong run without a terminator) are counted and skipped, and the
 stream goes on. Readings whose status is not in the format's `valid_status` are kept but flagged
-invalid and never averaged in. The counter, not the host clock, is what the bench uses to pick a
-window of samples (`samples_since`, `wait_for_count`): the twin streams in virtual time.
+invalid and never averaged in. A line in the measurement format whose reading is impossible (beyond
+the acquisition range, or not a number of the template's grammar) is no sample: it is counted
+(`bad_readings`), and past the file's `bad_readings` thresholds it is a `ProtocolViolation`; a
+single-shot reply that is impossible fails its `single()` at once.
+
+The reader thread's errors — that violation, or the port failing under it (hung up, a device server
+gone: a `DeviceError`) — reach the caller: the next public call raises it (`counter`, `samples_since`,
+`latest`, `mean`, `wait_for_count` and every command), and once the port is lost every command raises
+it again; the samples received before stay readable. The counter, not the host clock, is what the
+bench uses to pick a window of samples (`samples_since`, `wait_for_count`): the twin streams in
+virtual time.
 """
 
 import logging
 import math
+import termios
 import threading
 import time
 from collections import deque
@@ -20,11 +30,11 @@ from typing import NamedTuple
 
 import serial
 
-from arssp_hil.errors import DeviceFault, DeviceTimeout
+from arssp_hil.errors import DeviceError, DeviceFault, DeviceTimeout, ProtocolViolation
 from arssp_hil.units import arcsec_to_rad
 
 from .serial_port import open_port
-from .serial_tables import LineFormat, parse_framing
+from .serial_tables import BadReply, LineFormat, parse_framing
 
 log = logging.getLogger(__name__)
 
@@ -68,10 +78,15 @@ class AutocollimatorDriver:
         self._samples = deque(maxlen=history)
         self._cond = threading.Condition()
         self._info = None
-        self.counter = 0
-        self.counters = {"lines": 0, "garbage": 0, "invalid": 0}
+        self._bad_single = None  # a ProtocolViolation for an impossible single-shot reply
+        self._count = 0
+        self.counters = {"lines": 0, "garbage": 0, "invalid": 0, "bad_readings": 0}
         self.streaming = False
-        self.read_error = None
+        self.read_error = None  # the reader thread's last error (a DeviceError), also raised to the caller
+        self._pending = None    # read_error, until a public call has raised it
+        self._lost = None       # the port failed under the reader: every command raises this
+        self._bad_in_a_row = 0
+        self._recent_bad = deque(maxlen=self.format.bad_readings["window_lines"])
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._read_loop, name="autocollimator-reader", daemon=True)
         self._thread.start()
@@ -86,55 +101,79 @@ class AutocollimatorDriver:
     def identify(self) -> dict:
         """{model, serial, firmware, focal_length_mm, rate_hz, port} from the info line."""
         with self._cond:
+            self._raise_pending(command=True)
             self._info = None
             self._send("info")
-            if not self._cond.wait_for(lambda: self._info is not None, self.timeout_s):
+            if not self._cond.wait_for(lambda: self._info is not None or self._pending is not None, self.timeout_s):
                 raise self._timeout("no info reply")
+            self._raise_pending()
             return {**self._info, "port": self.port}
 
     def single(self) -> Sample:
-        """One single-shot reading (which may be flagged invalid)."""
+        """One single-shot reading (which may be flagged invalid); ProtocolViolation if it is impossible."""
         with self._cond:
-            start = self.counter
+            self._raise_pending(command=True)
+            start = self._count
+            self._bad_single = None
             self._send("single")
-            found = self._cond.wait_for(lambda: self._first_single_after(start), self.timeout_s)
-            if not found:
+            if not self._cond.wait_for(lambda: self._first_single_after(start) is not None or self._bad_single is not None
+                                       or self._pending is not None, self.timeout_s):
                 raise self._timeout("no single-shot reading")
-            return found
+            self._raise_pending()
+            if self._bad_single is not None:
+                raise self._bad_single
+            return self._first_single_after(start)
 
     def start_continuous(self) -> None:
         """Start the stream (one line per measuring period); it does not wait for the first line."""
-        self._send("continuous")
-        self.streaming = True
+        with self._cond:
+            self._raise_pending(command=True)
+            self._send("continuous")
+            self.streaming = True
 
     def stop(self) -> None:
         """End the stream (lines already on their way are still read)."""
-        self._send("stop")
-        self.streaming = False
+        with self._cond:
+            self._raise_pending(command=True)
+            self._send("stop")
+            self.streaming = False
 
     # --- samples --------------------------------------------------------------------------------
+    @property
+    def counter(self) -> int:
+        """Measurement lines received so far: the last sample's counter."""
+        with self._cond:
+            self._raise_pending()
+            return self._count
+
     def samples_since(self, counter: int) -> list[Sample]:
         """Every kept sample with a counter above `counter`, oldest first."""
         with self._cond:
+            self._raise_pending()
             return [s for s in self._samples if s.counter > counter]
 
     def latest(self) -> Sample | None:
         with self._cond:
+            self._raise_pending()
             return self._samples[-1] if self._samples else None
 
     def wait_for_count(self, count: int, timeout_s: float | None = None) -> None:
-        """Block until `count` measurement lines have been received (DeviceTimeout otherwise)."""
+        """Block until `count` measurement lines have been received (DeviceTimeout otherwise; the lost
+        port's DeviceError if it fails first)."""
         with self._cond:
-            if not self._cond.wait_for(lambda: self.counter >= count, timeout_s or self.timeout_s):
-                raise self._timeout(f"{self.counter} of {count} measurement lines")
+            self._raise_pending()
+            self._cond.wait_for(lambda: self._count >= count or self._pending is not None or self._lost is not None,
+                                timeout_s or self.timeout_s)
+            self._raise_pending()
+            if self._count < count:
+                self._raise_pending(command=True)
+                raise self._timeout(f"{self._count} of {count} measurement lines")
 
     def mean(self, window: int | Sequence[Sample]) -> MeanReading:
         """Mean of the valid readings among the last `window` samples (or of the samples given)."""
-        if isinstance(window, int):
-            with self._cond:
-                samples = list(self._samples)[-window:] if window > 0 else []
-        else:
-            samples = list(window)
+        with self._cond:
+            self._raise_pending()
+            samples = (list(self._samples)[-window:] if window > 0 else []) if isinstance(window, int) else list(window)
         valid = [s for s in samples if s.valid]
         if not valid:
             raise DeviceFault(f"autocollimator on {self.port}: no valid reading among {len(samples)} samples "
@@ -147,10 +186,13 @@ class AutocollimatorDriver:
         return MeanReading(mx, my, n, len(samples) - n, sx, sy)
 
     def status(self) -> dict:
-        """A plain dict for status tables: port, line format, stream state, counters, last reading."""
-        last = self.latest()
+        """A plain dict for status tables: port, line format, stream state, counters, last reading, and
+        the reader's last error (None; status() itself never raises it)."""
+        with self._cond:
+            last = self._samples[-1] if self._samples else None
         return {"port": self.port, "baudrate": self.baudrate, "line_format": self.format.name,
-                "streaming": self.streaming, "samples": self.counter, **self.counters,
+                "streaming": self.streaming, "samples": self._count, **self.counters,
+                "error": None if self.read_error is None else str(self.read_error),
                 "last": None if last is None else {"x_rad": last.x_rad, "y_rad": last.y_rad, "valid": last.valid,
                                                     "status": self.format.status.get(last.status, "unknown")}}
 
@@ -170,8 +212,26 @@ class AutocollimatorDriver:
     def _send(self, command: str) -> None:
         try:
             self._serial.write(self.format.command_bytes(command))
-        except serial.SerialException as exc:
-            raise DeviceTimeout(f"autocollimator on {self.port}: cannot send {command!r}: {exc}") from None
+        except serial.SerialTimeoutException:
+            raise DeviceTimeout(f"autocollimator on {self.port}: could not send {command!r} within "
+                                f"{self.timeout_s} s (the port does not take output)") from None
+        except (serial.SerialException, OSError, termios.error) as exc:
+            with self._cond:
+                self._lost = self.read_error = self._port_lost(f"sending {command!r}", exc)
+            raise self._lost from None
+
+    def _port_lost(self, doing: str, exc: Exception) -> DeviceError:
+        return DeviceError(f"autocollimator on {self.port}: port lost {doing} ({exc}); check the cable, the "
+                           "device (server) and its power")
+
+    def _raise_pending(self, command: bool = False) -> None:
+        """Raise the reader's error at the first call after it; once the port is lost, at every command.
+        Called holding the condition."""
+        error, self._pending = self._pending, None
+        if error is None and command:
+            error = self._lost
+        if error is not None:
+            raise type(error)(*error.args)
 
     def _timeout(self, what: str) -> DeviceTimeout:
         hint = f"; {self.counters['garbage']} garbage lines seen" if self.counters["garbage"] else ""
@@ -192,9 +252,11 @@ class AutocollimatorDriver:
         while not self._stop.is_set():
             try:
                 data = self._serial.read(self._serial.in_waiting or 1)
-            except (serial.SerialException, OSError) as exc:
-                self.read_error = f"autocollimator on {self.port}: read failed: {exc}"
-                log.error(self.read_error)
+            except (serial.SerialException, OSError, termios.error) as exc:
+                with self._cond:
+                    self._lost = self._pending = self.read_error = self._port_lost("reading", exc)
+                    self._cond.notify_all()
+                log.error("%s", self.read_error)
                 return
             if not data:
                 continue
@@ -220,10 +282,18 @@ class AutocollimatorDriver:
         if text == "":
             return
         with self._cond:
-            if text is not None and (sample := self._measurement(text, t_host_s)) is not None:
+            try:
+                reading = None if text is None else self.format.read_measurement(text)
+            except BadReply as why:
+                self._bad_reading(text, why)
+                return
+            if reading is not None:
+                sample = self._sample(reading, t_host_s)
                 self.counters["lines"] += 1
                 self.counters["invalid"] += not sample.valid
                 self._samples.append(sample)
+                self._bad_in_a_row = 0
+                self._recent_bad.append(False)
             elif text is not None and (info := self.format.info.parse(text)) is not None:
                 self.counters["lines"] += 1
                 self._info = info
@@ -232,18 +302,30 @@ class AutocollimatorDriver:
                 return
             self._cond.notify_all()
 
-    def _measurement(self, text: str, t_host_s: float) -> Sample | None:
-        fields = self.format.measurement.parse(text)
-        if fields is None:
-            return None
-        try:
-            kind = self._kinds[int(fields["type"])]
-            status = int(fields["status"])
-            x_arcsec, y_arcsec = float(fields["x_arcsec"]), float(fields["y_arcsec"])
-        except (KeyError, ValueError):
-            return None
-        if status not in self.format.status or not (math.isfinite(x_arcsec) and math.isfinite(y_arcsec)):
-            return None
-        self.counter += 1
-        return Sample(t_host_s, self.counter, arcsec_to_rad(x_arcsec), arcsec_to_rad(y_arcsec),
-                      status in self.format.valid_status, status, kind)
+    def _sample(self, reading: tuple[int, int, float, float], t_host_s: float) -> Sample:
+        kind, status, x_arcsec, y_arcsec = reading
+        self._count += 1
+        return Sample(t_host_s, self._count, arcsec_to_rad(x_arcsec), arcsec_to_rad(y_arcsec),
+                      status in self.format.valid_status, status, self._kinds[kind])
+
+    def _bad_reading(self, text: str, why: BadReply) -> None:
+        """Count an impossible reading; past a threshold it is the reader's error (held: the condition)."""
+        self.counters["bad_readings"] += 1
+        self._bad_in_a_row += 1
+        self._recent_bad.append(True)
+        kind = self._kinds[int(self.format.measurement.parse(text)["type"])]
+        what = (f"autocollimator on {self.port}: impossible reading {text!r} in reply to "
+                f"{self.format.commands[kind]!r} ({kind}): {why}")
+        limits, in_window = self.format.bad_readings, sum(self._recent_bad)
+        if kind == "single":
+            self._bad_single = ProtocolViolation(what)
+        elif self._bad_in_a_row >= limits["in_a_row"] or in_window >= limits["in_window"]:
+            how = (f"{self._bad_in_a_row} in a row" if self._bad_in_a_row >= limits["in_a_row"]
+                   else f"{in_window} among the last {len(self._recent_bad)} measurement lines")
+            self.read_error = ProtocolViolation(f"{what}; {how}, the limit is {limits['in_a_row']} in a row or "
+                                                f"{limits['in_window']} in {limits['window_lines']} lines")
+            self._pending = self._pending or self.read_error
+            self._bad_in_a_row = 0
+            self._recent_bad.clear()
+            log.error("%s", self.read_error)
+        self._cond.notify_all()

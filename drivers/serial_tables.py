@@ -4,6 +4,10 @@ line format, loaded from the YAML files beside this module and shared by the dri
 A `Template` is one line of the protocol written as a Python format string (``"POS {axis},{angle_deg:.6f}"``):
 `format` fills it in, `parse` reads a received line back into its fields (as strings) or returns None.
 Literal spaces match any run of whitespace, so a device that pads its columns still parses.
+
+A received line that reads as its template is still checked field by field: its grammar (the field's
+type, or the template's format spec) and the instrument's physical range, both from the YAML files.
+`BadReply` says which field broke which rule.
 """
 
 import re
@@ -20,13 +24,41 @@ TURNTABLE_FILE = "turntable_commands.yaml"
 AUTOCOLLIMATOR_FILE = "autocollimator_lines.yaml"
 
 
+class BadReply(ValueError):
+    """A line that reads as its template but whose field breaks its grammar or range (the message says how)."""
+
+
+# A reply field's text by its type (drivers/turntable_commands.yaml `fields`); words are checked
+# against their fixed set instead.
+FIELD_GRAMMAR = {
+    "int": re.compile(r"[+-]?\d+", re.ASCII),
+    "float": re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII),
+    "text": re.compile(r"[ -~]+"),  # printable ASCII
+}
+_GRAMMAR_NAMES = {"int": "an integer", "float": "a decimal number", "text": "printable ASCII text"}
+_NUMBER_SPEC = re.compile(r"(?P<sign>[+-]?)0?\d*(?:\.(?P<decimals>\d+))?(?P<type>[df]?)")
+
+
+def number_grammar(spec: str, where: str) -> re.Pattern:
+    """What a number formatted with `spec` (``+08.2f``, ``d``, ``""``) may look like on the wire: the
+    sign as the spec writes it (``+``: always there), digits and exactly the spec's decimals (zero
+    padding is not required)."""
+    match = _NUMBER_SPEC.fullmatch(spec)
+    if match is None:
+        raise UsageError(f"{where}: format spec {spec!r} not supported (a number, like +08.2f or d)")
+    sign = "[+-]" if match["sign"] == "+" else "-?"
+    decimals = match["decimals"] or ("6" if match["type"] == "f" else None)
+    return re.compile(sign + r"\d+" + (rf"\.\d{{{decimals}}}" if decimals else ""), re.ASCII)
+
+
 class Template:
-    """One protocol line with named fields."""
+    """One protocol line with named fields (`specs`: each field's format spec, "" if none)."""
 
     def __init__(self, text: str):
         self.text = text
         parts = list(string.Formatter().parse(text))
         self.fields = tuple(name for _, name, _, _ in parts if name)
+        self.specs = {name: spec or "" for _, name, spec, _ in parts if name}
         pattern = ""
         for literal, name, _, _ in parts:
             pattern += r"\s+".join(re.escape(chunk) for chunk in literal.split(" "))
@@ -91,6 +123,15 @@ class TurntableTable:
         self.ok = data["ok"]
         self.error = Template(data["error"])
         self.errors = {int(code): text for code, text in data["errors"].items()}
+        self.readings = {name: (float(low), float(high)) for name, (low, high) in data["readings"].items()}
+        self.reply_words = {"mode": self.modes,
+                            "state": (self.interlock_words["open"], self.interlock_words["closed"])}
+        self.status_mask = sum(1 << int(bit) for bit in self.status_bits.values())
+        unchecked = sorted({name for command in self.commands.values() if command.reply
+                            for name in command.reply.fields if not self._checkable(name)})
+        if unchecked:
+            raise UsageError(f"{TURNTABLE_FILE}: readings: no range or word set for reply field(s) "
+                             f"{', '.join(unchecked)}")
 
     def error_code(self, meaning: str) -> int:
         """The code of an error by its table text, e.g. ``error_code("interlock open")`` → 201."""
@@ -101,6 +142,48 @@ class TurntableTable:
 
     def encode(self, line: str) -> bytes:
         return (line + self.terminator).encode(self.encoding)
+
+    def read_reply(self, command: TurntableCommand, reply: str) -> dict:
+        """The reply's fields as values (int, float in the wire's unit, word, text); `BadReply` for a
+        line that is not this command's reply or breaks a field's grammar or range."""
+        if command.reply is None:
+            if reply != self.ok:
+                raise BadReply(f"expected {self.ok!r}")
+            return {}
+        fields = command.reply.parse(reply)
+        if fields is None:
+            raise BadReply(f"not like {command.reply.text!r}")
+        values = {name: self._reading(name, text) for name, text in fields.items()}
+        if "min_deg" in values and not values["min_deg"] < values["max_deg"]:
+            raise BadReply(f"min_deg {fields['min_deg']} is not below max_deg {fields['max_deg']}")
+        return values
+
+    def _checkable(self, name: str) -> bool:
+        kind = self.field_types[name]
+        return (kind == "text" or name == "bits" or (kind == "word" and name in self.reply_words)
+                or (kind == "float" and name in self.readings))
+
+    def _reading(self, name: str, text: str):
+        kind = self.field_types[name]
+        if kind == "word":
+            if text not in self.reply_words[name]:
+                raise BadReply(f"{name} {text!r} is not one of {', '.join(self.reply_words[name])}")
+            return text
+        if not FIELD_GRAMMAR[kind].fullmatch(text):
+            raise BadReply(f"{name} {text!r} is not {_GRAMMAR_NAMES[kind]}")
+        if kind == "text":
+            return text
+        if name == "bits":
+            bits = int(text)
+            if bits & ~self.status_mask:
+                raise BadReply(f"status {text} sets bits the table does not define (status_bits: "
+                               f"{', '.join(f'{bit} {flag}' for flag, bit in self.status_bits.items())})")
+            return bits
+        value = float(text)
+        low, high = self.readings[name]
+        if not low <= value <= high:
+            raise BadReply(f"{name} {text} outside its range [{low:g}, {high:g}]")
+        return value
 
 
 @dataclass(frozen=True)
@@ -120,6 +203,8 @@ class LineFormat:
     status: dict
     valid_status: frozenset
     instrument: dict
+    bad_readings: dict  # the driver's thresholds for impossible readings: in_a_row, in_window, window_lines
+    grammar: dict       # measurement field → what its text may look like (`number_grammar`)
 
     @classmethod
     def load(cls, name: str = "elcomat", data: dict | None = None) -> "LineFormat":
@@ -129,6 +214,8 @@ class LineFormat:
             raise UsageError(f"devices.autocollimator.line_format: unknown format {name!r} "
                              f"(known in {AUTOCOLLIMATOR_FILE}: {', '.join(sorted(formats))})")
         spec = formats[name]
+        measurement = Template(spec["measurement"])
+        where = f"{AUTOCOLLIMATOR_FILE}: formats.{name}.measurement"
         return cls(
             name=name,
             encoding=spec["encoding"],
@@ -137,13 +224,41 @@ class LineFormat:
             max_line_bytes=int(spec["max_line_bytes"]),
             framing=parse_framing(spec["framing"], f"{AUTOCOLLIMATOR_FILE}: formats.{name}"),
             commands=dict(spec["commands"]),
-            measurement=Template(spec["measurement"]),
+            measurement=measurement,
             info=Template(spec["info"]),
             types={kind: int(code) for kind, code in spec["types"].items()},
             status={int(code): text for code, text in spec["status"].items()},
             valid_status=frozenset(int(code) for code in spec["valid_status"]),
             instrument=dict(data["instrument"]),
+            bad_readings={key: int(value) for key, value in data["bad_readings"].items()},
+            grammar={field: number_grammar(text, where) for field, text in measurement.specs.items()},
         )
+
+    def read_measurement(self, text: str) -> tuple[int, int, float, float] | None:
+        """(type, status, x, y in arcsec) of a measurement line. None for a line that is not one: not
+        its fields one word each, a type or status the format does not know, x or y no number at all
+        (line noise). `BadReply` for an impossible reading: x or y a number, but not of the
+        template's form (sign, two decimals: the resolution) or beyond the ±acquisition range."""
+        fields = self.measurement.parse(text)
+        if fields is None or any(value.split() != [value] for value in fields.values()):
+            return None
+        if not all(self.grammar[name].fullmatch(fields[name]) for name in ("type", "status")):
+            return None
+        kind, status = int(fields["type"]), int(fields["status"])
+        if kind not in self.types.values() or status not in self.status:
+            return None
+        if not all(FIELD_GRAMMAR["float"].fullmatch(fields[name]) for name in ("x_arcsec", "y_arcsec")):
+            return None
+        limit = float(self.instrument["acquisition_range_arcsec"])
+        reading = []
+        for name in ("x_arcsec", "y_arcsec"):
+            if not self.grammar[name].fullmatch(fields[name]):
+                raise BadReply(f"{name} {fields[name]!r} is not a reading like {self.measurement.specs[name]}")
+            value = float(fields[name])
+            if abs(value) > limit:
+                raise BadReply(f"{name} {fields[name]} beyond the ±{limit:g}″ acquisition range")
+            reading.append(value)
+        return kind, status, reading[0], reading[1]
 
     def command_bytes(self, command: str) -> bytes:
         return (self.commands[command] + self.command_terminator).encode(self.encoding)

@@ -1,25 +1,30 @@
 """Driver of the two-axis turntable over pyserial, speaking drivers/turntable_commands.yaml.
 
-Command/response: each command waits for its one reply line within `timeout_s`; on silence or a
-garbled reply it is sent again, up to `retries` more times (stale input is flushed first). Settings
-are idempotent, so a repeat is harmless (a repeated SINE restarts its phase). An error reply is not
-retried: it raises `CommandRefused` with the device's code and text. Demands are checked against the
-table's limits before they are sent (`DemandOutOfRange`, naming the limit). SI at this API, degrees on
-the wire. Axes are named `roll` (outer, wire axis 1) and `pitch` (inner, wire axis 2).
+Command/response: each command waits for its one reply line within `timeout_s`; on silence or an
+unusable reply it is sent again, up to `retries` more times (stale input is flushed first). A reply is
+usable only if it is this command's reply and every field keeps its grammar and the physical range
+of the table's `readings` (the interlock reads closed only on exactly CLOSED); the last unusable reply
+ends in `ProtocolViolation`, silence in `DeviceTimeout`. Settings are idempotent, so a repeat is
+harmless (a repeated SINE restarts its phase). An error reply is not retried: it raises
+`CommandRefused` with the device's code and text. A port that fails under the driver (hung up, a
+device server gone) is a `DeviceError`. Demands are checked against the table's limits before they
+are sent (`DemandOutOfRange`, naming the limit). SI at this API, degrees on the wire. Axes are named
+`roll` (outer, wire axis 1) and `pitch` (inner, wire axis 2). Every error names the port.
 """
 
 import logging
 import math
+import termios
 import threading
 from collections.abc import Mapping
 
 import serial
 
-from arssp_hil.errors import DeviceFault, DeviceTimeout, ProtocolViolation, UsageError
+from arssp_hil.errors import DeviceError, DeviceFault, DeviceTimeout, ProtocolViolation, UsageError
 from arssp_hil.units import deg_to_rad, rad_to_deg
 
 from .serial_port import open_port
-from .serial_tables import TurntableTable, parse_framing
+from .serial_tables import BadReply, TurntableTable, parse_framing
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +56,8 @@ class TurntableDriver:
         self._serial = open_port("turntable", port, baudrate, timeout_s, self.framing)
         self._terminator = self.table.terminator.encode(self.table.encoding)
         self._lock = threading.Lock()
-        self.counters = {"commands": 0, "resends": 0, "timeouts": 0, "garbage_replies": 0, "refused": 0}
+        self.counters = {"commands": 0, "resends": 0, "timeouts": 0, "garbage_replies": 0, "bad_replies": 0,
+                         "refused": 0}
         lim = self.table.limits
         self.angle_limit_rad = deg_to_rad(float(lim["angle_deg"]))
         self.max_rate_rad_s = deg_to_rad(float(lim["max_rate_deg_s"]))
@@ -104,24 +110,23 @@ class TurntableDriver:
 
     def read_position(self, axis: str) -> float:
         """Encoder angle, rad."""
-        return deg_to_rad(self._number(self._transact("read_position", axis=self._axis(axis)), "angle_deg"))
+        return deg_to_rad(self._transact("read_position", axis=self._axis(axis))["angle_deg"])
 
     def read_rate(self, axis: str) -> float:
         """Axis rate, rad/s."""
-        return deg_to_rad(self._number(self._transact("read_rate", axis=self._axis(axis)), "rate_deg_s"))
+        return deg_to_rad(self._transact("read_rate", axis=self._axis(axis))["rate_deg_s"])
 
     def read_status(self, axis: str) -> dict:
         """The status bits by name (drivers/turntable_commands.yaml `status_bits`)."""
-        bits = int(self._number(self._transact("read_status", axis=self._axis(axis)), "bits"))
+        bits = self._transact("read_status", axis=self._axis(axis))["bits"]
         return {name: bool(bits >> bit & 1) for name, bit in self.table.status_bits.items()}
 
     def limits(self, axis: str) -> dict:
         """The limits the device reports: min_rad, max_rad, max_rate_rad_s, accel_rad_s2."""
         reply = self._transact("read_limits", axis=self._axis(axis))
-        return {"min_rad": deg_to_rad(self._number(reply, "min_deg")),
-                "max_rad": deg_to_rad(self._number(reply, "max_deg")),
-                "max_rate_rad_s": deg_to_rad(self._number(reply, "max_rate_deg_s")),
-                "accel_rad_s2": deg_to_rad(self._number(reply, "accel_deg_s2"))}
+        return {"min_rad": deg_to_rad(reply["min_deg"]), "max_rad": deg_to_rad(reply["max_deg"]),
+                "max_rate_rad_s": deg_to_rad(reply["max_rate_deg_s"]),
+                "accel_rad_s2": deg_to_rad(reply["accel_deg_s2"])}
 
     def interlock(self, action: str) -> None:
         """`"open"` (no motion allowed; every axis brakes to OFF) or `"close"`."""
@@ -130,9 +135,10 @@ class TurntableDriver:
         self._transact("interlock", state=self.table.interlock_words[action])
 
     def interlock_state(self) -> str:
-        """`"open"` or `"closed"`."""
-        state = self._transact("read_interlock")["state"]
-        return "open" if state == self.table.interlock_words["open"] else "closed"
+        """`"open"` or `"closed"`: closed only on exactly CLOSED, open only on exactly OPEN (anything else
+        is retried, then a ProtocolViolation)."""
+        words = self.table.interlock_words
+        return {words["open"]: "open", words["closed"]: "closed"}[self._transact("read_interlock")["state"]]
 
     def stop(self) -> None:
         """Every axis to OFF: brake to rest at the acceleration limit and hold."""
@@ -174,38 +180,25 @@ class TurntableDriver:
             raise DemandOutOfRange(f"turntable on {self.port}: {what} {rad_to_deg(abs(rate_rad_s)):.6g}°/s "
                                    f"below the minimum rate {rad_to_deg(self.min_rate_rad_s):.6g}°/s")
 
-    def _number(self, reply: dict, field: str) -> float:
-        try:
-            value = float(reply[field])
-        except ValueError:
-            value = math.nan
-        if not math.isfinite(value):  # "nan"/"inf" parse as floats but are no reading
-            raise ProtocolViolation(f"turntable on {self.port}: {field} {reply[field]!r} is not a finite number")
-        return value
-
     def _transact(self, name: str, **fields) -> dict:
+        """Send one command and return its reply's values (TurntableTable.read_reply), with resends."""
         command = self.table.commands[name]
         line = command.send.format(**fields)
         payload = self.table.encode(line)
-        garbled = None
+        unusable = None  # (the reply as received, why it is no reply) of the last unusable one
         with self._lock:
             self.counters["commands"] += 1
             for attempt in range(self.retries + 1):
                 if attempt:
                     self.counters["resends"] += 1
-                try:
-                    self._serial.reset_input_buffer()
-                    self._serial.write(payload)
-                    raw = self._serial.read_until(self._terminator, self.table.max_line_bytes + 2)
-                except serial.SerialException as exc:
-                    raise DeviceTimeout(f"turntable on {self.port}: {exc}") from None
+                raw = self._exchange(payload, line)
                 if not raw:
                     self.counters["timeouts"] += 1
                     continue
                 reply = self._decode(raw)
                 if reply is None:
-                    garbled = raw
                     self.counters["garbage_replies"] += 1
+                    unusable = (raw, None)
                     continue
                 refusal = self.table.error.parse(reply)
                 if refusal is not None:
@@ -214,21 +207,35 @@ class TurntableDriver:
                     meaning = self.table.errors.get(code, "unknown error")
                     raise CommandRefused(f"turntable on {self.port} refused {line!r}: error {code} ({meaning}): "
                                          f"{refusal['message']}", code, refusal["message"])
-                if command.reply is None:
-                    parsed = {} if reply == self.table.ok else None
-                else:
-                    parsed = command.reply.parse(reply)
-                if parsed is not None:
-                    return parsed
-                garbled = raw
-                self.counters["garbage_replies"] += 1
+                try:
+                    return self.table.read_reply(command, reply)
+                except BadReply as why:
+                    self.counters["bad_replies"] += 1
+                    unusable = (reply, str(why))
         tries = self.retries + 1
         settings = f"{self.baudrate} baud {''.join(map(str, self.framing))}"
-        if garbled is not None:
-            raise ProtocolViolation(f"turntable on {self.port}: unreadable reply {garbled[:40]!r} to {line!r} "
+        if unusable is None:
+            raise DeviceTimeout(f"turntable on {self.port}: no reply to {line!r} within {self.timeout_s} s "
+                                f"({tries} tries); check the device is on and set to {settings}")
+        reply, why = unusable
+        if why is None:
+            raise ProtocolViolation(f"turntable on {self.port}: unreadable reply {reply[:40]!r} to {line!r} "
                                     f"({tries} tries); check the baud rate and framing ({settings})")
-        raise DeviceTimeout(f"turntable on {self.port}: no reply to {line!r} within {self.timeout_s} s "
-                            f"({tries} tries); check the device is on and set to {settings}")
+        raise ProtocolViolation(f"turntable on {self.port}: reply {reply[:60]!r} to {line!r} is no valid reply: "
+                                f"{why} ({tries} tries)")
+
+    def _exchange(self, payload: bytes, line: str) -> bytes:
+        """Flush stale input, send, read up to one reply line (b"" on silence)."""
+        try:
+            self._serial.reset_input_buffer()
+            self._serial.write(payload)
+            return self._serial.read_until(self._terminator, self.table.max_line_bytes + 2)
+        except serial.SerialTimeoutException:
+            raise DeviceTimeout(f"turntable on {self.port}: could not send {line!r} within {self.timeout_s} s "
+                                "(the port does not take output)") from None
+        except (serial.SerialException, OSError, termios.error) as exc:
+            raise DeviceError(f"turntable on {self.port}: port lost sending {line!r} ({exc}); check the cable, "
+                              "the device (server) and its power") from None
 
     def _decode(self, raw: bytes) -> str | None:
         if not raw.endswith(self._terminator):

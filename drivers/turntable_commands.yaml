@@ -46,8 +46,25 @@ status_bits:
   at_limit: 3         # at the ±angle_deg end of travel
   interlock_open: 4   # the safety interlock is open: no motion allowed
 
-# Argument and reply field types: float (decimal, degrees, deg/s or Hz as the name says), int,
-# word (one of a fixed set: the modes, or OPEN/CLOSED), text (free ASCII, no line breaks).
+# What a reply may report: every number a reply field carries lies in its range here ([low, high],
+# inclusive, in the field's unit), a `bits` status word sets only bits of `status_bits`, a `mode` is
+# exactly one of `modes` and a `state` exactly OPEN or CLOSED. The ranges are Table 1's: the range of
+# motion, and for rate and acceleration, which Table 1 gives only as "at least", a ceiling no table of
+# this class reaches (set it to your table's maximum). A reply outside is no reading: the driver
+# resends the command (up to `retries` times), then raises ProtocolViolation naming port, command
+# and reply. Every float field of a reply template must have a range here.
+readings:
+  angle_deg: [-45.0, 45.0]          # POS?: the encoder within the ±45° range of motion
+  rate_deg_s: [-1000.0, 1000.0]     # RATE?: up to the ceiling (Table 1: ≥ 90°/s; the twin's is 90)
+  min_deg: [-45.0, 45.0]            # LIM?: travel limits inside the range of motion, min below max
+  max_deg: [-45.0, 45.0]
+  max_rate_deg_s: [90.0, 1000.0]    # LIM?: Table 1's at least 90°/s, up to the ceiling
+  accel_deg_s2: [150.0, 10000.0]    # LIM?: Table 1's 150°/s², up to the ceiling
+
+# Argument and reply field types, and their grammar in a reply: float (a decimal number, optionally
+# with an exponent: 12.5, -0.5, 1.5E+01; degrees, deg/s or Hz as the name says), int (decimal digits,
+# optionally signed), word (one of a fixed set: the modes, or OPEN/CLOSED; exact, upper case), text
+# (printable ASCII, no line breaks).
 fields:
   axis: int
   mode: word

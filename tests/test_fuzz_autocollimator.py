@@ -1,6 +1,8 @@
 """Fuzzing the autocollimator's line parser (the driver's background reader): whatever bytes arrive,
-each line becomes a Sample, the info reply or one counted garbage line, the reader thread never
-dies, and valid lines after the garbage are still read (hypothesis, derandomized)."""
+each line becomes a Sample read exactly from it and inside the ±1500″ acquisition range, the info
+reply, one counted garbage line or one counted impossible reading (which past its threshold raises
+ProtocolViolation from the next call, never passes as a value); the reader thread never dies, and
+valid lines after the garbage are still read (hypothesis, derandomized)."""
 
 import math
 import os
@@ -16,10 +18,12 @@ from hypothesis import strategies as st
 from arssp_hil.drivers import serial_autocollimator
 from arssp_hil.drivers.serial_autocollimator import AutocollimatorDriver
 from arssp_hil.drivers.serial_tables import LineFormat
+from arssp_hil.errors import ProtocolViolation
 from arssp_hil.units import arcsec_to_rad
 
 FORMAT = LineFormat.load("elcomat")
 MAX_LINE = FORMAT.max_line_bytes
+ACQUISITION_ARCSEC = 1500.0  # Table 2: the 3000″ × 3000″ acquisition range
 WAIT_S = 10.0  # generous bound for the reader to drain what was fed; reaching it means a hang
 
 PURE = settings(max_examples=300, derandomize=True, deadline=None,
@@ -122,9 +126,17 @@ def measurement(kind, status, x_arcsec, y_arcsec):
                                      y_arcsec=y_arcsec)
 
 
-arcsec = st.floats(min_value=-99_999.0, max_value=99_999.0, allow_nan=False)
+arcsec = st.floats(min_value=-ACQUISITION_ARCSEC, max_value=ACQUISITION_ARCSEC)
+beyond = st.floats(ACQUISITION_ARCSEC + 0.005, 99_999.0).flatmap(lambda v: st.sampled_from([v, -v]))
 well_formed = st.builds(measurement, st.sampled_from(sorted(FORMAT.types)), st.sampled_from(sorted(FORMAT.status)),
                         arcsec, arcsec)
+impossible_number = st.one_of(beyond.map(lambda v: f"{v:+08.2f}"),                    # beyond the range
+                              arcsec.map(lambda v: f"{v:+09.3f}"), arcsec.map(lambda v: f"{abs(v):.2f}"),  # not its form
+                              st.sampled_from(["-1e300", "+5000.00", "+1500.01", "1e3", "+0012.3", "+12"]))
+impossible = st.builds(lambda kind, status, x, y, swap: " ".join([str(FORMAT.types[kind]), str(status),
+                                                                   *((y, x) if swap else (x, y))]),
+                       st.sampled_from(sorted(FORMAT.types)), st.sampled_from(sorted(FORMAT.status)),
+                       impossible_number, arcsec.map(lambda v: f"{v:+08.2f}"), st.booleans())
 line_chars = st.sampled_from(list("0123456789+-.eE_ infaINFOn,\t\r\x0b\x0c"))
 
 
@@ -144,6 +156,7 @@ any_line = st.one_of(
     st.text(line_chars, max_size=2 * MAX_LINE).map(str.encode),
     st.text(max_size=MAX_LINE).map(lambda s: s.encode("utf-8")),
     well_formed.map(str.encode),
+    impossible.map(str.encode),
 ).map(lambda raw: raw.replace(b"\n", b" "))
 
 
@@ -155,9 +168,24 @@ def _blank(raw):
 
 
 def _check_sample(sample):
+    limit = arcsec_to_rad(ACQUISITION_ARCSEC)
     assert math.isfinite(sample.x_rad) and math.isfinite(sample.y_rad)
+    assert abs(sample.x_rad) <= limit and abs(sample.y_rad) <= limit
     assert sample.status in FORMAT.status and sample.kind in FORMAT.types
     assert sample.valid == (sample.status in FORMAT.valid_status)
+
+
+def raised(call):
+    """(result, None) or (None, the ProtocolViolation the call raised)."""
+    try:
+        return call(), None
+    except ProtocolViolation as exc:
+        return None, exc
+
+
+def settle(driver):
+    """Take any violation an earlier example left pending, so each example starts clean."""
+    raised(driver.latest)
 
 
 @PURE
@@ -166,22 +194,25 @@ def test_any_line_becomes_a_sample_the_info_reply_or_one_garbage_count(scripted,
     port, driver = scripted.get()
     if mutate:
         line = _mutate(line.decode("latin-1"), data).replace("\n", " ").encode("latin-1")
+    settle(driver)
     before_counter, before = driver.counter, dict(driver.counters)
     port.feed(chunked(data, line + b"\r\n"))
     assert port.wait_idle(driver._thread), "the reader did not drain one line"
-    assert driver._thread.is_alive() and driver.read_error is None
-    new_lines = driver.counters["lines"] - before["lines"]
-    new_garbage = driver.counters["garbage"] - before["garbage"]
-    new_samples = driver.counter - before_counter
+    assert driver._thread.is_alive()
+    new = {key: driver.counters[key] - before[key] for key in ("lines", "garbage", "bad_readings")}
+    sample, violation = raised(driver.latest)
     if not _blank(line):
-        assert new_lines + new_garbage == 1
+        assert sum(new.values()) == 1
     elif len(line) + 1 <= MAX_LINE:
-        assert new_lines + new_garbage == 0
+        assert sum(new.values()) == 0
     else:  # an overlong blank run: skipped if it came in one piece, one garbage count if cut up
-        assert (new_lines, new_garbage) in ((0, 0), (0, 1))
-    assert new_samples <= new_lines
-    if new_samples:
+        assert new["lines"] == new["bad_readings"] == 0 and new["garbage"] in (0, 1)
+    if violation is not None:  # raised only when this line was an impossible reading past the threshold
+        assert new["bad_readings"] == 1 and "/dev/fuzz-autocollimator" in str(violation)
         sample = driver.latest()
+    new_samples = driver.status()["samples"] - before_counter
+    assert new_samples <= new["lines"]
+    if new_samples:
         _check_sample(sample)
         fields = FORMAT.measurement.parse(line.decode("ascii"))
         assert sample.x_rad == arcsec_to_rad(float(fields["x_arcsec"]))
@@ -193,6 +224,7 @@ def test_any_line_becomes_a_sample_the_info_reply_or_one_garbage_count(scripted,
 @given(well_formed)
 def test_every_well_formed_measurement_line_is_read_back(scripted, line):
     port, driver = scripted.get()
+    settle(driver)
     before = driver.counter
     port.feed([line.encode() + b"\r\n"])
     assert port.wait_idle(driver._thread)
@@ -221,11 +253,12 @@ stream_item = st.one_of(
 @given(data=st.data(), items=st.lists(stream_item, max_size=12))
 def test_a_stream_of_lines_garbage_and_overlong_runs_in_any_chunking(scripted, data, items):
     port, driver = scripted.get()
+    settle(driver)
     before_counter, before_garbage = driver.counter, driver.counters["garbage"]
     payload = b"".join((raw.encode() if isinstance(raw, str) else raw) + b"\r\n" for _, raw in items)
     port.feed(chunked(data, payload))
     assert port.wait_idle(driver._thread), "the reader did not drain the stream"
-    assert driver._thread.is_alive() and driver.read_error is None
+    assert driver._thread.is_alive() and raised(driver.latest)[1] is None
     expected = [FORMAT.measurement.parse(raw) for what, raw in items if what == "sample"]
     got = driver.samples_since(before_counter)
     assert len(got) == len(expected)
@@ -233,6 +266,36 @@ def test_a_stream_of_lines_garbage_and_overlong_runs_in_any_chunking(scripted, d
         _check_sample(sample)
         assert sample.x_rad == arcsec_to_rad(float(fields["x_arcsec"]))
     assert driver.counters["garbage"] - before_garbage == sum(what == "garbage" for what, _ in items)
+
+
+continuous_impossible = impossible.filter(lambda line: line.startswith(f"{FORMAT.types['continuous']} "))
+
+
+@settings(PURE, max_examples=60)
+@given(items=st.lists(st.one_of(continuous_impossible.map(lambda line: (True, line)),
+                                well_formed.map(lambda line: (False, line))), max_size=12))
+def test_impossible_readings_are_never_samples_and_past_the_threshold_raise_once(items):
+    port, driver, close = _scripted_driver()  # a fresh driver: the thresholds count from zero
+    try:
+        port.feed([line.encode() + b"\r\n" for _, line in items])
+        assert port.wait_idle(driver._thread)
+        run = total = 0
+        tripped = False
+        for bad, _ in items:  # drivers/autocollimator_lines.yaml bad_readings: 3 in a row or 5 in 250 lines
+            run, total = (run + 1, total + 1) if bad else (0, total)
+            if bad and (run >= 3 or total >= 5):
+                tripped, run, total = True, 0, 0
+        samples, violation = raised(lambda: driver.samples_since(0))
+        assert (violation is not None) == tripped
+        if violation is not None:
+            assert "/dev/fuzz-autocollimator" in str(violation)
+            assert "acquisition range" in str(violation) or "not a reading like" in str(violation)
+            samples = driver.samples_since(0)  # raised once; what was received stays readable
+        assert [s.x_rad for s in samples] == [arcsec_to_rad(float(FORMAT.measurement.parse(line)["x_arcsec"]))
+                                              for bad, line in items if not bad]
+        assert driver.counters["bad_readings"] == sum(bad for bad, _ in items)
+    finally:
+        close()
 
 
 def _pty_driver():

@@ -264,9 +264,10 @@ def test_garbled_replies_end_in_a_protocol_violation():
     path, close = _fake_device([b"\xfe\xff\x13garbage\n", b"#?!\n"])
     try:
         with TurntableDriver(path, timeout_s=0.2, retries=1) as driver:
-            with pytest.raises(ProtocolViolation, match=path):
+            with pytest.raises(ProtocolViolation, match=rf"{path}: reply '#\?!' to '\*IDN\?'"):
                 driver.identify()
-            assert driver.counters["garbage_replies"] == 2
+            assert driver.counters["garbage_replies"] == 1  # not a line of ASCII text
+            assert driver.counters["bad_replies"] == 1      # text, but not a reply to *IDN?
     finally:
         close()
 
