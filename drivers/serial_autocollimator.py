@@ -158,8 +158,8 @@ class AutocollimatorDriver:
             return self._samples[-1] if self._samples else None
 
     def wait_for_count(self, count: int, timeout_s: float | None = None) -> None:
-        """Block until `count` measurement lines have been received (DeviceTimeout otherwise; the lost
-        port's DeviceError if it fails first)."""
+        """Block until the counter reaches `count` (DeviceTimeout otherwise; the lost port's DeviceError
+        if it fails first)."""
         with self._cond:
             self._raise_pending()
             self._cond.wait_for(lambda: self._count >= count or self._pending is not None or self._lost is not None,
@@ -167,7 +167,7 @@ class AutocollimatorDriver:
             self._raise_pending()
             if self._count < count:
                 self._raise_pending(command=True)
-                raise self._timeout(f"{self._count} of {count} measurement lines")
+                raise self._timeout(f"{self._count} of {count} readings")
 
     def mean(self, window: int | Sequence[Sample]) -> MeanReading:
         """Mean of the valid readings among the last `window` samples (or of the samples given)."""

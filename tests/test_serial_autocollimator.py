@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from arssp_hil.drivers.serial_autocollimator import AutocollimatorDriver
-from arssp_hil.errors import DeviceFault, DeviceTimeout, UsageError
+from arssp_hil.errors import DeviceError, DeviceFault, DeviceTimeout, ProtocolViolation, UsageError
 from arssp_hil.sim.serial_autocollimator import AutocollimatorTwin
 from arssp_hil.sim.serial_autocollimator_optics import Optics
 from arssp_hil.drivers.serial_tables import LineFormat
@@ -217,3 +217,91 @@ def test_twin_stream_is_repeatable_with_a_seed():
             return [(s.x_rad, s.y_rad) for s in driver.samples_since(0)]
 
     assert stream(4) == stream(4) != stream(5)
+
+
+def _reads(*readings):
+    """An optics stand-in: each reading the next (status meaning, x, y) in arcsec, the last one repeated."""
+    queue = list(readings)
+    return lambda *args: queue.pop(0) if len(queue) > 1 else queue[0]
+
+
+def test_readings_beyond_the_acquisition_range_are_never_samples(rig):
+    _, twin, driver = rig
+    twin.optics.read = _reads(("valid", 5000.0, 0.0), ("valid", 0.0, -1e300), ("no signal", 0.0, 0.0),
+                              ("valid", 2.0, -3.0))
+    driver.start_continuous()
+    driver.identify()
+    for _ in range(4):  # four lines: two impossible, then one without signal and one valid
+        twin.advance(0.04)
+    driver.wait_for_count(2)
+    samples = driver.samples_since(0)
+    assert [(s.status, s.valid) for s in samples] == [(2, False), (0, True)]  # "no signal" stays a reading
+    assert driver.counters["bad_readings"] == 2 and driver.counters["garbage"] == 0
+    assert rad_to_arcsec(driver.mean(samples).x_rad) == pytest.approx(2.0)
+
+
+def test_three_impossible_readings_in_a_row_raise_from_the_next_call_naming_port_and_line(rig):
+    _, twin, driver = rig
+    twin.optics.read = _reads(("valid", 1.0, 1.0), ("valid", 5000.0, 0.0))
+    driver.start_continuous()
+    driver.identify()
+    _run(twin, driver, 0.04)
+    for _ in range(3):
+        twin.advance(0.04)
+    with pytest.raises(ProtocolViolation, match=rf"autocollimator on {twin.slave_path}: impossible reading "
+                                                r"'2 0 \+5000.00 \+0000.00' in reply to 'a' \(continuous\): x_arcsec "
+                                                r"\+5000.00 beyond the ±1500″ acquisition range; 3 in a row"):
+        driver.wait_for_count(2)  # the stream's next line never comes: the error does
+    assert [s.counter for s in driver.samples_since(0)] == [1]  # raised once; the good sample stays readable
+
+
+def test_impossible_readings_scattered_in_the_stream_raise_past_the_window_threshold(rig):
+    _, twin, driver = rig
+    good, bad = ("valid", 1.0, 1.0), ("valid", 1.0, 1600.0)
+    twin.optics.read = _reads(*[bad, good] * 4, bad, good)  # 5 impossible of 10, never 2 in a row
+    driver.start_continuous()
+    driver.identify()
+    for _ in range(8):
+        twin.advance(0.04)
+    driver.wait_for_count(4)
+    assert driver.counters["bad_readings"] == 4  # counted, ridden through
+    twin.advance(0.04)
+    with pytest.raises(ProtocolViolation, match=r"y_arcsec \+1600.00 beyond .* 5 among the last 9 measurement lines"):
+        driver.wait_for_count(5)
+
+
+def test_an_impossible_single_shot_reply_fails_its_call_at_once(rig):
+    _, twin, driver = rig
+    twin.optics.read = _reads(("outside accuracy range", 1499.99, -0.5), ("valid", 0.0, 1500.01))
+    assert driver.single().status == 1  # at the edge of the acquisition range: a reading
+    with pytest.raises(ProtocolViolation, match=r"impossible reading '1 0 \+0000.00 \+1500.01' in reply to 'r' "):
+        driver.single()
+
+
+def test_a_lost_port_reaches_the_caller_and_stops_every_command(rig):
+    _, twin, driver = rig
+    driver.start_continuous()
+    driver.identify()
+    _run(twin, driver, 0.2)
+    twin.close()  # the instrument loses power
+    with pytest.raises(DeviceError, match=rf"autocollimator on {twin.slave_path}: port lost reading") as excinfo:
+        driver.wait_for_count(10**6, timeout_s=30.0)  # returns as soon as the reader sees the port fail
+    assert type(excinfo.value) is DeviceError and "port lost" in driver.status()["error"]
+    assert len(driver.samples_since(0)) == driver.counter == 5  # what was received stays readable
+    for command in (driver.start_continuous, driver.stop, driver.identify, driver.single):
+        with pytest.raises(DeviceError, match=rf"{twin.slave_path}: port lost"):
+            command()
+
+
+@pytest.mark.parametrize("call", ["samples_since", "counter", "latest", "mean"])
+def test_a_port_lost_between_calls_is_raised_once_by_the_next_data_call(rig, call):
+    """What the runtime polls between control cycles: the first poll after the loss raises it."""
+    _, twin, driver = rig
+    driver.single()
+    twin.close()
+    driver._thread.join(30.0)  # the reader ends when the port fails under it
+    read = {"samples_since": lambda: driver.samples_since(0), "counter": lambda: driver.counter,
+            "latest": driver.latest, "mean": lambda: driver.mean(1)}[call]
+    with pytest.raises(DeviceError, match=rf"autocollimator on {twin.slave_path}: port lost"):
+        read()
+    assert driver.samples_since(0)[0].kind == "single" and driver.counter == 1  # raised once, data kept

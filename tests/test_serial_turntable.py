@@ -2,6 +2,7 @@
 
 import math
 import os
+import re
 import select
 import threading
 import tty
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 from arssp_hil.drivers.serial_turntable import CommandRefused, DemandOutOfRange, TurntableDriver
-from arssp_hil.errors import DeviceTimeout, ProtocolViolation, UsageError
+from arssp_hil.errors import DeviceError, DeviceTimeout, ProtocolViolation, UsageError
 from arssp_hil.sim.serial_turntable import TurntableTwin
 from arssp_hil.units import arcsec_to_rad, deg_to_rad, rad_to_deg
 
@@ -288,3 +289,80 @@ def test_wrong_stop_bits_get_no_answer_either():
                                                   retries=0) as driver:
         with pytest.raises(DeviceTimeout, match="8N2"):
             driver.identify()
+
+
+@pytest.mark.parametrize("word", ["open", "OPENED", "0", "?", "closed", "CLOSE", "CLOSED OK"])
+def test_the_interlock_reads_neither_closed_nor_open_on_any_other_reply(word):
+    """The supervisor takes "closed" as safe to move: only exactly CLOSED may read so."""
+    path, close = _fake_device([f"{word}\n".encode()] * 2)
+    try:
+        with TurntableDriver(path, timeout_s=0.2, retries=1) as driver:
+            with pytest.raises(ProtocolViolation, match=rf"{path}: reply {re.escape(repr(word))} to 'ILK\?'.*"
+                                                        r"not one of OPEN, CLOSED \(2 tries\)"):
+                driver.interlock_state()
+            assert driver.counters["bad_replies"] == 2  # resent once, then raised
+    finally:
+        close()
+
+
+def test_the_interlock_reads_open_and_closed_on_exactly_those_words():
+    path, close = _fake_device([b"OPEN\n", b"CLOSED\r\n"])
+    try:
+        with TurntableDriver(path, timeout_s=0.2, retries=0) as driver:
+            assert [driver.interlock_state(), driver.interlock_state()] == ["open", "closed"]
+    finally:
+        close()
+
+
+IMPOSSIBLE = [
+    ("read_position", "1e300", r"'POS\? 2'.*angle_deg 1e300 outside its range \[-45, 45\]"),
+    ("read_position", "99999", r"'POS\? 2'.*angle_deg 99999 outside its range \[-45, 45\]"),
+    ("read_position", "45.000001", r"angle_deg 45.000001 outside its range"),
+    ("read_position", "nan", r"angle_deg 'nan' is not a decimal number"),
+    ("read_position", "1_000", r"angle_deg '1_000' is not a decimal number"),
+    ("read_rate", "1500.0", r"'RATE\? 2'.*rate_deg_s 1500.0 outside its range"),
+    ("read_status", "-1", r"'STAT\? 2'.*status -1 sets bits the table does not define"),
+    ("read_status", "32", r"status 32 sets bits the table does not define \(status_bits: 0 enabled"),
+    ("read_status", "3.7", r"bits '3.7' is not an integer"),
+    ("limits", "10.0,-10.0,90.0,150.0", r"'LIM\? 2'.*min_deg 10.0 is not below max_deg -10.0"),
+    ("limits", "-45.0,45.0,60.0,150.0", r"max_rate_deg_s 60.0 outside its range \[90, 1000\]"),
+    ("limits", "-45.0,45.0,90.0,15.0", r"accel_deg_s2 15.0 outside its range \[150, 10000\]"),
+    ("limits", "-45.0,45.0,90.0", r"not like '\{min_deg\},\{max_deg\},"),
+    ("mode", "WHEEE", r"'MODE\? 2'.*mode 'WHEEE' is not one of OFF, POS, RATE, SINE"),
+    ("mode", "pos", r"mode 'pos' is not one of"),
+    ("identify", "ACME,TT\x01,1,2", r"model 'TT\\x01' is not printable ASCII text"),
+]
+
+
+@pytest.mark.parametrize("call, reply, why", IMPOSSIBLE)
+def test_an_impossible_reading_is_retried_then_a_protocol_violation_naming_port_command_and_reply(call, reply, why):
+    path, close = _fake_device([f"{reply}\n".encode()] * 3)
+    try:
+        with TurntableDriver(path, timeout_s=0.2, retries=2) as driver:
+            with pytest.raises(ProtocolViolation, match=rf"turntable on {path}: reply .*{why}.*\(3 tries\)") as excinfo:
+                getattr(driver, call)(*(() if call == "identify" else ("pitch",)))
+            assert repr(reply)[1:-1][:20] in str(excinfo.value)  # the reply as received
+            assert excinfo.value.exit_code == 3
+            assert (driver.counters["bad_replies"], driver.counters["resends"]) == (3, 2)
+    finally:
+        close()
+
+
+def test_an_impossible_reading_followed_by_a_good_one_is_ridden_through():
+    path, close = _fake_device([b"99999\n", b"-12.500000\n"])
+    try:
+        with TurntableDriver(path, timeout_s=0.2, retries=1) as driver:
+            assert driver.read_position("roll") == deg_to_rad(-12.5)
+            assert (driver.counters["bad_replies"], driver.counters["resends"]) == (1, 1)
+    finally:
+        close()
+
+
+def test_a_hung_up_port_is_a_device_error_naming_the_port(rig):
+    twin, driver = rig
+    assert driver.identify()["maker"] == "ARSSP-HIL"
+    twin.close()  # the device loses power: its end of the line hangs up
+    for call in (driver.interlock_state, lambda: driver.read_position("roll"), driver.stop):
+        with pytest.raises(DeviceError, match=rf"turntable on {twin.slave_path}: port lost") as excinfo:
+            call()
+        assert type(excinfo.value) is DeviceError  # not a timeout: no use waiting, no termios.error
