@@ -116,8 +116,9 @@ class AutocollimatorDriver:
             start = self._count
             self._bad_single = None
             self._send("single")
-            if not self._cond.wait_for(lambda: self._first_single_after(start) is not None or self._bad_single is not None
-                                       or self._pending is not None, self.timeout_s):
+            answered = (lambda: self._first_single_after(start) is not None or self._bad_single is not None
+                        or self._pending is not None)
+            if not self._cond.wait_for(answered, self.timeout_s):
                 raise self._timeout("no single-shot reading")
             self._raise_pending()
             if self._bad_single is not None:

@@ -69,6 +69,8 @@ def open_port(device: str, port: str, baudrate: int, timeout_s: float,
         problem = port_problem(port)
         if problem:
             raise DeviceError(f"{device}: serial port URL {port}: {problem}")
+        if port.lower().startswith("rfc2217://"):
+            del settings["write_timeout"]  # pyserial's RFC 2217 client has none (it refuses to open with one)
         try:
             return serial.serial_for_url(port, **settings)
         except (serial.SerialException, ValueError, OSError) as exc:

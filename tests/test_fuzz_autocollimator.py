@@ -130,8 +130,8 @@ arcsec = st.floats(min_value=-ACQUISITION_ARCSEC, max_value=ACQUISITION_ARCSEC)
 beyond = st.floats(ACQUISITION_ARCSEC + 0.005, 99_999.0).flatmap(lambda v: st.sampled_from([v, -v]))
 well_formed = st.builds(measurement, st.sampled_from(sorted(FORMAT.types)), st.sampled_from(sorted(FORMAT.status)),
                         arcsec, arcsec)
-impossible_number = st.one_of(beyond.map(lambda v: f"{v:+08.2f}"),                    # beyond the range
-                              arcsec.map(lambda v: f"{v:+09.3f}"), arcsec.map(lambda v: f"{abs(v):.2f}"),  # not its form
+impossible_number = st.one_of(beyond.map(lambda v: f"{v:+08.2f}"),  # beyond the range; then not the template's form:
+                              arcsec.map(lambda v: f"{v:+09.3f}"), arcsec.map(lambda v: f"{abs(v):.2f}"),
                               st.sampled_from(["-1e300", "+5000.00", "+1500.01", "1e3", "+0012.3", "+12"]))
 impossible = st.builds(lambda kind, status, x, y, swap: " ".join([str(FORMAT.types[kind]), str(status),
                                                                    *((y, x) if swap else (x, y))]),

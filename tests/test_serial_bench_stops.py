@@ -52,7 +52,8 @@ def test_an_autocollimator_losing_power_stops_the_run_naming_its_port(tmp_path, 
 
 
 def test_an_autocollimator_reading_beyond_its_range_stops_the_run(tmp_path, monkeypatch):
-    at(monkeypatch, AutocollimatorTwin, 0.5, lambda twin: setattr(twin.optics, "read", lambda *a: ("valid", 5000.0, 0.0)))
+    at(monkeypatch, AutocollimatorTwin, 0.5,
+       lambda twin: setattr(twin.optics, "read", lambda *args: ("valid", 5000.0, 0.0)))
     fault, variant = run(tmp_path)
     assert fault["kind"] == "ProtocolViolation"
     assert "'2 0 +5000.00 +0000.00'" in fault["message"] and "acquisition range; 3 in a row" in fault["message"]
