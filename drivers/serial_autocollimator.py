@@ -142,7 +142,7 @@ class AutocollimatorDriver:
     # --- samples --------------------------------------------------------------------------------
     @property
     def counter(self) -> int:
-        """Measurement lines received so far: the last sample's counter."""
+        """Readings received so far (the last sample's counter; impossible readings are no samples)."""
         with self._cond:
             self._raise_pending()
             return self._count

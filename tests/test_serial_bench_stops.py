@@ -57,7 +57,7 @@ def test_an_autocollimator_reading_beyond_its_range_stops_the_run(tmp_path, monk
     fault, variant = run(tmp_path)
     assert fault["kind"] == "ProtocolViolation"
     assert "'2 0 +5000.00 +0000.00'" in fault["message"] and "acquisition range; 3 in a row" in fault["message"]
-    assert variant["serial_counters"]["autocollimator"]["bad_readings"] == 3
+    assert variant["serial_counters"]["autocollimator"]["bad_readings"] >= 3  # more may arrive before the poll
     assert variant["turntable_end_state"] == TABLE_SAFE
 
 
