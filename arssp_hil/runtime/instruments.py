@@ -62,9 +62,12 @@ class AutocollimatorRecorder:
             self._file.flush()
 
     def close(self, t_bench_s: float) -> None:
+        """Write what is left and close the file (closed even when the last poll raises)."""
         if not self._file.closed:
-            self.poll(t_bench_s)
-            self._file.close()
+            try:
+                self.poll(t_bench_s)
+            finally:
+                self._file.close()
 
 
 class Instruments:

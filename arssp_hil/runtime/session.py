@@ -110,8 +110,14 @@ class VariantSession:
             if self.injector is not None:
                 self.result["faults_injected"] = self.injector.applied
             if self.ac_recorder is not None:
-                self.ac_recorder.close(self.loop.t_s)
-                self.result["autocollimator_samples_recorded"] = self.ac_recorder.rows
+                try:
+                    self.ac_recorder.close(self.loop.t_s)
+                except BenchError as exc:  # the autocollimator failed after the last poll
+                    self.result.setdefault("stop_errors", []).append(str(exc))
+                    if not failing:
+                        raise
+                finally:
+                    self.result["autocollimator_samples_recorded"] = self.ac_recorder.rows
             if self.backend is not None:
                 self.result["backend"] = self.backend.kind
                 self.result["amplifier_end_states"] = self.backend.amplifier_states()
