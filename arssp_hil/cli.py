@@ -57,6 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
     serve = sim_sub.add_parser("serve", help="run the virtual devices alone until Ctrl-C")
     serve.add_argument("--profile", default="vcan")
     serve.add_argument("--seed", type=int, default=0)
+    serve.add_argument("--clock", choices=("wall", "sync"), default="wall",
+                       help="wall: the devices keep the monotonic clock like hardware (default); "
+                            "sync: they advance one period per SYNC (the bench's lockstep)")
 
     devices = sub.add_parser("devices", help="devices of a profile")
     dev_sub = devices.add_subparsers(dest="devices_command", required=True, parser_class=_Parser)
@@ -188,7 +191,7 @@ def cmd_faults(args) -> int:
 def cmd_sim(args) -> int:
     from arssp_hil.sim.serve import serve
 
-    return serve(load_profile(args.profile), seed=args.seed)
+    return serve(load_profile(args.profile), seed=args.seed, clock=args.clock)
 
 
 def cmd_devices(args) -> int:

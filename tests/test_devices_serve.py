@@ -61,3 +61,52 @@ def test_sim_serve_prints_the_pty_paths_that_serial_clients_then_use(tmp_path):
     finally:
         proc.send_signal(signal.SIGINT)
         assert proc.wait(30) == 0
+
+
+def _serve(tmp_path, clock):
+    proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "sim", "serve", "--profile", "sim", "--clock", clock],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
+    banner = []
+    for line in proc.stdout:
+        banner.append(line)
+        if "serving until Ctrl-C" in line:
+            break
+    ports = dict(re.findall(r"(turntable|autocollimator): (/dev/pts/\d+)", "".join(banner)))
+    assert "autocollimator" in ports, banner
+    return proc, ports["autocollimator"]
+
+
+def _stream_lines(path, wanted, timeout_s):
+    """A plain pyserial client: ask for continuous output (`a`), read lines until `wanted` or timeout."""
+    import serial
+
+    lines = []
+    with serial.Serial(path, 115200, timeout=0.2) as port:
+        port.write(b"a\r")
+        deadline = time.monotonic() + timeout_s
+        while len(lines) < wanted and time.monotonic() < deadline:
+            line = port.readline()
+            if line.endswith(b"\n"):
+                lines.append(line.decode("ascii").split())
+        port.write(b"s\r")
+    return lines
+
+
+def test_sim_serve_wall_clock_streams_the_autocollimator_without_any_sync(tmp_path):
+    proc, path = _serve(tmp_path, "wall")
+    try:
+        lines = _stream_lines(path, 5, timeout_s=60)
+        assert len(lines) == 5
+        assert all(len(f) == 4 and f[0] == "2" for f in lines)  # type 2: continuous measurement lines
+    finally:
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(30) == 0
+
+
+def test_sim_serve_sync_clock_keeps_still_until_a_master_sends_sync(tmp_path):
+    proc, path = _serve(tmp_path, "sync")
+    try:
+        assert _stream_lines(path, 1, timeout_s=1.0) == []  # no SYNC, no virtual time, no line
+    finally:
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(30) == 0

@@ -21,7 +21,7 @@ from arssp_hil.runtime.recorder import read_cycles
 pytestmark = [pytest.mark.socketcan,
               pytest.mark.skipif(not os.path.exists("/sys/class/net/vcan0"), reason="no vcan0 here (run tools/vcan-vm)")]
 
-PAPER_SIM = ["paper-sim", "--controller", "smc-cmac", "--decoupling", "compare",
+PAPER_SIM = ["paper-sim", "--controller", "smc-cmac", "--decoupling", "compare", "--set", "devices.amplifiers.mode=cst",
              "--set", "protocols.paper-sim.duration_s=0.6", "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.6]"]
 POINTING = ["pointing-accuracy", "--set", "protocols.pointing-accuracy.axes=[pitch]",
             "--set", "protocols.pointing-accuracy.beta_deg=[-1.0,0.0,1.0]",
@@ -34,7 +34,7 @@ def served(tmp_path_factory):
     """`sim serve --profile vcan` in its own process for the whole module (its runtime dir private)."""
     runtime_dir = tmp_path_factory.mktemp("xdg")
     env = {**os.environ, "XDG_RUNTIME_DIR": str(runtime_dir)}
-    proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "sim", "serve", "--profile", "vcan"],
+    proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "sim", "serve", "--profile", "vcan", "--clock", "sync"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
                             cwd=runtime_dir)
     lines = []
@@ -87,10 +87,12 @@ def both(served, in_process, tmp_path, name, args):
 
 def test_paper_sim_external_agrees_with_in_process(served, in_process, tmp_path):
     """Two variants in one command: the served plant restarts on each start-up's NMT reset, and
-    the prescribed roll/azimuth motion reaches it (cyclic synchronous position)."""
+    the prescribed roll/azimuth motion reaches it (cyclic synchronous position); pitch in cyclic
+    synchronous torque, as off-the-shelf drives take it (pointing and tracking run voltage mode)."""
     ext, own, ext_dir, own_dir = both(served, in_process, tmp_path, "paper-sim", PAPER_SIM)
     assert [v["slug"] for v in ext["variants"]] == [v["slug"] for v in own["variants"]]
     for ve, vo in zip(ext["variants"], own["variants"]):
+        assert ve["amplifier_modes"] == {"roll": "csp", "pitch": "cst", "azimuth": "csp"}
         a, b = read_cycles(ext_dir / ve["data"]), read_cycles(own_dir / vo["data"])
         assert len(a["t_s"]) == len(b["t_s"]) == 600
         for axis in ("roll", "pitch", "azimuth"):

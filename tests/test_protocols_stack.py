@@ -4,6 +4,7 @@ import json
 
 import can
 import numpy as np
+import pytest
 
 from arssp_hil.cli import main
 from arssp_hil.runtime.recorder import read_cycles
@@ -98,3 +99,23 @@ def test_tracking_compare_through_the_stack(tmp_path):
     assert np.max(np.abs(c["base_roll_rad"])) > np.radians(1.5)  # the turntable excited the base
     err = np.degrees(np.abs(c["theta_pitch_rad"] - c["ref_pitch_rad"]))[c["t_s"] > 1.0]
     assert err.max() < 0.3
+
+
+def test_paper_sim_in_cyclic_synchronous_torque_matches_voltage_mode(tmp_path):
+    """Off-the-shelf drives take torque (CST): the bench turns the law's voltage into the torque the
+    motor model gives at the measured rate, so the run reproduces voltage mode but for the drive's
+    ‰ torque steps and its rated-torque clip (counted) during the pitch step."""
+    args = ["paper-sim", "--controller", "smc-cmac", "--decoupling", "on", "--set", "protocols.paper-sim.duration_s=0.6",
+            "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.6]"]
+    v_dir, volt = run(tmp_path, "voltage", *args)
+    t_dir, cst = run(tmp_path, "cst", *args, "--set", "devices.amplifiers.mode=cst")
+    assert cst["exit_code"] == volt["exit_code"] == 0
+    assert cst["variants"][0]["amplifier_modes"] == {"roll": "csp", "pitch": "cst", "azimuth": "csp"}
+    assert volt["variants"][0]["amplifier_modes"] == {"roll": "csp", "pitch": "voltage", "azimuth": "csp"}
+    assert cst["variants"][0]["can_counters"]["torque_clips"] > 0
+    a = read_cycles(v_dir / volt["variants"][0]["data"])
+    b = read_cycles(t_dir / cst["variants"][0]["data"])
+    assert np.max(np.abs(a["theta_pitch_rad"] - b["theta_pitch_rad"])) < np.radians(0.05)
+    assert np.max(np.abs(a["theta_roll_rad"] - b["theta_roll_rad"])) < 1e-6  # CSP either way
+    for mv, mc in zip(volt["measurements"], cst["measurements"], strict=True):
+        assert mc["value"] == pytest.approx(mv["value"], rel=0.05, abs=0.002), mv["name"]

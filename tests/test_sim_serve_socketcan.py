@@ -20,7 +20,7 @@ pytestmark = [pytest.mark.socketcan,
 
 @pytest.fixture
 def served(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "sim", "serve", "--profile", "vcan"],
+    proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "sim", "serve", "--profile", "vcan", "--clock", "sync"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
     lines = []  # the banner: under emulation the serve process's imports alone can take a minute
     for line in proc.stdout:
@@ -66,3 +66,43 @@ def test_second_process_sees_heartbeats_and_board_frames(served):
     assert len(boards) == 3
     for decoded in boards.values():
         assert len(decoded) >= 3  # rate, angle, counter and status signals decoded from our DBC
+
+
+def test_wall_clock_devices_answer_a_master_that_waits_for_heartbeats_before_any_sync():
+    """`sim serve` (default `--clock wall`): a plain canopen master that, like canopen's BaseNode402
+    examples, waits for each node's heartbeat before it starts SYNC hears them (no SYNC is ever
+    sent here), and a plain pyserial client gets the autocollimator's continuous stream."""
+    import re
+
+    import serial
+
+    proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "sim", "serve", "--profile", "vcan"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    network = canopen.Network()
+    try:
+        banner = []
+        for line in proc.stdout:
+            banner.append(line)
+            if "serving until Ctrl-C" in line:
+                break
+        assert "clock wall" in banner[0], banner
+        network.connect(interface="socketcan", channel="vcan0")
+        for node_id in (1, 2, 3):
+            node = network.add_node(node_id, str(wire_file("amplifier.eds")))
+            node.sdo[0x1017].raw = 100  # heartbeat producer on (off in the EDS), by SDO
+            assert node.nmt.wait_for_heartbeat(timeout=60) == "PRE-OPERATIONAL"
+        path = re.search(r"autocollimator: (/dev/pts/\d+)", "".join(banner)).group(1)
+        lines = []
+        with serial.Serial(path, 115200, timeout=0.5) as port:
+            port.write(b"a\r")
+            deadline = time.monotonic() + 120
+            while len(lines) < 5 and time.monotonic() < deadline:
+                line = port.readline()
+                if line.endswith(b"\n"):
+                    lines.append(line.split())
+            port.write(b"s\r")
+        assert len(lines) == 5 and all(f[0] == b"2" for f in lines)
+    finally:
+        network.disconnect()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(120) == 0

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from arssp_hil import AXES
+from arssp_hil.drivers import can_cia402 as cia402
 from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.errors import BenchError, DeviceTimeout
 from arssp_hil.runtime.bare_io import BareIO
@@ -140,6 +141,13 @@ class Backend:
     def counters(self) -> dict:
         """The bench's CAN counters: frames, violations, counter jumps, missed cycles, overruns."""
         return dict(self.can.counters) if self.can is not None else {}
+
+    def amplifier_modes(self) -> dict:
+        """Each amplifier's mode of operation by axis: voltage, cst or csp (none without CAN)."""
+        if self.can is None:
+            return {}
+        names = {code: name for name, code in cia402.MODES.items()}
+        return {axis: names[mode] for axis, mode in zip(AXES, self.can.modes)}
 
     def close(self) -> None:
         """Close the drivers (CAN channels, CAN log, serial ports). Idempotent."""

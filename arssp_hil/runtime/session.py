@@ -91,17 +91,22 @@ class VariantSession:
         return False
 
     def _close(self, failing: bool):
-        """Stop and close everything. While another error is on its way out, a device that also
-        fails to stop is recorded (`stop_errors`) rather than allowed to replace the cause."""
+        """Stop and close everything, every step tried. While another error is on its way out, a
+        device that also fails to stop is recorded (`stop_errors`) rather than allowed to replace
+        the cause; otherwise the first such failure is raised once everything is closed."""
+        errors = []
+
+        def attempt(action):
+            try:
+                action()
+            except BenchError as exc:
+                self.result.setdefault("stop_errors", []).append(str(exc))
+                log.error("while stopping: %s", exc)
+                errors.append(exc)
+
         try:
             if self.backend is not None:
-                self.backend.safe_stop()
-        except BenchError as exc:
-            self.result.setdefault("stop_errors", []).append(str(exc))
-            log.error("while stopping: %s", exc)
-            if not failing:
-                raise
-        finally:
+                attempt(self.backend.safe_stop)
             if self.loop is not None:
                 self.loop.pacer.stop()
                 stats = self.loop.pacer.stats()
@@ -109,23 +114,24 @@ class VariantSession:
                                        "cycles": self.loop.completed}
             if self.injector is not None:
                 self.result["faults_injected"] = self.injector.applied
-            if self.ac_recorder is not None:
-                try:
-                    self.ac_recorder.close(self.loop.t_s)
-                except BenchError as exc:  # the autocollimator failed after the last poll
-                    self.result.setdefault("stop_errors", []).append(str(exc))
-                    if not failing:
-                        raise
-                finally:
-                    self.result["autocollimator_samples_recorded"] = self.ac_recorder.rows
+            if self.ac_recorder is not None:  # its last poll may meet an autocollimator error
+                attempt(lambda: self.ac_recorder.close(self.loop.t_s))
+                self.result["autocollimator_samples_recorded"] = self.ac_recorder.rows
             if self.backend is not None:
                 self.result["backend"] = self.backend.kind
+                self.result["amplifier_modes"] = self.backend.amplifier_modes()
                 self.result["amplifier_end_states"] = self.backend.amplifier_states()
                 self.result["can_counters"] = self.backend.counters()
                 if self.instruments is not None:
                     self.result["turntable_end_state"] = self.instruments.end_state()
                     self.result["serial_counters"] = self.instruments.counters()
-                self.backend.close()
-                self.result["can_log"] = self.backend.can_log_name
-            self.recorder.close()
-            self.result["cycles_recorded"] = self.recorder.rows
+        finally:
+            try:
+                if self.backend is not None:
+                    self.backend.close()
+                    self.result["can_log"] = self.backend.can_log_name
+            finally:
+                self.recorder.close()
+                self.result["cycles_recorded"] = self.recorder.rows
+        if errors and not failing:
+            raise errors[0]

@@ -54,10 +54,11 @@ class VirtualBench:
 
     `plant` is the `Plant` (the simulated truth), `stepped` what the cycle I/O steps; `prescribed`
     (axis index → t_s -> (θ, θ', θ'')) makes axes follow a given motion; `rig` is the `CanRig`
-    with `can=True`, else None. `turntable` and `autocollimator` are the serial twins (ptys).
+    with `can=True`, else None, keeping `clock` time (`sync`: SYNC-counted, the bench's lockstep;
+    `wall`: the monotonic clock, like hardware). `turntable` and `autocollimator` are the serial twins (ptys).
     """
 
-    def __init__(self, data: dict, seed: int = 0, *, can: bool = True, prescribed=None):
+    def __init__(self, data: dict, seed: int = 0, *, can: bool = True, prescribed=None, clock: str = "sync"):
         self.data, self.seed = data, seed
         self._prescribed = prescribed
         dev = data["devices"]
@@ -73,7 +74,7 @@ class VirtualBench:
             if can:
                 from .can_rig import CanRig
 
-                self.rig = CanRig(data, self.stepped, seed=seed)
+                self.rig = CanRig(data, self.stepped, seed=seed, clock=clock)
                 self.rig.on_reset = self.restart
                 self.rig.start()
         except BaseException:

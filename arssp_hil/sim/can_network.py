@@ -3,7 +3,8 @@
 canopen's `NmtSlave` sends heartbeats with `Network.send_periodic`, a wall-clock timer thread. The
 twins have no wall clock (SPEC §5): here `send_periodic` returns a task that `tick()` fires every
 `round(period / dt_s)` SYNCs, so a 100 ms heartbeat at 1 kHz goes out every 100th SYNC whatever the
-host's speed. `tick()` is called once per actuators SYNC by `CanRig`.
+host's speed. `tick()` is called once per period by `CanRig`: per actuators SYNC, or on the monotonic
+clock when the rig keeps wall time (then the tasks' periods are wall-clock periods).
 """
 
 from arssp_hil.drivers.can_channel import CanChannel, CanopenNetwork
@@ -28,10 +29,18 @@ class _CycleTask:
 class VirtualTimeNetwork(CanopenNetwork):
     """`CanopenNetwork` whose `send_periodic` counts SYNCs instead of seconds."""
 
-    def __init__(self, channel: CanChannel, dt_s: float):
+    def __init__(self, channel: CanChannel, dt_s: float, lock=None):
         super().__init__(channel)
         self.dt_s = dt_s
         self.tasks: list[_CycleTask] = []
+        self._lock = lock  # held while the nodes handle a frame (the wall-clock rig's ticker holds it too)
+
+    def notify(self, can_id: int, data, timestamp: float) -> None:
+        if self._lock is None:
+            super().notify(can_id, data, timestamp)
+        else:
+            with self._lock:
+                super().notify(can_id, data, timestamp)
 
     def send_periodic(self, can_id: int, data, period: float, remote: bool = False) -> _CycleTask:
         task = _CycleTask(self, can_id, data, max(1, round(period / self.dt_s)))

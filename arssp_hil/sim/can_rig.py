@@ -13,6 +13,14 @@ condition variable until cycle k's sample exists, then answer from it; so the re
 whatever order the two receive threads run in. The rig counts SYNCs itself; its time is the SYNC
 count (heartbeats every `heartbeat_ms / sample_time_s` SYNCs), never the wall clock.
 
+That is `clock="sync"`, the bench's lockstep: nothing moves until a master sends SYNC. With
+`clock="wall"` the devices keep time like hardware (`arssp-hil sim serve --clock wall`): a thread
+runs one period every `sample_time_s` of the monotonic clock — RPDOs applied and the drive monitors
+(RPDO timeout, heartbeat consumer) counted at each tick, the plant and the serial twins advanced,
+heartbeats sent — whether or not SYNCs come; a SYNC then only samples: the amplifiers send the
+TPDO1s of the last tick and the boards the plant's latest state. Everything the ticker does runs
+under the rig's lock, which also serializes the nodes' SDO and NMT handling (`VirtualTimeNetwork`).
+
 NMT reset node / reset communication of any of its nodes (every bench start-up sends it) restarts
 the rig when `on_reset` is set: the plant `on_reset()` returns, the SYNC count from zero, the
 boards' noise re-seeded — a served rig then starts each run as an in-process one does.
@@ -23,6 +31,7 @@ delay and bus-off on the twins' side of a channel (`can_faults`), applied by rig
 
 import logging
 import threading
+import time
 
 import numpy as np
 
@@ -51,8 +60,12 @@ class CanRig:
 
     PLANT_WAIT_S = 1.0  # a board gives up on a cycle whose actuators SYNC never came
 
-    def __init__(self, data: dict, plant, *, seed: int = 0):
-        self.data, self.plant, self.seed = data, plant, seed
+    WALL_MAX_LAG_PERIODS = 50  # wall clock: further behind than this, the rig skips ahead (counted)
+
+    def __init__(self, data: dict, plant, *, seed: int = 0, clock: str = "sync"):
+        if clock not in ("sync", "wall"):
+            raise ValueError(f"CanRig clock {clock!r}: expected 'sync' or 'wall'")
+        self.data, self.plant, self.seed, self.clock = data, plant, seed, clock
         self.dt_s = float(data["sample_time_s"])
         self.cycle = 0
         self._sensor_cycle = 0
@@ -66,6 +79,10 @@ class CanRig:
         self._prescribing: set[int] = set()  # axes whose plant.prescribed entry the rig set
         self.on_reset = None  # () -> the plant to step from now on, called on NMT reset (sim/bench.py)
         self.restarts = 0
+        self._ticker: threading.Thread | None = None
+        self._stop_ticker = threading.Event()
+        self._latest_tpdos: list = []  # wall clock: each amplifier's TPDO1 of the last tick, sent on SYNC
+        self.wall_periods_skipped = 0
 
     def start(self) -> "CanRig":
         """Open the twins' side of both channels and power the devices on (boot-up messages)."""
@@ -81,7 +98,7 @@ class CanRig:
                                  int(sen["bitrate"])).open()
             self.channels.append(sensors)
         self._sensors = sensors
-        self.network = VirtualTimeNetwork(actuators, self.dt_s)
+        self.network = VirtualTimeNetwork(actuators, self.dt_s, lock=self._cond if self.clock == "wall" else None)
         motors = self.data["plant"]["motors"]
         for axis in AXES:
             self.amplifiers[axis] = VirtualAmplifier(
@@ -92,6 +109,9 @@ class CanRig:
         sensors.subscribe(SYNC_COB_ID, self._on_sensors_sync)
         for amp in self.amplifiers.values():
             amp.boot()
+        if self.clock == "wall":
+            self._ticker = threading.Thread(target=self._run_wall_clock, name="CanRig wall clock", daemon=True)
+            self._ticker.start()
         return self
 
     def _new_boards(self) -> None:
@@ -119,6 +139,9 @@ class CanRig:
 
     def stop(self) -> None:
         """Close the twins' channels (joins their receive threads). Idempotent."""
+        self._stop_ticker.set()
+        if self._ticker is not None:
+            self._ticker.join()
         with self._cond:
             channels, self.channels = self.channels, []
             self._cond.notify_all()
@@ -158,6 +181,19 @@ class CanRig:
         self.network.send_message(*frame)
 
     def _on_actuators_sync(self, msg) -> None:
+        if self.clock == "sync":
+            self._advance(lambda cycle, frame: self.links["actuators"].transmit(cycle, self._send_pdo, frame))
+            self.network.tick()
+            return
+        with self._cond:  # wall clock: the TPDO1s of the last tick, sampled at this SYNC
+            cycle, frames = self.cycle, list(self._latest_tpdos)
+        for frame in frames:
+            self.links["actuators"].transmit(cycle, self._send_pdo, frame)
+
+    def _advance(self, send) -> None:
+        """One control period: every amplifier applies its last RPDO and runs its monitors, the
+        plant steps once, the new state is the cycle's sample, each amplifier's TPDO1 goes to
+        `send(cycle, frame)`."""
         amps = list(self.amplifiers.values())
         plant = self.plant
         t_s, theta, rate = float(plant.t_s), plant.theta, plant.theta_dot
@@ -179,18 +215,37 @@ class CanRig:
             self._samples[self.cycle] = sample
             self._samples.pop(self.cycle - _KEEP_SAMPLES, None)
             self._cond.notify_all()
-        link = self.links["actuators"]
-        link.release(self.cycle)
+        self.links["actuators"].release(self.cycle)
         cycle = self.cycle
         for amp, i_A in zip(amps, current_A):
-            amp.end_cycle(float(i_A), send=lambda frame: link.transmit(cycle, self._send_pdo, frame))
-        self.network.tick()
+            amp.end_cycle(float(i_A), send=lambda frame: send(cycle, frame))
+
+    def _run_wall_clock(self) -> None:
+        """`clock="wall"`: a period every `dt_s` of the monotonic clock (absolute deadlines; when
+        more than `WALL_MAX_LAG_PERIODS` behind, the missed periods are skipped and counted)."""
+        deadline = time.monotonic()
+        while not self._stop_ticker.is_set():
+            deadline += self.dt_s
+            lag = time.monotonic() - deadline
+            if lag > self.WALL_MAX_LAG_PERIODS * self.dt_s:
+                skipped = int(lag / self.dt_s)
+                self.wall_periods_skipped += skipped
+                deadline += skipped * self.dt_s
+            elif lag < 0:
+                self._stop_ticker.wait(-lag)
+            frames = []
+            with self._cond:
+                self._advance(lambda cycle, frame: frames.append(frame))
+                self._latest_tpdos = frames
+                self.network.tick()
 
     def _on_sensors_sync(self, msg) -> None:
         self._sensor_cycle += 1
         k = self._sensor_cycle
         counter = msg.data[0] if len(msg.data) else (k - 1) % 240 + 1
         with self._cond:
+            if self.clock == "wall":  # the boards sample the plant's state now (after its first tick)
+                k = max(self.cycle, 1)
             if not self._cond.wait_for(lambda: k in self._samples or not self.channels,
                                        timeout=self.PLANT_WAIT_S):
                 log.warning("sensor boards: no plant sample for cycle %d within %s s", k,

@@ -2,9 +2,12 @@
 
 The plant, the three virtual amplifiers and three sensor boards (on the profile's CAN channels, e.g.
 SocketCAN vcan0/vcan1 with the `vcan` profile) and the turntable and autocollimator twins on ptys.
-The plant advances one step per actuators SYNC, so nothing moves until a bench (or any CANopen
-master) sends SYNC; an NMT reset communication from the master starts the devices afresh (a new plant
-at rest, `sim/bench.py`). The CAN channels and pty paths are printed and written to
+`--clock wall` (the default, what hardware does): the devices keep the monotonic clock — heartbeats,
+timeouts, the plant, the turntable and the autocollimator's 25 Hz stream run at the profile's period
+whether or not a master sends SYNC. `--clock sync`: the plant advances one step per actuators SYNC
+and nothing moves until a master sends one — the bench's lockstep across processes (deterministic,
+as in process). Either way an NMT reset communication from the master starts the devices afresh (a
+new plant at rest, `sim/bench.py`). The CAN channels and pty paths are printed and written to
 `serve_state_path()` so that a profile with `port: auto` finds the ptys.
 """
 
@@ -25,15 +28,15 @@ def serve_state_path() -> Path:
     return Path(os.environ.get("XDG_RUNTIME_DIR") or tempfile.gettempdir()) / "arssp-hil-serve.json"
 
 
-def serve(profile, seed: int = 0) -> int:
+def serve(profile, seed: int = 0, clock: str = "wall") -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    with VirtualBench(profile.data, seed) as bench:
+    with VirtualBench(profile.data, seed, clock=clock) as bench:
         d = bench.describe()
         state = serve_state_path()
         state.write_text(json.dumps({"pid": os.getpid(), "profile": profile.name, **d}))
-        print(f"arssp-hil sim serve: profile {profile.name}", flush=True)
+        print(f"arssp-hil sim serve: profile {profile.name}, clock {clock}", flush=True)
         for role, where in d["can"].items():
             print(f"  CAN {role}: {where}", flush=True)
         print(f"  amplifiers: node IDs {d['amplifier_node_ids']}", flush=True)
