@@ -40,7 +40,8 @@ def run(tmp_path, name, *args):
 
 def test_paper_sim_on_external_devices_matches_the_in_process_bench(devices, tmp_path):
     bench, sets = devices
-    args = ["paper-sim", "--controller", "smc-cmac", "--decoupling", "compare", *SHORT_PAPER_SIM]
+    args = ["paper-sim", "--controller", "smc-cmac", "--decoupling", "compare", "--set", "devices.amplifiers.mode=cst",
+            *SHORT_PAPER_SIM]
     ext_dir, ext = run(tmp_path, "external", *args, *sets)
     own_dir, own = run(tmp_path, "in-process", *args)
     assert ext["backend"] == "external" and own["backend"] == "virtual"

@@ -2,9 +2,8 @@
 in one process, `arssp-hil run … --profile vcan` in another, over SocketCAN vcan0/vcan1 and ptys —
 and the same run on the in-process bench (`sim` profile), which it must agree with.
 
-Kept short: the VM emulates its CPU, and one simulated second takes about a minute there. The three
-in-process reference runs start together when the module starts and run beside the external ones
-(the VM has the host's two cores), so the module costs about the external runs' time.
+Kept short: the VM emulates its CPU, and one simulated second takes about a minute there. Each
+in-process reference run goes beside its external run (the VM has the host's two cores).
 """
 
 import json
@@ -65,31 +64,25 @@ def finish(started):
     return record
 
 
-@pytest.fixture(scope="module")
-def in_process(tmp_path_factory):
-    """The in-process reference run of each protocol (`sim` profile), started at once in the background."""
-    root = tmp_path_factory.mktemp("in-process")
-    runs = {name: start(dict(os.environ), root / name, "sim", args)
-            for name, args in (("paper-sim", PAPER_SIM), ("pointing", POINTING), ("tracking", TRACKING))}
-    yield runs
-    for proc, _ in runs.values():
-        proc.kill()
-        proc.wait()
-
-
-def both(served, in_process, tmp_path, name, args):
-    """The protocol on the external backend, and its in-process reference: (records, run dirs)."""
-    ext = finish(start(served, tmp_path / "external", "vcan", args))
-    own = finish(in_process[name])
+def both(served, tmp_path, args):
+    """The protocol on the external backend and, beside it, on the in-process bench: (records, run dirs)."""
+    runs = [start(served, tmp_path / "external", "vcan", args), start(dict(os.environ), tmp_path / "in-process", "sim", args)]
+    try:
+        ext, own = (finish(r) for r in runs)
+    finally:
+        for proc, _ in runs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
     assert ext["backend"] == "external" and own["backend"] == "virtual"
-    return ext, own, tmp_path / "external", in_process[name][1]
+    return ext, own, tmp_path / "external", tmp_path / "in-process"
 
 
-def test_paper_sim_external_agrees_with_in_process(served, in_process, tmp_path):
+def test_paper_sim_external_agrees_with_in_process(served, tmp_path):
     """Two variants in one command: the served plant restarts on each start-up's NMT reset, and
     the prescribed roll/azimuth motion reaches it (cyclic synchronous position); pitch in cyclic
     synchronous torque, as off-the-shelf drives take it (pointing and tracking run voltage mode)."""
-    ext, own, ext_dir, own_dir = both(served, in_process, tmp_path, "paper-sim", PAPER_SIM)
+    ext, own, ext_dir, own_dir = both(served, tmp_path, PAPER_SIM)
     assert [v["slug"] for v in ext["variants"]] == [v["slug"] for v in own["variants"]]
     for ve, vo in zip(ext["variants"], own["variants"]):
         assert ve["amplifier_modes"] == {"roll": "csp", "pitch": "cst", "azimuth": "csp"}
@@ -104,8 +97,8 @@ def test_paper_sim_external_agrees_with_in_process(served, in_process, tmp_path)
             assert me["value"] == pytest.approx(mo["value"], rel=1e-6, abs=1e-12), me["name"]
 
 
-def test_pointing_external_agrees_with_in_process(served, in_process, tmp_path):
-    ext, own, _, _ = both(served, in_process, tmp_path, "pointing", POINTING)
+def test_pointing_external_agrees_with_in_process(served, tmp_path):
+    ext, own, _, _ = both(served, tmp_path, POINTING)
     steps_e, steps_o = ext["variants"][0]["steps"], own["variants"][0]["steps"]
     assert [(s["axis"], s["beta_deg"]) for s in steps_e] == [("pitch", -1.0), ("pitch", 0.0), ("pitch", 1.0)]
     for se, so in zip(steps_e, steps_o):
@@ -114,8 +107,8 @@ def test_pointing_external_agrees_with_in_process(served, in_process, tmp_path):
         assert abs(se["error_arcsec"] - so["error_arcsec"]) <= 3 * sigma_mean + 0.01, (se, so)
 
 
-def test_tracking_external_agrees_with_in_process(served, in_process, tmp_path):
-    ext, own, _, _ = both(served, in_process, tmp_path, "tracking", TRACKING)
+def test_tracking_external_agrees_with_in_process(served, tmp_path):
+    ext, own, _, _ = both(served, tmp_path, TRACKING)
     for me, mo in zip(ext["measurements"], own["measurements"]):
         assert me["name"] == mo["name"]
         assert me["value"] == pytest.approx(mo["value"], rel=0.05, abs=1e-4), me["name"]

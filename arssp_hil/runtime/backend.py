@@ -105,9 +105,6 @@ class Backend:
         """The twins fault injection acts on: `can`, `turntable`, `autocollimator` (None: absent)."""
         return {"can": None, "turntable": None, "autocollimator": None}
 
-    def _open_instruments(self, data: dict, ports: dict) -> None:
-        self.instruments = Instruments(data, ports)
-
     def _open_can(self, opts, can_log_path: Path, frame_timeout_s: float, strict: bool, prescribed) -> None:
         csp_axes = tuple(AXES[j] for j in sorted(prescribed or {}))
         self.can = BenchCan(opts.profile.data, log_path=can_log_path, csp_axes=csp_axes).open()
@@ -156,12 +153,6 @@ class Backend:
         if self.instruments is not None:
             self.instruments.close()
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
 
 class _InProcess(Backend):
     """A backend whose devices are the twins of a `VirtualBench` in this process."""
@@ -184,8 +175,8 @@ class _InProcess(Backend):
         data = opts.profile.data
         self.sim = VirtualBench(data, opts.seed, can=can, prescribed=prescribed)
         if instruments:
-            self._open_instruments(data, {"turntable": self.sim.turntable.slave_path,
-                                          "autocollimator": self.sim.autocollimator.slave_path})
+            self.instruments = Instruments(data, {"turntable": self.sim.turntable.slave_path,
+                                                  "autocollimator": self.sim.autocollimator.slave_path})
 
     def close(self) -> None:
         try:
@@ -246,7 +237,7 @@ class ExternalBackend(Backend):
         ports = require_present(data, serial=instruments)
         try:
             if instruments:
-                self._open_instruments(data, ports)
+                self.instruments = Instruments(data, ports)
             self._open_can(opts, can_log_path, self.FRAME_TIMEOUT_S, strict=True, prescribed=prescribed)
         except BaseException:
             self.close()

@@ -58,7 +58,8 @@ class CanRig:
     `theta_dot`, `prescribed`, `current_A`, `encoder_angles()`, `gyro_rates()`: a `Plant` or a
     wrapper forwarding those); `seed` seeds the boards' noise."""
 
-    PLANT_WAIT_S = 1.0  # a board gives up on a cycle whose actuators SYNC never came
+    PLANT_WAIT_S = 30.0  # a board gives up on a cycle whose actuators SYNC never came (a starved
+    # host, e.g. a served rig in the emulated VM, can take seconds: answering late beats never)
 
     WALL_MAX_LAG_PERIODS = 50  # wall clock: further behind than this, the rig skips ahead (counted)
 
