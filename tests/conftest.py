@@ -3,11 +3,13 @@ pattern): python-can `virtual` always, SocketCAN vcan0/vcan1 where /sys/class/ne
 (marked `socketcan`; tools/vcan-vm runs them inside a VM)."""
 
 import copy
+import json
 import uuid
 from pathlib import Path
 
 import pytest
 
+from arssp_hil.cli import main
 from arssp_hil.profile import load_profile
 
 HAVE_VCAN = Path("/sys/class/net/vcan0").exists() and Path("/sys/class/net/vcan1").exists()
@@ -49,3 +51,12 @@ def no_can_threads_left():
     yield
     alive = [t.name for t in threading.enumerate() if t.name.startswith("Notifier for bus")]
     assert not alive, f"Notifier threads left running: {alive}"
+
+
+def run_cli(tmp_path, name, *args):
+    """`arssp-hil run ARGS --quiet --out tmp_path/name`: (run dir, record); the exit code is the record's."""
+    out = tmp_path / name
+    code = main(["run", *args, "--quiet", "--out", str(out)])
+    record = json.loads((out / "record.json").read_text())
+    assert code == record["exit_code"]
+    return out, record

@@ -3,17 +3,16 @@
 reaches them only through the profile's channels and ports. The same checks run across processes
 over SocketCAN in tests/test_external_backend_socketcan.py."""
 
-import json
 import uuid
 
 import numpy as np
 import pytest
 
-from arssp_hil.cli import main
 from arssp_hil.profile import load_profile
 from arssp_hil.runtime.backend import ExternalBackend
 from arssp_hil.runtime.recorder import read_cycles
 from arssp_hil.sim.bench import VirtualBench
+from conftest import run_cli as run
 
 SHORT_PAPER_SIM = ["--set", "protocols.paper-sim.duration_s=0.6", "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.6]"]
 
@@ -28,14 +27,6 @@ def devices():
                  f"devices.autocollimator.port={bench.autocollimator.slave_path}"]
         sets = [item for pair in (("--set", s) for s in ["backend=external", *channels, *ports]) for item in pair]
         yield bench, sets
-
-
-def run(tmp_path, name, *args):
-    out = tmp_path / name
-    code = main(["run", *args, "--quiet", "--out", str(out)])
-    record = json.loads((out / "record.json").read_text())
-    assert code == record["exit_code"]
-    return out, record
 
 
 def test_paper_sim_on_external_devices_matches_the_in_process_bench(devices, tmp_path):

@@ -1,21 +1,11 @@
 """End to end through the CLI on the `sim` profile's full virtual stack (virtual CAN + pty serial)."""
 
-import json
-
 import can
 import numpy as np
 import pytest
 
-from arssp_hil.cli import main
 from arssp_hil.runtime.recorder import read_cycles
-
-
-def run(tmp_path, name, *args):
-    out = tmp_path / name
-    code = main(["run", *args, "--quiet", "--out", str(out)])
-    record = json.loads((out / "record.json").read_text())
-    assert code == record["exit_code"]
-    return out, record
+from conftest import run_cli as run
 
 
 def test_paper_sim_full_stack_agrees_with_bare_model(tmp_path):
