@@ -49,6 +49,8 @@ RATED_PERMILLE = 1000          # 0x6071 full scale: ±1000 ‰ = ±0x6076
 _INT32 = 2**31 - 1
 
 # mode of operation -> (RPDO1 objects, TPDO1 objects), each mapped whole (sub-index 0)
+ZERO_DEMAND = {cia402.MODE_VOLTAGE: 0x2000, cia402.MODE_CYCLIC_SYNC_TORQUE: 0x6071}  # target objects
+
 PDO_MAPPINGS = {
     cia402.MODE_VOLTAGE: ((0x6040, 0x2000), (0x6041, 0x2001)),            # controlword, mV
     cia402.MODE_CYCLIC_SYNC_TORQUE: ((0x6040, 0x6071), (0x6041, 0x2001)),  # controlword, ‰
@@ -239,8 +241,15 @@ class AmplifierDriver:
         self._command(cia402.CW_FAULT_RESET, cia402.SWITCH_ON_DISABLED)
 
     def enable(self) -> None:
-        """CiA 402 up to OPERATION ENABLED (fault reset first if faulted), each step confirmed."""
+        """CiA 402 up to OPERATION ENABLED (fault reset first if faulted), each step confirmed.
+
+        In voltage and torque mode the demand is zeroed by SDO first: a drive keeps its last target
+        through an NMT reset communication (an application object), and would otherwise apply the
+        previous run's last demand from the moment it is enabled until the first RPDO arrives. (A
+        CSP drive holds its actual position on enabling.)"""
         self.cyclic_controlword = cia402.CW_ENABLE_OPERATION
+        if self.mode in ZERO_DEMAND:
+            self._sdo(ZERO_DEMAND[self.mode], value=0)
         if self.state() in (cia402.FAULT, cia402.FAULT_REACTION_ACTIVE):
             self.fault_reset()
         if self.state() != cia402.SWITCH_ON_DISABLED:

@@ -127,6 +127,19 @@ def test_the_voltage_sent_after_cycle_k_is_applied_at_sync_k_plus_1_in_millivolt
     assert [a.applied_V for a in rig.amplifiers.values()] == [1.235, -2.0, 0.0]
 
 
+def test_a_second_start_up_begins_at_zero_volts_not_at_the_last_run_s_demand(can_profile, bench, rig):
+    """A drive keeps its target through NMT reset communication: the next bench's start-up zeroes
+    it by SDO, so its first period is 0 V whatever the previous run last sent."""
+    run(bench, 2, u_V=(3.0, -4.0, 5.0))
+    bench.quick_stop()
+    bench.close()
+    with BenchCan(can_profile) as second:
+        second.start()
+        assert [a.target_mV for a in rig.amplifiers.values()] == [0, 0, 0]
+        run(second, 1, u_V=None)
+        assert [a.applied_V for a in rig.amplifiers.values()] == [0.0, 0.0, 0.0]
+
+
 def test_voltage_beyond_the_limit_is_clamped_and_flagged_in_the_statusword(bench, rig):
     run(bench, 1, u_V=(30.0, 0.0, 0.0))
     sample = run(bench, 1)
