@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import sys
 import traceback
-from datetime import datetime, timezone
 from pathlib import Path
 
 from arssp_hil.errors import BenchError, ProfileError, UsageError
@@ -40,7 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--rt-priority", type=int, default=None, metavar="N",
                      help="realtime pacing: run the loop under SCHED_FIFO priority N where permitted")
     run.add_argument("--cpu", type=int, default=None, metavar="N", help="realtime pacing: pin the loop to CPU N")
-    run.add_argument("--out", type=Path, default=None, help="run directory (default runs/<UTC time>-<protocol>)")
+    run.add_argument("--out", default=None, help="run directory, new or empty (default runs/<UTC time>-<protocol>-<suffix>)")
+    run.add_argument("--force", action="store_true", help="--out names a non-empty directory: clear it first")
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a profile field, e.g. --set axes.pitch.voltage_limit_V=12")
@@ -87,34 +87,30 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def default_run_dir(protocol: str) -> Path:
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    return Path("runs") / f"{stamp}-{protocol}"
-
-
 def cmd_run(args) -> int:
     from arssp_hil.progress import make_progress
     from arssp_hil.protocols.runner import RunOptions, protocol_module, run
     from arssp_hil.report import render
 
     from arssp_hil.runtime.faults import check_applicable, schedule_from
+    from arssp_hil.runtime.rundir import RunDir
 
     protocol_module(args.protocol)
     profile = load_profile(args.profile, args.overrides)
     faults = schedule_from(profile.data["faults"], args.faults)
     check_applicable(faults, "bare" if args.bare else profile.data["backend"],
                      has_instruments=args.protocol != "paper-sim")
-    out = args.out or default_run_dir(args.protocol)
-    opts = RunOptions(protocol=args.protocol, profile=profile, out_dir=out, controller=args.controller,
-                      decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,
-                      faults=faults, rt_priority=args.rt_priority, cpu=args.cpu)
-    progress = make_progress(args.quiet)
-    try:
-        record = run(opts, progress)
-    finally:
-        progress.close()
-    render(out)
-    print_verdict(record, out)
+    with RunDir.claim(args.out, args.protocol, args.force) as out:
+        opts = RunOptions(protocol=args.protocol, profile=profile, out_dir=out, controller=args.controller,
+                          decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,
+                          faults=faults, rt_priority=args.rt_priority, cpu=args.cpu)
+        progress = make_progress(args.quiet)
+        try:
+            record = run(opts, progress)
+        finally:
+            progress.close()
+        render(out)
+        print_verdict(record, out)
     for fault in record["faults"]:
         print(f"arssp-hil: stopped: {fault['message']} (motors stopped; data in {out})", file=sys.stderr)
     return record["exit_code"]
