@@ -109,10 +109,19 @@ def cmd_run(args) -> int:
             record = run(opts, progress)
         finally:
             progress.close()
-        render(out)
-        print_verdict(record, out)
+        try:
+            render(out)
+        except BenchError as exc:
+            unrendered = exc
+        else:
+            unrendered = None
+            print_verdict(record, out)
     for fault in record["faults"]:
         print(f"arssp-hil: stopped: {fault['message']} (motors stopped; data in {out})", file=sys.stderr)
+    if unrendered is not None:  # the run is over and recorded; its reports could not be written
+        print(f"arssp-hil: stopped: reports not written: {unrendered} (record and data in {out})",
+              file=sys.stderr)
+        return 3
     return record["exit_code"]
 
 

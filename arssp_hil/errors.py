@@ -43,3 +43,13 @@ class ProtocolViolation(DeviceError):
 
 class SafetyTrip(BenchError):
     """The safety supervisor stopped the run (limit, voltage, deadline, interlock, signal)."""
+
+
+class StorageError(BenchError):
+    """The run's output could not be written once the run had started (disk full, output gone
+    unwritable): the message names the path; motors stopped, what was written stays (exit 3)."""
+
+
+def storage_error(path, exc: OSError, what: str = "cannot write") -> StorageError:
+    """A StorageError naming `path` and the OS's reason."""
+    return StorageError(f"{path}: {what} ({exc.strerror or exc})")

@@ -34,7 +34,9 @@ FrameCallback = Callable[[can.Message], None]
 class CanRecorder:
     """The run's CAN log in candump format (`can.log`, readable by `can.LogReader`), both directions.
 
-    Shared by the channels of a run; thread-safe. Received frames are marked R, sent frames T.
+    Shared by the channels of a run; thread-safe. Received frames are marked R, sent frames T. A write
+    the disk refuses (from whichever thread) stops the log and is kept in `error` (an OSError) for the
+    bench to raise; frames are then no longer logged.
     """
 
     def __init__(self, path: str | Path):
@@ -42,17 +44,33 @@ class CanRecorder:
         self._writer = can.CanutilsLogWriter(self.path)
         self._lock = threading.Lock()
         self.frames = 0
+        self.error: OSError | None = None
 
     def record(self, msg: can.Message) -> None:
         with self._lock:
             if self._writer is not None:
-                self._writer.on_message_received(msg)
+                try:
+                    self._writer.on_message_received(msg)
+                except OSError as exc:
+                    self._fail(exc)
+                    return
                 self.frames += 1
+
+    def _fail(self, exc: OSError) -> None:
+        self.error = exc
+        writer, self._writer = self._writer, None
+        try:
+            writer.stop()
+        except OSError:
+            pass
 
     def close(self) -> None:
         with self._lock:
             if self._writer is not None:
-                self._writer.stop()
+                try:
+                    self._writer.stop()
+                except OSError as exc:
+                    self.error = exc
                 self._writer = None
 
 

@@ -16,7 +16,7 @@ import signal
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from arssp_hil.errors import BenchError, UsageError
+from arssp_hil.errors import BenchError, StorageError, UsageError
 from arssp_hil.profile import CONTROLLER_NAMES, PROTOCOL_NAMES, Profile
 from arssp_hil.runtime.record import utc_now, write_record
 
@@ -80,15 +80,19 @@ def protocol_module(name: str):
 
 
 class StopRequest:
-    """SIGINT/SIGTERM → a stop request the running variant's supervisor sees at its next check."""
+    """SIGINT/SIGTERM/SIGHUP → a stop request the running variant's supervisor sees at its next check;
+    `checkpoint()` writes the record as it stands (protocols call it as each step completes)."""
 
-    def __init__(self):
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+    def __init__(self, save=None):
         self.supervisor = None
         self.reason = None
+        self._save = save
         self._old = {}
 
     def __enter__(self):
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in self.SIGNALS:
             self._old[sig] = signal.signal(sig, self._handle)
         return self
 
@@ -102,17 +106,25 @@ class StopRequest:
         if self.reason:
             supervisor.request_stop(self.reason)
 
+    def checkpoint(self) -> None:
+        if self._save is not None:
+            self._save()
+
     def __exit__(self, *exc):
         for sig, old in self._old.items():
             signal.signal(sig, old)
 
 
 def run(opts: RunOptions, progress) -> dict:
-    """Run the protocol's variants; returns the record (also written to RUN_DIR/record.json)."""
+    """Run the protocol's variants; returns the record (also written to RUN_DIR/record.json).
+
+    The record is rewritten (atomically) before each variant starts, as its protocol completes each
+    step, and after it ends, so a run killed outright leaves every finished step on disk. If the
+    record itself cannot be written at the end, StorageError (exit 3) naming it is raised once the
+    motors are stopped."""
     module = protocol_module(opts.protocol)
     mode, variants = plan_variants(opts)
     backend = "bare" if opts.bare else opts.profile.data["backend"]
-    opts.out_dir.mkdir(parents=True, exist_ok=True)
     record = {
         "protocol": opts.protocol, "profile": opts.profile.name, "profile_source": opts.profile.source,
         "controller": ", ".join(dict.fromkeys(v.controller for v in variants)), "decoupling": mode,
@@ -123,14 +135,17 @@ def run(opts: RunOptions, progress) -> dict:
     if hasattr(module, "record_facts"):
         record.update(module.record_facts(opts))
     write_record(opts.out_dir, record)
-    with StopRequest() as stop:
+    lost = None
+    with StopRequest(lambda: write_record(opts.out_dir, record)) as stop:
         try:
             for variant in variants:
                 result = {"label": variant.label, "slug": variant.slug, "controller": variant.controller,
-                          "decoupling": variant.decoupling, "counts": variant.counts, "measurements": [],
-                          "data": f"data/{variant.slug}.csv", "loop": {}}
+                          "decoupling": variant.decoupling, "counts": variant.counts, "completed": False,
+                          "measurements": [], "data": f"data/{variant.slug}.csv", "loop": {}}
                 record["variants"].append(result)
+                write_record(opts.out_dir, record)
                 module.run_variant(opts, variant, progress, stop, result)
+                result["completed"] = True
                 if variant.counts:
                     record["measurements"] += [{**m, "variant": variant.slug} for m in result["measurements"]]
                 write_record(opts.out_dir, record)
@@ -155,7 +170,15 @@ def run(opts: RunOptions, progress) -> dict:
             record["can_log"] = ", ".join(logs) if logs else None
             record["loop"] = _merge_loop(record["variants"], opts.profile.data["sample_time_s"])
             record["finished"] = utc_now()
-            write_record(opts.out_dir, record)
+            try:
+                write_record(opts.out_dir, record)
+            except StorageError as exc:
+                lost = exc
+    if lost is not None:
+        cycles = sum(v.get("cycles_recorded") or 0 for v in record["variants"])
+        cause = f"; the run had stopped: {record['faults'][0]['message']}" if record["faults"] else ""
+        raise StorageError(f"{lost}{cause}; motors quick-stopped; {cycles} cycles were recorded in "
+                           f"{opts.out_dir / 'data'} before that")
     return record
 
 

@@ -27,7 +27,11 @@ def render(run_dir: Path) -> list[Path]:
     """
     run = load_run(run_dir)
     cycles = {v.slug: run.cycles(v) for v in run.variants}
-    plots = render_plots(run, cycles)
+    try:
+        plots = render_plots(run, cycles)
+    except OSError as exc:
+        where = exc.filename or run.run_dir / "plots"
+        raise UsageError(f"{where}: cannot write the plots ({exc.strerror or exc})") from None
     doc = build_document(run, cycles, plots)
     outputs = {
         "report.md": to_markdown(doc).encode("utf-8"),

@@ -40,7 +40,7 @@ import numpy as np
 from arssp_hil import AXES
 from arssp_hil.drivers import can_cia402 as cia402
 from arssp_hil.drivers.can_bench import BenchCan
-from arssp_hil.errors import BenchError, DeviceTimeout
+from arssp_hil.errors import BenchError, DeviceTimeout, storage_error
 from arssp_hil.runtime.bare_io import BareIO
 from arssp_hil.runtime.instruments import Instruments
 from arssp_hil.runtime.presence import require_present
@@ -67,6 +67,9 @@ class CanIO:
         return self.bench.sync()
 
     def collect(self, cycle: int):
+        log_file = self.bench.recorder
+        if log_file is not None and log_file.error is not None:
+            raise storage_error(log_file.path, log_file.error)
         sample = self.bench.collect(cycle, self.frame_timeout_s)
         if sample.missing:
             if self.strict:
@@ -155,6 +158,13 @@ class Backend:
             self.can.close()
         if self.instruments is not None:
             self.instruments.close()
+
+    def can_log_error(self):
+        """A StorageError naming the CAN log if the disk refused a write to it, else None."""
+        log_file = self.can.recorder if self.can is not None else None
+        if log_file is None or log_file.error is None:
+            return None
+        return storage_error(log_file.path, log_file.error)
 
     def __enter__(self):
         return self

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from arssp_hil.drivers.serial_autocollimator import AutocollimatorDriver
 from arssp_hil.drivers.serial_turntable import TurntableDriver
-from arssp_hil.errors import DeviceError, UsageError
+from arssp_hil.errors import DeviceError, UsageError, storage_error
 
 
 SERIAL_DEVICES = ("turntable", "autocollimator")
@@ -38,28 +38,39 @@ def resolve_serial_port(data: dict, name: str) -> str:
 
 
 class AutocollimatorRecorder:
-    """Streams the autocollimator's readings to a CSV as they arrive (polled between cycles)."""
+    """Streams the autocollimator's readings to a CSV as they arrive (polled between cycles); a write
+    the disk refuses is a StorageError naming the file, after which nothing more is written."""
 
     COLUMNS = ("t_bench_s", "counter", "t_host_s", "x_rad", "y_rad", "valid", "status", "kind")
 
     def __init__(self, driver, path: Path):
         self.driver = driver
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = self.path.open("w", newline="")
-        self._writer = csv.writer(self._file)
-        self._writer.writerow(self.COLUMNS)
+        self.error = None
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = self.path.open("w", newline="")
+            self._writer = csv.writer(self._file)
+            self._writer.writerow(self.COLUMNS)
+        except OSError as exc:
+            raise storage_error(self.path, exc) from None
         self.last_counter = driver.counter
         self.rows = 0
 
     def poll(self, t_bench_s: float) -> None:
         samples = self.driver.samples_since(self.last_counter)
-        for s in samples:
-            self._writer.writerow((t_bench_s, s.counter, s.t_host_s, s.x_rad, s.y_rad, int(s.valid), s.status, s.kind))
-        if samples:
-            self.last_counter = samples[-1].counter
-            self.rows += len(samples)
+        if self.error is not None or not samples:
+            return
+        try:
+            for s in samples:
+                self._writer.writerow((t_bench_s, s.counter, s.t_host_s, s.x_rad, s.y_rad, int(s.valid),
+                                       s.status, s.kind))
             self._file.flush()
+        except OSError as exc:
+            self.error = storage_error(self.path, exc)
+            raise self.error from None
+        self.last_counter = samples[-1].counter
+        self.rows += len(samples)
 
     def close(self, t_bench_s: float) -> None:
         """Write what is left and close the file (closed even when the last poll raises)."""
@@ -67,7 +78,10 @@ class AutocollimatorRecorder:
             try:
                 self.poll(t_bench_s)
             finally:
-                self._file.close()
+                try:
+                    self._file.close()
+                except OSError:  # bytes the disk refused: already a StorageError
+                    pass
 
 
 class Instruments:

@@ -8,6 +8,8 @@ import os
 from datetime import datetime, timezone
 from pathlib import Path
 
+from arssp_hil.errors import storage_error
+
 
 def utc_now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds").replace("+00:00", "Z")
@@ -27,11 +29,23 @@ def _clean(value):
 
 
 def write_record(run_dir: Path, record: dict) -> Path:
-    """Write record.json atomically (temp file + rename), so a reader never sees half a record."""
+    """Write record.json atomically (temp file + rename), so a reader never sees half a record.
+    A write the disk refuses is a StorageError naming the record; the temp file is removed."""
     path = Path(run_dir) / "record.json"
     tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(_clean(record), indent=2) + "\n")
-    os.replace(tmp, path)
+    text = json.dumps(_clean(record), indent=2) + "\n"
+    try:
+        with tmp.open("w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise storage_error(path, exc, "cannot write the run record") from None
     return path
 
 

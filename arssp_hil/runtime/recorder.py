@@ -2,7 +2,9 @@
 
 Rows are buffered for at most `flush_every` cycles (100 ms at 1 kHz) and written with an explicit
 flush, so a run that dies leaves everything but the last partial buffer on disk, and a run stopped by
-the supervisor or a signal leaves every cycle (`close()` is always called on the way out).
+the supervisor or a signal leaves every cycle (`close()` is always called on the way out). A write
+the disk refuses is a StorageError naming the file (exit 3); after it the recorder writes nothing
+more and closes quietly, so the session's quick stop and tear-down still run.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import csv
 from pathlib import Path
 
 from arssp_hil import AXES
+from arssp_hil.errors import storage_error
 
 CYCLE_COLUMNS = (
     ["t_s"]
@@ -29,10 +32,14 @@ class CycleRecorder:
 
     def __init__(self, path: Path, flush_every: int = 100):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = self.path.open("w", newline="")
-        self._writer = csv.writer(self._file)
-        self._writer.writerow(CYCLE_COLUMNS)
+        self.error = None
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = self.path.open("w", newline="")
+            self._writer = csv.writer(self._file)
+            self._writer.writerow(CYCLE_COLUMNS)
+        except OSError as exc:
+            raise storage_error(self.path, exc) from None
         self._buffer: list[list] = []
         self.flush_every = flush_every
         self.rows = 0
@@ -43,17 +50,28 @@ class CycleRecorder:
             self.flush()
 
     def flush(self) -> None:
-        if self._file.closed:
+        if self._file.closed or self.error is not None:
             return
-        self._writer.writerows(self._buffer)
+        try:
+            self._writer.writerows(self._buffer)
+            self._file.flush()
+        except OSError as exc:
+            self.error = storage_error(self.path, exc)
+            raise self.error from None
         self.rows += len(self._buffer)
         self._buffer.clear()
-        self._file.flush()
 
     def close(self) -> None:
-        if not self._file.closed:
+        """Flush and close; a StorageError if that last write fails (the file is closed either way)."""
+        if self._file.closed:
+            return
+        try:
             self.flush()
-            self._file.close()
+        finally:
+            try:
+                self._file.close()
+            except OSError:  # the bytes the disk refused: already a StorageError
+                pass
 
     def __enter__(self):
         return self
@@ -63,12 +81,29 @@ class CycleRecorder:
 
 
 def read_cycles(path: Path) -> dict:
-    """Read a cycle CSV back into {column: numpy array}."""
+    """Read a cycle CSV back into {column: numpy array}.
+
+    A last row cut short (the run was killed or the disk filled mid-write) is left out; any other
+    malformed row is a ValueError naming its line."""
     import numpy as np
 
     with Path(path).open(newline="") as f:
-        reader = csv.reader(f)
-        header = next(reader)
-        rows = [list(map(float, r)) for r in reader if r]
+        text = f.read()
+    lines = list(csv.reader(text.splitlines()))
+    if not lines:
+        raise ValueError("empty file, no header")
+    header, rows = lines[0], []
+    for n, r in enumerate(lines[1:], start=2):
+        if not r:
+            continue
+        torn = n == len(lines) and not text.endswith("\n")
+        try:
+            if len(r) != len(header):
+                raise ValueError(f"{len(r)} fields, the header has {len(header)}")
+            rows.append([float(x) for x in r])
+        except ValueError as exc:
+            if torn:
+                break
+            raise ValueError(f"line {n}: {exc}") from None
     data = np.array(rows, dtype=float).reshape(-1, len(header))
     return {name: data[:, i] for i, name in enumerate(header)}

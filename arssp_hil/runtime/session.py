@@ -65,8 +65,8 @@ class VariantSession:
                                     pacer, dt_s, truth=self.backend.truth, prescribed=self.prescribed)
             self._add_hooks()
             pacer.start()
-        except BaseException:
-            self._close(failing=True)
+        except BaseException as exc:
+            self._close(exc)
             raise
         return self
 
@@ -87,10 +87,10 @@ class VariantSession:
             self.loop.hooks.append(poll_instruments)
 
     def __exit__(self, exc_type, exc, tb):
-        self._close(failing=exc_type is not None)
+        self._close(exc)
         return False
 
-    def _close(self, failing: bool):
+    def _close(self, cause: BaseException | None):
         """Stop and close everything, every step tried. While another error is on its way out, a
         device that also fails to stop is recorded (`stop_errors`) rather than allowed to replace
         the cause; otherwise the first such failure is raised once everything is closed."""
@@ -130,8 +130,12 @@ class VariantSession:
                 if self.backend is not None:
                     self.backend.close()
                     self.result["can_log"] = self.backend.can_log_name
+                    log_error = self.backend.can_log_error()
+                    if log_error is not None and str(log_error) != str(cause):
+                        self.result.setdefault("stop_errors", []).append(str(log_error))
+                        errors.append(log_error)
             finally:
-                self.recorder.close()
+                attempt(self.recorder.close)
                 self.result["cycles_recorded"] = self.recorder.rows
-        if errors and not failing:
+        if errors and cause is None:
             raise errors[0]
