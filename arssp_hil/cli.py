@@ -151,11 +151,15 @@ def print_verdict(record: dict, out: Path) -> None:
 
 def cmd_report(args) -> int:
     from arssp_hil.report import render
-    from arssp_hil.runtime.record import read_record
+    from arssp_hil.report.record import load_run
 
     paths = render(args.run_dir)
     print("\n".join(str(p) for p in paths))
-    return read_record(args.run_dir).get("exit_code", 0)
+    run = load_run(args.run_dir)
+    if run.cut_off:
+        print(f"arssp-hil: {args.run_dir}: the run was cut off before it closed its record (killed or "
+              "power lost); the report holds what its files kept", file=sys.stderr)
+    return run.record.get("exit_code", 0)
 
 
 def cmd_profiles(args) -> int:

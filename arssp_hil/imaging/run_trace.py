@@ -48,6 +48,8 @@ def load_traces(run_dir) -> list[BoresightTrace]:
         where = f"{record_path}: variants[{i}]"
         if not isinstance(v, dict) or not isinstance(v.get("data"), str):
             raise UsageError(f"{where}.data: expected the path of the cycle CSV")
+        if not (run_dir / v["data"]).resolve().is_relative_to(run_dir.resolve()):
+            raise UsageError(f"{where}.data: {v['data']!r} lies outside the run directory (refused)")
         t, x, y = _read_columns(run_dir / v["data"])
         traces.append(BoresightTrace(label=str(v.get("label", f"variant {i}")),
                                      controller=str(v.get("controller", "")),

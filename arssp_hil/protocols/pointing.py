@@ -35,13 +35,22 @@ def run_variant(opts, variant, progress, stop, result: dict) -> None:
     data = opts.profile.data
     cfg = data["protocols"]["pointing-accuracy"]
     dt_s = data["sample_time_s"]
+    steps = result.setdefault("steps", [])
     with VariantSession(opts, variant, result, stop, measure="inertial", instruments=True) as session:
-        steps = _run_steps(session.loop, session.instruments, cfg, dt_s, progress, variant)
-    result["steps"] = steps
+        _run_steps(session, cfg, dt_s, progress, variant, steps)
     result["measurements"] = [m.as_dict() for m in evaluate(steps, cfg)]
 
 
-def _run_steps(loop, instruments, cfg, dt_s, progress, variant):
+def record_facts(opts) -> dict:
+    """What `report` needs to judge the completed steps of a run cut off before its record closed."""
+    cfg = opts.profile.data["protocols"]["pointing-accuracy"]
+    return {"pointing_plan": {"axes": list(cfg["axes"]), "beta_deg": list(cfg["beta_deg"]),
+                              "limits": dict(cfg["limits"])}}
+
+
+def _run_steps(session, cfg, dt_s, progress, variant, steps):
+    """Run every β step, appending each to `steps` (the variant's record) and checkpointing it."""
+    loop, instruments = session.loop, session.instruments
     tt, ac = instruments.turntable, instruments.autocollimator
     tt.interlock("close")
     rate = deg_to_rad(cfg["move_rate_deg_s"])
@@ -50,7 +59,6 @@ def _run_steps(loop, instruments, cfg, dt_s, progress, variant):
     ac.start_continuous()
     total = len(cfg["axes"]) * len(cfg["beta_deg"])
     progress.start(f"{variant.label}: pointing-accuracy", total, unit="β steps")
-    steps = []
     for axis in cfg["axes"]:
         for beta_deg in cfg["beta_deg"]:
             move_counter = ac.counter
@@ -58,11 +66,11 @@ def _run_steps(loop, instruments, cfg, dt_s, progress, variant):
             step = _measure_step(loop, ac, axis, beta_deg, cfg, dt_s)
             step.update(_dynamic(ac.samples_since(move_counter), axis))
             steps.append(step)
+            session.checkpoint()
             progress.update(len(steps), f"{axis} β {beta_deg:+5.1f}°  error "
                                         f"{step['error_arcsec']:+8.2f}″  t {loop.t_s:6.1f} s")
         _move(loop, tt, axis, 0.0, rate, dt_s)
     progress.finish()
-    return steps
 
 
 def _move(loop, tt, axis, target_rad, rate_rad_s, dt_s):

@@ -38,13 +38,16 @@ def run_variant(opts, variant, progress, stop, result: dict) -> None:
     ref, segments = tracking_reference(deg_to_rad(cfg["amplitude_deg"]), cfg["segment_s"], cfg["sine_hz"])
     refs = tuple(ref if axis in cfg["axes"] else zero for axis in AXES)
     n_cycles = int(round(3 * cfg["segment_s"] / dt_s))
+    done = result.setdefault("segments", [])
     with VariantSession(opts, variant, result, stop, instruments=True) as session:
         _excite(session.instruments.turntable, cfg["turntable_excitation"])
         progress.start(f"{variant.label}: tracking", n_cycles)
-        session.loop.run(n_cycles, refs, on_cycle=_status(progress, cfg["axes"]))
+        for kind, t0, t1 in segments:  # each segment on disk (CSV and record) as it completes
+            session.loop.run(int(round(t1 / dt_s)) - session.loop.cycle, refs,
+                             on_cycle=_status(progress, cfg["axes"]))
+            done += [{"axis": axis, "kind": kind, "t0_s": t0, "t1_s": t1} for axis in cfg["axes"]]
+            session.checkpoint()
         progress.finish()
-    result["segments"] = [{"axis": axis, "kind": kind, "t0_s": t0, "t1_s": t1}
-                          for axis in cfg["axes"] for kind, t0, t1 in segments]
     result["measurements"] = [m.as_dict() for m in evaluate(Path(opts.out_dir) / result["data"], cfg)]
 
 

@@ -67,7 +67,7 @@ def build_document(run: Run, cycles: dict[str, dict | None], plots: list[Plot]) 
     return Document(
         title=f"arssp-hil {run.protocol} — {run.run_dir.name}",
         verdict=run.verdict,
-        banner=_banner(run),
+        banner=_banner(run, cycles),
         sections=sections,
     )
 
@@ -93,16 +93,39 @@ def limits_text(m: Measurement) -> str:
     return "—"
 
 
-def _banner(run: Run) -> str | None:
+def _banner(run: Run, cycles: dict[str, dict | None]) -> str | None:
     if not run.aborted:
         return None
     rec = run.record
-    why = "did not finish" if rec.get("finished") is None else "was stopped"
-    text = (f"ABORTED: this run {why} (exit code {fmt(rec.get('exit_code'))}); "
-            "the results below are only what was recorded before it stopped.")
+    if run.cut_off:
+        found = "; ".join(_cut_off_variant(run, v, cycles.get(v.slug)) for v in run.variants)
+        text = (f"ABORTED: this run did not finish (exit code {fmt(rec.get('exit_code'))}): it was cut off "
+                "(killed or power lost before it closed its record); rebuilt from its files: "
+                f"{found or 'no variant had started'}.")
+        if run.rebuilt:
+            text += f" Rebuilt from the completed steps: {', '.join(m.name for m in run.rebuilt)}."
+    else:
+        text = (f"ABORTED: this run was stopped (exit code {fmt(rec.get('exit_code'))}); "
+                "the results below are only what was recorded before it stopped.")
     if run.faults:
         first = run.faults[0]
         text += f" First fault: {first.get('kind', 'fault')}: {first.get('message', '')}"
+    return text
+
+
+def _cut_off_variant(run: Run, variant: Variant, data: dict | None) -> str:
+    n = 0 if data is None else len(data["t_s"])
+    text = f"{variant.label}: {n} cycles recorded"
+    if n:
+        text += f" (t up to {fmt(float(data['t_s'][-1]))} s)"
+    if run.protocol == "pointing-accuracy":
+        plan = run.record.get("pointing_plan") or {}
+        total = len(plan.get("axes", [])) * len(plan.get("beta_deg", []))
+        text += f", {len(variant.steps)}{f' of {total}' if total else ''} β steps completed"
+    if run.protocol == "tracking":
+        text += f", {len(variant.segments)} axis segments completed"
+    if variant.completed:
+        text += " (variant finished)"
     return text
 
 

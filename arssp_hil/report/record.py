@@ -10,7 +10,13 @@ its files alone. Decisions where the run-directory contract is loose:
 - the run's measurements are the top-level `measurements` plus any per-variant measurement not already
   listed there (same variant and name), so either convention yields each measurement exactly once;
 - a variant whose CSV is missing is reported as such (no plots for it), never an error: an aborted
-  run may have died before writing it. A CSV that exists but cannot be parsed is a UsageError.
+  run may have died before writing it. A CSV that exists but cannot be parsed is a UsageError naming
+  the line; a last row cut short (killed mid-write) is left out;
+- a run is CUT OFF when `finished` is null: killed (SIGKILL, power) before it closed its record. The
+  record holds every variant that started and every step that completed; for pointing-accuracy the
+  measurements of each axis whose β steps all completed are rebuilt from those steps
+  (`Run.rebuilt`), with the limits the run recorded (`pointing_plan`);
+- only files inside RUN_DIR are read: a variant's `data` that resolves outside it is a UsageError.
 """
 
 from __future__ import annotations
@@ -52,6 +58,7 @@ class Variant:
     loop: dict | None
     steps: list[dict] = field(default_factory=list)
     segments: list[dict] = field(default_factory=list)
+    completed: bool | None = None  # None: a record from before variants said so
 
 
 @dataclass(frozen=True)
@@ -62,10 +69,16 @@ class Run:
     record: dict
     variants: list[Variant]
     measurements: list[Measurement]
+    rebuilt: list[Measurement] = field(default_factory=list)  # of a cut-off run, from its completed steps
 
     @property
     def protocol(self) -> str:
         return self.record["protocol"]
+
+    @property
+    def cut_off(self) -> bool:
+        """Killed before the record was closed (no `finished`)."""
+        return self.record.get("finished") is None
 
     @property
     def aborted(self) -> bool:
@@ -96,6 +109,9 @@ class Run:
         if not variant.data:
             return None
         path = self.run_dir / variant.data
+        if not path.resolve().is_relative_to(self.run_dir.resolve()):
+            raise UsageError(f"{self.run_dir / RECORD_NAME}: variant {variant.slug}: data {variant.data!r} "
+                             "lies outside the run directory (refused)")
         if not path.is_file():
             return None
         try:
@@ -130,7 +146,27 @@ def load_run(run_dir) -> Run:
            for i, m in enumerate(_list(path, record, "measurements"))]
     listed = {(m.variant, m.name) for m in top}
     extra = [m for v in variants for m in v.measurements if (m.variant, m.name) not in listed]
-    return Run(run_dir, record, variants, top + extra)
+    rebuilt = _rebuild_pointing(record, variants) if record.get("finished") is None else []
+    return Run(run_dir, record, variants, top + extra + rebuilt, rebuilt)
+
+
+def _rebuild_pointing(record: dict, variants: list[Variant]) -> list[Measurement]:
+    """A cut-off pointing run's measurements for each axis whose β steps all completed."""
+    plan = record.get("pointing_plan")
+    if record.get("protocol") != "pointing-accuracy" or not isinstance(plan, dict):
+        return []
+    from arssp_hil.protocols.pointing import evaluate
+
+    out = []
+    for v in variants:
+        if v.measurements or v.completed:
+            continue
+        done = [a for a in plan.get("axes", [])
+                if sum(1 for s in v.steps if s.get("axis") == a) == len(plan.get("beta_deg", []))]
+        if done:
+            for m in evaluate(v.steps, {"axes": done, "limits": plan.get("limits") or {}}):
+                out.append(Measurement(m.name, m.value, m.unit, m.low, m.high, m.passed, v.slug))
+    return out
 
 
 def _list(path: Path, container: dict, key: str, where: str = "") -> list:
@@ -153,7 +189,7 @@ def _variant(path: Path, i: int, raw) -> Variant:
         label=str(raw.get("label", slug)), slug=slug, controller=str(raw.get("controller", "")),
         decoupling=raw.get("decoupling"), measurements=measurements, data=raw.get("data"),
         loop=raw.get("loop"), steps=_list(path, raw, "steps", where + "."),
-        segments=_list(path, raw, "segments", where + "."),
+        segments=_list(path, raw, "segments", where + "."), completed=raw.get("completed"),
     )
 
 

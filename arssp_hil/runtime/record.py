@@ -1,4 +1,5 @@
-"""The run record (`record.json`, SPEC §7): built up as the run goes, written at the end and on abort."""
+"""The run record (`record.json`, SPEC §7): rewritten atomically as each variant and step completes, at the
+end and on abort."""
 
 from __future__ import annotations
 
@@ -48,6 +49,3 @@ def write_record(run_dir: Path, record: dict) -> Path:
         raise storage_error(path, exc, "cannot write the run record") from None
     return path
 
-
-def read_record(run_dir: Path) -> dict:
-    return json.loads((Path(run_dir) / "record.json").read_text())

@@ -83,8 +83,10 @@ class CycleRecorder:
 def read_cycles(path: Path) -> dict:
     """Read a cycle CSV back into {column: numpy array}.
 
-    A last row cut short (the run was killed or the disk filled mid-write) is left out; any other
-    malformed row is a ValueError naming its line."""
+    The recorder ends every row with a line break, so a last row without one was cut short (the run
+    was killed or the disk filled mid-write; its last value may be cut too) and is left out, provided
+    what is there looks like the start of a row (no more fields than the header, numbers before the
+    cut). Any other malformed row is a ValueError naming its line."""
     import numpy as np
 
     with Path(path).open(newline="") as f:
@@ -96,14 +98,22 @@ def read_cycles(path: Path) -> dict:
     for n, r in enumerate(lines[1:], start=2):
         if not r:
             continue
-        torn = n == len(lines) and not text.endswith("\n")
+        if n == len(lines) and not text.endswith("\n") and _row_start(r, len(header)):
+            break
         try:
             if len(r) != len(header):
                 raise ValueError(f"{len(r)} fields, the header has {len(header)}")
             rows.append([float(x) for x in r])
         except ValueError as exc:
-            if torn:
-                break
             raise ValueError(f"line {n}: {exc}") from None
     data = np.array(rows, dtype=float).reshape(-1, len(header))
     return {name: data[:, i] for i, name in enumerate(header)}
+
+
+def _row_start(fields: list[str], width: int) -> bool:
+    """Whether `fields` can be the beginning of a cycle row cut in its last field."""
+    try:
+        [float(x) for x in fields[:-1]]
+    except ValueError:
+        return False
+    return len(fields) <= width

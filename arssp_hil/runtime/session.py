@@ -56,6 +56,7 @@ class VariantSession:
             self.backend = open_backend(self.opts, self.variant.slug, prescribed=self.prescribed,
                                         instruments=self.want_instruments)
             self.instruments = self.backend.instruments
+            self.result["can_log"] = self.backend.can_log_name  # on disk from now, even if the run is killed
             law = build_control_law(data, self.variant.controller, self.variant.decoupling,
                                     controlled=self.controlled, measure=self.measure)
             supervisor = Supervisor(data)
@@ -69,6 +70,11 @@ class VariantSession:
             self._close(exc)
             raise
         return self
+
+    def checkpoint(self) -> None:
+        """Flush the recorded cycles, then rewrite the run record: a protocol step has completed."""
+        self.recorder.flush()
+        self.stop.checkpoint()
 
     def _add_hooks(self):
         inst = self.instruments
