@@ -96,6 +96,7 @@ def cmd_run(args) -> int:
     from arssp_hil.runtime.rundir import RunDir
 
     protocol_module(args.protocol)
+    _check_run_args(args)
     profile = load_profile(args.profile, args.overrides)
     faults = schedule_from(profile.data["faults"], args.faults)
     check_applicable(faults, "bare" if args.bare else profile.data["backend"],
@@ -115,7 +116,7 @@ def cmd_run(args) -> int:
             unrendered = exc
         else:
             unrendered = None
-            print_verdict(record, out)
+            print_verdict(record, out, args.quiet)
     for fault in record["faults"]:
         print(f"arssp-hil: stopped: {fault['message']} (motors stopped; data in {out})", file=sys.stderr)
     if unrendered is not None:  # the run is over and recorded; its reports could not be written
@@ -125,13 +126,32 @@ def cmd_run(args) -> int:
     return record["exit_code"]
 
 
-def print_verdict(record: dict, out: Path) -> None:
-    """A table of the measurements per variant and one verdict line."""
+def _check_run_args(args) -> None:
+    """Refuse --seed, --cpu and --rt-priority values the run could not honour (exit 2)."""
+    import os
+
+    if args.seed < 0:
+        raise UsageError(f"--seed {args.seed}: expected a whole number ≥ 0")
+    for flag, value in (("--cpu", args.cpu), ("--rt-priority", args.rt_priority)):
+        if value is not None and args.pacing != "realtime":
+            raise UsageError(f"{flag}: applies to --pacing realtime only (this run is {args.pacing})")
+    if args.cpu is not None and hasattr(os, "sched_getaffinity"):
+        allowed = sorted(os.sched_getaffinity(0))
+        if args.cpu not in allowed:
+            raise UsageError(f"--cpu {args.cpu}: this process may run on CPU {', '.join(map(str, allowed))}")
+    if args.rt_priority is not None and hasattr(os, "SCHED_FIFO"):
+        low, high = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
+        if not low <= args.rt_priority <= high:
+            raise UsageError(f"--rt-priority {args.rt_priority}: SCHED_FIFO priorities are {low} … {high}")
+
+
+def print_verdict(record: dict, out: Path, quiet: bool = False) -> None:
+    """A table of the measurements per variant (not with `quiet`) and one verdict line."""
     from rich.console import Console
     from rich.table import Table
 
     console = Console(highlight=False, soft_wrap=True)
-    for variant in record["variants"]:
+    for variant in [] if quiet else record["variants"]:
         table = Table(title=variant["label"], title_justify="left")
         for col in ("measurement", "value", "unit", "limits", ""):
             table.add_column(col)
@@ -141,7 +161,7 @@ def print_verdict(record: dict, out: Path) -> None:
             table.add_row(m["name"], value, m["unit"], limits, "ok" if m["passed"] else "FAIL")
         if variant["measurements"]:
             console.print(table)
-    for claim in record.get("claims", []):
+    for claim in [] if quiet else record.get("claims", []):
         console.print(f"claim: {claim['text']}: {'holds' if claim['holds'] else 'does NOT hold'} "
                       f"({claim['evidence']})")
     verdict = {0: "PASS", 1: "FAIL (a measurement is out of limits)", 3: "ABORTED (device fault or safety stop)"}

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import reprlib
 import sys
 from dataclasses import dataclass
@@ -21,10 +22,12 @@ import yaml
 from arssp_hil import AXES
 from arssp_hil.drivers.serial_port import port_problem
 from arssp_hil.errors import ProfileError
+from arssp_hil.protocols import catalog
 
 DEFAULT_PROFILE = "sim"
 CONTROLLER_NAMES = ("pid", "cmac-pid", "smc", "smc-cmac")
 PROTOCOL_NAMES = ("paper-sim", "pointing-accuracy", "tracking")
+_FLOAT = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)[eE][+-]?\d+")  # exponent forms YAML 1.1 leaves as strings
 
 
 # --- schema vocabulary -------------------------------------------------------------------------
@@ -51,7 +54,8 @@ class Num:
         elif self.positive and value <= 0:
             problems.append(f"{path}: expected a number > 0, got {value}")
         elif not self.low <= value <= self.high:
-            problems.append(f"{path}: expected a number in [{self.low}, {self.high}], got {value}")
+            low = "(0" if self.positive and self.low <= 0 else f"[{self.low}"
+            problems.append(f"{path}: expected a number in {low}, {self.high}], got {value}")
 
 
 @dataclass(frozen=True)
@@ -109,13 +113,17 @@ class Vec:
 
 @dataclass(frozen=True)
 class ListOf:
-    """A list whose items each follow `item` (a schema node)."""
+    """A list whose items each follow `item` (a schema node); `nonempty`: at least one item."""
 
     item: object
+    nonempty: bool = False
 
     def check(self, value, path, problems):
         if not isinstance(value, list):
             problems.append(f"{path}: expected a list, got {_show(value)}")
+            return
+        if self.nonempty and not value:
+            problems.append(f"{path}: expected at least one item (with none, nothing is measured)")
             return
         for i, v in enumerate(value):
             _check(self.item, v, f"{path}[{i}]", problems)
@@ -206,6 +214,7 @@ def _with_overrides(block):
 
 
 _LIMITS = AnyMap(Vec(2, ordered=True))
+MAX_DURATION_S = 3600.0  # a protocol's simulated time: an hour is 3.6 M cycles, far beyond any test
 _CAN_CHANNEL = {"interface": Str(), "channel": Str(), "bitrate": Num(low=10_000, high=8_000_000, integer=True)}
 _SERIAL = {"port": Port(), "baudrate": Num(positive=True, integer=True), "timeout_s": Num(positive=True),
            "framing": Opt(Str())}
@@ -250,16 +259,16 @@ SCHEMA = {
         "autocollimator": {**_SERIAL, "line_format": Str()},
     },
     "protocols": {
-        "paper-sim": {"duration_s": Num(positive=True), "coupling_window_s": Vec(2, ordered=True),
+        "paper-sim": {"duration_s": Num(positive=True, high=MAX_DURATION_S), "coupling_window_s": Vec(2, ordered=True),
                       "settling_band_pct": Num(positive=True)},
         "pointing-accuracy": {
-            "axes": ListOf(Str(("pitch", "roll"))), "beta_deg": Vec(0, Num(low=-45, high=45)),
+            "axes": ListOf(Str(("pitch", "roll")), nonempty=True), "beta_deg": Vec(0, Num(low=-45, high=45)),
             "move_rate_deg_s": Num(positive=True), "settle_s": Num(positive=True),
             "window_s": Num(positive=True), "limits": _LIMITS,
         },
         "tracking": {
-            "axes": ListOf(Str(("pitch", "roll"))), "amplitude_deg": Num(positive=True),
-            "segment_s": Num(low=1.0), "sine_hz": Num(positive=True),
+            "axes": ListOf(Str(("pitch", "roll")), nonempty=True), "amplitude_deg": Num(positive=True),
+            "segment_s": Num(low=1.0, high=MAX_DURATION_S / 3), "sine_hz": Num(positive=True),
             "turntable_excitation": {"amplitude_deg": Num(low=0), "frequency_hz": Num(positive=True)},
             "settling_band_pct": Num(positive=True), "limits": _LIMITS,
         },
@@ -345,6 +354,8 @@ def apply_overrides(tree: dict, assignments) -> dict:
             value = yaml.safe_load(raw) if raw.strip() else ""
         except (yaml.YAMLError, ValueError, RecursionError):  # as in _read
             value = raw
+        if isinstance(value, str) and _FLOAT.fullmatch(value.strip()):
+            value = float(value)  # YAML 1.1 reads 2e-5 (no dot) as a string; a user means a number
         node = out
         parts = key.strip().split(".")
         for part in parts[:-1]:
@@ -379,6 +390,15 @@ def _check_consistency(tree, problems):
         low, high = tree["axes"][axis]["limits_deg"]
         if not low < 0 < high:
             problems.append(f"axes.{axis}.limits_deg: the range must contain 0, got {[low, high]}")
+    paper = tree["protocols"]["paper-sim"]
+    if paper["coupling_window_s"][1] > paper["duration_s"]:
+        problems.append(f"protocols.paper-sim.duration_s: shorter than the coupling window "
+                        f"{paper['coupling_window_s']} it measures, got {paper['duration_s']}")
+    for protocol in ("pointing-accuracy", "tracking"):
+        for key in tree["protocols"][protocol]["limits"]:
+            if not catalog.declared(protocol, key):
+                problems.append(f"protocols.{protocol}.limits.{key}: {protocol} measures no such quantity; "
+                                f"it measures {catalog.names(protocol)} (axis: pitch or roll)")
     for name in ("cmac-pid", "smc-cmac"):
         cmac = tree["controllers"][name]["cmac"]
         if cmac["generalization"] > cmac["levels"]:

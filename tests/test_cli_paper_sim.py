@@ -87,9 +87,11 @@ def test_report_command_rerenders_from_the_recorded_data_alone(tmp_path):
 
 def test_realtime_pacing_records_jitter_and_scheduling(tmp_path):
     out = tmp_path / "run"
-    main(["run", "paper-sim", "--bare", "--quiet", "--controller", "smc", "--pacing", "realtime",
-          "--rt-priority", "10", "--cpu", "0", "--set", "protocols.paper-sim.duration_s=0.3", "--out", str(out)])
+    code = main(["run", "paper-sim", "--bare", "--quiet", "--controller", "smc", "--pacing", "realtime",
+                 "--rt-priority", "10", "--cpu", "0", "--set", "protocols.paper-sim.duration_s=0.3",
+                 "--set", "protocols.paper-sim.coupling_window_s=[0.2,0.3]", "--out", str(out)])
     record = json.loads((out / "record.json").read_text())
+    assert code in (0, 1) and code == record["exit_code"] and record["finished"] is not None
     loop = record["variants"][0]["loop"]
     assert loop["cycles"] == 300 and record["pacing"] == "realtime"
     assert loop["jitter_p50_s"] is not None and loop["jitter_max_s"] >= loop["jitter_p99_s"] >= loop["jitter_p50_s"]

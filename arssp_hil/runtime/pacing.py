@@ -96,6 +96,7 @@ class RealtimePacer(LockstepPacer):
         self._next = 0.0
         self.sched = "other"
         self.cpu_set = None
+        self._affinity = None  # the CPUs allowed before start, restored by stop
 
     def start(self):
         super().start()
@@ -108,7 +109,9 @@ class RealtimePacer(LockstepPacer):
     def _set_scheduling(self):
         if self.cpu is not None and hasattr(os, "sched_setaffinity"):
             try:
+                before = os.sched_getaffinity(0)
                 os.sched_setaffinity(0, {self.cpu})
+                self._affinity = before
                 self.cpu_set = self.cpu
             except OSError as exc:
                 log.info("CPU affinity not set: %s", exc)
@@ -144,6 +147,9 @@ class RealtimePacer(LockstepPacer):
                 os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
             except OSError:
                 pass
+        if self._affinity is not None:
+            os.sched_setaffinity(0, self._affinity)
+            self._affinity = None
 
 
 def make_pacer(name: str, dt_s: float, fifo_priority: int | None = None, cpu: int | None = None) -> LockstepPacer:

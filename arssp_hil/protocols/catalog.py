@@ -1,0 +1,34 @@
+"""What each protocol measures: name (a pattern over `{axis}` where it is per axis) and unit.
+
+The profile loader checks every `protocols.<name>.limits` key against these, so a misspelt limit is
+refused instead of silently unlimited; the protocols' tests check that they measure only what is
+declared here. Kept free of imports so `profile.py` can use it.
+"""
+
+from __future__ import annotations
+
+import re
+
+MEASUREMENTS = {
+    "paper-sim": (("pitch_overshoot_pct", "%"), ("pitch_settling_time_s", "s"),
+                  ("pitch_coupling_rms_deg", "deg"), ("pitch_coupling_peak_deg", "deg")),
+    "pointing-accuracy": (("{axis}_pointing_rms_arcsec", "arcsec"), ("{axis}_pointing_peak_arcsec", "arcsec"),
+                          ("{axis}_pointing_dynamic_rms_arcsec", "arcsec"),
+                          ("{axis}_pointing_dynamic_peak_arcsec", "arcsec")),
+    "tracking": (("{axis}_tracking_rms_deg", "deg"), ("{axis}_tracking_peak_deg", "deg"),
+                 ("{axis}_overshoot_pct", "%"), ("{axis}_settling_time_s", "s"),
+                 ("{axis}_steady_state_error_deg", "deg"), ("{axis}_coupling_rms_deg", "deg")),
+}
+AXES_MEASURED = ("pitch", "roll")  # the axes a per-axis measurement can name
+
+
+def declared(protocol: str, name: str) -> bool:
+    """Whether `protocol` declares a measurement called `name`."""
+    axes = "|".join(AXES_MEASURED)
+    return any(re.fullmatch(re.escape(pattern).replace(re.escape("{axis}"), f"(?:{axes})"), name)
+               for pattern, _ in MEASUREMENTS.get(protocol, ()))
+
+
+def names(protocol: str) -> str:
+    """The declared patterns, for a message."""
+    return ", ".join(pattern for pattern, _ in MEASUREMENTS[protocol])
