@@ -3,9 +3,7 @@ surfaced, ENOBUFS typed, the CAN log readable by can.LogReader, nothing left run
 
 import errno
 import queue
-import statistics
 import threading
-import time
 
 import can
 import pytest
@@ -133,19 +131,17 @@ def test_the_recorded_can_log_reads_back_with_every_frame_in_both_directions(pai
     assert {f.arbitration_id for f in frames} == {0x200}
 
 
-def test_measure_frame_round_trip(pair):
-    """Prints the mean/p50 round trip of one frame out and its echo back (not asserted)."""
+def test_echo_round_trip_keeps_every_frame_and_its_order(pair):
+    """300 frames out, each echoed back by the peer: every echo arrives, in order, with its payload.
+    (The round-trip time is measured by tools/benchmark, not here.)"""
     a, b = pair
     echo = queue.Queue()
     b.subscribe(0x101, lambda m: b.send(_frame(0x581, m.data)))
     a.subscribe(0x581, echo.put)
     a.open(), b.open()
-    times = []
+    payloads = []
     for i in range(300):
-        t0 = time.perf_counter()
-        a.send(_frame(0x101, bytes([i & 0xFF])))
-        echo.get(timeout=2.0)
-        times.append(time.perf_counter() - t0)
-    print(f"\n[{a.interface}] frame round trip: mean {statistics.mean(times) * 1e6:.0f} us, "
-          f"p50 {statistics.median(times) * 1e6:.0f} us over {len(times)}")
-    assert len(times) == 300
+        a.send(_frame(0x101, bytes([i & 0xFF, i >> 8])))
+        payloads.append(bytes(echo.get(timeout=5.0).data))
+    assert payloads == [bytes([i & 0xFF, i >> 8]) for i in range(300)]
+    assert echo.empty()

@@ -2,7 +2,6 @@
 
 import copy
 import math
-import time
 
 import numpy as np
 import pytest
@@ -120,16 +119,16 @@ def test_state_estimator_recovers_rates_base_rate_and_corrected_inertial_angles(
     assert np.array_equal(first.inertial_angle_rad, np.ones(3))
 
 
-def test_control_law_step_cost_is_measured(sim, capsys):
-    law = build_control_law(sim, "smc-cmac", decoupling=True)
-    assert all(isinstance(c, SmcCmac) for c in law.controllers)
+def test_control_law_steps_repeat_bit_for_bit_within_limits(sim):
+    """Two laws built alike, stepped alike, command the same voltages, finite and within the limits.
+    (The step's cost is measured by tools/benchmark, not here.)"""
     refs = np.array([[0.01, 0.0, 0.0], [0.0175, 0.0, 0.0], [0.0, 0.0, 0.0]])
     est = _estimate(theta=(0.01, 0.017, 0.0), rate=(0.1, 0.0, -0.1))
-    n = 2000
-    start = time.perf_counter()
-    for _ in range(n):
-        u = law.step(refs, est)
-    per_step_us = (time.perf_counter() - start) / n * 1e6
-    assert np.all(np.isfinite(u))
-    with capsys.disabled():
-        print(f"\nControlLaw.step, 3 axes smc-cmac + decoupler + friction: {per_step_us:.1f} µs")
+    runs = []
+    for _ in range(2):
+        law = build_control_law(sim, "smc-cmac", decoupling=True)
+        assert all(isinstance(c, SmcCmac) for c in law.controllers)
+        runs.append(np.array([law.step(refs, est) for _ in range(500)]))
+    assert np.array_equal(runs[0], runs[1])
+    limits = np.array([sim["axes"][a]["voltage_limit_V"] for a in ("roll", "pitch", "azimuth")])
+    assert np.all(np.isfinite(runs[0])) and np.all(np.abs(runs[0]) <= limits)

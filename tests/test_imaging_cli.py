@@ -79,7 +79,9 @@ def test_before_and_after_sets_from_globs(tmp_path, capsys, monkeypatch):
     after = [r["edge_strength"] for r in out["images"][3:]]
     assert all(a > b for a, b in zip(after, before))
     assert max(r["normalized"] for r in out["images"]) == 1.0
-    assert (tmp_path / "sharpness.png").is_file()          # default plot in the working directory
+    assert not (tmp_path / "sharpness.png").exists()  # JSON for a script: no file it did not ask for
+    assert main(["sharpness", "--before", "before/*.png", "--after", "after/*.png"]) == 0
+    assert (tmp_path / "sharpness.png").is_file()  # the table's default plot, in the working directory
 
 
 def test_16_bit_8_bit_and_colour_files_agree(tmp_path, capsys):

@@ -2,7 +2,6 @@
 
 import copy
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -213,17 +212,14 @@ def test_inductive_motor_current_lags_by_its_time_constant(sim):
     np.testing.assert_allclose(plant.current_A, 2.0, rtol=1e-8)
 
 
-def test_plant_is_deterministic_and_reports_its_speed(sim):
-    """Same inputs and seed → bit-identical state. Prints the bare-model real-time factor."""
+def test_plant_is_deterministic(sim):
+    """Same inputs and seed → bit-identical state (the real-time factor is tools/benchmark's)."""
     def run():
         plant = Plant(sim, RandomVibration([1e-3, 1e-3, 0.0], (0.5, 10.0), seed=5, period_s=10.0))
-        wall, cpu = time.perf_counter(), time.process_time()
         for k in range(1000):
             plant.step([0.5 * math.sin(k * 1e-2), 0.3, -0.2])
-        return plant, time.perf_counter() - wall, time.process_time() - cpu
+        return plant
 
-    (a, wall, cpu), (b, _, _) = run(), run()
+    a, b = run(), run()
     assert np.array_equal(a.theta, b.theta) and np.array_equal(a.theta_dot, b.theta_dot)
     assert a.t_s == 1.0 and np.any(a.theta != 0.0)
-    print(f"\nbare model, 3 axes, {sim.substeps} RK4 substeps: {1.0 / wall:.2f} simulated s per wall s"
-          f" ({1.0 / cpu:.2f} per CPU s; {cpu * 1e3:.0f} µs CPU per 1 ms step)")

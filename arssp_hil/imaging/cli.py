@@ -4,7 +4,9 @@
     sharpness --from-run RUN_DIR --image IMAGE [--exposure-s S] [--at-s S]
 
 Both print a table (or JSON with `--json`) and write a bar plot (`--plot PATH`; default
-`./sharpness.png`, or `RUN_DIR/sharpness.png` with `--from-run`; `--no-plot` writes none).
+`./sharpness.png`, or `RUN_DIR/sharpness.png` with `--from-run`; `--no-plot` writes none; with `--json`
+and no `--from-run` only `--plot` writes one: a script reading JSON leaves no file in the working
+directory it did not ask for).
 Edge strengths are normalized by the largest one of the set. With `--from-run` the exposure window of
 each variant starts at `--at-s` or, by default, where that variant's image motion is largest (the
 worst photograph the run could take). See docs/sharpness.md.
@@ -50,7 +52,7 @@ def register_cli(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--threshold", type=float, help="edge threshold T on the Sobel magnitude, luminance/pixel "
                    "(default: profile imaging.edge_threshold, else Otsu per image)")
     p.add_argument("--save-blurred", metavar="DIR", help="write each variant's blurred image there (with --from-run)")
-    p.add_argument("--plot", metavar="PATH", help="bar plot PNG (default ./sharpness.png or RUN_DIR/sharpness.png)")
+    p.add_argument("--plot", metavar="PATH", help="bar plot PNG (default ./sharpness.png, none with --json; RUN_DIR/sharpness.png with --from-run)")
     p.add_argument("--no-plot", action="store_true", help="write no plot")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=cmd_sharpness)
@@ -82,8 +84,10 @@ def _settings(args) -> ImagingSettings:
         pixel_pitch_m=args.pixel_pitch_m, edge_threshold=args.threshold)
 
 
-def _plot_path(args, default: Path) -> Path | None:
-    return None if args.no_plot else Path(args.plot) if args.plot else default
+def _plot_path(args, default: Path | None) -> Path | None:
+    if args.no_plot:
+        return None
+    return Path(args.plot) if args.plot else default
 
 
 def _expand(items, option) -> list[str]:
@@ -118,7 +122,7 @@ def _measure_images(args, settings: ImagingSettings) -> dict:
                          "edge_fraction": e.edge_fraction})
     for row, norm in zip(rows, normalize_max([r["edge_strength"] for r in rows])):
         row["normalized"] = float(norm)
-    plot = _plot_path(args, Path("sharpness.png"))
+    plot = _plot_path(args, None if args.json else Path("sharpness.png"))
     if plot is not None:
         groups = {s: [r["normalized"] for r in rows if r["set"] == s] for s in sets if sets[s]}
         labels = [Path(p).name for p in sets["images"]] if list(groups) == ["images"] else None
