@@ -152,7 +152,6 @@ class BenchCan:
 
     # --- cyclic ---------------------------------------------------------------------------------
     def _new_slot(self, cycle: int) -> None:
-        self._slot_cycle = cycle
         self._slot_counter = sync_counter(cycle) if cycle else 0
         self._have = [False] * 6  # TPDO roll, pitch, azimuth, board roll, pitch, azimuth
         self._encoder = np.full(3, np.nan)

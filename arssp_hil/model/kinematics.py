@@ -37,11 +37,6 @@ def _rot_y(c, s, v):
     return (c * v[0] - s * v[2], v[1], s * v[0] + c * v[2])
 
 
-def _rot_y_t(c, s, v):
-    """C_br(θ)ᵀ v: child → parent."""
-    return (c * v[0] + s * v[2], v[1], -s * v[0] + c * v[2])
-
-
 def _rot_x(c, s, v):
     """C_rp(θ) v."""
     return (v[0], c * v[1] + s * v[2], -s * v[1] + c * v[2])
@@ -120,13 +115,6 @@ def frame_rates(theta, theta_dot, omega_b):
     """(ω_r, ω_p, ω_y), each frame's inertial rate in its own coordinates (rad/s)."""
     w = _chain(_trig(_as3(theta)), _as3(theta_dot), _ZERO3, _as3(omega_b), _ZERO3)
     return np.array(w[0]), np.array(w[1]), np.array(w[2])
-
-
-def frame_accels(theta, theta_dot, theta_ddot, omega_b, omega_b_dot):
-    """(ω_r', ω_p', ω_y'), each frame's inertial angular acceleration in its own coordinates."""
-    w = _chain(_trig(_as3(theta)), _as3(theta_dot), _as3(theta_ddot), _as3(omega_b),
-               _as3(omega_b_dot))
-    return np.array(w[3]), np.array(w[4]), np.array(w[5])
 
 
 def gyro_rates(theta, theta_dot, omega_b):

@@ -54,9 +54,6 @@ class LinkFaults:
         self.windows.append(window)
         return window
 
-    def bus_off_at(self, cycle: int) -> bool:
-        return any(w.kind == "bus-off" and w.open_at(cycle) for w in self.windows)
-
     def release(self, cycle: int) -> None:
         """Send every delayed frame due by `cycle`, and once no delay window is open all that are
         still queued, before this cycle's own frames: a CAN link is FIFO, nothing overtakes."""
