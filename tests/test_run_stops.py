@@ -76,3 +76,29 @@ def test_after_sigkill_report_rebuilds_what_the_files_kept(tmp_path, capsys):
     assert "No measurements recorded" not in md
     assert "| pitch_pointing_rms_arcsec |" in md  # pitch's steps all completed: rebuilt
     assert "roll_pointing_rms_arcsec" not in md  # roll's did not
+
+
+@pytest.mark.slow
+def test_a_hung_up_terminal_stops_the_run_cleanly(tmp_path):
+    """A dropped ssh session: the run's controlling terminal goes away (SIGHUP, then EIO on it)."""
+    import os
+    import pty
+
+    out = tmp_path / "run"
+    pid, master = pty.fork()
+    if pid == 0:  # the child: the run on its own terminal (pty.fork made it the session leader)
+        os.execv(sys.executable, POINTING + ["--out", str(out)])
+    try:
+        while len(_steps(out)) < 1:
+            assert os.waitpid(pid, os.WNOHANG) == (0, 0), "the run ended before its first step"
+            time.sleep(0.05)
+    finally:
+        os.close(master)  # hang up: the kernel sends SIGHUP to the terminal's session
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 3
+    record = json.loads((out / "record.json").read_text())
+    assert record["finished"] is not None and "SIGHUP received" in record["faults"][0]["message"]
+    (variant,) = record["variants"]
+    assert len(variant["steps"]) >= 1
+    assert set(variant["amplifier_end_states"].values()) == {"QUICK STOP ACTIVE"}
+    assert (out / "report.html").is_file()

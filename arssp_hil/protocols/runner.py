@@ -12,6 +12,7 @@ variant is judged; the baseline's measurements are still recorded with their lim
 
 from __future__ import annotations
 
+import os
 import signal
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -90,13 +91,17 @@ class StopRequest:
         self.reason = None
         self._save = save
         self._old = {}
+        self._tty_fds = []
 
     def __enter__(self):
+        self._tty_fds = [fd for fd in (1, 2) if os.isatty(fd)]  # once hung up, a tty no longer says so
         for sig in self.SIGNALS:
             self._old[sig] = signal.signal(sig, self._handle)
         return self
 
     def _handle(self, signum, _frame):
+        if signum == signal.SIGHUP:
+            _detach_terminal(self._tty_fds)
         self.reason = f"{signal.Signals(signum).name} received (operator stop)"
         if self.supervisor is not None:
             self.supervisor.request_stop(self.reason)
@@ -113,6 +118,17 @@ class StopRequest:
     def __exit__(self, *exc):
         for sig, old in self._old.items():
             signal.signal(sig, old)
+
+
+def _detach_terminal(fds) -> None:
+    """The terminal hung up (a dropped ssh session): stdout/stderr on it (`fds`) now fail with EIO,
+    so point them at /dev/null and let the stop run to its end; files and pipes are kept."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        for fd in fds:
+            os.dup2(devnull, fd)
+    finally:
+        os.close(devnull)
 
 
 def run(opts: RunOptions, progress) -> dict:
