@@ -44,6 +44,7 @@ def test_force_clears_the_directory_first(tmp_path):
     (out / "data").mkdir(parents=True)
     (out / "data" / "stale.csv").write_text("x")
     (out / "can-stale.log").write_text("x")
+    (out / "record.json").write_text("{}")
     assert main(BARE_RUN + ["--out", str(out), "--force"]) in (0, 1)
     assert not (out / "data" / "stale.csv").exists() and not (out / "can-stale.log").exists()
     assert json.loads((out / "record.json").read_text())["protocol"] == "paper-sim"
@@ -88,5 +89,17 @@ def test_claim_releases_the_lock_on_refusal(tmp_path):
     with pytest.raises(UsageError):
         RunDir.claim(str(out), "paper-sim")
     assert not (out / LOCK_NAME).exists()
+    with pytest.raises(UsageError, match="not a run directory"):
+        RunDir.claim(str(out), "paper-sim", force=True)  # x is not a run's: kept
+    assert (out / "x").read_text() == "x" and not (out / LOCK_NAME).exists()
+    (out / "record.json").write_text("{}")
     with RunDir.claim(str(out), "paper-sim", force=True) as path:
         assert [p.name for p in path.iterdir()] == [LOCK_NAME]
+
+
+def test_force_never_clears_a_directory_that_is_not_a_run(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "notes.txt").write_text("mine")
+    assert main(BARE_RUN + ["--out", ".", "--force"]) == 2
+    assert "not a run directory" in capsys.readouterr().err
+    assert (tmp_path / "notes.txt").read_text() == "mine"

@@ -191,8 +191,11 @@ def run(opts: RunOptions, progress) -> dict:
             except StorageError as exc:
                 lost = exc
     if lost is not None:
-        cycles = sum(v.get("cycles_recorded") or 0 for v in record["variants"])
         cause = f"; the run had stopped: {record['faults'][0]['message']}" if record["faults"] else ""
+        ran = [v for v in record["variants"] if "cycles_recorded" in v]  # sessions that opened and closed
+        if not ran:
+            raise StorageError(f"{lost}{cause}; no motor had been started")
+        cycles = sum(v["cycles_recorded"] for v in ran)
         raise StorageError(f"{lost}{cause}; motors quick-stopped; {cycles} cycles were recorded in "
                            f"{opts.out_dir / 'data'} before that")
     return record

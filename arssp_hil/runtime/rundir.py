@@ -2,7 +2,8 @@
 
 A default directory is `runs/<UTC time to the µs>-<protocol>-<6 hex>`, created exclusively (a
 clash, however unlikely, draws a new suffix). `--out DIR` must be empty or new; `force` clears it.
-Whichever it is, `RUN_DIR/.lock` is flock'ed for the whole run and names its holder, so a second
+`force` clears only an earlier run (a directory with a `record.json`), never a directory of other
+files (`--out . --force`). Whichever it is, `RUN_DIR/.lock` is flock'ed for the whole run and names its holder, so a second
 run into the same directory is refused (exit 2) instead of truncating the first one's files.
 Every problem found here is a UsageError: nothing has started yet.
 """
@@ -75,6 +76,9 @@ class RunDir:
             if others and not force:
                 raise UsageError(f"{path}: not empty ({len(others)} entries, e.g. {others[0].name}); "
                                  "choose another --out or pass --force to replace it")
+            if others and not (path / "record.json").is_file():
+                raise UsageError(f"{path}: not a run directory (no record.json): --force replaces only "
+                                 "an earlier run, never other files")
             for p in others:
                 if p.is_dir() and not p.is_symlink():
                     shutil.rmtree(p)
