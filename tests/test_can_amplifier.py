@@ -82,6 +82,7 @@ class PatientNode402(BaseNode402):
         self.sdo.RESPONSE_TIMEOUT = 5.0
 
 
+@pytest.mark.slow
 def test_canopen_base_node_402_drives_the_virtual_amplifier_to_operation_enabled_and_back(
         can_profile):
     cfg = can_profile["devices"]["can"]["actuators"]
@@ -289,6 +290,7 @@ def _remap(sdo, comm_index, map_index, cob_id, entries):
     sdo[comm_index][1].raw = cob_id
 
 
+@pytest.mark.slow
 def test_the_twin_sends_and_reads_pdos_by_the_mapping_in_its_object_dictionary(bench, rig):
     run(bench, 2)
     _remap(bench.amplifiers[0].node.sdo, 0x1800, 0x1A00, 0x181, [0x60410010])   # statusword only
@@ -347,6 +349,7 @@ def _open_loop(profile, cycles, check=None):
     return np.array(angles), bench
 
 
+@pytest.mark.slow
 def test_cst_reproduces_voltage_mode_up_to_the_permille_step(can_profile):
     motor = can_profile["plant"]["motors"]["roll"]
     back_emf = motor["k_e"] * motor["n"]

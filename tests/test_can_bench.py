@@ -60,6 +60,7 @@ def test_the_virtual_stack_matches_the_bare_plant_step_for_step(quiet):
     assert counters["missed_cycles"] == counters["violations"] == counters["stale_frames"] == 0
 
 
+@pytest.mark.slow
 def test_two_runs_with_noise_are_identical(can_profile):
     first, _, _ = _stack_run(copy.deepcopy(can_profile), 100)
     second, _, _ = _stack_run(copy.deepcopy(can_profile), 100)

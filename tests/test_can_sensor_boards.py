@@ -119,6 +119,7 @@ def _noisy_run(profile, seed, cycles=50):
     return np.array([s.gyro_rad_s for s in samples]), np.array([s.encoder_rad for s in samples]), plant
 
 
+@pytest.mark.slow
 def test_board_noise_is_repeatable_with_a_seed_and_has_the_profile_sigma(can_profile):
     gyro_a, enc_a, plant = _noisy_run(can_profile, seed=7)
     gyro_b, enc_b, _ = _noisy_run(can_profile, seed=7)

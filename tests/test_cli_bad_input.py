@@ -69,6 +69,7 @@ def test_run_options_the_run_could_not_honour(tmp_path, capsys, extra, message):
     assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.slow
 def test_quiet_prints_only_the_verdict(tmp_path, capsys):
     assert main(BARE + ["--out", str(tmp_path / "r")]) in (0, 1)
     lines = capsys.readouterr().out.splitlines()

@@ -20,6 +20,7 @@ def run_cli(*args, cwd="/"):
 
 
 @pytest.mark.parametrize("profile", ["sim", "paper-2023"])
+@pytest.mark.slow
 def test_paper_sim_bare_writes_complete_record(tmp_path, profile):
     out = tmp_path / "run"
     proc = run_cli("run", "paper-sim", "--profile", profile, "--bare", "--quiet", "--out", str(out))
@@ -43,6 +44,7 @@ def test_paper_sim_bare_writes_complete_record(tmp_path, profile):
     assert list((out / "plots").glob("*.png"))
 
 
+@pytest.mark.slow
 def test_controller_and_decoupling_pick_one_variant(tmp_path):
     out = tmp_path / "run"
     code = main(["run", "paper-sim", "--bare", "--quiet", "--controller", "smc", "--decoupling", "off",
@@ -52,6 +54,7 @@ def test_controller_and_decoupling_pick_one_variant(tmp_path):
     assert [(v["controller"], v["decoupling"]) for v in record["variants"]] == [("smc", False)]
 
 
+@pytest.mark.slow
 def test_broken_profile_exits_2_naming_the_field(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("extends: sim\nname: bad\naxes:\n  pitch: {limits_deg: 5, voltage_limit_V: 24}\n")
@@ -72,6 +75,7 @@ def test_set_override_of_unknown_key_exits_2(capsys):
     assert "plant.warp_drive: unknown key" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_report_command_rerenders_from_the_recorded_data_alone(tmp_path):
     out = tmp_path / "run"
     assert main(["run", "paper-sim", "--bare", "--quiet", "--controller", "smc", "--out", str(out)]) in (0, 1)
@@ -85,6 +89,7 @@ def test_report_command_rerenders_from_the_recorded_data_alone(tmp_path):
     assert run_cli("report", str(tmp_path / "nothing-here")).returncode == 2
 
 
+@pytest.mark.slow
 def test_realtime_pacing_records_jitter_and_scheduling(tmp_path):
     out = tmp_path / "run"
     code = main(["run", "paper-sim", "--bare", "--quiet", "--controller", "smc", "--pacing", "realtime",

@@ -1,5 +1,6 @@
 """`arssp-hil sharpness` through the main CLI, on synthetic images and on a real run's boresight trace."""
 
+import pytest
 import json
 
 import numpy as np
@@ -34,6 +35,7 @@ def test_sharpness_of_an_unreadable_file_exits_2_naming_it(tmp_path, capsys):
     assert "not-an-image.png" in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_sharpness_from_a_recorded_run(tmp_path, capsys):
     run = tmp_path / "run"
     assert main(["run", "paper-sim", "--bare", "--quiet", "--controller", "smc", "--decoupling", "compare",

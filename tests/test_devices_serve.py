@@ -1,5 +1,6 @@
 """`arssp-hil devices check` and `arssp-hil sim serve` on the built-in virtual profile."""
 
+import pytest
 import re
 import signal
 import subprocess
@@ -33,6 +34,7 @@ def test_devices_check_lists_every_missing_device_of_the_lab_template(capsys, mo
     assert "it should carry actuators: amplifier nodes 1 (roll), 2 (pitch), 3 (azimuth)" in captured.out
 
 
+@pytest.mark.slow
 def test_sim_serve_prints_the_pty_paths_that_serial_clients_then_use(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "sim", "serve", "--profile", "sim"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
@@ -92,6 +94,7 @@ def _stream_lines(path, wanted, timeout_s):
     return lines
 
 
+@pytest.mark.slow
 def test_sim_serve_wall_clock_streams_the_autocollimator_without_any_sync(tmp_path):
     proc, path = _serve(tmp_path, "wall")
     try:
@@ -103,6 +106,7 @@ def test_sim_serve_wall_clock_streams_the_autocollimator_without_any_sync(tmp_pa
         assert proc.wait(30) == 0
 
 
+@pytest.mark.slow
 def test_sim_serve_sync_clock_keeps_still_until_a_master_sends_sync(tmp_path):
     proc, path = _serve(tmp_path, "sync")
     try:

@@ -38,6 +38,7 @@ def run(tmp_path, name, *args):
     return out, record
 
 
+@pytest.mark.slow
 def test_paper_sim_on_external_devices_matches_the_in_process_bench(devices, tmp_path):
     bench, sets = devices
     args = ["paper-sim", "--controller", "smc-cmac", "--decoupling", "compare", *SHORT_PAPER_SIM]

@@ -43,6 +43,7 @@ def effects(variant):
     return fault["effects"]
 
 
+@pytest.mark.slow
 def test_isolated_sensor_frame_losses_are_held_counted_and_explained(tmp_path):
     record, variant, cycles = run(tmp_path, PAPER, "can-frame-loss:at_s=0.5,rate=0.02,duration_s=0.1", expect=0)
     dropped = effects(variant)["frames_dropped"]
@@ -54,6 +55,7 @@ def test_isolated_sensor_frame_losses_are_held_counted_and_explained(tmp_path):
     assert any("can-frame-loss" in n and "ride-through" in n for n in record["notes"])
 
 
+@pytest.mark.slow
 def test_lost_tpdos_are_held_and_counted(tmp_path):
     _, variant, cycles = run(tmp_path, PAPER, "can-frame-loss:at_s=0.5,channel=actuators,rate=0.02,duration_s=0.1",
                              expect=0)
@@ -62,6 +64,7 @@ def test_lost_tpdos_are_held_and_counted(tmp_path):
     assert variant["can_counters"]["counter_jumps"] == 0
 
 
+@pytest.mark.slow
 def test_a_loss_burst_longer_than_the_miss_bound_safe_stops(tmp_path):
     record, variant, _ = run(tmp_path, PAPER, "can-frame-loss:at_s=0.5,rate=1,burst=30,duration_s=0.05", expect=3)
     stopped_by(record, "sensor frames missing for 6 consecutive cycles", "board:pitch")
@@ -69,6 +72,7 @@ def test_a_loss_burst_longer_than_the_miss_bound_safe_stops(tmp_path):
 
 
 @pytest.mark.parametrize("delay_cycles", [1, 2])
+@pytest.mark.slow
 def test_late_frames_are_counted_stale_and_held_and_never_overtaken(tmp_path, delay_cycles):
     _, variant, cycles = run(tmp_path, PAPER, f"can-frame-delay:at_s=0.5,delay_cycles={delay_cycles},duration_s=0.003",
                              expect=0)
@@ -78,17 +82,20 @@ def test_late_frames_are_counted_stale_and_held_and_never_overtaken(tmp_path, de
     assert can["counter_jumps"] == 0  # late frames arrive in order: the link catches up, FIFO
 
 
+@pytest.mark.slow
 def test_a_delay_lasting_beyond_the_miss_bound_safe_stops(tmp_path):
     record, _, _ = run(tmp_path, PAPER, "can-frame-delay:at_s=0.5,delay_cycles=2,duration_s=0.05", expect=3)
     stopped_by(record, "6 consecutive cycles")
 
 
+@pytest.mark.slow
 def test_sensors_bus_off_safe_stops(tmp_path):
     record, variant, _ = run(tmp_path, PAPER, "bus-off:at_s=0.5", expect=3)
     stopped_by(record, "missing", "board:roll", "board:pitch", "board:azimuth")
     assert variant["cycles_recorded"] == 505
 
 
+@pytest.mark.slow
 def test_actuators_bus_off_safe_stops_and_the_drives_stop_themselves(tmp_path):
     """The bench's SDO quick stop cannot reach drives that are bus-off: their own communication-loss
     reaction (0x6007 = quick stop) is what stops the motors, and the record says the SDO failed."""
@@ -97,11 +104,13 @@ def test_actuators_bus_off_safe_stops_and_the_drives_stop_themselves(tmp_path):
     assert any("no SDO answer" in e for e in variant["stop_errors"])
 
 
+@pytest.mark.slow
 def test_a_stuck_encoder_under_a_large_command_safe_stops(tmp_path):
     record, _, _ = run(tmp_path, PAPER, "stuck-encoder:at_s=0.2,axis=pitch", expect=3)
     stopped_by(record, "pitch axis: stuck encoder or jammed axis")
 
 
+@pytest.mark.slow
 def test_a_gyro_bias_step_shows_in_the_record_and_the_run_goes_on(tmp_path):
     record, _, cycles = run(tmp_path, PAPER, "gyro-bias-step:at_s=1.0,bias_rad_s=0.001", expect=0)
     t, excess = cycles["t_s"], cycles["gyro_pitch_rad_s"] - cycles["rate_pitch_rad_s"]  # base still: gyro = θ'
@@ -110,6 +119,7 @@ def test_a_gyro_bias_step_shows_in_the_record_and_the_run_goes_on(tmp_path):
     assert any("gyro-bias-step" in n and "degrade" in n for n in record["notes"])
 
 
+@pytest.mark.slow
 def test_a_gyro_noise_burst_shows_in_the_record_for_its_duration(tmp_path):
     _, _, cycles = run(tmp_path, PAPER, "gyro-noise-burst:at_s=1.0,sigma_rad_s=0.001,duration_s=0.2", expect=0)
     t, excess = cycles["t_s"], cycles["gyro_pitch_rad_s"] - cycles["rate_pitch_rad_s"]
@@ -118,12 +128,14 @@ def test_a_gyro_noise_burst_shows_in_the_record_for_its_duration(tmp_path):
     assert excess[(t > 1.3)].std() < 0.1 * burst
 
 
+@pytest.mark.slow
 def test_an_amplifier_output_offset_drives_the_axis_into_its_limit(tmp_path):
     record, _, _ = run(tmp_path, PAPER, "axis-limit:at_s=0.5,axis=pitch,offset_V=30", expect=3)
     stopped_by(record, "pitch axis at", "outside its limits")
 
 
 @pytest.mark.parametrize("device", ["autocollimator", "turntable"])
+@pytest.mark.slow
 def test_serial_garbage_is_skipped_and_ridden_through(tmp_path, device):
     record, variant, _ = run(tmp_path, POINTING, f"serial-garbage:at_s=0.8,device={device},count=3,bytes=24",
                              expect=0)
@@ -138,12 +150,14 @@ def test_serial_garbage_is_skipped_and_ridden_through(tmp_path, device):
         assert counters["turntable"]["garbage_replies"] >= 1 and counters["turntable"]["resends"] >= 1
 
 
+@pytest.mark.slow
 def test_a_turntable_silent_for_fewer_commands_than_the_retries_is_ridden_through(tmp_path):
     _, variant, _ = run(tmp_path, POINTING, "turntable-silent:at_s=0.5,commands=2", expect=0)
     assert variant["steps"][0]["samples"] == 10
     assert variant["turntable_end_state"] == TABLE_SAFE
 
 
+@pytest.mark.slow
 def test_a_silent_turntable_safe_stops_with_a_timeout(tmp_path):
     record, _, _ = run(tmp_path, POINTING, "turntable-silent:at_s=0.5", expect=3)
     stopped_by(record, "turntable", "no reply", "3 tries")

@@ -190,6 +190,7 @@ def settle(driver):
 
 @PURE
 @given(data=st.data(), line=any_line, mutate=st.booleans())
+@pytest.mark.slow
 def test_any_line_becomes_a_sample_the_info_reply_or_one_garbage_count(scripted, data, line, mutate):
     port, driver = scripted.get()
     if mutate:
@@ -251,6 +252,7 @@ stream_item = st.one_of(
 
 @PURE
 @given(data=st.data(), items=st.lists(stream_item, max_size=12))
+@pytest.mark.slow
 def test_a_stream_of_lines_garbage_and_overlong_runs_in_any_chunking(scripted, data, items):
     port, driver = scripted.get()
     settle(driver)
@@ -274,6 +276,7 @@ continuous_impossible = impossible.filter(lambda line: line.startswith(f"{FORMAT
 @settings(PURE, max_examples=60)
 @given(items=st.lists(st.one_of(continuous_impossible.map(lambda line: (True, line)),
                                 well_formed.map(lambda line: (False, line))), max_size=12))
+@pytest.mark.slow
 def test_impossible_readings_are_never_samples_and_past_the_threshold_raise_once(items):
     port, driver, close = _scripted_driver()  # a fresh driver: the thresholds count from zero
     try:

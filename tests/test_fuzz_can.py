@@ -75,6 +75,7 @@ def boards():
 
 @PURE
 @given(st.lists(frames, min_size=1, max_size=20))
+@pytest.mark.slow
 def test_any_frame_on_the_sensors_channel_is_a_sample_a_violation_or_ignored(boards, batch):
     channel, dispatcher, driver, samples = boards
     for msg in batch:
@@ -179,6 +180,7 @@ twin_event = st.one_of(
 
 @PURE
 @given(st.lists(twin_event, min_size=1, max_size=30))
+@pytest.mark.slow
 def test_the_twin_s_cia402_state_machine_stays_valid_under_any_rpdo_and_controlword(twin, events):
     network = twin
     if 1 in network:

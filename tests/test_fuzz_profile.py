@@ -61,6 +61,7 @@ tree_value = st.recursive(scalar, lambda inner: st.one_of(st.lists(inner, max_si
 
 @FUZZ
 @given(st.dictionaries(key, tree_value, max_size=8))
+@pytest.mark.slow
 def test_validate_on_any_tree_is_silent_or_names_each_problem_by_its_path(tree):
     problems = outcome(lambda: validate(tree))
     if problems is None:
@@ -105,6 +106,7 @@ def folder():
 
 @LOADS
 @given(data=st.data(), mutations=st.integers(1, 3))
+@pytest.mark.slow
 def test_a_mutated_sim_profile_loads_or_names_only_what_was_changed(folder, data, mutations):
     tree = copy.deepcopy(SIM)
     parents = [_mutate(data, tree) for _ in range(mutations)]
@@ -136,6 +138,7 @@ yaml_piece = st.one_of(
 @FUZZ
 @given(text=st.one_of(st.lists(yaml_piece, max_size=8).map("\n".join).map(str.encode),
                       st.binary(max_size=200)))
+@pytest.mark.slow
 def test_any_file_text_loads_or_gives_a_profile_error(folder, text):
     (folder / "fuzz.yaml").write_text("name: fuzz\nbackend: virtual\n")
     path = folder / "text.yaml"
@@ -147,6 +150,7 @@ def test_any_file_text_loads_or_gives_a_profile_error(folder, text):
 @LOADS
 @given(st.lists(st.one_of(st.builds(lambda k, v: f"{k}={v}", st.sampled_from(sorted(p for p in _paths(SIM))),
                                     yaml_piece), st.text(max_size=20)), max_size=4))
+@pytest.mark.slow
 def test_any_set_override_loads_or_gives_a_profile_error(assignments):
     loaded = outcome(lambda: load_profile("sim", assignments))
     assert isinstance(loaded, (Profile, list))

@@ -175,6 +175,7 @@ def _check_error(exc, replies, tries):
 
 @PURE
 @given(name=st.sampled_from(sorted(CALLS)), replies=st.lists(reply, max_size=RETRIES + 2))
+@pytest.mark.slow
 def test_any_reply_bytes_give_the_value_or_a_typed_error(scripted, name, replies):
     port, driver = scripted
     port.replies = deque(replies)
@@ -192,6 +193,7 @@ def test_any_reply_bytes_give_the_value_or_a_typed_error(scripted, name, replies
 
 @PURE
 @given(value_deg=st.floats(-ANGLE_DEG, ANGLE_DEG), garbled=st.lists(reply, max_size=RETRIES))
+@pytest.mark.slow
 def test_a_good_position_reply_after_garbage_is_read_exactly(scripted, value_deg, garbled):
     port, driver = scripted
     attempts = [r for r in garbled if b"\n" not in r]  # silence or no line at all
@@ -246,6 +248,7 @@ def pty_driver():
 @PTY
 @given(name=st.sampled_from(["identify", "read_position", "read_status", "limits", "stop"]),
        replies=st.lists(reply.filter(bool), max_size=RETRIES + 1))
+@pytest.mark.slow
 def test_real_driver_over_a_pty_gives_the_value_or_a_typed_error(pty_driver, name, replies):
     driver, queue = pty_driver
     queue.clear()

@@ -57,6 +57,7 @@ def test_fast_electrical_pole_asks_for_more_substeps(sim_data):
         PlantParams.from_profile(data)
 
 
+@pytest.mark.slow
 def test_kinetic_energy_conserved_free_gimbal(sim):
     """No friction, no damping, no torque (k_t = k_e = b_m = 0), base still, rates (0.3, −0.4, 0.8)
     rad/s, 10 s. RK4 at h = 0.25 ms: the global error is O(h⁴) with time scales ~1 s (measured
@@ -115,6 +116,7 @@ def _sine(amp, f_hz, phase=0.0):
                       -amp * w * w * math.sin(w * t + phase))
 
 
+@pytest.mark.slow
 def test_prescribed_axes_follow_exactly_and_pitch_feels_the_coupling(sim):
     """paper-sim style: roll and azimuth prescribed, pitch free, no friction, u = 0. The pitch
     motion matches an independent integration of M_PP θ''_P = T_P − h_P − M_P,rest θ''_rest built
@@ -159,6 +161,7 @@ def _turn(axis, beta):
 
 
 @pytest.mark.parametrize("base_axis, error_index", [(0, 1), (1, 0)])
+@pytest.mark.slow
 def test_boresight_sees_the_base_turn_and_not_a_counter_rotated_one(sim, base_axis, error_index):
     """Turntable roll (base Y) shows as a rotation about inertial Y, pitch (base X) about X; a gimbal
     that counter-rotates the same axis leaves no residual."""
@@ -212,6 +215,7 @@ def test_inductive_motor_current_lags_by_its_time_constant(sim):
     np.testing.assert_allclose(plant.current_A, 2.0, rtol=1e-8)
 
 
+@pytest.mark.slow
 def test_plant_is_deterministic(sim):
     """Same inputs and seed → bit-identical state (the real-time factor is tools/benchmark's)."""
     def run():

@@ -1,5 +1,6 @@
 """A non-editable install carries the wire definitions and the profiles inside `arssp_hil` (SPEC §1)."""
 
+import pytest
 import subprocess
 import sys
 import zipfile
@@ -8,6 +9,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow
 def test_wheel_holds_drivers_and_profiles_under_arssp_hil(tmp_path):
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q",
                     "-w", str(tmp_path), str(ROOT)], check=True, capture_output=True, timeout=300)

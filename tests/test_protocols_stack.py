@@ -18,6 +18,7 @@ def run(tmp_path, name, *args):
     return out, record
 
 
+@pytest.mark.slow
 def test_paper_sim_full_stack_agrees_with_bare_model(tmp_path):
     """Same timing (u of cycle k applied at SYNC k+1 in both), so only the DBC quantization
     (1 µrad encoder, gyro LSB) and the gyro noise separate them: the pitch trajectories agree to
@@ -39,6 +40,7 @@ def test_paper_sim_full_stack_agrees_with_bare_model(tmp_path):
     assert sum(1 for f in frames if f.arbitration_id == 0x80) == 2 * 2000
 
 
+@pytest.mark.slow
 def test_paper_sim_compare_through_the_stack(tmp_path):
     out, record = run(tmp_path, "cmp", "paper-sim", "--controller", "cmac-pid", "--decoupling", "compare")
     assert record["decoupling"] == "compare" and record["faults"] == []
@@ -49,6 +51,7 @@ def test_paper_sim_compare_through_the_stack(tmp_path):
     assert all(len(v["measurements"]) == 4 for v in record["variants"])
 
 
+@pytest.mark.slow
 def test_paper_sim_full_stack_is_repeatable(tmp_path):
     args = ["paper-sim", "--controller", "smc-cmac", "--decoupling", "on", "--seed", "3"]
     first_dir, first = run(tmp_path, "a", *args)
@@ -57,6 +60,7 @@ def test_paper_sim_full_stack_is_repeatable(tmp_path):
     assert a == (second_dir / second["variants"][0]["data"]).read_bytes()
 
 
+@pytest.mark.slow
 def test_pointing_accuracy_compare_through_the_stack(tmp_path):
     out, record = run(tmp_path, "pt", "pointing-accuracy", "--decoupling", "compare",
                       "--set", "protocols.pointing-accuracy.beta_deg=[-3, 3]")
@@ -82,6 +86,7 @@ def test_pointing_accuracy_compare_through_the_stack(tmp_path):
     assert (out / "report.html").is_file() and (out / "junit.xml").is_file()
 
 
+@pytest.mark.slow
 def test_tracking_compare_through_the_stack(tmp_path):
     out, record = run(tmp_path, "tr", "tracking", "--decoupling", "compare",
                       "--set", "protocols.tracking.segment_s=1.0")
@@ -101,6 +106,7 @@ def test_tracking_compare_through_the_stack(tmp_path):
     assert err.max() < 0.3
 
 
+@pytest.mark.slow
 def test_paper_sim_in_cyclic_synchronous_torque_matches_voltage_mode(tmp_path):
     """Off-the-shelf drives take torque (CST): the bench turns the law's voltage into the torque the
     motor model gives at the measured rate, so the run reproduces voltage mode but for the drive's

@@ -26,6 +26,7 @@ def _with_data(run_dir, data: str):
 
 
 @pytest.mark.parametrize("data", ["../../../../etc/passwd", "/etc/passwd", "data/../../outside.csv"])
+@pytest.mark.slow
 def test_report_refuses_data_outside_the_run_directory(bare_run, tmp_path, capsys, data):
     import shutil
 
@@ -62,6 +63,7 @@ def test_bad_row_names_its_line(tmp_path):
         read_cycles(path)
 
 
+@pytest.mark.slow
 def test_report_names_the_line_of_a_bad_cycle_row(bare_run, tmp_path, capsys):
     import shutil
 

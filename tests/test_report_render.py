@@ -141,6 +141,7 @@ def rendered(tmp_path_factory):
 
 
 @pytest.mark.parametrize("protocol", sorted(VARIANTS))
+@pytest.mark.slow
 def test_each_protocol_renders_its_figures_and_reports(rendered, protocol):
     run_dir, written = rendered(protocol)
     names = {p.name for p in written}
@@ -182,6 +183,7 @@ def test_pointing_steps_are_tabulated_in_arcsec(rendered):
 
 
 @pytest.mark.parametrize("protocol", sorted(VARIANTS))
+@pytest.mark.slow
 def test_html_is_self_contained(rendered, protocol):
     run_dir, written = rendered(protocol)
     page = (run_dir / "report.html").read_text(encoding="utf-8")
@@ -216,6 +218,7 @@ def test_junit_has_one_testcase_per_measurement_failing_exactly_the_failures(ren
     assert suite.get("errors") == "0" and root.findall(".//error") == []
 
 
+@pytest.mark.slow
 def test_junit_all_pass_has_no_failures(tmp_path):
     run_dir = make_run(tmp_path, "tracking", rows=500, failing=False)
     render(run_dir)
@@ -263,6 +266,7 @@ def test_run_wide_measurement_of_a_compare_run(tmp_path):
     assert "### Across variants" in md and "| pitch_error_reduction_pct | 80 | % | ≥ 50 | PASS |" in md
 
 
+@pytest.mark.slow
 def test_rerender_from_recorded_files_reproduces_report_md(tmp_path):
     run_dir = make_run(tmp_path, "paper-sim", rows=800)
     first_paths = render(run_dir)

@@ -20,6 +20,7 @@ def test_default_directories_are_distinct_within_one_instant(tmp_path):
     assert all(d.is_dir() and d.name.endswith(tuple("0123456789abcdef")) for d in dirs)
 
 
+@pytest.mark.slow
 def test_default_run_dir_is_named_and_left_without_lock(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(BARE_RUN) in (0, 1)
@@ -39,6 +40,7 @@ def test_existing_non_empty_out_is_refused_and_kept(tmp_path, capsys):
     assert (out / "record.json").read_text() == "earlier run"
 
 
+@pytest.mark.slow
 def test_force_clears_the_directory_first(tmp_path):
     out = tmp_path / "run"
     (out / "data").mkdir(parents=True)

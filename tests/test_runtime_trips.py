@@ -33,6 +33,7 @@ def assert_stopped_with_data(out, record, words):
     return variant
 
 
+@pytest.mark.slow
 def test_emcy_mid_run_quick_stops_every_amplifier(tmp_path):
     out, record = run(tmp_path, *PAPER, "--fault", "amplifier-fault:at_s=0.5,axis=pitch,kind=overcurrent")
     variant = assert_stopped_with_data(out, record, ["node 2", "pitch", "EMCY 0x2310", "overcurrent"])
@@ -43,6 +44,7 @@ def test_emcy_mid_run_quick_stops_every_amplifier(tmp_path):
     assert 499 <= variant["cycles_recorded"] <= 502
 
 
+@pytest.mark.slow
 def test_missing_board_frames_trip_after_a_few_cycles(tmp_path):
     out, record = run(tmp_path, *PAPER, "--fault", "board-mute:at_s=0.5,axis=roll")
     variant = assert_stopped_with_data(out, record, ["sensor frames missing", "board:roll"])
@@ -50,6 +52,7 @@ def test_missing_board_frames_trip_after_a_few_cycles(tmp_path):
     assert variant["can_counters"]["missed_cycles"] >= 5
 
 
+@pytest.mark.slow
 def test_silent_amplifier_trips_on_missing_tpdos(tmp_path):
     out, record = run(tmp_path, *PAPER, "--fault", "amplifier-mute:at_s=0.3,axis=azimuth")
     variant = assert_stopped_with_data(out, record, ["amplifier:azimuth"])
@@ -58,12 +61,14 @@ def test_silent_amplifier_trips_on_missing_tpdos(tmp_path):
     assert any("node 3" in e for e in variant["stop_errors"])
 
 
+@pytest.mark.slow
 def test_axis_limit_trips_through_the_stack(tmp_path):
     out, record = run(tmp_path, *PAPER, "--set", "axes.pitch.limits_deg=[-0.5, 0.5]")
     variant = assert_stopped_with_data(out, record, ["pitch axis at", "outside its limits"])
     assert set(variant["amplifier_end_states"].values()) == {"QUICK STOP ACTIVE"}
 
 
+@pytest.mark.slow
 def test_voltage_command_beyond_the_limit_trips(tmp_path, monkeypatch):
     """The law clips to the limits, so only a faulty law gets here: the supervisor is the second line."""
     real_step = ControlLaw.step
@@ -79,6 +84,7 @@ def test_voltage_command_beyond_the_limit_trips(tmp_path, monkeypatch):
     assert set(variant["amplifier_end_states"].values()) == {"QUICK STOP ACTIVE"}
 
 
+@pytest.mark.slow
 def test_interlock_opening_mid_run_stops_the_bench(tmp_path):
     out, record = run(tmp_path, "pointing-accuracy", "--set", "protocols.pointing-accuracy.beta_deg=[-2, 2]",
                       "--fault", "interlock-open:at_s=1.0")
@@ -89,6 +95,7 @@ def test_interlock_opening_mid_run_stops_the_bench(tmp_path):
     assert len(lines) - 1 == variant["autocollimator_samples_recorded"] >= 20  # 25 Hz for ≥ 1 s
 
 
+@pytest.mark.slow
 def test_counter_jump_is_ridden_through_and_counted(tmp_path):
     out, record = run(tmp_path, *PAPER, "--fault", "counter-jump:at_s=0.5,axis=pitch")
     assert record["exit_code"] == 0 and record["faults"] == []
@@ -98,6 +105,7 @@ def test_counter_jump_is_ridden_through_and_counted(tmp_path):
     assert any("counter-jump" in note and "ride-through" in note for note in record["notes"])
 
 
+@pytest.mark.slow
 def test_autocollimator_signal_loss_degrades_without_averaging_invalid_readings(tmp_path):
     # β −2° is measured from about 0.9 s (move ≈ 0.3 s, settle 0.6 s): lose the beam across its window
     out, record = run(tmp_path, "pointing-accuracy", "--set", "protocols.pointing-accuracy.beta_deg=[-2]",
@@ -125,6 +133,7 @@ def test_bad_fault_options_exit_2(tmp_path, capsys, bad, words):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.slow
 def test_signal_through_the_stack_leaves_the_amplifiers_quick_stopped(tmp_path, sig):
     out = tmp_path / "run"
     # realtime pacing with a roomy frame deadline: this test is about the stop, not about jitter

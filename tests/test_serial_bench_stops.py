@@ -43,6 +43,7 @@ def run(tmp_path):
     return fault, variant
 
 
+@pytest.mark.slow
 def test_an_autocollimator_losing_power_stops_the_run_naming_its_port(tmp_path, monkeypatch):
     at(monkeypatch, AutocollimatorTwin, 0.5, lambda twin: twin.close())
     fault, variant = run(tmp_path)
@@ -51,6 +52,7 @@ def test_an_autocollimator_losing_power_stops_the_run_naming_its_port(tmp_path, 
     assert variant["turntable_end_state"] == TABLE_SAFE  # the turntable still answers: made safe
 
 
+@pytest.mark.slow
 def test_an_autocollimator_reading_beyond_its_range_stops_the_run(tmp_path, monkeypatch):
     at(monkeypatch, AutocollimatorTwin, 0.5,
        lambda twin: setattr(twin.optics, "read", lambda *args: ("valid", 5000.0, 0.0)))
@@ -61,6 +63,7 @@ def test_an_autocollimator_reading_beyond_its_range_stops_the_run(tmp_path, monk
     assert variant["turntable_end_state"] == TABLE_SAFE
 
 
+@pytest.mark.slow
 def test_a_turntable_losing_power_stops_the_run_naming_its_port(tmp_path, monkeypatch):
     at(monkeypatch, TurntableTwin, 0.5, lambda twin: twin.close())
     fault, variant = run(tmp_path)
@@ -70,6 +73,7 @@ def test_a_turntable_losing_power_stops_the_run_naming_its_port(tmp_path, monkey
 
 
 @pytest.mark.parametrize("word", ["closed", "0"])
+@pytest.mark.slow
 def test_an_interlock_answering_neither_open_nor_closed_stops_the_run(tmp_path, monkeypatch, word):
     """Read as closed this would be safe to move: it is a protocol violation and a stop."""
     at(monkeypatch, TurntableTwin, 0.5, lambda twin: setattr(twin, "_do_read_interlock", lambda: {"state": word}))

@@ -30,6 +30,7 @@ def no_threads_left():
 
 
 @KINDS
+@pytest.mark.slow
 def test_turntable_driver_over_a_device_server(rfc2217, no_threads_left):
     with TurntableTwin(seed=1) as twin, SerialTcpBridge(twin.slave_path, rfc2217=rfc2217) as bridge:
         assert bridge.url.startswith("rfc2217://127.0.0.1:" if rfc2217 else "socket://127.0.0.1:")
@@ -48,6 +49,7 @@ def test_turntable_driver_over_a_device_server(rfc2217, no_threads_left):
         assert bridge.connections == 1
 
 
+@pytest.mark.slow
 def test_an_rfc2217_client_sets_the_line_so_a_wrong_baud_rate_gets_no_answer(no_threads_left):
     with TurntableTwin(baudrate=115200) as twin, SerialTcpBridge(twin.slave_path, rfc2217=True) as bridge:
         with TurntableDriver(bridge.url, baudrate=9600, timeout_s=0.2, retries=0) as driver:

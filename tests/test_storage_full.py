@@ -68,6 +68,7 @@ def test_write_record_removes_its_temp_file_when_the_disk_refuses(tmp_path):
     assert not _leftover_tmp(tmp_path)
 
 
+@pytest.mark.slow
 def test_record_unwritable_at_the_end_is_one_exit_3_message(tmp_path):
     """A limit below the record's own size: the record cannot be written at all."""
     out = tmp_path / "run"
@@ -106,6 +107,7 @@ def test_disk_full_on_a_tiny_tmpfs_is_exit_3_motors_stopped(tmp_path):
 
 
 @pytest.mark.skipif(not CAN_UNSHARE, reason="no private mount namespace here (unshare -rm, mount)")
+@pytest.mark.slow
 def test_read_only_out_is_refused_before_the_run(tmp_path):
     r = _in_tmpfs(tmp_path, "ro", RUN + ["--bare", "--out", str(tmp_path / "m" / "run")])
     assert r.returncode == 2, r.stderr
@@ -113,6 +115,7 @@ def test_read_only_out_is_refused_before_the_run(tmp_path):
     assert f"{tmp_path / 'm' / 'run'}: cannot create the run directory there (Read-only file system)" in r.stderr
 
 
+@pytest.mark.slow
 def test_report_whose_plots_is_a_file_is_exit_2(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["run", "paper-sim", "--bare", "--quiet", "--controller", "pid", "--decoupling", "on",
