@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import sys
 import traceback
-from datetime import datetime, timezone
 from pathlib import Path
 
 from arssp_hil.errors import BenchError, ProfileError, UsageError
@@ -40,7 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--rt-priority", type=int, default=None, metavar="N",
                      help="realtime pacing: run the loop under SCHED_FIFO priority N where permitted")
     run.add_argument("--cpu", type=int, default=None, metavar="N", help="realtime pacing: pin the loop to CPU N")
-    run.add_argument("--out", type=Path, default=None, help="run directory (default runs/<UTC time>-<protocol>)")
+    run.add_argument("--out", default=None, help="run directory, new or empty (default runs/<UTC time>-<protocol>-<suffix>)")
+    run.add_argument("--force", action="store_true", help="--out names a non-empty directory: clear it first")
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a profile field, e.g. --set axes.pitch.voltage_limit_V=12")
@@ -87,46 +87,71 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def default_run_dir(protocol: str) -> Path:
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    return Path("runs") / f"{stamp}-{protocol}"
-
-
 def cmd_run(args) -> int:
     from arssp_hil.progress import make_progress
     from arssp_hil.protocols.runner import RunOptions, protocol_module, run
     from arssp_hil.report import render
 
     from arssp_hil.runtime.faults import check_applicable, schedule_from
+    from arssp_hil.runtime.rundir import RunDir
 
     protocol_module(args.protocol)
+    _check_run_args(args)
     profile = load_profile(args.profile, args.overrides)
     faults = schedule_from(profile.data["faults"], args.faults)
     check_applicable(faults, "bare" if args.bare else profile.data["backend"],
                      has_instruments=args.protocol != "paper-sim")
-    out = args.out or default_run_dir(args.protocol)
-    opts = RunOptions(protocol=args.protocol, profile=profile, out_dir=out, controller=args.controller,
-                      decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,
-                      faults=faults, rt_priority=args.rt_priority, cpu=args.cpu)
-    progress = make_progress(args.quiet)
-    try:
-        record = run(opts, progress)
-    finally:
-        progress.close()
-    render(out)
-    print_verdict(record, out)
+    with RunDir.claim(args.out, args.protocol, args.force) as out:
+        opts = RunOptions(protocol=args.protocol, profile=profile, out_dir=out, controller=args.controller,
+                          decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,
+                          faults=faults, rt_priority=args.rt_priority, cpu=args.cpu)
+        progress = make_progress(args.quiet)
+        try:
+            record = run(opts, progress)
+        finally:
+            progress.close()
+        try:
+            render(out)
+        except BenchError as exc:
+            unrendered = exc
+        else:
+            unrendered = None
+            print_verdict(record, out, args.quiet)
     for fault in record["faults"]:
         print(f"arssp-hil: stopped: {fault['message']} (motors stopped; data in {out})", file=sys.stderr)
+    if unrendered is not None:  # the run is over and recorded; its reports could not be written
+        print(f"arssp-hil: stopped: reports not written: {unrendered} (record and data in {out})",
+              file=sys.stderr)
+        return 3
     return record["exit_code"]
 
 
-def print_verdict(record: dict, out: Path) -> None:
-    """A table of the measurements per variant and one verdict line."""
+def _check_run_args(args) -> None:
+    """Refuse --seed, --cpu and --rt-priority values the run could not honour (exit 2)."""
+    import os
+
+    if args.seed < 0:
+        raise UsageError(f"--seed {args.seed}: expected a whole number ≥ 0")
+    for flag, value in (("--cpu", args.cpu), ("--rt-priority", args.rt_priority)):
+        if value is not None and args.pacing != "realtime":
+            raise UsageError(f"{flag}: applies to --pacing realtime only (this run is {args.pacing})")
+    if args.cpu is not None and hasattr(os, "sched_getaffinity"):
+        allowed = sorted(os.sched_getaffinity(0))
+        if args.cpu not in allowed:
+            raise UsageError(f"--cpu {args.cpu}: this process may run on CPU {', '.join(map(str, allowed))}")
+    if args.rt_priority is not None and hasattr(os, "SCHED_FIFO"):
+        low, high = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
+        if not low <= args.rt_priority <= high:
+            raise UsageError(f"--rt-priority {args.rt_priority}: SCHED_FIFO priorities are {low} … {high}")
+
+
+def print_verdict(record: dict, out: Path, quiet: bool = False) -> None:
+    """A table of the measurements per variant (not with `quiet`) and one verdict line."""
     from rich.console import Console
     from rich.table import Table
 
     console = Console(highlight=False, soft_wrap=True)
-    for variant in record["variants"]:
+    for variant in [] if quiet else record["variants"]:
         table = Table(title=variant["label"], title_justify="left")
         for col in ("measurement", "value", "unit", "limits", ""):
             table.add_column(col)
@@ -136,7 +161,7 @@ def print_verdict(record: dict, out: Path) -> None:
             table.add_row(m["name"], value, m["unit"], limits, "ok" if m["passed"] else "FAIL")
         if variant["measurements"]:
             console.print(table)
-    for claim in record.get("claims", []):
+    for claim in [] if quiet else record.get("claims", []):
         console.print(f"claim: {claim['text']}: {'holds' if claim['holds'] else 'does NOT hold'} "
                       f"({claim['evidence']})")
     verdict = {0: "PASS", 1: "FAIL (a measurement is out of limits)", 3: "ABORTED (device fault or safety stop)"}
@@ -146,11 +171,15 @@ def print_verdict(record: dict, out: Path) -> None:
 
 def cmd_report(args) -> int:
     from arssp_hil.report import render
-    from arssp_hil.runtime.record import read_record
+    from arssp_hil.report.record import load_run
 
     paths = render(args.run_dir)
     print("\n".join(str(p) for p in paths))
-    return read_record(args.run_dir).get("exit_code", 0)
+    run = load_run(args.run_dir)
+    if run.cut_off:
+        print(f"arssp-hil: {args.run_dir}: the run was cut off before it closed its record (killed or "
+              "power lost); the report holds what its files kept", file=sys.stderr)
+    return run.record.get("exit_code", 0)
 
 
 def cmd_profiles(args) -> int:

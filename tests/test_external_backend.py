@@ -29,6 +29,7 @@ def devices():
         yield bench, sets
 
 
+@pytest.mark.slow
 def test_paper_sim_on_external_devices_matches_the_in_process_bench(devices, tmp_path):
     bench, sets = devices
     args = ["paper-sim", "--controller", "smc-cmac", "--decoupling", "compare", "--set", "devices.amplifiers.mode=cst",

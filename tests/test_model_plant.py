@@ -2,7 +2,6 @@
 
 import copy
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +57,7 @@ def test_fast_electrical_pole_asks_for_more_substeps(sim_data):
         PlantParams.from_profile(data)
 
 
+@pytest.mark.slow
 def test_kinetic_energy_conserved_free_gimbal(sim):
     """No friction, no damping, no torque (k_t = k_e = b_m = 0), base still, rates (0.3, −0.4, 0.8)
     rad/s, 10 s. RK4 at h = 0.25 ms: the global error is O(h⁴) with time scales ~1 s (measured
@@ -116,6 +116,7 @@ def _sine(amp, f_hz, phase=0.0):
                       -amp * w * w * math.sin(w * t + phase))
 
 
+@pytest.mark.slow
 def test_prescribed_axes_follow_exactly_and_pitch_feels_the_coupling(sim):
     """paper-sim style: roll and azimuth prescribed, pitch free, no friction, u = 0. The pitch
     motion matches an independent integration of M_PP θ''_P = T_P − h_P − M_P,rest θ''_rest built
@@ -160,6 +161,7 @@ def _turn(axis, beta):
 
 
 @pytest.mark.parametrize("base_axis, error_index", [(0, 1), (1, 0)])
+@pytest.mark.slow
 def test_boresight_sees_the_base_turn_and_not_a_counter_rotated_one(sim, base_axis, error_index):
     """Turntable roll (base Y) shows as a rotation about inertial Y, pitch (base X) about X; a gimbal
     that counter-rotates the same axis leaves no residual."""
@@ -213,17 +215,15 @@ def test_inductive_motor_current_lags_by_its_time_constant(sim):
     np.testing.assert_allclose(plant.current_A, 2.0, rtol=1e-8)
 
 
-def test_plant_is_deterministic_and_reports_its_speed(sim):
-    """Same inputs and seed → bit-identical state. Prints the bare-model real-time factor."""
+@pytest.mark.slow
+def test_plant_is_deterministic(sim):
+    """Same inputs and seed → bit-identical state (the real-time factor is tools/benchmark's)."""
     def run():
         plant = Plant(sim, RandomVibration([1e-3, 1e-3, 0.0], (0.5, 10.0), seed=5, period_s=10.0))
-        wall, cpu = time.perf_counter(), time.process_time()
         for k in range(1000):
             plant.step([0.5 * math.sin(k * 1e-2), 0.3, -0.2])
-        return plant, time.perf_counter() - wall, time.process_time() - cpu
+        return plant
 
-    (a, wall, cpu), (b, _, _) = run(), run()
+    a, b = run(), run()
     assert np.array_equal(a.theta, b.theta) and np.array_equal(a.theta_dot, b.theta_dot)
     assert a.t_s == 1.0 and np.any(a.theta != 0.0)
-    print(f"\nbare model, 3 axes, {sim.substeps} RK4 substeps: {1.0 / wall:.2f} simulated s per wall s"
-          f" ({1.0 / cpu:.2f} per CPU s; {cpu * 1e3:.0f} µs CPU per 1 ms step)")
