@@ -19,11 +19,12 @@ from pathlib import Path
 import yaml
 
 from arssp_hil import AXES
+from arssp_hil.control.axis import CONTROLLER_NAMES
+from arssp_hil.control.knowledge import MODEL_ERROR_KEYS
 from arssp_hil.drivers.serial_port import port_problem
 from arssp_hil.errors import ProfileError
 
 DEFAULT_PROFILE = "sim"
-CONTROLLER_NAMES = ("pid", "cmac-pid", "smc", "smc-cmac")
 PROTOCOL_NAMES = ("paper-sim", "pointing-accuracy", "tracking")
 
 
@@ -150,6 +151,20 @@ class AnyMap:
             _check(self.value, v, f"{path}.{key}", problems)
 
 
+@dataclass(frozen=True)
+class OrPlant:
+    """The word `plant` (copy the plant: section) or a mapping following `node`."""
+
+    node: object
+
+    def check(self, value, path, problems):
+        if value != "plant":
+            if isinstance(value, str):
+                problems.append(f"{path}: expected `plant` or a mapping, got {value!r}")
+            else:
+                _check(self.node, value, path, problems)
+
+
 def _show(value):
     if isinstance(value, (dict, list)):  # reprlib: bounded however large or deep (YAML aliases)
         return type(value).__name__ if not value else reprlib.repr(value)[:40]
@@ -210,6 +225,9 @@ _CAN_CHANNEL = {"interface": Str(), "channel": Str(), "bitrate": Num(low=10_000,
 _SERIAL = {"port": Port(), "baudrate": Num(positive=True, integer=True), "timeout_s": Num(positive=True),
            "framing": Opt(Str())}
 
+_MODEL = {"inertia_kg_m2": _per_axis(Vec(3, Num(positive=True))), "motors": _per_axis(_MOTOR),
+          "friction": _per_axis(_FRICTION)}
+
 SCHEMA = {
     "name": Str(),
     "description": Opt(Str()),
@@ -217,13 +235,13 @@ SCHEMA = {
     "backend": Str(("virtual", "external")),
     "sample_time_s": Num(low=1e-4, high=0.1),
     "plant": {
-        "inertia_kg_m2": _per_axis(Vec(3, Num(positive=True))),
-        "motors": _per_axis(_MOTOR),
-        "friction": _per_axis(_FRICTION),
+        **_MODEL,
         "friction_enabled": Opt(Bool()),
         "substeps": Num(low=1, high=100, integer=True),
         "other_axes": Str(("prescribed", "controlled")),
     },
+    "model": Opt(OrPlant(_MODEL)),
+    "model_error": Opt({key: Opt(Num(positive=True)) for key in MODEL_ERROR_KEYS}),
     "axes": _per_axis({"limits_deg": Vec(2, ordered=True), "voltage_limit_V": Num(positive=True)}),
     "controllers": {
         "default": Str(CONTROLLER_NAMES),
@@ -369,6 +387,10 @@ def validate(tree: dict) -> None:
 
 def _check_consistency(tree, problems):
     """Rules between fields that the per-field schema cannot express."""
+    if tree["backend"] == "external" and "model" not in tree:
+        problems.append("model: missing: with backend: external the controllers need the model of the "
+                        "platform on the buses (inertia_kg_m2, motors, friction, as in plant:), or "
+                        "`model: plant` when the devices simulate this profile's plant: (sim serve)")
     ids = tree["devices"]["amplifiers"]["node_ids"]
     if len(set(ids.values())) != len(ids):
         problems.append(f"devices.amplifiers.node_ids: node IDs must differ, got {ids}")

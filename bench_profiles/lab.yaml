@@ -11,8 +11,26 @@ extends: sim
 description: Template for the real rig — edit interfaces, channels, node IDs, ports before use
 backend: external
 
-plant:                      # the NOMINAL model of your platform: the decoupler and SMC use it
+plant:                      # on the rig there is no simulated plant: only its solver settings apply
   other_axes: controlled    # on the rig every axis is driven by its own amplifier
+
+# What the controllers, the decoupler, friction compensation and the CST torque conversion know of
+# YOUR platform (required with backend: external). Replace these placeholder values (sim's) with the
+# identified ones: inertias from CAD or a swing test, motor constants from the data sheet or a
+# locked-rotor test, friction from a slow constant-speed sweep.
+model:
+  inertia_kg_m2:
+    roll: [0.030, 0.040, 0.050]      # Jrx, Jry, Jrz
+    pitch: [0.020, 0.015, 0.020]     # Jpx, Jpy, Jpz
+    azimuth: [0.065, 0.055, 0.045]   # Jyx, Jyy, Jyz
+  motors:
+    roll: {k_t: 0.12, k_e: 0.12, n: 12.0, R_ohm: 2.0, L_H: 0.0, b_m: 0.02}
+    pitch: {k_t: 0.12, k_e: 0.12, n: 12.0, R_ohm: 2.0, L_H: 0.0, b_m: 0.02}
+    azimuth: {k_t: 0.12, k_e: 0.12, n: 12.0, R_ohm: 2.0, L_H: 0.0, b_m: 0.02}
+  friction:
+    roll: {F_c_Nm: 0.05, F_m_Nm: 0.08, v_s_rad_s: 0.01, k_v_Nms: 0.01, alpha_rad_s: 1.0e-4}
+    pitch: {F_c_Nm: 0.04, F_m_Nm: 0.06, v_s_rad_s: 0.01, k_v_Nms: 0.01, alpha_rad_s: 1.0e-4}
+    azimuth: {F_c_Nm: 0.03, F_m_Nm: 0.05, v_s_rad_s: 0.01, k_v_Nms: 0.01, alpha_rad_s: 1.0e-4}
 
 devices:
   can:

@@ -9,6 +9,10 @@ name: vcan
 extends: sim
 description: Virtual devices served on SocketCAN vcan0/vcan1 and ptys by `arssp-hil sim serve`
 backend: external
+# `sim serve --profile vcan` simulates this profile's plant: (sim's), so the controllers may copy it:
+# perfect knowledge, said so in the record. Give a `model:` section (or `model_error:`) to test
+# robustness against the served plant.
+model: plant
 
 devices:
   can:

@@ -21,6 +21,7 @@ from arssp_hil import AXES
 from arssp_hil.control.axis import CONTROLLER_NAMES, axis_params, build_axis_controller
 from arssp_hil.control.decoupler import CrossFeedbackDecoupler
 from arssp_hil.control.friction import FrictionCompensator
+from arssp_hil.control.knowledge import controller_model
 from arssp_hil.control.nominal import AxisMeas, AxisNominal, AxisRef
 from arssp_hil.errors import UsageError
 from arssp_hil.model.dynamics import GimbalDynamics
@@ -81,8 +82,8 @@ class ControlLaw:
 
 
 def gimbal_dynamics_from_profile(data: dict) -> GimbalDynamics:
-    """The nominal rigid-body model from `plant.inertia_kg_m2`."""
-    inertia = data["plant"]["inertia_kg_m2"]
+    """The nominal rigid-body model from the controller model's `inertia_kg_m2`."""
+    inertia = controller_model(data)["inertia_kg_m2"]
     return GimbalDynamics(roll=inertia["roll"], pitch=inertia["pitch"], azimuth=inertia["azimuth"])
 
 
@@ -90,7 +91,7 @@ def build_control_law(data: dict, controller_name: str, decoupling: bool,
                       controlled=(True, True, True), measure: str = "axis") -> ControlLaw:
     """The control law of a validated profile dict: controller `controller_name` on every axis,
     friction compensation if `controllers.friction_compensation.enabled`, the decoupler if
-    `decoupling`. UsageError names an unknown controller and lists the known ones."""
+    `decoupling`; every model-based part from `knowledge.controller_model(data)`. UsageError names an unknown controller and lists the known ones."""
     if controller_name not in CONTROLLER_NAMES:
         raise UsageError(f"unknown controller {controller_name!r}; "
                          f"known controllers: {', '.join(CONTROLLER_NAMES)}")
@@ -98,7 +99,8 @@ def build_control_law(data: dict, controller_name: str, decoupling: bool,
     section = data["controllers"]
     dec_cfg = section["decoupler"]
     emf_cancelled = bool(decoupling) and bool(dec_cfg["back_emf"])
-    motors = [MotorParams(**data["plant"]["motors"][axis]) for axis in AXES]
+    model = controller_model(data)
+    motors = [MotorParams(**model["motors"][axis]) for axis in AXES]
     limits = [float(data["axes"][axis]["voltage_limit_V"]) for axis in AXES]
     controllers = []
     for axis, limit in zip(AXES, limits):
@@ -110,7 +112,7 @@ def build_control_law(data: dict, controller_name: str, decoupling: bool,
     friction = None
     fc_cfg = section["friction_compensation"]
     if fc_cfg["enabled"]:
-        friction = [FrictionCompensator(StribeckParams(**data["plant"]["friction"][axis]), motor,
+        friction = [FrictionCompensator(StribeckParams(**model["friction"][axis]), motor,
                                         fc_cfg["smooth_rate_rad_s"])
                     for axis, motor in zip(AXES, motors)]
     decoupler = None

@@ -12,6 +12,7 @@ from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 from arssp_hil import AXES
+from arssp_hil.control.knowledge import controller_model
 from arssp_hil.errors import UsageError
 
 
@@ -61,14 +62,16 @@ class AxisNominal:
 
     @classmethod
     def from_profile(cls, data: dict, axis: str) -> "AxisNominal":
-        """The nominal model of `axis` ('roll', 'pitch', 'azimuth') from a validated profile dict."""
+        """The nominal model of `axis` ('roll', 'pitch', 'azimuth') from a validated profile dict's
+        controller model (`knowledge.controller_model`: `model:`, never `plant:` itself)."""
         if axis not in AXES:
             raise UsageError(f"unknown axis {axis!r}; known axes: {', '.join(AXES)}")
-        inertia = data["plant"]["inertia_kg_m2"]
+        model = controller_model(data)
+        inertia = model["inertia_kg_m2"]
         _, j_ry, _ = inertia["roll"]
         j_px, j_py, _ = inertia["pitch"]
         j_yx, j_yy, j_yz = inertia["azimuth"]
         J = {"roll": j_ry + j_py + j_yy, "pitch": j_px + j_yx, "azimuth": j_yz}[axis]
-        motor = data["plant"]["motors"][axis]
+        motor = model["motors"][axis]
         return cls(J_kg_m2=float(J), n=float(motor["n"]), k_t=float(motor["k_t"]),
                    k_e=float(motor["k_e"]), R_ohm=float(motor["R_ohm"]), b_m=float(motor["b_m"]))

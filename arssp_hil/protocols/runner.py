@@ -16,6 +16,7 @@ import signal
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from arssp_hil.control.knowledge import controller_knowledge
 from arssp_hil.errors import BenchError, UsageError
 from arssp_hil.profile import CONTROLLER_NAMES, PROTOCOL_NAMES, Profile
 from arssp_hil.runtime.record import utc_now, write_record
@@ -112,11 +113,13 @@ def run(opts: RunOptions, progress) -> dict:
     module = protocol_module(opts.protocol)
     mode, variants = plan_variants(opts)
     backend = "bare" if opts.bare else opts.profile.data["backend"]
+    knowledge = controller_knowledge(opts.profile.data)
     opts.out_dir.mkdir(parents=True, exist_ok=True)
     record = {
         "protocol": opts.protocol, "profile": opts.profile.name, "profile_source": opts.profile.source,
         "controller": ", ".join(dict.fromkeys(v.controller for v in variants)), "decoupling": mode,
-        "pacing": opts.pacing, "backend": backend, "seed": opts.seed, "started": utc_now(),
+        "pacing": opts.pacing, "backend": backend, "controller_model": knowledge, "seed": opts.seed,
+        "started": utc_now(),
         "finished": None, "passed": False, "exit_code": 3, "measurements": [], "loop": {},
         "faults": [], "notes": [], "variants": [], "can_log": None,
     }
@@ -127,7 +130,8 @@ def run(opts: RunOptions, progress) -> dict:
         try:
             for variant in variants:
                 result = {"label": variant.label, "slug": variant.slug, "controller": variant.controller,
-                          "decoupling": variant.decoupling, "counts": variant.counts, "measurements": [],
+                          "decoupling": variant.decoupling, "controller_model": knowledge,
+                          "counts": variant.counts, "measurements": [],
                           "data": f"data/{variant.slug}.csv", "loop": {}}
                 record["variants"].append(result)
                 module.run_variant(opts, variant, progress, stop, result)

@@ -122,6 +122,7 @@ def _facts(run: Run) -> Section:
     rows.append(["verdict", f"{run.verdict} (exit code {fmt(rec.get('exit_code'))})"])
     rows.append(["CAN log", fmt(rec.get("can_log"))])
     rows.append(["simulated truth", TRUTH.get(rec.get("backend"), "—")])
+    rows.append(["controller model", fmt(rec.get("controller_model"))])
     return Section("Run", [Table(["field", "value"], rows)])
 
 
