@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from arssp_hil.control import CMAC, PID, AxisMeas, AxisRef, CmacPid
+from arssp_hil.control import CMAC, PID, AxisMeas, AxisRef, CmacControl
 from arssp_hil.errors import UsageError
 
 N, C = 500, 5
@@ -127,7 +127,7 @@ def _run(with_cmac, duration_s=3.0):
     pid = PID(kp=25.0, ki=0.0, kd=0.28, dt_s=DT, derivative_filter_hz=500.0,
               integral_limit_V=0.0, output_limit_V=10.0)
     cmac = CMAC(500, 5, 10**6, (-0.5, 0.5), eta=0.1, momentum=0.04, learning="plain")
-    ctrl = CmacPid(pid, cmac, output_limit_V=10.0) if with_cmac else pid
+    ctrl = CmacControl(pid, cmac, output_limit_V=10.0) if with_cmac else pid
     x = np.zeros(2)
     err, u_all, u_n = [], [], []
     for k in range(int(round(duration_s / DT))):

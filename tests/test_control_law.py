@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from arssp_hil.control import (AxisNominal, FrictionCompensator, SmcCmac, StateEstimate, StateEstimator,
+from arssp_hil.control import (SMC, AxisNominal, CmacControl, FrictionCompensator, StateEstimate, StateEstimator,
                                build_axis_controller, build_control_law)
 from arssp_hil.errors import UsageError
 from arssp_hil.model.friction import StribeckParams
@@ -122,7 +122,7 @@ def test_state_estimator_recovers_rates_base_rate_and_corrected_inertial_angles(
 
 def test_control_law_step_cost_is_measured(sim, capsys):
     law = build_control_law(sim, "smc-cmac", decoupling=True)
-    assert all(isinstance(c, SmcCmac) for c in law.controllers)
+    assert all(isinstance(c, CmacControl) and isinstance(c.feedback, SMC) for c in law.controllers)
     refs = np.array([[0.01, 0.0, 0.0], [0.0175, 0.0, 0.0], [0.0, 0.0, 0.0]])
     est = _estimate(theta=(0.01, 0.017, 0.0), rate=(0.1, 0.0, -0.1))
     n = 2000

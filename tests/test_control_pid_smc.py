@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from arssp_hil.control import CMAC, PID, SMC, AxisMeas, AxisNominal, AxisRef, SmcCmac
+from arssp_hil.control import CMAC, PID, SMC, AxisMeas, AxisNominal, AxisRef, CmacControl
 
 DT = 1e-3
 # The sim profile's pitch axis: J = Jpx + Jyx, motor 12:1, 0.12 N·m/A, 2 Ω.
@@ -56,7 +56,7 @@ def _simulate(ctrl, ref, theta0=0.0, rate0=0.0, duration_s=1.0, disturbance_rad_
     trace = []
     for k in range(int(round(duration_s / DT))):
         u = ctrl.step(ref, AxisMeas(theta, rate))
-        smc = ctrl if isinstance(ctrl, SMC) else ctrl.smc
+        smc = ctrl if isinstance(ctrl, SMC) else ctrl.feedback
         trace.append((k * DT, theta, smc.s))
         h = DT / sub
         for _ in range(sub):
@@ -87,7 +87,7 @@ def test_smc_cmac_learns_away_the_steady_error_smc_leaves_under_a_disturbance():
 
     smc_error = final_error(SMC(PITCH, 30.0, 15.1, 0.03, 5.0))
     cmac = CMAC(500, 5, 2048, (math.radians(-10), math.radians(10)), 0.1, 0.04, "ca-os", 1.34, 0.02)
-    combined = SmcCmac(SMC(PITCH, 30.0, 15.1, 0.03, 5.0), cmac)
+    combined = CmacControl(SMC(PITCH, 30.0, 15.1, 0.03, 5.0), cmac)
     assert smc_error > 3e-4                              # the boundary layer's steady error
     assert final_error(combined) < 0.05 * smc_error
-    assert abs(combined.u_n) > 10 * abs(combined.u_smc)  # the CMAC holds the disturbance
+    assert abs(combined.u_n) > 10 * abs(combined.u_fb)  # the CMAC holds the disturbance

@@ -9,14 +9,12 @@ from __future__ import annotations
 import math
 
 from arssp_hil.control.cmac import CMAC
-from arssp_hil.control.cmac_pid import CmacPid
+from arssp_hil.control.cmac_control import CmacControl
 from arssp_hil.control.nominal import AxisNominal
 from arssp_hil.control.pid import PID
-from arssp_hil.control.smc import SMC, SmcCmac
+from arssp_hil.control.smc import SMC
 from arssp_hil.errors import UsageError
 from arssp_hil.units import deg_to_rad
-
-CONTROLLER_NAMES = ("pid", "cmac-pid", "smc", "smc-cmac")
 
 
 def axis_params(block: dict, axis: str) -> dict:
@@ -50,15 +48,23 @@ def build_cmac(p: dict) -> CMAC:
                 q=p["q"], beta=p["beta"])
 
 
+def _cmac(feedback, p: dict, limit: float) -> CmacControl:
+    return CmacControl(feedback, build_cmac(p["cmac"]), limit)
+
+
+# name -> builder(params, nominal, dt_s, limit); the one list of controller names (profile, CLI)
+_BUILDERS = {
+    "pid": lambda p, nominal, dt_s, limit: _pid(p, dt_s, limit),
+    "cmac-pid": lambda p, nominal, dt_s, limit: _cmac(_pid(p, dt_s, limit), p, limit),
+    "smc": lambda p, nominal, dt_s, limit: _smc(p, nominal, limit),
+    # the SMC unclipped: the composition clips the sum once
+    "smc-cmac": lambda p, nominal, dt_s, limit: _cmac(_smc(p, nominal, math.inf), p, limit),
+}
+CONTROLLER_NAMES = tuple(_BUILDERS)
+
+
 def build_axis_controller(name: str, params: dict, nominal: AxisNominal, dt_s: float):
-    """The controller `name` (pid, cmac-pid, smc, smc-cmac) for one axis; UsageError if unknown."""
-    limit = float(params.get("output_limit_V", math.inf))
-    if name == "pid":
-        return _pid(params, dt_s, limit)
-    if name == "cmac-pid":
-        return CmacPid(_pid(params, dt_s, limit), build_cmac(params["cmac"]), limit)
-    if name == "smc":
-        return _smc(params, nominal, limit)
-    if name == "smc-cmac":
-        return SmcCmac(_smc(params, nominal, limit), build_cmac(params["cmac"]), limit)
-    raise UsageError(f"unknown controller {name!r}; known controllers: {', '.join(CONTROLLER_NAMES)}")
+    """The controller `name` (one of CONTROLLER_NAMES) for one axis; UsageError if unknown."""
+    if name not in _BUILDERS:
+        raise UsageError(f"unknown controller {name!r}; known controllers: {', '.join(CONTROLLER_NAMES)}")
+    return _BUILDERS[name](params, nominal, dt_s, float(params.get("output_limit_V", math.inf)))

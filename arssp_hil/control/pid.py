@@ -8,6 +8,7 @@
   ±`integral_limit_V`, and it is not integrated while the output is saturated and the error would
   drive it further into saturation (conditional integration).
 - The output is clipped to ±`output_limit_V` (the axis voltage limit when built by the control law).
+  It is all correction (`correction_V`: what a CMAC beside it learns, see `cmac_control.py`).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ class PID:
     def reset(self) -> None:
         """Forget the integral and the derivative filter's state."""
         self.integral_V = 0.0
+        self.correction_V = 0.0
         self._rate_f = None
 
     def step(self, ref: AxisRef, meas: AxisMeas) -> float:
@@ -54,5 +56,6 @@ class PID:
         if not saturated or (e > 0.0) != (u_before > 0.0):
             lim = self.integral_limit_V
             self.integral_V = min(lim, max(-lim, self.integral_V + self.ki * e * self.dt_s))
-        u = u_pd + self.integral_V
-        return min(limit, max(-limit, u))
+        u = min(limit, max(-limit, u_pd + self.integral_V))
+        self.correction_V = u
+        return u
