@@ -7,7 +7,7 @@ import json
 import pytest
 
 from arssp_hil.cli import main
-from arssp_hil.control import CMAC, AxisMeas, AxisRef, CmacControl
+from arssp_hil.control import CMAC, SMC, AxisMeas, AxisNominal, AxisRef, CmacControl
 
 SHORT = ["--set", "protocols.paper-sim.duration_s=0.8", "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.8]"]
 
@@ -75,3 +75,17 @@ def test_the_cmac_learns_the_correction_not_the_model_share():
     assert _learned_after_one_step(30.0, 10.0) == (24.0, pytest.approx(0.4))
     # ... or all of it: nothing
     assert _learned_after_one_step(30.0, 4.0) == (24.0, 0.0)
+
+
+def test_the_smc_correction_is_its_switching_term_faded_outside_the_boundary_layer():
+    nominal = AxisNominal(J_kg_m2=0.89, n=7.0, k_t=6.0, k_e=1.2, R_ohm=7.77, b_m=1.5)
+    smc = SMC(nominal, c=30.0, eta=15.1, delta0=0.03, delta1=5.0)
+    u_rest = smc.step(AxisRef(0.0, 0.0, 0.0), AxisMeas(0.0, 0.0))
+    assert u_rest == 0.0 and smc.correction_V == 0.0
+    smc.step(AxisRef(0.0, 0.0, 0.0), AxisMeas(0.0, 0.02))          # s = 0.02 inside λ = 0.03
+    assert smc.correction_V == pytest.approx(-15.1 * 0.02 / 0.05 / nominal.B)
+    u = smc.step(AxisRef(0.0, 0.0, 0.0), AxisMeas(0.0, 0.3))         # s = 0.3, reaching phase
+    switching = -15.1 * 0.3 / 0.33 / nominal.B
+    assert smc.correction_V == pytest.approx(switching * 0.03 / 0.3)
+    # the output is the equivalent control (−c e' − A)/B plus the whole switching term
+    assert u == pytest.approx((-30.0 * 0.3 + nominal.damping_per_s * 0.3) / nominal.B + switching)

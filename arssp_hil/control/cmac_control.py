@@ -7,8 +7,10 @@ correction keeps having to supply at a reference moves into the feedforward:
 
 - PID: the correction is its whole output u_p (it has no model), so the target is the applied u:
   the paper's "traditional CMAC + PID".
-- SMC: the correction is only the switching term −η s/(|s| + δ0 + δ1|e|)/B, not the equivalent
-  control (θ_ref'' − c e' − A(θ'))/B. The equivalent control is the nominal model's answer, computed
+- SMC: the correction is only the switching term −η s/(|s| + δ0 + δ1|e|)/B (faded out by λ/|s|
+  outside the boundary layer λ = δ0 + δ1|e|: the reaching phase's push is not model error, and
+  integrating it winds the CMAC up during a step), not the equivalent control
+  (θ_ref'' − c e' − A(θ'))/B. The equivalent control is the nominal model's answer, computed
   exactly each period from the measured rate; a CMAC addressed by the reference angle that learned
   it would integrate its rate-dependent parts into angle feedback. With back-EMF in the model
   (decoupling off) the −A/B term is positive rate feedback of (n² k_t k_e/R + b_m)/(J B); integrated

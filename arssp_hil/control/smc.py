@@ -10,7 +10,8 @@ which on the nominal plant gives s' = −η s/(|s| + δ0 + δ1|e|): outside the 
 
 The output splits into the equivalent control (θ_ref'' − c e' − A(θ'))/B, the nominal model's
 answer, and the switching term −η s/(|s| + δ0 + δ1|e|)/B, the correction for what the model leaves
-out (`correction_V`: what a CMAC beside it learns, see `cmac_control.py`).
+out. `correction_V`, what a CMAC beside it learns (`cmac_control.py`), is the switching term inside
+the boundary layer λ = δ0 + δ1|e| and the switching term times λ/|s| outside it.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from arssp_hil.control.nominal import AxisMeas, AxisNominal, AxisRef
 
 class SMC:
     """The sliding-mode law above; `s` keeps the last sliding variable (rad/s), `correction_V` the
-    last switching voltage."""
+    part of the last output a CMAC may learn (module docstring)."""
 
     def __init__(self, nominal: AxisNominal, c: float, eta: float, delta0: float, delta1: float,
                  output_limit_V: float = math.inf):
@@ -48,7 +49,7 @@ class SMC:
         layer = self.delta0 + self.delta1 * abs(e)
         switching_V = -self.eta * s / (abs(s) + layer) * self._inv_B
         A = -self._damping * meas.rate_rad_s
-        self.correction_V = switching_V if abs(s) <= layer else 0.0
+        self.correction_V = switching_V if abs(s) <= layer else switching_V * layer / abs(s)
         u = (ref.accel_rad_s2 - c * e_dot - A) * self._inv_B + switching_V
         limit = self.output_limit_V
         return min(limit, max(-limit, u))
