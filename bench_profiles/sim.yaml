@@ -35,6 +35,11 @@ plant:
   substeps: 4               # integrator substeps per control period
   other_axes: prescribed    # paper-sim: roll and azimuth follow their references as prescribed motion
 
+# What the controllers, decoupler, friction compensation and CST conversion know (docs/control.md):
+# `model:` with the same inertia_kg_m2 / motors / friction keys as plant:; absent here, so they use
+# plant:'s values (perfect knowledge, said so in the record). `model_error: {inertia: 1.2, k_t: 0.8}`
+# (keys inertia, k_t, k_e, R_ohm, b_m, n, friction; factors > 0) makes the model wrong on purpose.
+
 axes:
   roll: {limits_deg: [-10.0, 10.0], voltage_limit_V: 24.0}
   pitch: {limits_deg: [-10.0, 10.0], voltage_limit_V: 24.0}
