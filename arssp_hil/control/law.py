@@ -91,7 +91,8 @@ def build_control_law(data: dict, controller_name: str, decoupling: bool,
                       controlled=(True, True, True), measure: str = "axis") -> ControlLaw:
     """The control law of a validated profile dict: controller `controller_name` on every axis,
     friction compensation if `controllers.friction_compensation.enabled`, the decoupler if
-    `decoupling`; every model-based part from `knowledge.controller_model(data)`. UsageError names an unknown controller and lists the known ones."""
+    `decoupling`; every model-based part from `knowledge.controller_model(data)`, never `plant:`.
+    UsageError names an unknown controller and lists the known ones."""
     if controller_name not in CONTROLLER_NAMES:
         raise UsageError(f"unknown controller {controller_name!r}; "
                          f"known controllers: {', '.join(CONTROLLER_NAMES)}")
