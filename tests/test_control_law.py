@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from arssp_hil.control import (AxisNominal, FrictionCompensator, SmcCmac, StateEstimate, StateEstimator,
+from arssp_hil.control import (SMC, AxisNominal, CmacControl, FrictionCompensator, StateEstimate, StateEstimator,
                                build_axis_controller, build_control_law)
 from arssp_hil.errors import UsageError
 from arssp_hil.model.friction import StribeckParams
@@ -127,7 +127,7 @@ def test_control_law_steps_repeat_bit_for_bit_within_limits(sim):
     runs = []
     for _ in range(2):
         law = build_control_law(sim, "smc-cmac", decoupling=True)
-        assert all(isinstance(c, SmcCmac) for c in law.controllers)
+        assert all(isinstance(c, CmacControl) and isinstance(c.feedback, SMC) for c in law.controllers)
         runs.append(np.array([law.step(refs, est) for _ in range(500)]))
     assert np.array_equal(runs[0], runs[1])
     limits = np.array([sim["axes"][a]["voltage_limit_V"] for a in ("roll", "pitch", "azimuth")])
