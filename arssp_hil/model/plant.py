@@ -26,21 +26,81 @@ Boresight: the camera looks along the azimuth frame's +Z axis (nadir). Pitch (ab
 (about Y) and base turns about base X and Y all tilt it; azimuth turns about it.
 `boresight_error_rad` is the camera frame's rotation since t = 0 in inertial coordinates (the
 base frame at zero base angles), about inertial X and Y.
+
+Compiled kernel: by default `step` runs `plant_kernel.step`, a numba translation of the Python
+step below, bit-identical to it; the Python code stays the reference. `ARSSP_HIL_JIT=0` (or
+`Plant(..., jit=False)`) runs the Python step and never imports numba. The base motion and the
+prescribed callables stay Python: they are evaluated at the step's stage times (a `Still` base
+once) and handed to the kernel as arrays, so `prescribed` may change between steps as before.
+The first use in a process loads the kernel from numba's disk cache, or compiles it (seconds;
+`ensure_compiled` reports that).
 """
 
 import math
+import os
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from arssp_hil import AXES
 from arssp_hil.errors import ProfileError, UsageError
+from arssp_hil.model.base_motion import Still
 from arssp_hil.model.dynamics import GimbalDynamics, solve3
 from arssp_hil.model.friction import StribeckParams, sliding_friction_Nm, sticks
 from arssp_hil.model.kinematics import _ZERO3, _as3, c_by, gyro_rates
 from arssp_hil.model.motor import MotorParams, axis_torque_Nm, current_rate_A_s, static_current_A
 
 _RK4_ELECTRICAL_LIMIT = 2.5   # max R h / L, inside RK4's real-axis stability bound 2.785
+_kernel_step = None           # plant_kernel.step once loaded and compiled in this process
+
+
+def jit_enabled():
+    """Whether a Plant uses the compiled kernel by default: unless ARSSP_HIL_JIT is 0/false/no/off."""
+    return os.environ.get("ARSSP_HIL_JIT", "1").strip().lower() not in ("0", "false", "no", "off")
+
+
+def ensure_compiled(progress_callback=None):
+    """Load the plant kernel (numba's cache) or compile it, unless the kernel is off.
+
+    Call before a run so the compile does not land in its first period. `progress_callback(text)`
+    gets a line before and after a real compile (not when the cache has the kernel). Returns the
+    seconds spent, or None when the kernel is off.
+    """
+    if not jit_enabled():
+        return None
+    start = time.perf_counter()
+    _load_kernel(progress_callback)
+    return time.perf_counter() - start
+
+
+def _load_kernel(progress_callback=None):
+    """plant_kernel.step, compiled (or loaded) and run once on dummy arrays of the Plant's types."""
+    global _kernel_step
+    if _kernel_step is not None:
+        return _kernel_step
+    from numba.core import event
+
+    from arssp_hil.model import plant_kernel
+
+    compiling = []
+
+    class _Announce(event.Listener):
+        def on_start(self, ev):
+            if not compiling and progress_callback is not None:
+                progress_callback("compiling the plant kernel (numba; first run only, then cached)…")
+            compiling.append(ev)
+
+        def on_end(self, ev):
+            pass
+
+    start = time.perf_counter()
+    with event.install_listener("numba:compile", _Announce()):
+        plant_kernel.warm_up()
+    if compiling and progress_callback is not None:
+        progress_callback(f"plant kernel compiled in {time.perf_counter() - start:.1f} s")
+    _kernel_step = plant_kernel.step
+    return _kernel_step
 
 
 @dataclass(frozen=True)
@@ -112,11 +172,12 @@ class Plant:
 
     State: t_s, theta (rad), theta_dot (rad/s), current_A — numpy (3,), order roll, pitch, azimuth.
     `prescribed` maps axis index → callable t_s -> (θ, θ', θ''). `theta0_rad`, `theta_dot0_rad_s`
-    set the initial state of the free axes.
+    set the initial state of the free axes. `jit`: True the compiled kernel, False the Python
+    step, None (default) `jit_enabled()`.
     """
 
     def __init__(self, params, base_motion, prescribed=None, theta0_rad=None,
-                 theta_dot0_rad_s=None):
+                 theta_dot0_rad_s=None, jit=None):
         self.params = params
         self.base_motion = base_motion
         self.prescribed = dict(prescribed or {})
@@ -137,10 +198,21 @@ class Plant:
         self.current_A = np.array(self._currents_out(v, [0.0, 0.0, 0.0]))
         self._sign = [0.0, 0.0, 0.0]     # sign of the sliding friction in the last substep
         self._cam0 = self._camera_from_inertial()
+        self._kernel = _load_kernel() if (jit_enabled() if jit is None else jit) else None
+        if self._kernel is not None:
+            from arssp_hil.model.plant_kernel import pack_params
+
+            self._sign = np.zeros(3)
+            self._packed = pack_params(params)
+            self._still = self._still_row = None
+            self._no_prescription = (np.zeros(3, dtype=np.bool_), np.zeros((1, 3, 3)))
 
     # -- public ------------------------------------------------------------------------------
     def step(self, u_V):
         """Advance one control period dt_s with u_V (3,) held (zero-order hold)."""
+        if self._kernel is not None:
+            self._step_kernel(u_V)
+            return
         self._u = _as3(u_V)
         q, v = list(self.theta.tolist()), list(self.theta_dot.tolist())
         i = list(self.current_A.tolist())
@@ -180,6 +252,42 @@ class Plant:
         return float(phi[0]), float(phi[1])
 
     # -- internals ---------------------------------------------------------------------------
+    def _step_kernel(self, u_V):
+        """`step` by plant_kernel.step, the inputs sampled at the stage times."""
+        from arssp_hil.model.plant_kernel import stage_times
+
+        n, dt = self.params.substeps, self.params.dt_s
+        t_start, t_end = self._steps * dt, (self._steps + 1) * dt
+        times = None
+        bm = self.base_motion
+        if isinstance(bm, Still):
+            if bm is not self._still:
+                b = bm.sample(t_start)
+                self._still, self._still_row = bm, np.array([[*_as3(b.omega_b),
+                                                              *_as3(b.omega_b_dot)]])
+            base = self._still_row
+        else:
+            times = stage_times(t_start, t_end, self._h, n).tolist()
+            base = np.empty((len(times), 6))
+            for r, t in enumerate(times):
+                b = bm.sample(t)
+                base[r, :3] = b.omega_b
+                base[r, 3:] = b.omega_b_dot
+        p_on, presc = self._no_prescription
+        if self.prescribed:
+            times = times or stage_times(t_start, t_end, self._h, n).tolist()
+            p_on, presc = np.zeros(3, dtype=np.bool_), np.empty((len(times), 3, 3))
+            for j, fn in self.prescribed.items():
+                p_on[j] = True
+                for r, t in enumerate(times):
+                    presc[r, j] = fn(t)
+        out = self._kernel(self._packed, n, t_start, t_end, self._h, base, p_on, presc,
+                           np.asarray(u_V, dtype=np.float64), self.theta, self.theta_dot,
+                           self.current_A, self._sign)
+        self._steps += 1
+        self.t_s = t_end
+        self.theta, self.theta_dot, self.current_A = out[0:3], out[3:6], out[6:9]
+
     def _camera_from_inertial(self):
         return c_by(self.theta) @ c_by(self.base_state().angles_rad)
 
