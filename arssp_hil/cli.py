@@ -93,6 +93,7 @@ def default_run_dir(protocol: str) -> Path:
 
 
 def cmd_run(args) -> int:
+    from arssp_hil.model.plant import ensure_compiled
     from arssp_hil.progress import make_progress
     from arssp_hil.protocols.runner import RunOptions, protocol_module, run
     from arssp_hil.report import render
@@ -109,6 +110,7 @@ def cmd_run(args) -> int:
                       decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,
                       faults=faults, rt_priority=args.rt_priority, cpu=args.cpu)
     progress = make_progress(args.quiet)
+    ensure_compiled(progress.line)
     try:
         record = run(opts, progress)
     finally:

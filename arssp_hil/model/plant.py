@@ -200,8 +200,9 @@ class Plant:
         self._cam0 = self._camera_from_inertial()
         self._kernel = _load_kernel() if (jit_enabled() if jit is None else jit) else None
         if self._kernel is not None:
-            from arssp_hil.model.plant_kernel import pack_params
+            from arssp_hil.model.plant_kernel import pack_params, stage_times
 
+            self._stage_times = stage_times
             self._sign = np.zeros(3)
             self._packed = pack_params(params)
             self._still = self._still_row = None
@@ -254,8 +255,6 @@ class Plant:
     # -- internals ---------------------------------------------------------------------------
     def _step_kernel(self, u_V):
         """`step` by plant_kernel.step, the inputs sampled at the stage times."""
-        from arssp_hil.model.plant_kernel import stage_times
-
         n, dt = self.params.substeps, self.params.dt_s
         t_start, t_end = self._steps * dt, (self._steps + 1) * dt
         times = None
@@ -267,7 +266,7 @@ class Plant:
                                                               *_as3(b.omega_b_dot)]])
             base = self._still_row
         else:
-            times = stage_times(t_start, t_end, self._h, n).tolist()
+            times = self._stage_times(t_start, t_end, self._h, n).tolist()
             base = np.empty((len(times), 6))
             for r, t in enumerate(times):
                 b = bm.sample(t)
@@ -275,7 +274,7 @@ class Plant:
                 base[r, 3:] = b.omega_b_dot
         p_on, presc = self._no_prescription
         if self.prescribed:
-            times = times or stage_times(t_start, t_end, self._h, n).tolist()
+            times = times or self._stage_times(t_start, t_end, self._h, n).tolist()
             p_on, presc = np.zeros(3, dtype=np.bool_), np.empty((len(times), 3, 3))
             for j, fn in self.prescribed.items():
                 p_on[j] = True
