@@ -255,15 +255,15 @@ class Plant:
     # -- internals ---------------------------------------------------------------------------
     def _step_kernel(self, u_V):
         """`step` by plant_kernel.step, the inputs sampled at the stage times."""
-        n, dt = self.params.substeps, self.params.dt_s
-        t_start, t_end = self._steps * dt, (self._steps + 1) * dt
+        n, dt, steps = self.params.substeps, self.params.dt_s, self._steps
+        t_start, t_end = steps * dt, (steps + 1) * dt
         times = None
         bm = self.base_motion
-        if isinstance(bm, Still):
-            if bm is not self._still:
-                b = bm.sample(t_start)
-                self._still, self._still_row = bm, np.array([[*_as3(b.omega_b),
-                                                              *_as3(b.omega_b_dot)]])
+        if bm is self._still:
+            base = self._still_row
+        elif isinstance(bm, Still):          # constant: one row for every stage
+            b = bm.sample(t_start)
+            self._still, self._still_row = bm, np.array([[*_as3(b.omega_b), *_as3(b.omega_b_dot)]])
             base = self._still_row
         else:
             times = self._stage_times(t_start, t_end, self._h, n).tolist()
@@ -272,7 +272,6 @@ class Plant:
                 b = bm.sample(t)
                 base[r, :3] = b.omega_b
                 base[r, 3:] = b.omega_b_dot
-        p_on, presc = self._no_prescription
         if self.prescribed:
             times = times or self._stage_times(t_start, t_end, self._h, n).tolist()
             p_on, presc = np.zeros(3, dtype=np.bool_), np.empty((len(times), 3, 3))
@@ -280,10 +279,12 @@ class Plant:
                 p_on[j] = True
                 for r, t in enumerate(times):
                     presc[r, j] = fn(t)
+        else:
+            p_on, presc = self._no_prescription
         out = self._kernel(self._packed, n, t_start, t_end, self._h, base, p_on, presc,
                            np.asarray(u_V, dtype=np.float64), self.theta, self.theta_dot,
                            self.current_A, self._sign)
-        self._steps += 1
+        self._steps = steps + 1
         self.t_s = t_end
         self.theta, self.theta_dot, self.current_A = out[0:3], out[3:6], out[6:9]
 

@@ -35,12 +35,17 @@ def pack_params(params):
 
 
 @njit(cache=True)
+def _substep(t_start, t_end, h, n, k):
+    """(t0, t1) of substep k, as plant.Plant.step computes them."""
+    return t_start + k * h, (t_start + (k + 1) * h if k + 1 < n else t_end)
+
+
+@njit(cache=True)
 def stage_times(t_start, t_end, h, n):
     """[t0, tm] of each substep, then t_end: the times at which the plant samples its inputs."""
     out = np.empty(2 * n + 1)
     for k in range(n):
-        t0 = t_start + k * h
-        t1 = t_start + (k + 1) * h if k + 1 < n else t_end
+        t0, t1 = _substep(t_start, t_end, h, n, k)
         out[2 * k] = t0
         out[2 * k + 1] = t0 + 0.5 * (t1 - t0)
     out[2 * n] = t_end
@@ -230,10 +235,11 @@ def _friction_modes(P, wb, wbd, q, v, i, u, on, acc, sign):
         sign[0], sign[1], sign[2] = 0.0, 0.0, 0.0
         return v, on, acc
     prev = (sign[0], sign[1], sign[2])
-    cand = np.zeros(3, dtype=np.bool_)
+    cand = (False, False, False)
     for j in range(3):
         sign[j] = 0.0 if on[j] else _sgn(v[j])
-        cand[j] = not on[j] and (abs(v[j]) < P[_FRICTION + 5 * j + 4] or v[j] * prev[j] < 0.0)
+        cand = _with(cand, j, not on[j] and (abs(v[j]) < P[_FRICTION + 5 * j + 4]
+                                             or v[j] * prev[j] < 0.0))
     v_held = v
     while cand[0] or cand[1] or cand[2]:
         for j in range(3):
@@ -259,7 +265,7 @@ def _friction_modes(P, wb, wbd, q, v, i, u, on, acc, sign):
                 worst, worst_excess, worst_drive = j, excess, drive
         if stick:
             break
-        cand[worst] = False
+        cand = _with(cand, worst, False)
         v_held = _with(v_held, worst, v[worst])
         sign[worst] = _sgn(worst_drive)
     for j in range(3):
@@ -318,7 +324,6 @@ def step(P, n, t_start, t_end, h_sub, base, p_on, presc, u, theta, theta_dot, cu
     """Advance one control period: returns [θ, θ', i_out] (9,); updates `sign` (the sliding
     friction's sign per axis) in place. base: (2n+1, 6) [ω_b, ω_b'] at the stage times, or (1, 6)
     when constant; presc: (2n+1, 3, 3) [θ, θ', θ''] of the axes with p_on[j] at the stage times."""
-    times = stage_times(t_start, t_end, h_sub, n)
     p_on = (p_on[0], p_on[1], p_on[2])
     any_p = p_on[0] or p_on[1] or p_on[2]
     q = (theta[0], theta[1], theta[2])
@@ -330,7 +335,7 @@ def step(P, n, t_start, t_end, h_sub, base, p_on, presc, u, theta, theta_dot, cu
         _, _, acc = _prescribe(presc, r0, p_on, q, v, _ZERO3)
         wb, wbd = _row(base, r0)
         v, on, acc = _friction_modes(P, wb, wbd, q, v, i, uu, p_on, acc, sign)
-        t0, t1 = times[r0], times[r0 + 2]
+        t0, t1 = _substep(t_start, t_end, h_sub, n, k)
         h = t1 - t0
         k1 = _stage(P, base, presc, r0, p_on, any_p, q, v, i, uu, on, acc, sign)
         k2 = _stage(P, base, presc, r0 + 1, p_on, any_p, _add(q, k1[0], 0.5 * h),
