@@ -256,7 +256,7 @@ class Plant:
     def _step_kernel(self, u_V):
         """`step` by plant_kernel.step, the inputs sampled at the stage times."""
         n, dt, steps = self.params.substeps, self.params.dt_s, self._steps
-        t_start, t_end = steps * dt, (steps + 1) * dt
+        t_start, t_end = float(steps * dt), float((steps + 1) * dt)   # one kernel signature
         times = None
         bm = self.base_motion
         if bm is self._still:
