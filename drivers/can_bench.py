@@ -135,6 +135,10 @@ class BenchCan:
         foreign = ((lambda can_id: (can_id & 0x780) in _CANOPEN_FUNCTIONS) if shared
                    else (lambda can_id: can_id == SYNC_COB_ID))
         self.boards = SensorBoardDriver(self.sensors, self._board_ids, self._on_board, foreign)
+        for amp in self.amplifiers:  # after the handlers above: a frame counts once it is taken in
+            self.actuators.subscribe(amp.tpdo_cob_id, partial(self._count_rx, 0))
+        for frame_id in self.boards.frame_ids:
+            self.sensors.subscribe(frame_id, partial(self._count_rx, 1))
         return self
 
     def start(self) -> None:
@@ -154,6 +158,7 @@ class BenchCan:
     def _new_slot(self, cycle: int) -> None:
         self._slot_counter = sync_counter(cycle) if cycle else 0
         self._have = [False] * 6  # TPDO roll, pitch, azimuth, board roll, pitch, azimuth
+        self._rx = [0, 0]  # cyclic frames taken in since this cycle's SYNC: TPDOs, board frames
         self._encoder = np.full(3, np.nan)
         self._gyro = np.full(3, np.nan)
         self._current = np.full(3, np.nan)
@@ -181,6 +186,11 @@ class BenchCan:
             self._send(self.actuators, can.Message(arbitration_id=0x700 + self.BENCH_NODE_ID,
                                                    data=b"\x05", is_extended_id=False))
         return self.cycle
+
+    def _count_rx(self, channel: int, msg: can.Message) -> None:
+        with self._cond:
+            self._rx[channel] += 1
+            self._cond.notify_all()
 
     def _on_tpdo(self, i: int, msg: can.Message) -> None:
         amp = self.amplifiers[i]
@@ -215,14 +225,24 @@ class BenchCan:
             if all(self._have):
                 self._cond.notify_all()
 
-    def collect(self, cycle: int, timeout_s: float | None = None) -> CycleSample:
+    def collect(self, cycle: int, timeout_s: float | None = None, expected=None) -> CycleSample:
         """Wait until all of `cycle`'s frames are in or `timeout_s` (default: the profile's
-        `frame_deadline_ms`) has passed; raise the first new EMCY fault as `AmplifierFault`."""
+        `frame_deadline_ms`) has passed; raise the first new EMCY fault as `AmplifierFault`.
+
+        `expected` = (TPDO frames, board frames): wait for exactly that many cyclic frames instead
+        (what the devices say they sent for this cycle, counting stale and malformed ones), so the
+        outcome does not depend on how fast the host delivers them."""
         if cycle != self.cycle:
             raise UsageError(f"collect({cycle}): the current cycle is {self.cycle}")
         deadline = time.monotonic() + (self.frame_deadline_s if timeout_s is None else timeout_s)
+
+        def done() -> bool:
+            if expected is None:
+                return all(self._have)
+            return self._rx[0] >= expected[0] and self._rx[1] >= expected[1]
+
         with self._cond:
-            while not all(self._have):
+            while not done():
                 remaining = deadline - time.monotonic()
                 if remaining <= 0 or not self._cond.wait(remaining):
                     break

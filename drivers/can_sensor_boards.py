@@ -80,7 +80,8 @@ class SensorBoardDriver:
         self._last_counter: dict[str, int | None] = {axis: None for axis in AXES}
         self.frames = self.violation_count = self.counter_jumps = 0
         self.violations: collections.deque[ProtocolViolation] = collections.deque(maxlen=100)
-        for frame_id in self._messages:
+        self.frame_ids = tuple(self._messages)
+        for frame_id in self.frame_ids:
             channel.subscribe(frame_id, self._on_frame)
         channel.on_unrouted(self._on_unknown)
 

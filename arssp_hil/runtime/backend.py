@@ -24,10 +24,12 @@ profile and options name. Imports go one way: runtime → sim.
 
 Missing frames: realtime pacing holds the profile's `frame_deadline_ms`; a cycle whose frames miss it
 is counted and its values held (the supervisor trips after several in a row). In lockstep the bench
-waits instead: in process up to `VirtualBackend.FRAME_TIMEOUT_S` (the twins answer each SYNC; only a
-dead or fault-injected device takes that long, and its cycle is held and counted like a realtime
-miss), on an external backend up to `ExternalBackend.FRAME_TIMEOUT_S`, and a frame still missing
-then stops the run (`DeviceTimeout`, exit 3): an external device is never silently held.
+waits instead. In process it waits for exactly the frames the twins say they sent for the cycle
+(`CanRig.frames_answered`): a frame a fault dropped is missing at once, held and counted like a
+realtime miss, and however slow the host nothing else is — lockstep does not depend on the wall
+clock (`VirtualBackend.FRAME_TIMEOUT_S` is only a safety net). On an external backend it waits up to
+`ExternalBackend.FRAME_TIMEOUT_S`, and a frame still missing then stops the run (`DeviceTimeout`,
+exit 3): an external device is never silently held.
 """
 
 from __future__ import annotations
@@ -53,13 +55,15 @@ class CanIO:
 
     `frame_timeout_s`: how long `collect` waits for a cycle's frames (None: the profile's
     `frame_deadline_ms`). `strict`: a frame still missing then raises `DeviceTimeout` instead of
-    being held.
+    being held. `answered(cycle, timeout_s)`: how many frames in-process twins sent for the cycle
+    (`CanRig.frames_answered`); collect then waits for exactly those.
     """
 
-    def __init__(self, bench: BenchCan, frame_timeout_s: float | None, strict: bool = False):
+    def __init__(self, bench: BenchCan, frame_timeout_s: float | None, strict: bool = False, answered=None):
         self.bench = bench
         self.frame_timeout_s = frame_timeout_s
         self.strict = strict
+        self.answered = answered  # in-process lockstep: cycle -> (TPDOs, board frames) the twins sent
         self._last_encoder = np.zeros(3)
         self._last_gyro = np.zeros(3)
 
@@ -108,13 +112,15 @@ class Backend:
         """The twins fault injection acts on: `can`, `turntable`, `autocollimator` (None: absent)."""
         return {"can": None, "turntable": None, "autocollimator": None}
 
-    def _open_can(self, opts, can_log_path: Path, frame_timeout_s: float, strict: bool, prescribed) -> None:
+    def _open_can(self, opts, can_log_path: Path, frame_timeout_s: float, strict: bool, prescribed,
+                  answered=None) -> None:
         csp_axes = tuple(AXES[j] for j in sorted(prescribed or {}))
         self.can = BenchCan(opts.profile.data, log_path=can_log_path, csp_axes=csp_axes).open()
         self.can_log_name = can_log_path.name
         self.can.start()
         lockstep = opts.pacing == "lockstep"
-        self.io = CanIO(self.can, frame_timeout_s if lockstep else None, strict=strict and lockstep)
+        self.io = CanIO(self.can, frame_timeout_s if lockstep else None, strict=strict and lockstep,
+                        answered=answered if lockstep else None)
 
     def safe_stop(self) -> None:
         """Quick-stop every amplifier, then stop the turntable (interlock open) and the
@@ -219,13 +225,14 @@ class VirtualBackend(_InProcess):
     """The in-process virtual bench: the twins on the profile's CAN channels and ptys."""
 
     kind = "virtual"
-    FRAME_TIMEOUT_S = 0.5  # lockstep: the twins answer at once; only a dead device takes this long
+    FRAME_TIMEOUT_S = 30.0  # lockstep: a safety net only — the bench waits for what the twins sent
 
     def __init__(self, opts, can_log_path: Path, *, prescribed=None, instruments=False):
         super().__init__()
         try:
             self._open_bench(opts, can=True, prescribed=None, instruments=instruments)
-            self._open_can(opts, can_log_path, self.FRAME_TIMEOUT_S, strict=False, prescribed=prescribed)
+            self._open_can(opts, can_log_path, self.FRAME_TIMEOUT_S, strict=False, prescribed=prescribed,
+                           answered=self.sim.rig.frames_answered)
         except BaseException:
             self.close()
             raise
