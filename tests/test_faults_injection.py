@@ -200,3 +200,29 @@ def test_faults_list_names_every_fault_its_parameters_and_reaction(capsys, monke
                  "gyro-noise-burst", "axis-limit", "serial-garbage", "turntable-silent"):
         assert name in text
     assert "delay_cycles=1" in text and "safe-stop" in text and "degrade" in text
+
+
+@pytest.mark.slow
+def test_lockstep_with_lost_frames_is_bit_identical_on_a_loaded_host(tmp_path):
+    """The in-process bench waits for exactly the frames the twins sent, never for a wall-clock
+    deadline: the same run with two busy processes beside it gives the same bytes (cycle CSV) and
+    the same frame accounting, lost frames included."""
+    import subprocess
+    import sys
+
+    short = [*PAPER, "--set", "protocols.paper-sim.duration_s=0.7", "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.7]"]
+    fault = "can-frame-loss:at_s=0.5,channel=sensors,rate=0.05,duration_s=0.15"
+    outcomes = []
+    for loaded in (False, True):
+        busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2 if loaded else 0)]
+        try:
+            _, variant, _ = run(tmp_path / str(loaded), short, fault, expect=0)
+        finally:
+            for proc in busy:
+                proc.kill()
+                proc.wait()
+        data = (tmp_path / str(loaded) / "run" / variant["data"]).read_bytes()
+        counters = {k: variant["can_counters"][k] for k in ("missed_cycles", "missed_frames", "stale_frames")}
+        outcomes.append((data, counters))
+    assert outcomes[0][1]["missed_frames"] > 0
+    assert outcomes[0] == outcomes[1]

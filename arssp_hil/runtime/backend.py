@@ -74,7 +74,8 @@ class CanIO:
         log_file = self.bench.recorder
         if log_file is not None and log_file.error is not None:
             raise storage_error(log_file.path, log_file.error)
-        sample = self.bench.collect(cycle, self.frame_timeout_s)
+        expected = self.answered(cycle, self.frame_timeout_s) if self.answered is not None else None
+        sample = self.bench.collect(cycle, self.frame_timeout_s, expected)
         if sample.missing:
             if self.strict:
                 raise DeviceTimeout(f"no frame from {', '.join(sample.missing)} for cycle {cycle} within "
