@@ -89,6 +89,7 @@ def test_wall_clock_devices_answer_a_master_that_waits_for_heartbeats_before_any
         network.connect(interface="socketcan", channel="vcan0")
         for node_id in (1, 2, 3):
             node = network.add_node(node_id, str(wire_file("amplifier.eds")))
+            node.sdo.RESPONSE_TIMEOUT = 10.0  # canopen's 0.3 s default is for hardware, not an emulated VM
             node.sdo[0x1017].raw = 100  # heartbeat producer on (off in the EDS), by SDO
             assert node.nmt.wait_for_heartbeat(timeout=60) == "PRE-OPERATIONAL"
         path = re.search(r"autocollimator: (/dev/pts/\d+)", "".join(banner)).group(1)

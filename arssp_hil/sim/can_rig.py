@@ -61,8 +61,6 @@ class CanRig:
     PLANT_WAIT_S = 30.0  # a board gives up on a cycle whose actuators SYNC never came (a starved
     # host, e.g. a served rig in the emulated VM, can take seconds: answering late beats never)
 
-    WALL_MAX_LAG_PERIODS = 50  # wall clock: further behind than this, the rig skips ahead (counted)
-
     def __init__(self, data: dict, plant, *, seed: int = 0, clock: str = "sync"):
         if clock not in ("sync", "wall"):
             raise ValueError(f"CanRig clock {clock!r}: expected 'sync' or 'wall'")
@@ -251,23 +249,24 @@ class CanRig:
             amp.end_cycle(float(i_A), send=lambda frame: send(cycle, frame))
 
     def _run_wall_clock(self) -> None:
-        """`clock="wall"`: a period every `dt_s` of the monotonic clock (absolute deadlines; when
-        more than `WALL_MAX_LAG_PERIODS` behind, the missed periods are skipped and counted)."""
+        """`clock="wall"`: one period at each `dt_s` deadline of the monotonic clock, absolute
+        deadlines, the ticker sleeping until each — no catch-up burst after a stall: the periods it
+        missed are skipped and counted (`wall_periods_skipped`), so on a slow host the devices fall
+        behind real time but still answer SDO, NMT and SYNC between ticks."""
         deadline = time.monotonic()
         while not self._stop_ticker.is_set():
             deadline += self.dt_s
             lag = time.monotonic() - deadline
-            if lag > self.WALL_MAX_LAG_PERIODS * self.dt_s:
-                skipped = int(lag / self.dt_s)
-                self.wall_periods_skipped += skipped
-                deadline += skipped * self.dt_s
-            elif lag < 0:
-                self._stop_ticker.wait(-lag)
+            skipped = int(lag / self.dt_s) + 1 if lag > 0 else 0
+            self.wall_periods_skipped += skipped
+            deadline += skipped * self.dt_s
+            self._stop_ticker.wait(max(0.0, deadline - time.monotonic()))
             frames = []
             with self._cond:
                 self._advance(lambda cycle, frame: frames.append(frame))
                 self._latest_tpdos = frames
-                self.network.tick()
+                for _ in range(1 + skipped):  # heartbeats keep wall time across skipped periods
+                    self.network.tick()
 
     def _on_sensors_sync(self, msg) -> None:
         self._sensor_cycle += 1
