@@ -104,6 +104,8 @@ def test_sim_serve_wall_clock_streams_the_autocollimator_without_any_sync(tmp_pa
     finally:
         proc.send_signal(signal.SIGINT)
         assert proc.wait(30) == 0
+    # the devices ran on their own clock, and say how far they fell behind it (a slow host)
+    assert re.search(r"stopped after [1-9]\d* periods, \d+ periods skipped behind the wall clock", proc.stdout.read())
 
 
 @pytest.mark.slow

@@ -49,5 +49,7 @@ def serve(profile, seed: int = 0, clock: str = "wall") -> int:
                 pass
         finally:
             state.unlink(missing_ok=True)
-    print("arssp-hil sim serve: stopped", flush=True)
+        behind = (f", {bench.rig.wall_periods_skipped} periods skipped behind the wall clock"
+                  if clock == "wall" else "")
+    print(f"arssp-hil sim serve: stopped after {bench.rig.cycle} periods{behind}", flush=True)
     return 0
