@@ -25,6 +25,17 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: {message}")
 
 
+def _seed(text: str) -> int:
+    """A `--seed`: a whole number ≥ 0 (numpy's generators take no negative seed)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise UsageError(f"--seed {text}: expected a whole number ≥ 0")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="arssp-hil", description="HIL test bench for a three-axis aerial-camera "
                      "stabilization platform (ARSSP)")
@@ -41,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--cpu", type=int, default=None, metavar="N", help="realtime pacing: pin the loop to CPU N")
     run.add_argument("--out", default=None, help="run directory, new or empty (default runs/<UTC time>-<protocol>-<suffix>)")
     run.add_argument("--force", action="store_true", help="--out names a non-empty directory: clear it first")
-    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--seed", type=_seed, default=0)
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a profile field, e.g. --set axes.pitch.voltage_limit_V=12")
     run.add_argument("--bare", action="store_true", help="run the bare plant model, no virtual buses")
@@ -56,7 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim_sub = sim.add_subparsers(dest="sim_command", required=True, parser_class=_Parser)
     serve = sim_sub.add_parser("serve", help="run the virtual devices alone until Ctrl-C")
     serve.add_argument("--profile", default="vcan")
-    serve.add_argument("--seed", type=int, default=0)
+    serve.add_argument("--seed", type=_seed, default=0)
     serve.add_argument("--clock", choices=("wall", "sync"), default="wall",
                        help="wall: the devices keep the monotonic clock like hardware (default); "
                             "sync: they advance one period per SYNC (the bench's lockstep)")
@@ -129,11 +140,9 @@ def cmd_run(args) -> int:
 
 
 def _check_run_args(args) -> None:
-    """Refuse --seed, --cpu and --rt-priority values the run could not honour (exit 2)."""
+    """Refuse --cpu and --rt-priority values the run could not honour (exit 2)."""
     import os
 
-    if args.seed < 0:
-        raise UsageError(f"--seed {args.seed}: expected a whole number ≥ 0")
     for flag, value in (("--cpu", args.cpu), ("--rt-priority", args.rt_priority)):
         if value is not None and args.pacing != "realtime":
             raise UsageError(f"{flag}: applies to --pacing realtime only (this run is {args.pacing})")

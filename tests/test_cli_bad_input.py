@@ -69,6 +69,11 @@ def test_run_options_the_run_could_not_honour(tmp_path, capsys, extra, message):
     assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.parametrize("seed", ["-5", "x"])
+def test_sim_serve_refuses_a_seed_its_noise_generators_cannot_take(capsys, seed):
+    _refused(capsys, ["sim", "serve", "--profile", "sim", "--seed", seed], f"--seed {seed}: expected a whole number ≥ 0")
+
+
 @pytest.mark.slow
 def test_quiet_prints_only_the_verdict(tmp_path, capsys):
     assert main(BARE + ["--out", str(tmp_path / "r")]) in (0, 1)
