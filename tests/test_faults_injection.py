@@ -111,6 +111,22 @@ def test_a_stuck_encoder_under_a_large_command_safe_stops(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_stuck_encoder_while_the_base_turns_safe_stops(tmp_path):
+    """Pointing holds the camera inertially still, so the joint turns with the base and the command
+    stays small: the jammed-axis check cannot see a stuck encoder; the gyros and the turntable do."""
+    record, _, cycles = run(tmp_path, POINTING, "stuck-encoder:at_s=0.5,axis=pitch", expect=3)
+    stopped_by(record, "pitch axis: encoder disagrees with the gyros and the turntable")
+    assert cycles["t_s"][-1] < 1.5  # within a second of the fault, long before the step ends
+
+
+@pytest.mark.slow
+def test_gyro_faults_while_the_base_turns_degrade_and_do_not_trip(tmp_path):
+    record, variant, _ = run(tmp_path, POINTING, "gyro-bias-step:at_s=0.3", "gyro-noise-burst:at_s=0.6",
+                             expect=1)  # the bias drifts the boresight past the limits: no trip
+    assert record["faults"] == [] and variant["steps"]
+
+
+@pytest.mark.slow
 def test_a_gyro_bias_step_shows_in_the_record_and_the_run_goes_on(tmp_path):
     record, _, cycles = run(tmp_path, PAPER, "gyro-bias-step:at_s=1.0,bias_rad_s=0.001", expect=0)
     t, excess = cycles["t_s"], cycles["gyro_pitch_rad_s"] - cycles["rate_pitch_rad_s"]  # base still: gyro = θ'

@@ -30,6 +30,7 @@ class ControlLoop:
         self.last_u_V = np.zeros(3)
         self.last_estimate = None
         self.base_angles_rad = None  # the base attitude when known (turntable), for the estimator
+        self.encoder_check = None  # an `EncoderGyroCheck` when the turntable reports the base angles
         self.hooks = []  # callables hook(loop) run between cycles: fault injection, device polls
 
     @property
@@ -52,6 +53,8 @@ class ControlLoop:
         t = self.t_s
         sample = self.io.collect(self.cycle)
         self.supervisor.check_sample(t, sample.encoder_rad, sample.missing)
+        if self.encoder_check is not None:
+            self.encoder_check.observe(sample.encoder_rad, sample.gyro_rad_s, sample.missing)
         est = self.estimator.step(sample.encoder_rad, sample.gyro_rad_s, self.base_angles_rad)
         r = evaluate(refs, t)
         u = self.law.step(r, est)

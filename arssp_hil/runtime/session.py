@@ -16,6 +16,7 @@ from pathlib import Path
 from arssp_hil.control import StateEstimator, build_control_law
 from arssp_hil.errors import BenchError
 from arssp_hil.runtime.backend import open_backend
+from arssp_hil.runtime.encoder_check import EncoderGyroCheck
 from arssp_hil.runtime.faults import FaultInjector
 from arssp_hil.runtime.instruments import AutocollimatorRecorder
 from arssp_hil.runtime.loop import ControlLoop
@@ -29,7 +30,8 @@ log = logging.getLogger(__name__)
 class VariantSession:
     """Everything one variant of a protocol runs on; `loop` is ready inside the `with` block."""
 
-    INSTRUMENT_POLL_CYCLES = 50  # every 50 ms of bench time: interlock read, autocollimator lines to disk
+    INSTRUMENT_POLL_CYCLES = 50  # every 50 ms of bench time: interlock and base angles read,
+    # autocollimator lines to disk
 
     def __init__(self, opts, variant, result: dict, stop, *, controlled=(True, True, True),
                  measure: str = "axis", instruments: bool = False, prescribed=None):
@@ -85,11 +87,15 @@ class VariantSession:
             name = f"data/{self.variant.slug}-autocollimator.csv"
             self.ac_recorder = AutocollimatorRecorder(inst.autocollimator, Path(self.opts.out_dir) / name)
             self.result["autocollimator_data"] = name
+            self.loop.encoder_check = EncoderGyroCheck(self.loop.dt_s)
+            tt = inst.turntable
 
             def poll_instruments(loop):
                 if loop.cycle % self.INSTRUMENT_POLL_CYCLES == 0:
                     self.ac_recorder.poll(loop.t_s)
-                    loop.supervisor.check_interlock(loop.t_s, inst.turntable.interlock_state() == "closed")
+                    loop.supervisor.check_interlock(loop.t_s, tt.interlock_state() == "closed")
+                    base = (tt.read_position("roll"), tt.read_position("pitch"), 0.0)
+                    loop.encoder_check.base_report(loop.t_s, base)
             self.loop.hooks.append(poll_instruments)
 
     def __exit__(self, exc_type, exc, tb):
