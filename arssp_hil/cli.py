@@ -59,6 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--fault", dest="faults", action="append", default=[], metavar="NAME:KEY=VALUE,...",
                      help="inject a fault into the virtual bench, e.g. board-mute:at_s=0.8,axis=pitch")
     run.add_argument("--quiet", action="store_true", help="print only the verdict")
+    run.add_argument("--require-calibration", action="store_true",
+                     help="refuse to run when an instrument's calibration_due has passed")
 
     report = sub.add_parser("report", help="re-render the reports from a run's recorded data")
     report.add_argument("run_dir", type=Path)
@@ -104,6 +106,7 @@ def cmd_run(args) -> int:
     from arssp_hil.protocols.runner import RunOptions, protocol_module, run
     from arssp_hil.report import render
 
+    from arssp_hil.runtime.calibration import check_calibration
     from arssp_hil.runtime.faults import check_applicable, schedule_from
     from arssp_hil.runtime.rundir import RunDir
 
@@ -113,6 +116,9 @@ def cmd_run(args) -> int:
     faults = schedule_from(profile.data["faults"], args.faults)
     check_applicable(faults, "bare" if args.bare else profile.data["backend"],
                      has_instruments=args.protocol != "paper-sim")
+    for state in check_calibration(profile.data, args.require_calibration):
+        if state.expired:
+            print(f"arssp-hil: {state.warning()}", file=sys.stderr)
     with RunDir.claim(args.out, args.protocol, args.force) as out:
         opts = RunOptions(protocol=args.protocol, profile=profile, out_dir=out, controller=args.controller,
                           decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,

@@ -9,6 +9,7 @@ one `ProfileError` holding them all — never a traceback.
 from __future__ import annotations
 
 import copy
+import datetime as dt
 import math
 import re
 import reprlib
@@ -88,6 +89,19 @@ class Bool:
     def check(self, value, path, problems):
         if not isinstance(value, bool):
             problems.append(f"{path}: expected true or false, got {_show(value)}")
+
+
+@dataclass(frozen=True)
+class Date:
+    """A calendar date: YAML's `2027-06-30` or the same as a string (`--set …=2027-06-30`)."""
+
+    def check(self, value, path, problems):
+        if isinstance(value, dt.date):
+            return
+        try:
+            dt.date.fromisoformat(value if isinstance(value, str) else "")
+        except ValueError:
+            problems.append(f"{path}: expected a date YYYY-MM-DD, got {_show(value)}")
 
 
 @dataclass(frozen=True)
@@ -272,10 +286,11 @@ SCHEMA = {
             "mode": Opt(Str(("voltage", "cst"))),
         },
         "sensor_boards": {"board_ids": _per_axis(Num(low=0, high=15, integer=True)),
-                          "frame_deadline_ms": Num(positive=True)},
-        "turntable": {**_SERIAL, "retries": Num(low=0, high=10, integer=True)},
-        "autocollimator": {**_SERIAL, "line_format": Str()},
+                          "frame_deadline_ms": Num(positive=True), "calibration_due": Opt(Date())},
+        "turntable": {**_SERIAL, "retries": Num(low=0, high=10, integer=True), "calibration_due": Opt(Date())},
+        "autocollimator": {**_SERIAL, "line_format": Str(), "calibration_due": Opt(Date())},
     },
+    "require_calibration": Opt(Bool()),
     "protocols": {
         "paper-sim": {"duration_s": Num(positive=True, high=MAX_DURATION_S), "coupling_window_s": Vec(2, ordered=True),
                       "settling_band_pct": Num(positive=True)},

@@ -47,6 +47,7 @@ POSITION_UNIT = 0xFA100000     # 0x60A8: prefix 10^-6, radian (CiA 303-2 unit 0x
 VELOCITY_UNIT = 0xFA100300     # 0x60A9: prefix 10^-6, radian per second (unit 0x03)
 RATED_PERMILLE = 1000          # 0x6071 full scale: ±1000 ‰ = ±0x6076
 _INT32 = 2**31 - 1
+SDO_ABORT_NO_OBJECT = 0x06020000  # "object does not exist in the object dictionary" (CiA 301)
 
 # mode of operation -> (RPDO1 objects, TPDO1 objects), each mapped whole (sub-index 0)
 ZERO_DEMAND = {cia402.MODE_VOLTAGE: 0x2000, cia402.MODE_CYCLIC_SYNC_TORQUE: 0x6071}  # target objects
@@ -154,6 +155,27 @@ class AmplifierDriver:
 
     def state(self) -> str:
         return cia402.state_of(self.statusword())
+
+    IDENTITY = {"vendor_id": (0x1018, 1), "product_code": (0x1018, 2), "revision": (0x1018, 3),
+                "serial": (0x1018, 4)}
+    OPTIONAL_IDENTITY = {"device_name": (0x1008, None), "software_version": (0x100A, None)}
+
+    def identity(self) -> dict:
+        """The drive's CiA 301 identity by SDO: 0x1018 (vendor, product, revision, serial; mandatory)
+        and, where the drive has them, 0x1008 device name and 0x100A software version (None when it
+        answers that the object does not exist: both are optional in CiA 301)."""
+        out = {"node_id": self.node_id, "axis": self.axis}
+        for name, (index, sub) in self.IDENTITY.items():
+            out[name] = int(self._sdo(index, sub))
+        for name, (index, sub) in self.OPTIONAL_IDENTITY.items():
+            try:
+                out[name] = str(self._sdo(index, sub))
+            except DeviceError as exc:
+                abort = exc.__cause__
+                if not (isinstance(abort, SdoAbortedError) and abort.code == SDO_ABORT_NO_OBJECT):
+                    raise
+                out[name] = None
+        return out
 
     # --- start-up and shut-down ---------------------------------------------------------------
     def boot(self) -> None:

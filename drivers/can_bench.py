@@ -154,6 +154,11 @@ class BenchCan:
             amp.nmt(NMT_START)
             amp.enable()
 
+    def identities(self) -> dict:
+        """Each amplifier's CiA 301 identity (SDO) and each sensor board's identity frame, by axis."""
+        return {"amplifiers": {amp.axis: amp.identity() for amp in self.amplifiers},
+                "sensor_boards": self.boards.identities()}
+
     # --- cyclic ---------------------------------------------------------------------------------
     def _new_slot(self, cycle: int) -> None:
         self._slot_counter = sync_counter(cycle) if cycle else 0

@@ -4,10 +4,17 @@ Board `b` answers every SYNC with frame 0x100 + b (8 bytes): encoder angle, gyro
 counter it answers, status bits. Bad frames are counted, never raised in the receive thread: a wrong
 length or an unknown ID becomes a `ProtocolViolation` kept in `violations`; a counter that is not the
 previous one + 1 (1..240 wrapping) counts as a counter jump and flags the sample.
+
+Identity (acyclic, start-up only): `identities()` sends SensorBoardIdentityRequest (0x110, every
+board) and collects each board's SensorBoardNIdentity frame (0x110 + board id) within
+`IDENTITY_TIMEOUT_S`; a board that does not answer is reported as such, not raised (older board
+firmware may not know the request).
 """
 
 import collections
+import functools
 import logging
+import threading
 from dataclasses import dataclass
 from typing import Callable
 
@@ -47,9 +54,32 @@ class BoardSample:
     counter_jump: bool
 
 
+IDENTITY_REQUEST = "SensorBoardIdentityRequest"
+IDENTITY_ALL_BOARDS = 0
+
+
+def sensor_board_db() -> cantools.database.Database:
+    return cantools.database.load_file(str(files.path("sensor_boards.dbc")))
+
+
+def identity_message(db, board_id: int):
+    """The identity frame of board `board_id` (`SensorBoard<id>Identity`), or None if the DBC has none."""
+    try:
+        return db.get_message_by_name(f"SensorBoard{int(board_id)}Identity")
+    except KeyError:
+        return None
+
+
+def identity_fields(values: dict) -> dict:
+    """A decoded identity frame as the record's fields."""
+    return {"serial": int(values["SerialNumber"]), "product_code": int(values["ProductCode"]),
+            "hardware_revision": int(values["HardwareRevision"]),
+            "firmware": f"{int(values['FirmwareMajor'])}.{int(values['FirmwareMinor'])}"}
+
+
 def load_board_messages(board_ids: dict[str, int]) -> dict[int, tuple[str, cantools.database.Message]]:
     """Frame ID → (axis, cantools message) for the profile's board ids; ProfileError if one is absent."""
-    db = cantools.database.load_file(str(files.path("sensor_boards.dbc")))
+    db = sensor_board_db()
     out = {}
     for axis in AXES:
         frame_id = BOARD_FRAME_BASE_ID + int(board_ids[axis])
@@ -69,6 +99,8 @@ class SensorBoardDriver:
     Counters: `frames`, `violation_count`, `counter_jumps`; `violations` keeps the latest 100.
     """
 
+    IDENTITY_TIMEOUT_S = 1.0
+
     def __init__(self, channel: CanChannel, board_ids: dict[str, int],
                  on_sample: Callable[[int, BoardSample], None],
                  foreign: Callable[[int], bool] = lambda can_id: can_id == SYNC_COB_ID):
@@ -83,7 +115,39 @@ class SensorBoardDriver:
         self.frame_ids = tuple(self._messages)
         for frame_id in self.frame_ids:
             channel.subscribe(frame_id, self._on_frame)
+        db = sensor_board_db()
+        self._request = db.get_message_by_name(IDENTITY_REQUEST)
+        self._identity = {}  # axis -> decoded identity fields, filled by the identity frames
+        self._identity_done = threading.Condition()
+        self._board_ids = {axis: int(board_ids[axis]) for axis in AXES}
+        for axis, board_id in self._board_ids.items():
+            message = identity_message(db, board_id)
+            if message is not None:
+                channel.subscribe(message.frame_id, functools.partial(self._on_identity, axis, message))
         channel.on_unrouted(self._on_unknown)
+
+    def identities(self) -> dict:
+        """Each board's identity (`identity_fields`, plus `board_id`), asked for once; a board that did
+        not answer within `IDENTITY_TIMEOUT_S` has `{"board_id": id, "error": "no identity answer…"}`."""
+        with self._identity_done:
+            self._identity.clear()
+        self.channel.send(can.Message(arbitration_id=self._request.frame_id, is_extended_id=False,
+                                      data=self._request.encode({"Board": IDENTITY_ALL_BOARDS})))
+        with self._identity_done:
+            self._identity_done.wait_for(lambda: len(self._identity) == len(AXES), self.IDENTITY_TIMEOUT_S)
+            found = dict(self._identity)
+        return {axis: {"board_id": board_id, **found[axis]} if axis in found else
+                {"board_id": board_id, "error": f"no identity answer within {self.IDENTITY_TIMEOUT_S} s"}
+                for axis, board_id in self._board_ids.items()}
+
+    def _on_identity(self, axis: str, message, msg: can.Message) -> None:
+        if len(msg.data) != message.length:
+            self._violation(f"identity frame 0x{msg.arbitration_id:X} ({axis}): {len(msg.data)} bytes, "
+                            f"expected {message.length}")
+            return
+        with self._identity_done:
+            self._identity[axis] = identity_fields(message.decode(msg.data, decode_choices=False))
+            self._identity_done.notify_all()
 
     def _violation(self, text: str) -> None:
         self.violation_count += 1

@@ -492,3 +492,22 @@ def test_a_csp_drive_not_enabled_ignores_targets_and_holds_its_position_when_ena
         bench.amplifiers[0].enable()
         assert cycle(0.0103) == pytest.approx(0.0101, abs=1e-6)   # holds: the pending 0.0102 is void
         assert cycle(0.0103) == pytest.approx(0.0103, abs=1e-6)
+
+
+def test_each_amplifier_reports_its_cia301_identity_by_sdo(bench, rig):
+    ids = bench.identities()["amplifiers"]
+    for axis, node_id in (("roll", 1), ("pitch", 2), ("azimuth", 3)):
+        identity = ids[axis]
+        assert (identity["node_id"], identity["vendor_id"], identity["product_code"], identity["revision"]) \
+            == (node_id, 0, 1, 1)
+        assert identity["serial"] == rig.amplifiers[axis].TWIN_SERIAL_BASE + node_id  # the twin's own
+        assert identity["device_name"] == "ARSSP axis amplifier"  # 0x1008, > 4 bytes: segmented SDO
+        assert identity["software_version"].startswith("arssp-hil ")
+
+
+def test_a_drive_without_the_optional_name_and_version_objects_reports_none(bench, rig):
+    for amp in rig.amplifiers.values():  # a drive whose dictionary lacks 0x1008/0x100A
+        del amp.od[0x1008], amp.od[0x100A]
+    identity = bench.amplifiers[0].identity()
+    assert identity["device_name"] is None and identity["software_version"] is None
+    assert identity["serial"] == rig.amplifiers["roll"].TWIN_SERIAL_BASE + 1

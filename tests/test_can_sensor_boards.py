@@ -128,3 +128,20 @@ def test_board_noise_is_repeatable_with_a_seed_and_has_the_profile_sigma(can_pro
     assert not np.array_equal(gyro_a, gyro_c)
     residual = gyro_a - gyro_c
     assert 1e-5 < residual.std() / np.sqrt(2) < 4e-5
+
+
+def test_each_board_answers_the_identity_request_from_the_dbc(rig_bench):
+    rig, bench = rig_bench
+    ids = bench.identities()["sensor_boards"]
+    for axis, board_id in (("roll", 1), ("pitch", 2), ("azimuth", 3)):
+        assert ids[axis] == {"board_id": board_id, "serial": rig.boards[axis].TWIN_SERIAL_BASE + board_id,
+                             "product_code": 1, "hardware_revision": 1, "firmware": "0.1"}
+
+
+def test_a_board_that_does_not_answer_its_identity_is_reported_not_raised(rig_bench):
+    rig, bench = rig_bench
+    bench.boards.IDENTITY_TIMEOUT_S = 0.2
+    rig.inject_fault("pitch", "board-mute")
+    ids = bench.boards.identities()
+    assert ids["pitch"] == {"board_id": 2, "error": "no identity answer within 0.2 s"}
+    assert ids["roll"]["serial"] == rig.boards["roll"].TWIN_SERIAL_BASE + 1

@@ -20,6 +20,7 @@ from pathlib import Path
 from arssp_hil.control.knowledge import controller_knowledge
 from arssp_hil.errors import BenchError, StorageError, UsageError
 from arssp_hil.profile import CONTROLLER_NAMES, PROTOCOL_NAMES, Profile
+from arssp_hil.runtime.calibration import calibration_states
 from arssp_hil.runtime.record import utc_now, write_record
 
 PROTOCOL_MODULES = {"paper-sim": "paper_sim", "pointing-accuracy": "pointing", "tracking": "tracking"}
@@ -151,6 +152,9 @@ def run(opts: RunOptions, progress) -> dict:
         "finished": None, "passed": False, "exit_code": 3, "measurements": [], "loop": {},
         "faults": [], "notes": [], "variants": [], "can_log": None,
     }
+    calibration = calibration_states(opts.profile.data)
+    record["calibration"] = [state.as_dict() for state in calibration]
+    record["notes"] += [state.warning() for state in calibration if state.expired]
     if hasattr(module, "record_facts"):
         record.update(module.record_facts(opts))
     write_record(opts.out_dir, record)

@@ -52,7 +52,7 @@ class Document:
 
 def build_document(run: Run, cycles: dict[str, dict | None], plots: list[Plot]) -> Document:
     """Everything the report says about `run`, in order."""
-    sections = [_facts(run)]
+    sections = [_facts(run), _instruments(run.record)]
     sections += _measurements(run, cycles)
     if run.protocol == "pointing-accuracy":
         sections += _pointing_steps(run)
@@ -147,6 +147,45 @@ def _facts(run: Run) -> Section:
     rows.append(["simulated truth", TRUTH.get(rec.get("backend"), "—")])
     rows.append(["controller model", fmt(rec.get("controller_model"))])
     return Section("Run", [Table(["field", "value"], rows)])
+
+
+IDENTITY_FIELDS = ("maker", "model", "device_name", "vendor_id", "product_code", "revision",
+                   "hardware_revision", "serial", "firmware", "software_version")
+
+
+def _identity_text(identity: dict) -> str:
+    if "error" in identity:
+        return f"no identity: {identity['error']}"
+    return ", ".join(f"{key} {identity[key]}" for key in IDENTITY_FIELDS if identity.get(key) is not None)
+
+
+def _instruments(rec: dict) -> Section:
+    """Each device as it identified itself at start-up (the first variant that read them), and the
+    profile's calibration due dates."""
+    devices = next((v["devices"] for v in rec.get("variants", []) if v.get("devices")), {})
+    due = {c["instrument"]: c for c in rec.get("calibration") or []}
+    rows = []
+    for group in ("amplifiers", "sensor_boards"):
+        for axis, identity in (devices.get(group) or {}).items():
+            name = f"{group.replace('_', ' ')[:-1]} {axis}"
+            rows.append([name, _identity_text(identity), _due_text(due.get(group))])
+    for name in ("turntable", "autocollimator"):
+        if name in devices:
+            rows.append([name, _identity_text(devices[name]), _due_text(due.get(name))])
+    if not rows:
+        return Section("Instruments", [Paragraph("No device identities recorded.")])
+    blocks = [Table(["device", "identity", "calibration due"], rows)]
+    expired = [c for c in due.values() if c.get("expired")]
+    if expired:
+        blocks.append(Paragraph("WARNING: " + "; ".join(
+            f"{c['instrument']} calibration expired (due {c['due']}, run on {c['checked']})" for c in expired)))
+    return Section("Instruments", blocks)
+
+
+def _due_text(state: dict | None) -> str:
+    if state is None:
+        return "—"
+    return f"{state['due']} (EXPIRED)" if state["expired"] else state["due"]
 
 
 def _measurement_table(measurements: list[Measurement]) -> Table:

@@ -133,6 +133,14 @@ class Backend:
             if self.instruments is not None:
                 self.instruments.safe()
 
+    def identities(self) -> dict:
+        """Every device's identity as it reports it, read at start-up: amplifiers (SDO 0x1018,
+        0x1008, 0x100A), sensor boards (identity frames), turntable and autocollimator."""
+        out = self.can.identities() if self.can is not None else {}
+        if self.instruments is not None:
+            out.update(self.instruments.identities())
+        return out
+
     def amplifier_states(self) -> dict:
         """Each amplifier's CiA 402 state at the end, by axis (read by SDO from the drives)."""
         if self.can is None:

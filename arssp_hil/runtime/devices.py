@@ -2,8 +2,9 @@
 
 On a virtual profile the twins are started in this process first, so the check exercises the same
 drivers and wire protocols as on the rig. CAN: each amplifier is booted (NMT reset communication,
-boot-up, device type by SDO) and its NMT and CiA 402 states and error register are read; the sensor
-boards are sampled with one SYNC. Serial: the turntable and the autocollimator are identified.
+boot-up, device type by SDO), its identity (0x1018, 0x1008, 0x100A), NMT and CiA 402 states and
+error register are read; the sensor boards are asked for their identity frames and sampled with one
+SYNC. Serial: the turntable and the autocollimator are identified.
 On an external profile every CAN channel and serial port is looked for first; a missing one is a
 `missing` row naming it (and, for a channel, the node and board IDs it should carry).
 Exit 0 when every device answered, 3 when one did not (each row says why).
@@ -55,18 +56,26 @@ def _can_rows(bench: BenchCan, data: dict) -> list[tuple[str, str, str]]:
         where = f"amplifier node {amp.node_id} ({amp.axis})"
         try:
             amp.boot()
+            identity = amp.identity()
             rows.append(("ok", where, f"NMT {amp.node.nmt.state}, CiA 402 {amp.state()}, "
-                                      f"error register 0x{int(amp.read(0x1001)):02X}"))
+                                      f"error register 0x{int(amp.read(0x1001)):02X}; "
+                                      f"{identity['device_name'] or 'device name —'}, serial "
+                                      f"0x{identity['serial']:08X}, software {identity['software_version'] or '—'}"))
         except BenchError as exc:
             rows.append(("NO ANSWER", where, str(exc)))
+    identities = bench.boards.identities()
     cycle = bench.sync()
     sample = bench.collect(cycle, 0.5)
     for i, axis in enumerate(AXES):
         where = f"sensor board {data['devices']['sensor_boards']['board_ids'][axis]} ({axis})"
+        ident = identities[axis]
+        ident_text = (f"no identity ({ident['error']})" if "error" in ident else
+                      f"serial 0x{ident['serial']:08X}, firmware {ident['firmware']}")
         if f"board:{axis}" in sample.missing:
-            rows.append(("NO ANSWER", where, "no frame within 0.5 s of SYNC"))
+            rows.append(("NO ANSWER", where, f"no frame within 0.5 s of SYNC; {ident_text}"))
         else:
-            rows.append(("ok", where, f"encoder {sample.encoder_rad[i]:+.6f} rad, gyro {sample.gyro_rad_s[i]:+.6f} rad/s"))
+            rows.append(("ok", where, f"encoder {sample.encoder_rad[i]:+.6f} rad, gyro "
+                                      f"{sample.gyro_rad_s[i]:+.6f} rad/s; {ident_text}"))
     return rows
 
 

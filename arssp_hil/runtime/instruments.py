@@ -99,6 +99,10 @@ class Instruments:
             self.close()
             raise
 
+    def identities(self) -> dict:
+        """The turntable's `*IDN?` and the autocollimator's `INFO` line, as each reports itself."""
+        return {"turntable": self.turntable.identify(), "autocollimator": self.autocollimator.identify()}
+
     def end_state(self) -> dict:
         """The turntable's interlock and axis modes after `safe()` (what the bench left it in)."""
         try:

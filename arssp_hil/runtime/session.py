@@ -59,6 +59,7 @@ class VariantSession:
                                         instruments=self.want_instruments)
             self.instruments = self.backend.instruments
             self.result["can_log"] = self.backend.can_log_name  # on disk from now, even if the run is killed
+            self.result["devices"] = self.backend.identities()
             law = build_control_law(data, self.variant.controller, self.variant.decoupling,
                                     controlled=self.controlled, measure=self.measure)
             supervisor = Supervisor(data)

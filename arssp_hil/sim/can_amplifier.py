@@ -37,6 +37,8 @@ Behaviour (what a bench engineer can rely on; all timing in SYNC periods, never 
   an RPDO → EMCY 0x8250 and the 0x6007 abort-connection reaction (default 3: quick stop → 0 V).
 - Heartbeat producer 0x1017 (virtual time, see `can_network`); consumer 0x1016:1 of the bench's
   heartbeat, armed by the first one heard; a lapse → EMCY 0x8130 and the 0x6007 reaction.
+- Identity: 0x1018 vendor 0, product 1, revision 1 (the EDS) and the twin's own serial number
+  `TWIN_SERIAL_BASE` + node ID; 0x1008 the EDS's device name; 0x100A `arssp-hil <version> twin`.
 - A LocalNode does not answer SYNC by itself (canopen #166/#328/#555): `CanRig` calls
   `begin_cycle(t_s, position_rad, rate_rad_s)` (output voltage and `trajectory` for this period)
   and `end_cycle(current_A)` (TPDO1) on each SYNC.
@@ -50,6 +52,7 @@ import canopen
 from canopen.objectdictionary import ODVariable
 from canopen.sdo import SdoAbortedError
 
+from arssp_hil import __version__
 from arssp_hil.drivers import can_cia402 as cia402
 from arssp_hil.drivers import files
 from arssp_hil.drivers.can_amplifier import PDO_INVALID, SYNCHRONOUS
@@ -149,6 +152,7 @@ class VirtualAmplifier:
     (`MotorParams`: k_t, k_e, n, R_ohm for the current loop of CST)."""
 
     OVERCURRENT_TRIP_FACTOR = 1.5
+    TWIN_SERIAL_BASE = 0x7F000000  # the twins' serial numbers: base + node ID
 
     def __init__(self, network: VirtualTimeNetwork, node_id: int, axis: str, motor: MotorParams):
         self.network, self.node_id, self.axis, self.motor = network, node_id, axis, motor
@@ -257,6 +261,10 @@ class VirtualAmplifier:
     def _on_read(self, index, subindex, od):
         if index in (0x1600, 0x1A00) and self.pdo_mapping == "ignores-writes":
             return od.default
+        if index == 0x1018 and subindex == 4:
+            return self.TWIN_SERIAL_BASE + self.node_id
+        if index == 0x100A:
+            return f"arssp-hil {__version__} twin"
         return self._live(index)
 
     def _on_write(self, index, subindex, od, data) -> None:

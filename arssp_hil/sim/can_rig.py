@@ -37,7 +37,8 @@ import numpy as np
 
 from arssp_hil import AXES
 from arssp_hil.drivers.can_channel import CanChannel
-from arssp_hil.drivers.can_sensor_boards import SYNC_COB_ID, load_board_messages
+from arssp_hil.drivers.can_sensor_boards import (IDENTITY_ALL_BOARDS, IDENTITY_REQUEST, SYNC_COB_ID,
+                                                  identity_message, load_board_messages, sensor_board_db)
 from arssp_hil.model.motor import MotorParams
 
 from .can_amplifier import EMCY_CODES, VirtualAmplifier
@@ -108,6 +109,10 @@ class CanRig:
         actuators.subscribe(0x000, self._on_nmt)  # routed before canopen's listener: before the nodes reboot
         actuators.subscribe(SYNC_COB_ID, self._on_actuators_sync)  # first: steps the plant
         sensors.subscribe(SYNC_COB_ID, self._on_sensors_sync)
+        db = sensor_board_db()
+        self._identity_request = db.get_message_by_name(IDENTITY_REQUEST)
+        self._identity_messages = {axis: identity_message(db, board.board_id) for axis, board in self.boards.items()}
+        sensors.subscribe(self._identity_request.frame_id, self._on_identity_request)
         for amp in self.amplifiers.values():
             amp.boot()
         if self.clock == "wall":
@@ -120,6 +125,18 @@ class CanRig:
         for axis, message in load_board_messages(dev["sensor_boards"]["board_ids"]).values():
             self.boards[axis] = VirtualSensorBoard(int(dev["sensor_boards"]["board_ids"][axis]), axis,
                                                    message, self.data.get("sensors", {}), self.seed)
+
+    def _on_identity_request(self, msg) -> None:
+        """Each board named (or every board) answers with its identity frame."""
+        if len(msg.data) != self._identity_request.length:
+            return
+        wanted = self._identity_request.decode(msg.data)["Board"]
+        for axis, board in self.boards.items():
+            message = self._identity_messages[axis]
+            if message is not None and wanted in (IDENTITY_ALL_BOARDS, board.board_id):
+                frame = board.identity_frame(message)
+                if frame is not None:
+                    self._sensors.send(frame)
 
     def _on_nmt(self, msg) -> None:
         """NMT reset node / reset communication for one of our nodes (or all): with `on_reset` set,

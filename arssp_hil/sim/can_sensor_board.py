@@ -8,16 +8,24 @@ generator seeded from (seed, board id), so a run is repeatable whatever the thre
 Fault hooks: `stuck-encoder` (the angle field repeats the last value sent), `extra_gyro_bias_rad_s`
 (a bias step) and `burst_sigma_rad_s` (extra gyro noise, from its own generator so the regular noise
 stream is the same with or without a burst).
+
+Identity: the twin answers SensorBoardIdentityRequest with its own serial number
+(`TWIN_SERIAL_BASE` + board id), product code 1, hardware revision 1 and the package's version as
+firmware (major.minor).
 """
 
 import can
 import numpy as np
+
+from arssp_hil import __version__
 
 FAULT_KINDS = ("mute", "counter-jump", "gyro-fault", "encoder-fault", "stuck-encoder")
 
 
 class VirtualSensorBoard:
     """Board `board_id` for `axis`, encoding with the cantools `message` of its frame ID."""
+
+    TWIN_SERIAL_BASE = 0x7F000000
 
     def __init__(self, board_id: int, axis: str, message, sensors: dict, seed: int = 0):
         self.board_id, self.axis, self.message = board_id, axis, message
@@ -36,6 +44,15 @@ class VirtualSensorBoard:
         self.extra_gyro_bias_rad_s = 0.0
         self.burst_sigma_rad_s = 0.0
         self._burst_rng = np.random.default_rng([int(seed), int(board_id), 1])
+
+    def identity_frame(self, message) -> can.Message | None:
+        """The answer to an identity request: `message` is this board's identity frame (None when muted)."""
+        if self.muted:
+            return None
+        major, minor = (int(part) for part in __version__.split(".")[:2])
+        return can.Message(arbitration_id=message.frame_id, is_extended_id=False, data=message.encode({
+            "SerialNumber": self.TWIN_SERIAL_BASE + self.board_id, "ProductCode": 1,
+            "HardwareRevision": 1, "FirmwareMajor": major, "FirmwareMinor": minor}))
 
     def inject_fault(self, kind: str) -> None:
         """`mute` (no more frames), `counter-jump` (skips one counter value), `gyro-fault`,
