@@ -59,6 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--fault", dest="faults", action="append", default=[], metavar="NAME:KEY=VALUE,...",
                      help="inject a fault into the virtual bench, e.g. board-mute:at_s=0.8,axis=pitch")
     run.add_argument("--quiet", action="store_true", help="print only the verdict")
+    run.add_argument("--dut", default=None, metavar="SERIAL", help="the device under test (serial number)")
+    run.add_argument("--operator", default=None, metavar="NAME", help="who runs the test (default: login name)")
     run.add_argument("--require-calibration", action="store_true",
                      help="refuse to run when an instrument's calibration_due has passed")
 
@@ -108,10 +110,13 @@ def cmd_run(args) -> int:
 
     from arssp_hil.runtime.calibration import check_calibration
     from arssp_hil.runtime.faults import check_applicable, schedule_from
+    from arssp_hil.runtime.provenance import check_label, login_name
     from arssp_hil.runtime.rundir import RunDir
 
     protocol_module(args.protocol)
     _check_run_args(args)
+    dut = check_label("--dut", args.dut)
+    operator = check_label("--operator", args.operator) or login_name()
     profile = load_profile(args.profile, args.overrides)
     faults = schedule_from(profile.data["faults"], args.faults)
     check_applicable(faults, "bare" if args.bare else profile.data["backend"],
@@ -122,7 +127,8 @@ def cmd_run(args) -> int:
     with RunDir.claim(args.out, args.protocol, args.force) as out:
         opts = RunOptions(protocol=args.protocol, profile=profile, out_dir=out, controller=args.controller,
                           decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,
-                          faults=faults, rt_priority=args.rt_priority, cpu=args.cpu)
+                          faults=faults, rt_priority=args.rt_priority, cpu=args.cpu, dut=dut,
+                          operator=operator)
         progress = make_progress(args.quiet)
         ensure_compiled(progress.line)
         try:

@@ -291,6 +291,7 @@ SCHEMA = {
         "autocollimator": {**_SERIAL, "line_format": Str(), "calibration_due": Opt(Date())},
     },
     "require_calibration": Opt(Bool()),
+    "station": Opt({"id": Str(), "location": Opt(Str())}),
     "protocols": {
         "paper-sim": {"duration_s": Num(positive=True, high=MAX_DURATION_S), "coupling_window_s": Vec(2, ordered=True),
                       "settling_band_pct": Num(positive=True)},

@@ -21,6 +21,7 @@ from arssp_hil.control.knowledge import controller_knowledge
 from arssp_hil.errors import BenchError, StorageError, UsageError
 from arssp_hil.profile import CONTROLLER_NAMES, PROTOCOL_NAMES, Profile
 from arssp_hil.runtime.calibration import calibration_states
+from arssp_hil.runtime.provenance import PROFILE_FILE, software, write_resolved_profile
 from arssp_hil.runtime.record import utc_now, write_record
 
 PROTOCOL_MODULES = {"paper-sim": "paper_sim", "pointing-accuracy": "pointing", "tracking": "tracking"}
@@ -42,6 +43,8 @@ class RunOptions:
     faults: list = field(default_factory=list)
     rt_priority: int | None = None  # SCHED_FIFO priority for realtime pacing, where permitted
     cpu: int | None = None  # CPU to pin the control loop to, realtime pacing
+    dut: str | None = None  # the device under test: the platform's serial number
+    operator: str | None = None
 
 
 @dataclass
@@ -151,6 +154,9 @@ def run(opts: RunOptions, progress) -> dict:
         "started": utc_now(),
         "finished": None, "passed": False, "exit_code": 3, "measurements": [], "loop": {},
         "faults": [], "notes": [], "variants": [], "can_log": None,
+        "dut": opts.dut, "operator": opts.operator, "station": opts.profile.data.get("station"),
+        "software": software(), "profile_file": PROFILE_FILE,
+        "profile_sha256": write_resolved_profile(opts.out_dir, opts.profile.data),
     }
     calibration = calibration_states(opts.profile.data)
     record["calibration"] = [state.as_dict() for state in calibration]

@@ -146,7 +146,29 @@ def _facts(run: Run) -> Section:
     rows.append(["CAN log", fmt(rec.get("can_log"))])
     rows.append(["simulated truth", TRUTH.get(rec.get("backend"), "—")])
     rows.append(["controller model", fmt(rec.get("controller_model"))])
+    rows += [["device under test", fmt(rec.get("dut"))], ["operator", fmt(rec.get("operator"))],
+             ["station", _station_text(rec.get("station"))], ["software", _software_text(rec.get("software"))],
+             ["profile file", f"{rec['profile_file']} (sha256 {rec.get('profile_sha256')})"
+              if rec.get("profile_file") else "—"]]
     return Section("Run", [Table(["field", "value"], rows)])
+
+
+def _station_text(station: dict | None) -> str:
+    if not station:
+        return "—"
+    return station["id"] + (f", {station['location']}" if station.get("location") else "")
+
+
+def _software_text(sw: dict | None) -> str:
+    """`arssp-hil 0.1.0, commit abc123… (uncommitted changes), Python 3.11.7, python-can 4.6.1, …`."""
+    if not sw:
+        return "—"
+    text = f"arssp-hil {sw.get('version')}"
+    git = sw.get("git")
+    if git:
+        text += f", commit {git['commit'][:12]}" + (" (uncommitted changes)" if git.get("dirty") else "")
+    libs = ", ".join(f"{k} {v}" for k, v in (sw.get("libraries") or {}).items() if v)
+    return f"{text}, Python {sw.get('python')}" + (f", {libs}" if libs else "")
 
 
 IDENTITY_FIELDS = ("maker", "model", "device_name", "vendor_id", "product_code", "revision",

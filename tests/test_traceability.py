@@ -58,3 +58,55 @@ def test_a_run_records_every_device_s_identity_and_warns_of_an_expired_calibrati
     report = (out / "report.md").read_text()
     assert "## Instruments" in report and "2020-01-01 (EXPIRED)" in report and "2999-12-31" in report
     assert "model NORMAT5000" in report and "device_name ARSSP axis amplifier" in report
+
+
+@pytest.mark.slow
+def test_the_record_says_who_ran_which_software_on_what_and_the_resolved_profile_reruns_it(tmp_path):
+    import hashlib
+
+    from arssp_hil.runtime.recorder import read_cycles
+
+    short = ["paper-sim", "--bare", "--quiet", "--set", "protocols.paper-sim.duration_s=1.0",
+             "--set", "protocols.paper-sim.coupling_window_s=[0.45,1.0]"]
+    first, again = tmp_path / "first", tmp_path / "again"
+    assert main(["run", *short, "--out", str(first), "--dut", "ARSSP-0042", "--operator", "A. Tester",
+                 "--set", "station.id=bench-3", "--set", "station.location=Lab B"]) == 0
+    record = json.loads((first / "record.json").read_text())
+    assert (record["dut"], record["operator"]) == ("ARSSP-0042", "A. Tester")
+    assert record["station"] == {"id": "bench-3", "location": "Lab B"}
+    assert record["software"]["version"] and record["software"]["libraries"]["python-can"]
+    raw = (first / "profile.yaml").read_bytes()
+    assert record["profile_sha256"] == hashlib.sha256(raw).hexdigest()
+    resolved = load_profile(str(first / "profile.yaml")).data
+    assert resolved["protocols"]["paper-sim"]["duration_s"] == 1.0 and resolved["station"]["id"] == "bench-3"
+    assert main(["run", *short, "--out", str(again), "--profile", str(first / "profile.yaml")]) == 0
+    data = record["variants"][0]["data"]
+    a, b = read_cycles(first / data), read_cycles(again / data)
+    assert all((a[k] == b[k]).all() for k in a)  # the same run again, from the record's profile alone
+    report = (first / "report.md").read_text()
+    assert "| device under test | ARSSP-0042 |" in report and "| station | bench-3, Lab B |" in report
+
+
+@pytest.mark.parametrize("flag, value", [("--dut", ""), ("--dut", "x" * 65), ("--operator", "a\nb")])
+def test_a_dut_or_operator_that_is_not_one_short_line_is_refused(tmp_path, capsys, flag, value):
+    assert main(["run", "paper-sim", "--bare", "--out", str(tmp_path / "run"), flag, value]) == 2
+    assert f"{flag}: expected one printable line" in capsys.readouterr().err
+
+
+def test_the_software_version_names_the_checkout_s_commit_and_whether_it_was_dirty(tmp_path):
+    import subprocess
+
+    from arssp_hil.runtime.provenance import _git
+
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+    assert _git(tmp_path) is None  # not a checkout
+    git("init", "-q")
+    (tmp_path / "f.txt").write_text("1")
+    git("add", "f.txt")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "one")
+    head = subprocess.run(["git", "-C", str(tmp_path), "rev-parse", "HEAD"], capture_output=True,
+                          text=True, check=True).stdout.strip()
+    assert _git(tmp_path) == {"commit": head, "dirty": False}
+    (tmp_path / "f.txt").write_text("2")
+    assert _git(tmp_path) == {"commit": head, "dirty": True}

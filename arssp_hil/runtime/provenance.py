@@ -1,0 +1,87 @@
+"""Who ran what on which software: the run's provenance for its record (issue #14, part 1).
+
+- `software()`: this package's version, and in a git checkout its commit and whether the tree had
+  uncommitted changes (`dirty`); Python's version and the versions of the libraries a result depends
+  on. A non-editable install has no checkout: `git` is None.
+- `write_resolved_profile()`: the profile exactly as the run used it — every `extends` merged and
+  every `--set` applied — as `RUN_DIR/profile.yaml`, loadable with `--profile RUN_DIR/profile.yaml`
+  to run it again, and the sha256 of that file for the record.
+- `check_label()`: `--dut` and `--operator` are free text, but one printable line of at most 64
+  characters (they go into file names of reports and into the results database).
+"""
+
+from __future__ import annotations
+
+import getpass
+import hashlib
+import platform
+import subprocess
+from importlib import metadata
+from pathlib import Path
+
+import yaml
+
+from arssp_hil import __version__
+from arssp_hil.errors import UsageError, storage_error
+
+LIBRARIES = ("python-can", "canopen", "cantools", "pyserial", "numpy", "numba", "pyyaml", "matplotlib")
+PROFILE_FILE = "profile.yaml"
+MAX_LABEL = 64
+
+
+def software() -> dict:
+    """{version, git: {commit, dirty} | None, python, libraries: {name: version}}."""
+    libs = {}
+    for name in LIBRARIES:
+        try:
+            libs[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            libs[name] = None
+    return {"version": __version__, "git": _git(Path(__file__).resolve().parents[2]),  # the checkout holding arssp_hil/
+            "python": platform.python_version(), "libraries": libs}
+
+
+def _git(folder: Path) -> dict | None:
+    """The checkout `folder` lies in: HEAD and whether tracked files differ from it; None if none."""
+    def git(*args):
+        return subprocess.run(["git", "-C", str(folder), *args], capture_output=True, text=True,
+                              timeout=10, check=True).stdout.strip()
+    try:
+        if Path(git("rev-parse", "--show-toplevel")) != folder:
+            return None  # the package is not the checkout's own (e.g. site-packages inside another repo)
+        return {"commit": git("rev-parse", "HEAD"),
+                "dirty": bool(git("status", "--porcelain", "--untracked-files=no"))}
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def write_resolved_profile(out_dir: Path, data: dict) -> str:
+    """Write the run's resolved profile to `out_dir/profile.yaml`; returns the file's sha256 (hex)."""
+    tree = {key: value for key, value in data.items() if key != "extends"}  # already merged in
+    text = ("# The profile of this run, fully resolved (extends merged, every --set applied).\n"
+            "# Run it again with: arssp-hil run PROTOCOL --profile THIS_FILE\n"
+            + yaml.safe_dump(tree, sort_keys=False, allow_unicode=True))
+    raw = text.encode()
+    path = Path(out_dir) / PROFILE_FILE
+    try:
+        path.write_bytes(raw)
+    except OSError as exc:
+        raise storage_error(path, exc, "cannot write the resolved profile") from None
+    return hashlib.sha256(raw).hexdigest()
+
+
+def check_label(flag: str, value: str | None) -> str | None:
+    """`value` if it is one printable line of 1..MAX_LABEL characters; else a UsageError naming `flag`."""
+    if value is None:
+        return None
+    if not value.strip() or len(value) > MAX_LABEL or not value.isprintable():
+        raise UsageError(f"{flag}: expected one printable line of 1 to {MAX_LABEL} characters, got {value!r}")
+    return value
+
+
+def login_name() -> str | None:
+    """The operator when `--operator` is not given: the login name of the process, if there is one."""
+    try:
+        return getpass.getuser()
+    except (KeyError, OSError):
+        return None
