@@ -93,6 +93,9 @@ def build_parser() -> argparse.ArgumentParser:
     validate = prof_sub.add_parser("validate", help="check a profile file")
     validate.add_argument("path")
 
+    from arssp_hil.campaign.cli import register_cli as register_sweep
+
+    register_sweep(sub, PROTOCOL_NAMES, _seed)
     try:
         from arssp_hil.imaging.cli import register_cli
     except ImportError:

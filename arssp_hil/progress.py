@@ -39,10 +39,11 @@ class RichProgress(PlainProgress):
 
     def __init__(self):
         super().__init__()
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
         self._progress = Progress(TextColumn("{task.fields[label]}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-                                  TimeElapsedColumn(), TextColumn("{task.fields[status]}"), transient=False)
+                                  TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+                                  TextColumn("{task.fields[status]}"), transient=False)
         self._progress.start()
         self._task = None
 

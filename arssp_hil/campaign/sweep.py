@@ -1,0 +1,158 @@
+"""`arssp-hil sweep`: a campaign of runs over drawn parameters, resumable, on local workers or Dask.
+
+DIR holds `campaign.json` (the command that defines the campaign: rerunning another command into
+DIR is refused), `base-profile.yaml` (the unvaried profile, the controllers' model fixed),
+`profiles/`, `runs/` (one run directory per run), `logs/`, `summary.json` (rewritten as each run
+finishes) and `report.md` / `report.html` with `plots/`. A rerun skips the runs already complete and
+runs the rest. Exit 0 when every run passed, 1 when some run failed its limits, tripped or crashed
+(each is in the summary with its exit code and message), 3 when the campaign was interrupted.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from arssp_hil.campaign import engine
+from arssp_hil.campaign.plan import plan
+from arssp_hil.campaign.report import metric_name, render_campaign
+from arssp_hil.campaign.task import entry, is_complete, run_paths
+from arssp_hil.campaign.vary import apply_values
+from arssp_hil.errors import UsageError, storage_error
+from arssp_hil.profile import load_profile
+
+CAMPAIGN_FILE = "campaign.json"
+
+
+@dataclass
+class SweepOptions:
+    protocol: str
+    out: Path
+    runs: int
+    vary: list[str]
+    seed: int = 0
+    profile: str | None = None
+    overrides: list[str] = field(default_factory=list)
+    controller: str | None = None
+    decoupling: str | None = None
+    bare: bool = False
+    workers: int | None = None
+    scheduler: str | None = None
+    metric: str | None = None
+
+    def command(self) -> dict:
+        """What defines the campaign's results (not where or how fast they are computed)."""
+        return {"protocol": self.protocol, "profile": self.profile or "sim", "set": list(self.overrides),
+                "controller": self.controller, "decoupling": self.decoupling, "bare": self.bare,
+                "vary": list(self.vary), "runs": self.runs, "seed": self.seed}
+
+    def run_args(self) -> list[str]:
+        args = [self.protocol]
+        for flag, value in (("--controller", self.controller), ("--decoupling", self.decoupling)):
+            if value is not None:
+                args += [flag, value]
+        return args + (["--bare"] if self.bare else [])
+
+
+def sweep(opts: SweepOptions, progress) -> int:
+    profile = load_profile(opts.profile, opts.overrides)
+    if opts.bare is False and profile.data["backend"] == "external" and any(
+            v.strip().startswith("plant.") for v in opts.vary):
+        raise UsageError("--vary plant.…: the plant is simulated only on a virtual backend (or --bare); "
+                         f"profile {profile.name} drives external devices")
+    base, runs = plan(profile.data, opts.vary, opts.runs, opts.seed)
+    metric = metric_name(opts.protocol, opts.metric)
+    out = Path(opts.out)
+    _claim(out, opts.command())
+    _write(out / "base-profile.yaml", yaml.safe_dump(base, sort_keys=False))
+    entries = {}
+    for run in runs:
+        if is_complete(out, run.index):
+            entries[run.index] = entry(_task(opts, base, run, out), run_paths(out, run.index), _exit_code(out, run.index))
+    todo = [_task(opts, base, run, out) for run in runs if run.index not in entries]
+    total = len(runs)
+    if entries:
+        progress.line(f"sweep: {len(entries)} of {total} runs already complete in {out}; running {len(todo)}")
+    progress.start(f"sweep {opts.protocol}", total, unit="runs")
+    failed = sum(1 for e in entries.values() if e["exit_code"] != 0)
+
+    def on_done(result: dict) -> None:
+        nonlocal failed
+        entries[result["index"]] = result
+        failed += result["exit_code"] != 0
+        _write_summary(out, opts, entries, total)
+        progress.update(len(entries), f"{len(entries)}/{total} done, {failed} failed")
+
+    interrupted = False
+    try:
+        if opts.scheduler:
+            engine.run_dask(todo, opts.scheduler, on_done)
+        else:
+            engine.run_local(todo, opts.workers or engine.default_workers(), on_done)
+    except KeyboardInterrupt:
+        interrupted = True
+    progress.finish()
+    summary = _write_summary(out, opts, entries, total)
+    render_campaign(out, summary, metric)
+    if interrupted:
+        print(f"arssp-hil: stopped: sweep interrupted: {summary['remaining']} of {total} runs remain "
+              f"(rerun the same command to finish them); report: {out / 'report.html'}", file=sys.stderr)
+        return 3
+    print(f"sweep {opts.protocol}: {'PASS' if failed == 0 else 'FAIL'} — {total} runs, {failed} failed "
+          f"— report: {out / 'report.html'}")
+    return 0 if failed == 0 else 1
+
+
+def _task(opts: SweepOptions, base: dict, run, out: Path) -> dict:
+    return {"index": run.index, "seed": run.seed, "params": run.params, "campaign_dir": str(out.resolve()),
+            "profile_yaml": yaml.safe_dump(apply_values(base, run.values), sort_keys=False),
+            "run_args": opts.run_args()}
+
+
+def _exit_code(out: Path, index: int) -> int:
+    return int(json.loads((run_paths(out, index)["run"] / "record.json").read_text())["exit_code"])
+
+
+def _claim(out: Path, command: dict) -> None:
+    """Create DIR for this campaign, or accept it when it holds the same campaign; else exit 2."""
+    path = out / CAMPAIGN_FILE
+    if path.exists():
+        try:
+            existing = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"{path}: not a campaign file ({exc})") from None
+        if existing != command:
+            changed = sorted(k for k in set(existing) | set(command) if existing.get(k) != command.get(k))
+            raise UsageError(f"{out} holds another campaign (it differs in {', '.join(changed)}): use a new "
+                             "--out, or the same command to resume it")
+        return
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise UsageError(f"--out {out}: exists and is not a campaign directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot create it ({exc.strerror})") from None
+    _write(path, json.dumps(command, indent=2) + "\n")
+
+
+def _write_summary(out: Path, opts: SweepOptions, entries: dict, total: int) -> dict:
+    runs = [entries[i] for i in sorted(entries)]
+    summary = {"campaign": opts.command(), "total": total, "completed": len(runs),
+               "remaining": total - len(runs), "passed": sum(1 for r in runs if r["exit_code"] == 0),
+               "runs": runs}
+    _write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def _write(path: Path, text: str) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise storage_error(path, exc) from None

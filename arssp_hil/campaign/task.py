@@ -1,0 +1,90 @@
+"""One campaign run as a pure task: the same task gives the same summary entry, on any engine.
+
+`run_one(task)` writes the run's profile, runs `arssp-hil run` in a process of its own (no python-can
+virtual channels, signal handlers or numba state shared between concurrent runs) into its own run
+directory, and returns the run's summary entry read back from its record. The task is a plain dict
+(picklable for Dask): `index`, `seed`, `params`, `profile_yaml` (the run's whole profile),
+`campaign_dir`, `run_args` (protocol and run options). The campaign directory must be one the
+executing machine sees at the same path (the local machine, or a file system shared with the
+cluster's workers).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+_running: set[subprocess.Popen] = set()  # this process's runs in flight, for a campaign Ctrl-C
+_lock = threading.Lock()
+
+
+def run_paths(campaign_dir: Path, index: int) -> dict[str, Path]:
+    name = f"{index:05d}"
+    return {"run": campaign_dir / "runs" / name, "profile": campaign_dir / "profiles" / f"{name}.yaml",
+            "log": campaign_dir / "logs" / f"{name}.txt"}
+
+
+def run_one(task: dict) -> dict:
+    """Run one campaign run; returns its summary entry (see `entry`)."""
+    paths = run_paths(Path(task["campaign_dir"]), task["index"])
+    for key in ("profile", "log"):
+        paths[key].parent.mkdir(parents=True, exist_ok=True)
+    paths["profile"].write_text(task["profile_yaml"])
+    if paths["run"].exists():
+        shutil.rmtree(paths["run"])  # an incomplete earlier attempt: this run starts again
+    paths["run"].parent.mkdir(parents=True, exist_ok=True)
+    cmd = [sys.executable, "-m", "arssp_hil", "run", *task["run_args"], "--profile", str(paths["profile"]),
+           "--seed", str(task["seed"]), "--out", str(paths["run"]), "--quiet"]
+    with paths["log"].open("w") as log:
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        with _lock:
+            _running.add(proc)
+        try:
+            code = proc.wait()
+        finally:
+            with _lock:
+                _running.discard(proc)
+    return entry(task, paths, code)
+
+
+def stop_running() -> None:
+    """Ask every run in flight in this process to stop (SIGINT: it quick-stops and keeps its data)."""
+    with _lock:
+        for proc in _running:
+            proc.send_signal(signal.SIGINT)
+
+
+def entry(task: dict, paths: dict[str, Path], code: int) -> dict:
+    """{index, seed, params, exit_code, message, run_dir, variants: [{slug, label, controller,
+    decoupling, measurements}]} from the run's record (a run that left no record: its log's last line)."""
+    out = {"index": task["index"], "seed": task["seed"], "params": task["params"], "exit_code": code,
+           "message": None, "run_dir": str(Path("runs") / paths["run"].name), "variants": []}
+    try:
+        record = json.loads((paths["run"] / "record.json").read_text())
+    except (OSError, ValueError):
+        lines = [line for line in paths["log"].read_text(errors="replace").splitlines() if line.strip()]
+        out["message"] = lines[-1] if lines else f"exit {code}, no record"
+        return out
+    if record.get("faults"):
+        out["message"] = record["faults"][0].get("message")
+    out["variants"] = [{"slug": v.get("slug"), "label": v.get("label"), "controller": v.get("controller"),
+                        "decoupling": v.get("decoupling"),
+                        "measurements": [{k: m.get(k) for k in ("name", "value", "unit", "limits", "passed")}
+                                         for m in v.get("measurements", [])]}
+                       for v in record.get("variants", [])]
+    return out
+
+
+def is_complete(campaign_dir: Path, index: int) -> bool:
+    """A run is complete when its directory holds a finished record not cut short by a stop request."""
+    try:
+        record = json.loads((run_paths(campaign_dir, index)["run"] / "record.json").read_text())
+    except (OSError, ValueError):
+        return False
+    stopped = any("(operator stop)" in str(f.get("message")) for f in record.get("faults", []))
+    return bool(record.get("finished")) and not stopped

@@ -1,0 +1,70 @@
+"""Campaign draws (`--vary`) and plans: what each spec matches, how each run draws, and the model fixed
+before any draw."""
+
+import pytest
+
+from arssp_hil.campaign.plan import plan
+from arssp_hil.campaign.vary import parse_vary
+from arssp_hil.errors import UsageError
+from arssp_hil.profile import load_profile
+
+SIM = load_profile("sim").data
+
+
+def test_a_star_matches_every_key_at_its_level_and_each_gets_its_own_draw():
+    draws = parse_vary("plant.motors.*.k_t=±20%", SIM)
+    assert [d.name for d in draws] == ["plant.motors.roll.k_t", "plant.motors.pitch.k_t", "plant.motors.azimuth.k_t"]
+    _, runs = plan(SIM, ["plant.motors.*.k_t=±20%"], 50, seed=3)
+    nominal = SIM["plant"]["motors"]["roll"]["k_t"]
+    for run in runs:
+        ks = [run.params[f"plant.motors.{a}.k_t"] for a in ("roll", "pitch", "azimuth")]
+        assert all(0.8 * nominal <= k <= 1.2 * nominal for k in ks) and len(set(ks)) == 3
+
+
+def test_a_list_is_scaled_as_a_whole_unless_the_path_names_an_element():
+    _, (whole,) = plan(SIM, ["plant.inertia_kg_m2.roll=±20%"], 1, seed=1)
+    nominal = SIM["plant"]["inertia_kg_m2"]["roll"]
+    ratios = {round(v / n, 12) for v, n in zip(whole.params["plant.inertia_kg_m2.roll"], nominal)}
+    assert len(ratios) == 1 and ratios != {1.0}
+    _, (one,) = plan(SIM, ["plant.inertia_kg_m2.roll.1=0.01..0.02"], 1, seed=1)
+    assert 0.01 <= one.params["plant.inertia_kg_m2.roll.1"] <= 0.02
+
+
+def test_grids_combine_as_a_product_with_n_random_samples_at_every_point():
+    _, runs = plan(SIM, ["controllers.smc.c=[5, 10]", "controllers.smc.eta=[0.1, 0.2, 0.3]",
+                         "plant.motors.pitch.k_e=±10%"], 2, seed=0)
+    points = [(r.params["controllers.smc.c"], r.params["controllers.smc.eta"]) for r in runs]
+    assert len(runs) == 12 and sorted(set(points)) == [(c, e) for c in (5, 10) for e in (0.1, 0.2, 0.3)]
+    assert all(points.count(p) == 2 for p in set(points))
+
+
+def test_each_run_is_a_pure_function_of_the_campaign_seed_and_its_index():
+    _, five = plan(SIM, ["plant.motors.*.R_ohm=±20%"], 5, seed=11)
+    _, ten = plan(SIM, ["plant.motors.*.R_ohm=±20%"], 10, seed=11)
+    _, other = plan(SIM, ["plant.motors.*.R_ohm=±20%"], 5, seed=12)
+    assert [(r.seed, r.params) for r in five] == [(r.seed, r.params) for r in ten[:5]]
+    assert [r.params for r in five] != [r.params for r in other]
+
+
+def test_the_controllers_model_is_fixed_from_the_unvaried_profile():
+    base, (run,) = plan(SIM, ["plant.motors.*.k_t=±20%"], 1, seed=0)
+    assert base["model"]["motors"] == SIM["plant"]["motors"]  # sim has no model: it copied the plant
+    assert run.params["plant.motors.roll.k_t"] != base["model"]["motors"]["roll"]["k_t"]
+
+
+@pytest.mark.parametrize("spec, words", [
+    ("plant.motors.*.k_q=±20%", "matches nothing"),
+    ("plant.inertia_kg_m2.roll=1..2", "is a list; an absolute range"),
+    ("plant.motors.roll.k_t=lots", "expected ±P%, a..b"),
+    ("plant.motors.roll.k_t=2..1", "needs a < b"),
+    ("name=±5%", "not a number"),
+    ("plant.motors.roll.k_t=±150%", "between 0 and 100"),
+])
+def test_a_spec_that_cannot_be_drawn_is_a_usage_error_naming_it(spec, words):
+    with pytest.raises(UsageError, match=words):
+        plan(SIM, [spec], 1, seed=0)
+
+
+def test_a_draw_the_profile_does_not_allow_is_refused_before_any_run():
+    with pytest.raises(UsageError, match=r"run 0 .* would not be a valid profile: plant.motors.roll.R_ohm"):
+        plan(SIM, ["plant.motors.roll.R_ohm=-2..-1"], 1, seed=0)
