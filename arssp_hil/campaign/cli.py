@@ -15,6 +15,8 @@ def register_cli(subparsers, protocol_names, seed_type) -> argparse.ArgumentPars
     p.add_argument("--bare", action="store_true", help="every run on the bare plant model")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a profile value for every run (before the draws)")
+    p.add_argument("--fault", dest="faults", action="append", default=[], metavar="NAME:KEY=VALUE,...",
+                   help="inject a fault into every run, as `run --fault`")
     p.add_argument("--runs", type=int, default=1, metavar="N", help="runs (at every grid point)")
     p.add_argument("--vary", action="append", default=[], metavar="PATH=SPEC",
                    help="PATH=±20%%, PATH=a..b or PATH=[v1,v2]; * matches any key at one level")
@@ -41,7 +43,7 @@ def cmd_sweep(args) -> int:
         raise UsageError(f"--workers: expected at least 1, got {args.workers}")
     opts = SweepOptions(protocol=args.protocol, out=args.out, runs=args.runs, vary=args.vary, seed=args.seed,
                         profile=args.profile, overrides=args.overrides, controller=args.controller,
-                        decoupling=args.decoupling, bare=args.bare, workers=args.workers,
+                        decoupling=args.decoupling, bare=args.bare, faults=args.faults, workers=args.workers,
                         scheduler=args.scheduler, metric=args.metric)
     progress = make_progress(args.quiet)
     try:

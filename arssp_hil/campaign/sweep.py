@@ -41,6 +41,7 @@ class SweepOptions:
     controller: str | None = None
     decoupling: str | None = None
     bare: bool = False
+    faults: list[str] = field(default_factory=list)
     workers: int | None = None
     scheduler: str | None = None
     metric: str | None = None
@@ -48,7 +49,7 @@ class SweepOptions:
     def command(self) -> dict:
         """What defines the campaign's results (not where or how fast they are computed)."""
         return {"protocol": self.protocol, "profile": self.profile or "sim", "set": list(self.overrides),
-                "controller": self.controller, "decoupling": self.decoupling, "bare": self.bare,
+                "controller": self.controller, "decoupling": self.decoupling, "bare": self.bare, "faults": list(self.faults),
                 "vary": list(self.vary), "runs": self.runs, "seed": self.seed}
 
     def run_args(self) -> list[str]:
@@ -56,6 +57,8 @@ class SweepOptions:
         for flag, value in (("--controller", self.controller), ("--decoupling", self.decoupling)):
             if value is not None:
                 args += [flag, value]
+        for fault in self.faults:
+            args += ["--fault", fault]
         return args + (["--bare"] if self.bare else [])
 
 
