@@ -130,13 +130,13 @@ def cmd_run(args) -> int:
         else:
             unrendered = None
             print_verdict(record, out, args.quiet)
-    for fault in record["faults"]:
-        print(f"arssp-hil: stopped: {fault['message']} (motors stopped; data in {out})", file=sys.stderr)
+    for fault in record.faults:
+        print(f"arssp-hil: stopped: {fault.message} (motors stopped; data in {out})", file=sys.stderr)
     if unrendered is not None:  # the run is over and recorded; its reports could not be written
         print(f"arssp-hil: stopped: reports not written: {unrendered} (record and data in {out})",
               file=sys.stderr)
         return 3
-    return record["exit_code"]
+    return record.exit_code
 
 
 def _check_run_args(args) -> None:
@@ -156,27 +156,25 @@ def _check_run_args(args) -> None:
             raise UsageError(f"--rt-priority {args.rt_priority}: SCHED_FIFO priorities are {low} … {high}")
 
 
-def print_verdict(record: dict, out: Path, quiet: bool = False) -> None:
+def print_verdict(record, out: Path, quiet: bool = False) -> None:
     """A table of the measurements per variant (not with `quiet`) and one verdict line."""
     from rich.console import Console
     from rich.table import Table
 
     console = Console(highlight=False, soft_wrap=True)
-    for variant in [] if quiet else record["variants"]:
-        table = Table(title=variant["label"], title_justify="left")
+    for variant in [] if quiet else record.variants:
+        table = Table(title=variant.label, title_justify="left")
         for col in ("measurement", "value", "unit", "limits", ""):
             table.add_column(col)
-        for m in variant["measurements"]:
-            value = "—" if m["value"] is None else f"{m['value']:.4g}"
-            limits = "" if m["low"] is None and m["high"] is None else f"[{m['low']}, {m['high']}]"
-            table.add_row(m["name"], value, m["unit"], limits, "ok" if m["passed"] else "FAIL")
-        if variant["measurements"]:
+        for m in variant.measurements:
+            limits = "" if m.low is None and m.high is None else f"[{m.low}, {m.high}]"
+            table.add_row(m.name, f"{m.value:.4g}", m.unit, limits, "ok" if m.passed else "FAIL")
+        if variant.measurements:
             console.print(table)
-    for claim in [] if quiet else record.get("claims", []):
-        console.print(f"claim: {claim['text']}: {'holds' if claim['holds'] else 'does NOT hold'} "
-                      f"({claim['evidence']})")
+    for claim in [] if quiet else record.claims or []:
+        console.print(f"claim: {claim.text}: {'holds' if claim.holds else 'does NOT hold'} ({claim.evidence})")
     verdict = {0: "PASS", 1: "FAIL (a measurement is out of limits)", 3: "ABORTED (device fault or safety stop)"}
-    console.print(f"{record['protocol']}: {verdict.get(record['exit_code'], record['exit_code'])} — "
+    console.print(f"{record.protocol}: {verdict.get(record.exit_code, record.exit_code)} — "
                   f"report: {out / 'report.html'}")
 
 
@@ -190,7 +188,7 @@ def cmd_report(args) -> int:
     if run.cut_off:
         print(f"arssp-hil: {args.run_dir}: the run was cut off before it closed its record (killed or "
               "power lost); the report holds what its files kept", file=sys.stderr)
-    return run.record.get("exit_code", 0)
+    return run.record.exit_code if run.record.exit_code is not None else 0
 
 
 def cmd_profiles(args) -> int:

@@ -1,29 +1,11 @@
-"""A measurement carries its name, value, unit and limits, and knows whether it passed (OpenHTF style)."""
+"""Making measurements: a `Measurement` (runtime/record.py: name, value, unit, limits, passed — OpenHTF
+style) from a profile's limits, and the before/after notes of a compare run."""
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass
+from arssp_hil.runtime.record import Measurement, RunRecord
 
-
-@dataclass(frozen=True)
-class Measurement:
-    """One named result with its unit and inclusive limits (None: no limit on that side)."""
-
-    name: str
-    value: float
-    unit: str
-    low: float | None = None
-    high: float | None = None
-
-    @property
-    def passed(self) -> bool:
-        if not math.isfinite(self.value):
-            return False
-        return (self.low is None or self.value >= self.low) and (self.high is None or self.value <= self.high)
-
-    def as_dict(self) -> dict:
-        return {**asdict(self), "passed": self.passed}
+__all__ = ["Measurement", "compare_notes", "measure"]
 
 
 def measure(name: str, value: float, unit: str, limits: dict | None = None) -> Measurement:
@@ -32,12 +14,12 @@ def measure(name: str, value: float, unit: str, limits: dict | None = None) -> M
     return Measurement(name, float(value), unit, low, high)
 
 
-def compare_notes(record: dict, suffix: str, fmt: str) -> None:
+def compare_notes(record: RunRecord, suffix: str, fmt: str) -> None:
     """In a before/after (compare) record, add a note per measurement ending in `suffix`:
     `name: decoupling off X → on Y` with the values formatted by `fmt` (e.g. "{:.2f}″")."""
-    if len(record["variants"]) != 2:
+    if len(record.variants) != 2:
         return
-    off, on = ({m["name"]: m["value"] for m in v["measurements"]} for v in record["variants"])
+    off, on = ({m.name: m.value for m in v.measurements} for v in record.variants)
     for name in sorted(off):
-        if name.endswith(suffix) and off[name] is not None and on.get(name) is not None:
-            record["notes"].append(f"{name}: decoupling off {fmt.format(off[name])} → on {fmt.format(on[name])}")
+        if name.endswith(suffix) and name in on:
+            record.notes.append(f"{name}: decoupling off {fmt.format(off[name])} → on {fmt.format(on[name])}")

@@ -18,6 +18,7 @@ from pathlib import Path
 from arssp_hil.protocols import metrics
 from arssp_hil.protocols.measurement import measure
 from arssp_hil.protocols.references import paper_sim_references
+from arssp_hil.runtime.record import Claim, RunRecord, VariantRecord
 from arssp_hil.runtime.recorder import read_cycles
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.units import deg_to_rad, rad_to_deg
@@ -26,7 +27,7 @@ STEP_TIME_S = 0.25
 STEP_RAD = deg_to_rad(1.0)
 
 
-def run_variant(opts, variant, progress, stop, result: dict) -> None:
+def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
     data = opts.profile.data
     cfg = data["protocols"]["paper-sim"]
     dt_s = data["sample_time_s"]
@@ -39,12 +40,13 @@ def run_variant(opts, variant, progress, stop, result: dict) -> None:
         progress.start(variant.label, n_cycles)
         session.loop.run(n_cycles, refs, on_cycle=_status(progress))
         progress.finish()
-    result["measurements"] = [m.as_dict() for m in evaluate(Path(opts.out_dir) / result["data"], cfg)]
+    result.measurements = evaluate(Path(opts.out_dir) / result.data, cfg)
 
 
-def record_facts(opts) -> dict:
+def record_facts(opts, record: RunRecord) -> None:
     """Run-wide facts the report needs: the coupling window the measurements used."""
-    return {"coupling_window_s": opts.profile.data["protocols"]["paper-sim"]["coupling_window_s"]}
+    w0, w1 = opts.profile.data["protocols"]["paper-sim"]["coupling_window_s"]
+    record.coupling_window_s = (float(w0), float(w1))
 
 
 def _status(progress):
@@ -73,28 +75,27 @@ def evaluate(csv_path: Path, cfg: dict):
     ]
 
 
-def summarize(record: dict) -> None:
+def summarize(record: RunRecord) -> None:
     """State whether the paper's two claims hold in this run (only with the paper's three variants)."""
-    by = {(v["controller"], v["decoupling"]): {m["name"]: m["value"] for m in v["measurements"]}
-          for v in record["variants"]}
+    by = {(v.controller, v.decoupling): {m.name: m.value for m in v.measurements} for v in record.variants}
     base, dec, smc = by.get(("cmac-pid", False)), by.get(("cmac-pid", True)), by.get(("smc-cmac", True))
     if not (base and dec and smc):
         return
     rms_key, peak_key, os_key = "pitch_coupling_rms_deg", "pitch_coupling_peak_deg", "pitch_overshoot_pct"
     claims = []
     holds = dec[rms_key] < base[rms_key]
-    claims.append({
-        "text": "Decoupling cuts the coupling-induced pitch error (CMAC-PID off → on)",
-        "holds": bool(holds),
-        "evidence": f"coupling-window RMS {base[rms_key]:.4f}° → {dec[rms_key]:.4f}°, "
-                    f"peak {base[peak_key]:.4f}° → {dec[peak_key]:.4f}°"})
+    claims.append(Claim(
+        text="Decoupling cuts the coupling-induced pitch error (CMAC-PID off → on)",
+        holds=bool(holds),
+        evidence=f"coupling-window RMS {base[rms_key]:.4f}° → {dec[rms_key]:.4f}°, "
+                 f"peak {base[peak_key]:.4f}° → {dec[peak_key]:.4f}°"))
     others = [base, dec]
     least_err = all(smc[rms_key] <= o[rms_key] for o in others)
     least_os = all(smc[os_key] <= o[os_key] for o in others)
-    claims.append({
-        "text": "SMC-CMAC with decoupling has the least overshoot and error",
-        "holds": bool(least_err and least_os),
-        "evidence": f"overshoot {base[os_key]:.2f} / {dec[os_key]:.2f} / {smc[os_key]:.2f} %, coupling RMS "
-                    f"{base[rms_key]:.4f} / {dec[rms_key]:.4f} / {smc[rms_key]:.4f}° "
-                    "(CMAC-PID, CMAC-PID + decoupling, SMC-CMAC + decoupling)"})
-    record["claims"] = claims
+    claims.append(Claim(
+        text="SMC-CMAC with decoupling has the least overshoot and error",
+        holds=bool(least_err and least_os),
+        evidence=f"overshoot {base[os_key]:.2f} / {dec[os_key]:.2f} / {smc[os_key]:.2f} %, coupling RMS "
+                 f"{base[rms_key]:.4f} / {dec[rms_key]:.4f} / {smc[rms_key]:.4f}° "
+                 "(CMAC-PID, CMAC-PID + decoupling, SMC-CMAC + decoupling)"))
+    record.claims = claims

@@ -22,6 +22,7 @@ import numpy as np
 from arssp_hil.errors import DeviceTimeout
 from arssp_hil.protocols.measurement import compare_notes, measure
 from arssp_hil.protocols.references import zero
+from arssp_hil.runtime.record import PointingPlan, RunRecord, VariantRecord
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.units import deg_to_rad, rad_to_arcsec, rad_to_deg
 
@@ -31,21 +32,21 @@ POLL_CYCLES = 20  # turntable status is polled every 20 ms of bench time
 SAMPLE_WAIT_CYCLES = 200  # at most this many extra cycles for the last window samples to arrive
 
 
-def run_variant(opts, variant, progress, stop, result: dict) -> None:
+def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
     data = opts.profile.data
     cfg = data["protocols"]["pointing-accuracy"]
     dt_s = data["sample_time_s"]
-    steps = result.setdefault("steps", [])
+    steps = result.steps = []
     with VariantSession(opts, variant, result, stop, measure="inertial", instruments=True) as session:
         _run_steps(session, cfg, dt_s, progress, variant, steps)
-    result["measurements"] = [m.as_dict() for m in evaluate(steps, cfg)]
+    result.measurements = evaluate(steps, cfg)
 
 
-def record_facts(opts) -> dict:
+def record_facts(opts, record: RunRecord) -> None:
     """What `report` needs to judge the completed steps of a run cut off before its record closed."""
     cfg = opts.profile.data["protocols"]["pointing-accuracy"]
-    return {"pointing_plan": {"axes": list(cfg["axes"]), "beta_deg": list(cfg["beta_deg"]),
-                              "limits": dict(cfg["limits"])}}
+    record.pointing_plan = PointingPlan(axes=list(cfg["axes"]), beta_deg=[float(b) for b in cfg["beta_deg"]],
+                                        limits={k: tuple(v) for k, v in cfg["limits"].items()})
 
 
 def _run_steps(session, cfg, dt_s, progress, variant, steps):
@@ -142,6 +143,6 @@ def evaluate(steps, cfg):
     return out
 
 
-def summarize(record: dict) -> None:
+def summarize(record: RunRecord) -> None:
     """With before/after variants, note how decoupling changed the RMS error."""
     compare_notes(record, "_rms_arcsec", "{:.2f}″")

@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import os
 import signal
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from arssp_hil.control.knowledge import controller_knowledge
 from arssp_hil.errors import BenchError, StorageError, UsageError
 from arssp_hil.profile import CONTROLLER_NAMES, PROTOCOL_NAMES, Profile
-from arssp_hil.runtime.record import utc_now, write_record
+from arssp_hil.runtime.record import Fault, LoopStats, RunRecord, VariantRecord, utc_now, write_record
 
 PROTOCOL_MODULES = {"paper-sim": "paper_sim", "pointing-accuracy": "pointing", "tracking": "tracking"}
 PAPER_VARIANTS = (("cmac-pid", False), ("cmac-pid", True), ("smc-cmac", True))
@@ -132,7 +132,7 @@ def _detach_terminal(fds) -> None:
         os.close(devnull)
 
 
-def run(opts: RunOptions, progress) -> dict:
+def run(opts: RunOptions, progress) -> RunRecord:
     """Run the protocol's variants; returns the record (also written to RUN_DIR/record.json).
 
     The record is rewritten (atomically) before each variant starts, as its protocol completes each
@@ -141,83 +141,78 @@ def run(opts: RunOptions, progress) -> dict:
     motors are stopped."""
     module = protocol_module(opts.protocol)
     mode, variants = plan_variants(opts)
-    backend = "bare" if opts.bare else opts.profile.data["backend"]
     knowledge = controller_knowledge(opts.profile.data)
-    record = {
-        "protocol": opts.protocol, "profile": opts.profile.name, "profile_source": opts.profile.source,
-        "controller": ", ".join(dict.fromkeys(v.controller for v in variants)), "decoupling": mode,
-        "pacing": opts.pacing, "backend": backend, "controller_model": knowledge, "seed": opts.seed,
-        "started": utc_now(),
-        "finished": None, "passed": False, "exit_code": 3, "measurements": [], "loop": {},
-        "faults": [], "notes": [], "variants": [], "can_log": None,
-    }
+    record = RunRecord(
+        protocol=opts.protocol, profile=opts.profile.name, profile_source=opts.profile.source,
+        controller=", ".join(dict.fromkeys(v.controller for v in variants)), decoupling=mode,
+        pacing=opts.pacing, backend="bare" if opts.bare else opts.profile.data["backend"],
+        controller_model=knowledge, seed=opts.seed, started=utc_now(), exit_code=3)
     if hasattr(module, "record_facts"):
-        record.update(module.record_facts(opts))
+        module.record_facts(opts, record)
     write_record(opts.out_dir, record)
     lost = None
     with StopRequest(lambda: write_record(opts.out_dir, record)) as stop:
         try:
             for variant in variants:
-                result = {"label": variant.label, "slug": variant.slug, "controller": variant.controller,
-                          "decoupling": variant.decoupling, "controller_model": knowledge,
-                          "counts": variant.counts, "completed": False, "measurements": [],
-                          "data": f"data/{variant.slug}.csv", "loop": {}}
-                record["variants"].append(result)
+                result = VariantRecord(label=variant.label, slug=variant.slug, controller=variant.controller,
+                                       decoupling=variant.decoupling, controller_model=knowledge,
+                                       counts=variant.counts, data=f"data/{variant.slug}.csv")
+                record.variants.append(result)
                 write_record(opts.out_dir, record)
                 module.run_variant(opts, variant, progress, stop, result)
-                result["completed"] = True
+                result.completed = True
                 if variant.counts:
-                    record["measurements"] += [{**m, "variant": variant.slug} for m in result["measurements"]]
+                    record.measurements += [replace(m, variant=variant.slug) for m in result.measurements]
                 write_record(opts.out_dir, record)
         except BenchError as exc:
-            variant = record["variants"][-1]["slug"] if record["variants"] else None
-            record["faults"].append({"t_s": getattr(exc, "t_s", None), "variant": variant,
-                                     "kind": type(exc).__name__, "message": str(exc)})
-            record["exit_code"] = exc.exit_code
+            variant = record.variants[-1].slug if record.variants else None
+            record.faults.append(Fault(getattr(exc, "t_s", None), variant, type(exc).__name__, str(exc)))
+            record.exit_code = exc.exit_code
         except Exception as exc:  # a bug: recorded as such, then shown in full by the CLI (exit 4)
-            record["faults"].append({"t_s": None, "variant": None, "kind": "InternalError", "message": repr(exc)})
-            record["exit_code"] = 4
+            record.faults.append(Fault(None, None, "InternalError", repr(exc)))
+            record.exit_code = 4
             raise
         else:
-            record["passed"] = all(m["passed"] for m in record["measurements"])
-            record["exit_code"] = 0 if record["passed"] else 1
+            record.passed = all(m.passed for m in record.measurements)
+            record.exit_code = 0 if record.passed else 1
             if hasattr(module, "summarize"):
                 module.summarize(record)
         finally:
-            for result in record["variants"]:
+            for result in record.variants:
                 _note_injected(record, result)
-            logs = [v["can_log"] for v in record["variants"] if v.get("can_log")]
-            record["can_log"] = ", ".join(logs) if logs else None
-            record["loop"] = _merge_loop(record["variants"], opts.profile.data["sample_time_s"])
-            record["finished"] = utc_now()
+            logs = [v.can_log for v in record.variants if v.can_log]
+            record.can_log = ", ".join(logs) if logs else None
+            record.loop = _merge_loop(record.variants, opts.profile.data["sample_time_s"])
+            record.finished = utc_now()
             try:
                 write_record(opts.out_dir, record)
             except StorageError as exc:
                 lost = exc
     if lost is not None:
-        cause = f"; the run had stopped: {record['faults'][0]['message']}" if record["faults"] else ""
-        ran = [v for v in record["variants"] if "cycles_recorded" in v]  # sessions that opened and closed
+        cause = f"; the run had stopped: {record.faults[0].message}" if record.faults else ""
+        ran = [v for v in record.variants if v.cycles_recorded is not None]  # sessions that opened and closed
         if not ran:
             raise StorageError(f"{lost}{cause}; no motor had been started")
-        cycles = sum(v["cycles_recorded"] for v in ran)
+        cycles = sum(v.cycles_recorded for v in ran)
         raise StorageError(f"{lost}{cause}; motors quick-stopped; {cycles} cycles were recorded in "
                            f"{opts.out_dir / 'data'} before that")
     return record
 
 
-def _note_injected(record: dict, result: dict) -> None:
+def _note_injected(record: RunRecord, result: VariantRecord) -> None:
     """A warning line in the record for each injected fault the bench rode through or degraded on."""
-    for fault in result.get("faults_injected", []):
-        record["notes"].append(f"warning: fault {fault['name']} injected at t = {fault['t_s']:.3f} s in "
-                               f"{result['label']}: {fault['reaction']}")
+    for fault in result.faults_injected or []:
+        record.notes.append(f"warning: fault {fault['name']} injected at t = {fault['t_s']:.3f} s in "
+                            f"{result.label}: {fault['reaction']}")
 
 
-def _merge_loop(variants, period_s) -> dict:
+def _merge_loop(variants: list[VariantRecord], period_s: float) -> LoopStats:
     """The whole run's loop statistics: cycles and misses summed, jitter the worst variant's."""
-    loops = [v["loop"] for v in variants if v.get("loop")]
-    out = {"period_s": period_s, "cycles": sum(l["cycles"] for l in loops),
-           "deadline_misses": sum(l["deadline_misses"] for l in loops)}
-    for key in ("jitter_p50_s", "jitter_p99_s", "jitter_max_s"):
-        values = [l[key] for l in loops if l.get(key) is not None]
-        out[key] = max(values) if values else None
-    return out
+    loops = [v.loop for v in variants if v.loop is not None]
+
+    def worst(key):
+        values = [getattr(l, key) for l in loops if getattr(l, key) is not None]
+        return max(values) if values else None
+    return LoopStats(period_s=period_s, cycles=sum(l.cycles or 0 for l in loops),
+                     deadline_misses=sum(l.deadline_misses or 0 for l in loops), jitter_p50_s=worst("jitter_p50_s"),
+                     jitter_p99_s=worst("jitter_p99_s"), jitter_max_s=worst("jitter_max_s"))

@@ -23,6 +23,7 @@ from arssp_hil import AXES
 from arssp_hil.protocols import metrics
 from arssp_hil.protocols.measurement import compare_notes, measure
 from arssp_hil.protocols.references import tracking_reference, zero
+from arssp_hil.runtime.record import RunRecord, VariantRecord
 from arssp_hil.runtime.recorder import read_cycles
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.units import deg_to_rad, rad_to_deg
@@ -31,14 +32,14 @@ STEP_AT_S = 0.2
 COUPLING_HOLD_S = 0.5  # the hold window starts this long after the step (the step has settled)
 
 
-def run_variant(opts, variant, progress, stop, result: dict) -> None:
+def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
     data = opts.profile.data
     cfg = data["protocols"]["tracking"]
     dt_s = data["sample_time_s"]
     ref, segments = tracking_reference(deg_to_rad(cfg["amplitude_deg"]), cfg["segment_s"], cfg["sine_hz"])
     refs = tuple(ref if axis in cfg["axes"] else zero for axis in AXES)
     n_cycles = int(round(3 * cfg["segment_s"] / dt_s))
-    done = result.setdefault("segments", [])
+    done = result.segments = []
     with VariantSession(opts, variant, result, stop, instruments=True) as session:
         _excite(session.instruments.turntable, cfg["turntable_excitation"])
         progress.start(f"{variant.label}: tracking", n_cycles)
@@ -48,7 +49,7 @@ def run_variant(opts, variant, progress, stop, result: dict) -> None:
             done += [{"axis": axis, "kind": kind, "t0_s": t0, "t1_s": t1} for axis in cfg["axes"]]
             session.checkpoint()
         progress.finish()
-    result["measurements"] = [m.as_dict() for m in evaluate(Path(opts.out_dir) / result["data"], cfg)]
+    result.measurements = evaluate(Path(opts.out_dir) / result.data, cfg)
 
 
 def _excite(tt, excitation):
@@ -96,7 +97,7 @@ def evaluate(csv_path: Path, cfg: dict):
     return out
 
 
-def summarize(record: dict) -> None:
+def summarize(record: RunRecord) -> None:
     """With before/after variants, note how decoupling changed the RMS error."""
     compare_notes(record, "_tracking_rms_deg", "{:.5f}°")
     compare_notes(record, "_coupling_rms_deg", "{:.2e}°")

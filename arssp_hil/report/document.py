@@ -10,7 +10,8 @@ import math
 from dataclasses import dataclass, field
 
 from arssp_hil.report.plots import TIMING_KEYS, Plot, timing_rows
-from arssp_hil.report.record import Measurement, Run, Variant
+from arssp_hil.report.record import Run
+from arssp_hil.runtime.record import Claim, Measurement, VariantRecord
 
 
 @dataclass(frozen=True)
@@ -56,10 +57,10 @@ def build_document(run: Run, cycles: dict[str, dict | None], plots: list[Plot]) 
     sections += _measurements(run, cycles)
     if run.protocol == "pointing-accuracy":
         sections += _pointing_steps(run)
-    if "claims" in run.record:
-        sections.append(_claims(run.record.get("claims") or []))
-    if run.record.get("notes"):
-        sections.append(Section("Notes", [Bullets([str(n) for n in run.record["notes"]])]))
+    if run.record.claims is not None:
+        sections.append(_claims(run.record.claims))
+    if run.record.notes:
+        sections.append(Section("Notes", [Bullets(list(run.record.notes))]))
     sections.append(_faults(run))
     sections.append(_loop(run))
     if plots:
@@ -99,31 +100,31 @@ def _banner(run: Run, cycles: dict[str, dict | None]) -> str | None:
     rec = run.record
     if run.cut_off:
         found = "; ".join(_cut_off_variant(run, v, cycles.get(v.slug)) for v in run.variants)
-        text = (f"ABORTED: this run did not finish (exit code {fmt(rec.get('exit_code'))}): it was cut off "
+        text = (f"ABORTED: this run did not finish (exit code {fmt(rec.exit_code)}): it was cut off "
                 "(killed or power lost before it closed its record); rebuilt from its files: "
                 f"{found or 'no variant had started'}.")
         if run.rebuilt:
             text += f" Rebuilt from the completed steps: {', '.join(m.name for m in run.rebuilt)}."
     else:
-        text = (f"ABORTED: this run was stopped (exit code {fmt(rec.get('exit_code'))}); "
+        text = (f"ABORTED: this run was stopped (exit code {fmt(rec.exit_code)}); "
                 "the results below are only what was recorded before it stopped.")
     if run.faults:
         first = run.faults[0]
-        text += f" First fault: {first.get('kind', 'fault')}: {first.get('message', '')}"
+        text += f" First fault: {first.kind}: {first.message}"
     return text
 
 
-def _cut_off_variant(run: Run, variant: Variant, data: dict | None) -> str:
+def _cut_off_variant(run: Run, variant: VariantRecord, data: dict | None) -> str:
     n = 0 if data is None else len(data["t_s"])
     text = f"{variant.label}: {n} cycles recorded"
     if n:
         text += f" (t up to {fmt(float(data['t_s'][-1]))} s)"
     if run.protocol == "pointing-accuracy":
-        plan = run.record.get("pointing_plan") or {}
-        total = len(plan.get("axes", [])) * len(plan.get("beta_deg", []))
-        text += f", {len(variant.steps)}{f' of {total}' if total else ''} β steps completed"
+        plan = run.record.pointing_plan
+        total = len(plan.axes) * len(plan.beta_deg) if plan is not None else 0
+        text += f", {len(variant.steps or [])}{f' of {total}' if total else ''} β steps completed"
     if run.protocol == "tracking":
-        text += f", {len(variant.segments)} axis segments completed"
+        text += f", {len(variant.segments or [])} axis segments completed"
     if variant.completed:
         text += " (variant finished)"
     return text
@@ -139,13 +140,13 @@ TRUTH = {  # what the cycle CSV's truth columns (base angles, boresight) hold, b
 
 def _facts(run: Run) -> Section:
     rec = run.record
-    rows = [[key, fmt(rec.get(key))] for key in
+    rows = [[key, fmt(None if getattr(rec, key) == "" else getattr(rec, key))] for key in
             ("protocol", "profile", "controller", "decoupling", "pacing", "backend", "seed", "started")]
-    rows.append(["finished", fmt(rec.get("finished")) if rec.get("finished") else "— (did not finish)"])
-    rows.append(["verdict", f"{run.verdict} (exit code {fmt(rec.get('exit_code'))})"])
-    rows.append(["CAN log", fmt(rec.get("can_log"))])
-    rows.append(["simulated truth", TRUTH.get(rec.get("backend"), "—")])
-    rows.append(["controller model", fmt(rec.get("controller_model"))])
+    rows.append(["finished", rec.finished or "— (did not finish)"])
+    rows.append(["verdict", f"{run.verdict} (exit code {fmt(rec.exit_code)})"])
+    rows.append(["CAN log", fmt(rec.can_log)])
+    rows.append(["simulated truth", TRUTH.get(rec.backend, "—")])
+    rows.append(["controller model", fmt(rec.controller_model)])
     return Section("Run", [Table(["field", "value"], rows)])
 
 
@@ -155,7 +156,7 @@ def _measurement_table(measurements: list[Measurement]) -> Table:
                   for m in measurements])
 
 
-def _data_line(variant: Variant, data: dict | None) -> Paragraph:
+def _data_line(variant: VariantRecord, data: dict | None) -> Paragraph:
     if not variant.data:
         return Paragraph("Cycle data: none recorded.")
     if data is None:
@@ -189,25 +190,24 @@ def _pointing_steps(run: Run) -> list[Section]:
         if not variant.steps:
             continue
         rows = [[fmt(s.get("axis")), fmt(s.get("beta_deg")), fmt(s.get("error_arcsec")),
-                 fmt(s.get("spread_arcsec")), fmt(s.get("samples"))] for s in variant.steps]
+                 fmt(s.get("spread_arcsec")), fmt(s.get("samples"))] for s in variant.steps or []]
         sections.append(Section(f"Pointing steps — {variant.label}",
                                 [Table(["axis", "β (deg)", "error (arcsec)", "spread (arcsec)", "samples"],
                                        rows)], level=3))
     return sections
 
 
-def _claims(claims: list[dict]) -> Section:
+def _claims(claims: list[Claim]) -> Section:
     if not claims:
         return Section("The paper's claims", [Paragraph("No claims evaluated.")])
-    rows = [[str(c.get("text", "")), "yes" if c.get("holds") else "no", str(c.get("evidence", ""))]
-            for c in claims]
+    rows = [[c.text, "yes" if c.holds else "no", c.evidence] for c in claims]
     return Section("The paper's claims", [Table(["claim", "holds", "evidence"], rows)])
 
 
 def _faults(run: Run) -> Section:
     if not run.faults:
         return Section("Faults", [Paragraph("None.")])
-    rows = [[fmt(f.get("t_s")), fmt(f.get("variant")), fmt(f.get("kind")), fmt(f.get("message"))]
+    rows = [[fmt(f.t_s), fmt(f.variant), f.kind, f.message]
             for f in run.faults]
     return Section("Faults", [Table(["t (s)", "variant", "kind", "message"], rows)])
 
@@ -217,17 +217,17 @@ def _us(value) -> str:
 
 
 def _loop(run: Run) -> Section:
-    loops = [("run", run.record.get("loop"))] + [(v.label, v.loop) for v in run.variants]
-    rows = [[label, "—" if loop.get("period_s") is None else f"{1e3 * float(loop['period_s']):g}",
-             fmt(loop.get("cycles")), fmt(loop.get("deadline_misses"))]
-            + [_us(loop.get(key)) for key, _ in TIMING_KEYS]
-            for label, loop in loops if loop]
+    loops = [("run", run.record.loop)] + [(v.label, v.loop) for v in run.variants]
+    rows = [[label, "—" if loop.period_s is None else f"{1e3 * loop.period_s:g}",
+             fmt(loop.cycles), fmt(loop.deadline_misses)]
+            + [_us(getattr(loop, key)) for key, _ in TIMING_KEYS]
+            for label, loop in loops if loop is not None]
     if not rows:
         return Section("Loop timing", [Paragraph("No loop timing recorded.")])
     blocks = [Table(["", "period (ms)", "cycles", "deadline misses",
                      "jitter p50 (µs)", "jitter p99 (µs)", "jitter max (µs)"], rows)]
     if not timing_rows(run):
         why = " (lockstep pacing runs on virtual time, so there is no wall-clock jitter)" \
-            if run.record.get("pacing") == "lockstep" else ""
+            if run.record.pacing == "lockstep" else ""
         blocks.append(Paragraph(f"No jitter figures recorded{why}."))
     return Section("Loop timing", blocks)

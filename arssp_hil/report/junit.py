@@ -30,9 +30,9 @@ def to_junit(run: Run) -> bytes:
     if run.aborted:
         errors += 1
         case = ET.SubElement(suite, "testcase", classname=protocol, name="run", time="0")
-        lines = [f"t={fmt(f.get('t_s'))} s {fmt(f.get('variant'))}: {fmt(f.get('kind'))}: {fmt(f.get('message'))}"
+        lines = [f"t={fmt(f.t_s)} s {fmt(f.variant)}: {f.kind}: {f.message}"
                  for f in run.faults] or ["the run did not finish"]
-        exit_code = fmt(run.record.get("exit_code"))
+        exit_code = fmt(run.record.exit_code)
         ET.SubElement(case, "error", message=f"run aborted (exit code {exit_code}): {lines[0]}",
                       type="Aborted").text = "\n".join(lines)
     tests = len(run.measurements) + (1 if run.aborted else 0)
@@ -40,7 +40,7 @@ def to_junit(run: Run) -> bytes:
         element.set("tests", str(tests))
         element.set("failures", str(failures))
         element.set("errors", str(errors))
-    if run.record.get("started"):
-        suite.set("timestamp", str(run.record["started"]))
+    if run.record.started:
+        suite.set("timestamp", run.record.started)
     ET.indent(suites)
     return ET.tostring(suites, encoding="utf-8", xml_declaration=True)

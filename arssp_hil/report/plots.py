@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from arssp_hil.report.record import Run, Variant
+from arssp_hil.report.record import Run
+from arssp_hil.runtime.record import LoopStats, VariantRecord
 from arssp_hil.units import rad_to_deg
 
 PLOTS_DIR = "plots"
@@ -55,13 +56,13 @@ def render_plots(run: Run, cycles: dict[str, dict | None]) -> list[Plot]:
     return plots
 
 
-def timing_rows(run: Run) -> list[tuple[str, dict]]:
+def timing_rows(run: Run) -> list[tuple[str, LoopStats]]:
     """(label, loop) pairs with jitter figures: per variant, else the run-wide loop."""
-    rows = [(v.label, v.loop) for v in run.variants if v.loop]
-    if not rows and run.record.get("loop"):
-        rows = [("run", run.record["loop"])]
+    rows = [(v.label, v.loop) for v in run.variants if v.loop is not None]
+    if not rows and run.record.loop is not None:
+        rows = [("run", run.record.loop)]
     return [(label, loop) for label, loop in rows
-            if any(loop.get(key) is not None for key, _ in TIMING_KEYS)]
+            if any(getattr(loop, key) is not None for key, _ in TIMING_KEYS)]
 
 
 def _has_rows(data: dict | None) -> bool:
@@ -79,7 +80,7 @@ def _save(fig: Figure, out: Path, name: str, title: str) -> Plot:
     return Plot(title, f"{PLOTS_DIR}/{name}")
 
 
-def _pitch_response(out: Path, variant: Variant, data: dict) -> Plot:
+def _pitch_response(out: Path, variant: VariantRecord, data: dict) -> Plot:
     title = f"Pitch response — {variant.label}"
     t, ref, theta = _thin(data["t_s"], data["ref_pitch_rad"], data["theta_pitch_rad"])
     fig = Figure(figsize=(7, 3.5))
@@ -94,9 +95,9 @@ def _pitch_response(out: Path, variant: Variant, data: dict) -> Plot:
 
 def coupling_window_s(run: Run, data: dict) -> tuple[float, float]:
     """paper-sim's coupling window (see the module docstring)."""
-    window = run.record.get("coupling_window_s")
-    if window:
-        return float(window[0]), float(window[1])
+    window = run.record.coupling_window_s
+    if window is not None:
+        return window
     t = data["t_s"]
     moved = np.zeros(len(t), dtype=bool)
     for axis in ("roll", "azimuth"):
@@ -106,7 +107,7 @@ def coupling_window_s(run: Run, data: dict) -> tuple[float, float]:
     return float(start), float(t[-1])
 
 
-def _coupling_error(out: Path, run: Run, with_data: list[tuple[Variant, dict]]) -> Plot:
+def _coupling_error(out: Path, run: Run, with_data: list[tuple[VariantRecord, dict]]) -> Plot:
     t0, t1 = coupling_window_s(run, with_data[0][1])
     title = f"Pitch error in the coupling window ({t0:g}–{t1:g} s)"
     fig = Figure(figsize=(7, 3.5))
@@ -122,15 +123,15 @@ def _coupling_error(out: Path, run: Run, with_data: list[tuple[Variant, dict]]) 
     return _save(fig, out, "pitch_error_coupling.png", title)
 
 
-def _pointing(out: Path, variants: list[Variant]) -> list[Plot]:
-    axes_seen = [a for a in ("pitch", "roll") if any(s.get("axis") == a for v in variants for s in v.steps)]
+def _pointing(out: Path, variants: list[VariantRecord]) -> list[Plot]:
+    axes_seen = [a for a in ("pitch", "roll") if any(s["axis"] == a for v in variants for s in v.steps or [])]
     plots = []
     for axis in axes_seen:
         title = f"Boresight pointing error — {axis} axis"
         fig = Figure(figsize=(7, 3.5))
         ax = fig.add_subplot()
         for variant in variants:
-            steps = sorted((s for s in variant.steps if s.get("axis") == axis), key=lambda s: s["beta_deg"])
+            steps = sorted((s for s in variant.steps or [] if s["axis"] == axis), key=lambda s: s["beta_deg"])
             if not steps:
                 continue
             beta = [s["beta_deg"] for s in steps]
@@ -149,7 +150,7 @@ def _num(value, default=math.nan) -> float:
     return default if value is None else float(value)
 
 
-def _tracking(out: Path, variants: list[Variant], with_data: list[tuple[Variant, dict]]) -> list[Plot]:
+def _tracking(out: Path, variants: list[VariantRecord], with_data: list[tuple[VariantRecord, dict]]) -> list[Plot]:
     segments = next((v.segments for v in variants if v.segments), [])
     axes_used = [a for a in ("pitch", "roll", "azimuth") if any(s.get("axis") == a for s in segments)]
     axes_used = axes_used or ["pitch", "roll"]
@@ -180,14 +181,14 @@ def _tracking(out: Path, variants: list[Variant], with_data: list[tuple[Variant,
     return plots
 
 
-def _timing(out: Path, rows: list[tuple[str, dict]]) -> Plot:
+def _timing(out: Path, rows: list[tuple[str, LoopStats]]) -> Plot:
     title = "Loop timing jitter"
     fig = Figure(figsize=(7, 3.2))
     ax = fig.add_subplot()
     width = 0.8 / len(TIMING_KEYS)
     x = np.arange(len(rows))
     for k, (key, name) in enumerate(TIMING_KEYS):
-        values_us = [1e6 * _num(loop.get(key), 0.0) for _, loop in rows]
+        values_us = [1e6 * _num(getattr(loop, key), 0.0) for _, loop in rows]
         ax.bar(x + (k - 1) * width, values_us, width=width, label=name)
     ax.set_xticks(x)
     ax.set_xticklabels([label for label, _ in rows], fontsize=8)

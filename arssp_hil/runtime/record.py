@@ -1,40 +1,246 @@
-"""The run record (`record.json`, SPEC §7): rewritten atomically as each variant and step completes, at the
-end and on abort."""
+"""The run record (`record.json`, SPEC §7): one typed `RunRecord` holding a `VariantRecord` per variant,
+and the one serializer both the runtime (which writes it) and the report (which reads it) use.
+
+The schema (every field, its type and unit) is in docs/reports.md "The run record". Every field is
+written on every save, `null` where not known (yet) or not applicable; `schema_version` says which
+fields a record has. Reading (`from_json`) checks every field's type and that every field the
+record's schema version writes is there, and raises `RecordError` naming the field
+(`variants[0].completed: expected true or false, got "yes"`). A record without `schema_version` is
+from before the typed record (schema 0): read leniently (see `_LEGACY`).
+
+The runner rewrites the record atomically (`write_record`) as each variant starts, as each step
+completes, at the end and on abort.
+
+Adding a field (issue #14 will): a dataclass field with a default and `metadata=since(N)`, and
+SCHEMA_VERSION raised to N; records older than N read it as the default.
+"""
 
 from __future__ import annotations
 
 import json
 import math
 import os
+import types
+from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import Any, ClassVar, Union, get_args, get_origin, get_type_hints
 
-from arssp_hil.errors import storage_error
+from arssp_hil.errors import UsageError, storage_error
+
+SCHEMA_VERSION = 1
+RECORD_NAME = "record.json"
+
+
+def since(version: int) -> dict:
+    """Field metadata: the field is written (so required) from this schema version on."""
+    return {"since": version}
+
+
+class RecordError(ValueError):
+    """Not a valid run record; the message starts with the path of the offending field."""
 
 
 def utc_now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds").replace("+00:00", "Z")
 
 
-def _clean(value):
-    """JSON-safe copy: non-finite floats become null, numpy scalars become Python numbers."""
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+@dataclass(frozen=True, slots=True)
+class Measurement:
+    """One named result with its unit and inclusive limits (None: no limit on that side); `variant` is
+    the slug of the variant it belongs to in the run-wide list (None in a variant's own list, and for a
+    run-wide measurement). `passed` is derived, and written alongside for readers of the JSON."""
+
+    name: str
+    value: float
+    unit: str
+    low: float | None = None
+    high: float | None = None
+    variant: str | None = None
+
+    DERIVED: ClassVar[tuple] = ("passed",)
+
+    @property
+    def passed(self) -> bool:
+        if not math.isfinite(self.value):
+            return False
+        return (self.low is None or self.value >= self.low) and (self.high is None or self.value <= self.high)
 
 
-def write_record(run_dir: Path, record: dict) -> Path:
+@dataclass(slots=True)
+class Fault:
+    """What stopped the run: bench time (s, None if not known), the variant's slug, the error's type."""
+
+    t_s: float | None
+    variant: str | None
+    kind: str
+    message: str
+
+
+@dataclass(slots=True)
+class LoopStats:
+    """Loop statistics (s, counts). Run-wide: cycles and misses summed, jitter the worst variant's.
+    Per variant also the pacer's figures: lockstep has no jitter but `cycle_time_*` (wall time per
+    cycle); realtime has `sched` and `cpu`."""
+
+    period_s: float | None = None
+    cycles: int | None = None
+    deadline_misses: int | None = None
+    jitter_p50_s: float | None = None
+    jitter_p99_s: float | None = None
+    jitter_max_s: float | None = None
+    syncs_sent: int | None = None
+    syncs_paced: int | None = None
+    period_mean_s: float | None = None
+    cycle_time_p50_s: float | None = None
+    cycle_time_p99_s: float | None = None
+    cycle_time_max_s: float | None = None
+    sched: str | None = None
+    cpu: int | None = None
+
+
+@dataclass(slots=True)
+class Claim:
+    """One of the paper's claims (paper-sim, its three variants): whether it holds in this run, and why."""
+
+    text: str
+    holds: bool
+    evidence: str
+
+
+@dataclass(slots=True)
+class PointingPlan:
+    """pointing-accuracy's plan, so `report` can judge the completed steps of a cut-off run."""
+
+    axes: list[str]
+    beta_deg: list[float]
+    limits: dict[str, tuple[float | None, float | None]]
+
+
+ROW_KEYS = {  # the keys every row of a variant's protocol results has (the rows stay JSON objects)
+    "steps": {"axis": str, "beta_deg": float, "error_arcsec": float},
+    "segments": {"axis": str, "kind": str, "t0_s": float, "t1_s": float},
+}
+
+
+@dataclass(slots=True)
+class VariantRecord:
+    """One controller/decoupling combination of the run: what it ran with, what it measured, and what
+    its session left (written when the session closes; null before)."""
+
+    label: str = ""
+    slug: str = ""
+    controller: str = ""
+    decoupling: bool | None = None
+    controller_model: str | None = None
+    counts: bool = True
+    completed: bool = False
+    measurements: list[Measurement] = field(default_factory=list)
+    data: str | None = None
+    loop: LoopStats | None = None
+    can_log: str | None = None
+    backend: str | None = None
+    cycles_recorded: int | None = None
+    amplifier_modes: dict[str, str] | None = None
+    amplifier_end_states: dict[str, str] | None = None
+    can_counters: dict[str, int] | None = None
+    stop_errors: list[str] = field(default_factory=list)
+    faults_injected: list[dict[str, Any]] | None = None
+    autocollimator_data: str | None = None
+    autocollimator_samples_recorded: int | None = None
+    turntable_end_state: dict[str, Any] | None = None
+    serial_counters: dict[str, dict[str, int]] | None = None
+    steps: list[dict[str, Any]] | None = None  # pointing-accuracy's β steps
+    segments: list[dict[str, Any]] | None = None  # tracking's completed segments
+
+
+@dataclass(slots=True)
+class RunRecord:
+    """The whole run: what was asked, on what, what the controllers knew, the outcome and the variants."""
+
+    schema_version: int = SCHEMA_VERSION
+    protocol: str = ""
+    profile: str | None = None
+    profile_source: str | None = None
+    controller: str = ""
+    decoupling: str = ""
+    pacing: str = ""
+    backend: str = ""
+    controller_model: str | None = None
+    seed: int | None = None
+    started: str | None = None
+    finished: str | None = None
+    passed: bool = False
+    exit_code: int | None = None
+    measurements: list[Measurement] = field(default_factory=list)
+    loop: LoopStats | None = None
+    faults: list[Fault] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    variants: list[VariantRecord] = field(default_factory=list)
+    can_log: str | None = None
+    claims: list[Claim] | None = None  # paper-sim with its three variants
+    coupling_window_s: tuple[float, float] | None = None  # paper-sim
+    pointing_plan: PointingPlan | None = None  # pointing-accuracy
+
+    @property
+    def cut_off(self) -> bool:
+        """Killed before the record was closed (no `finished`)."""
+        return self.finished is None
+
+
+# Schema 0 (no `schema_version`): records from before the typed record. Only these fields are
+# required (elsewhere the fields without a default); a missing field takes its default, unknown keys
+# are ignored, `{}` loop statistics read as null, a variant without a label is labelled by its slug.
+_LEGACY = {RunRecord: ("protocol",), VariantRecord: ("slug",), Measurement: ("name",)}
+
+
+def to_json(record: RunRecord) -> str:
+    """The record as JSON text (non-finite numbers as null, numpy scalars as numbers)."""
+    return json.dumps(_encode(record), indent=2, ensure_ascii=False) + "\n"
+
+
+def from_json(text: str) -> RunRecord:
+    """Parse and check a record; RecordError naming the field on any mismatch."""
+    try:
+        raw = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise RecordError(f"not JSON ({exc})") from None
+    if not isinstance(raw, dict):
+        raise RecordError("not a run record (expected a JSON object)")
+    version = raw.get("schema_version", 0)
+    if isinstance(version, bool) or not isinstance(version, int) or version < 0:
+        raise RecordError(f"schema_version: expected a whole number, got {json.dumps(version)}")
+    if version > SCHEMA_VERSION:
+        raise RecordError(f"schema_version: {version} is newer than this arssp-hil reads (up to "
+                          f"{SCHEMA_VERSION}); update arssp-hil")
+    if "protocol" not in raw:
+        raise RecordError("protocol: missing; not a run record")
+    record = _decode(RunRecord, raw, "", version)
+    record.schema_version = version
+    return record
+
+
+def read_record(run_dir) -> RunRecord:
+    """RUN_DIR/record.json; UsageError naming the file (and the field) if it is missing or malformed."""
+    path = Path(run_dir) / RECORD_NAME
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UsageError(f"{path}: missing; {run_dir} is not a run directory") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"{path}: unreadable ({exc})") from None
+    try:
+        return from_json(text)
+    except RecordError as exc:
+        raise UsageError(f"{path}: {exc}") from None
+
+
+def write_record(run_dir: Path, record: RunRecord) -> Path:
     """Write record.json atomically (temp file + rename), so a reader never sees half a record.
     A write the disk refuses is a StorageError naming the record; the temp file is removed."""
-    path = Path(run_dir) / "record.json"
+    path = Path(run_dir) / RECORD_NAME
     tmp = path.with_suffix(".json.tmp")
-    text = json.dumps(_clean(record), indent=2) + "\n"
+    text = to_json(record)
     try:
         with tmp.open("w") as f:
             f.write(text)
@@ -49,3 +255,108 @@ def write_record(run_dir: Path, record: dict) -> Path:
         raise storage_error(path, exc, "cannot write the run record") from None
     return path
 
+
+def _encode(value):
+    if is_dataclass(value):
+        out = {f.name: _encode(getattr(value, f.name)) for f in fields(value)}
+        for name in getattr(value, "DERIVED", ()):
+            out[name] = getattr(value, name)
+        return out
+    if isinstance(value, dict):
+        return {str(k): _encode(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_encode(v) for v in value]
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+_KINDS = {str: "a string", bool: "true or false", int: "a whole number", float: "a number or null"}
+
+
+def _decode(tp, raw, where: str, version: int):
+    """`raw` (parsed JSON) as type `tp`, checked; `where` is the field path for messages."""
+    origin, args = get_origin(tp), get_args(tp)
+    if tp is Any:
+        return raw
+    if origin in (Union, types.UnionType):
+        if raw is None and type(None) in args:
+            return None
+        (inner,) = (a for a in args if a is not type(None))
+        return _decode(inner, raw, where, version)
+    if is_dataclass(tp):
+        return _object(tp, raw, where, version)
+    if origin in (list, tuple, dict):
+        want = dict if origin is dict else list
+        if not isinstance(raw, want):
+            raise RecordError(f"{where}: expected {'an object' if want is dict else 'a list'}, got {_show(raw)}")
+        if origin is dict:
+            return {k: _decode(args[1], v, f"{where}.{k}", version) for k, v in raw.items()}
+        if origin is tuple:
+            if len(raw) != len(args):
+                raise RecordError(f"{where}: expected a list of {len(args)}, got {len(raw)} items")
+            return tuple(_decode(a, v, f"{where}[{i}]", version) for i, (a, v) in enumerate(zip(args, raw)))
+        return [_decode(args[0], v, f"{where}[{i}]", version) for i, v in enumerate(raw)]
+    if tp is float and raw is None:
+        return math.nan  # JSON has no NaN: a non-finite number is written as null
+    ok = isinstance(raw, tp) and not (tp is not bool and isinstance(raw, bool))
+    if tp is float:
+        ok = isinstance(raw, (int, float)) and not isinstance(raw, bool)
+    if not ok:
+        raise RecordError(f"{where}: expected {_KINDS[tp]}, got {_show(raw)}")
+    return float(raw) if tp is float else raw
+
+
+def _object(cls, raw, where: str, version: int):
+    """A record dataclass from a JSON object: required fields there, no unknown keys (schema ≥ 1)."""
+    prefix = f"{where}." if where else ""
+    if not isinstance(raw, dict):
+        raise RecordError(f"{where or 'record'}: expected an object, got {_show(raw)}")
+    if version == 0 and cls is LoopStats and not raw:
+        return None  # schema 0 wrote {} for loop statistics not yet known
+    known = {f.name: f for f in fields(cls)}
+    derived = getattr(cls, "DERIVED", ())
+    if version > 0:
+        unknown = sorted(set(raw) - set(known) - set(derived))
+        if unknown:
+            raise RecordError(f"{prefix}{unknown[0]}: not a field of a schema {version} record")
+        required = [name for name, f in known.items() if f.metadata.get("since", 1) <= version]
+    else:
+        required = _LEGACY.get(cls) or [name for name, f in known.items()
+                                         if f.default is MISSING and f.default_factory is MISSING]
+    for name in required:
+        if name not in raw:
+            raise RecordError(f"{prefix}{name}: missing (a required field)")
+    hints = get_type_hints(cls)
+    obj = cls(**{name: _decode(hints[name], raw[name], prefix + name, version)
+                 for name in known if name in raw})
+    if version > 0:
+        for name in derived:
+            if name in raw and raw[name] != getattr(obj, name):
+                raise RecordError(f"{prefix}{name}: recorded {_show(raw[name])}, but the value and limits "
+                                  f"give {_show(getattr(obj, name))}")
+    if cls is VariantRecord:
+        _check_rows(obj, prefix, version)
+        if version == 0 and not obj.label:
+            obj.label = obj.slug
+    return obj
+
+
+def _check_rows(variant: VariantRecord, prefix: str, version: int) -> None:
+    """Each step / segment row is an object with the keys the report reads, of the right types."""
+    for key, columns in ROW_KEYS.items():
+        for i, row in enumerate(getattr(variant, key) or []):
+            where = f"{prefix}{key}[{i}]"
+            if not isinstance(row, dict):
+                raise RecordError(f"{where}: expected an object, got {_show(row)}")
+            for column, tp in columns.items():
+                if column not in row:
+                    raise RecordError(f"{where}.{column}: missing (a required field)")
+                _decode(tp, row[column], f"{where}.{column}", version)
+
+
+def _show(value) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 40 else text[:37] + "..."

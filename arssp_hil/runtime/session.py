@@ -5,7 +5,7 @@ turntable and autocollimator drivers when the protocol asks for `instruments`), 
 normal end, safety trip, device fault or Ctrl-C alike — quick-stops the amplifiers, stops the
 turntable (interlock open) and the autocollimator, closes the backend and the recorders (every
 recorded cycle reaches disk), and stores the loop statistics, end states and counters in the
-variant result.
+variant's `VariantRecord`.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from arssp_hil.runtime.faults import FaultInjector
 from arssp_hil.runtime.instruments import AutocollimatorRecorder
 from arssp_hil.runtime.loop import ControlLoop
 from arssp_hil.runtime.pacing import make_pacer
+from arssp_hil.runtime.record import LoopStats, VariantRecord
 from arssp_hil.runtime.recorder import CycleRecorder
 from arssp_hil.runtime.supervisor import Supervisor
 
@@ -31,7 +32,7 @@ class VariantSession:
 
     INSTRUMENT_POLL_CYCLES = 50  # every 50 ms of bench time: interlock read, autocollimator lines to disk
 
-    def __init__(self, opts, variant, result: dict, stop, *, controlled=(True, True, True),
+    def __init__(self, opts, variant, result: VariantRecord, stop, *, controlled=(True, True, True),
                  measure: str = "axis", instruments: bool = False, prescribed=None):
         self.opts = opts
         self.variant = variant
@@ -51,12 +52,12 @@ class VariantSession:
     def __enter__(self):
         data = self.opts.profile.data
         dt_s = data["sample_time_s"]
-        self.recorder = CycleRecorder(Path(self.opts.out_dir) / self.result["data"])
+        self.recorder = CycleRecorder(Path(self.opts.out_dir) / self.result.data)
         try:
             self.backend = open_backend(self.opts, self.variant.slug, prescribed=self.prescribed,
                                         instruments=self.want_instruments)
             self.instruments = self.backend.instruments
-            self.result["can_log"] = self.backend.can_log_name  # on disk from now, even if the run is killed
+            self.result.can_log = self.backend.can_log_name  # on disk from now, even if the run is killed
             law = build_control_law(data, self.variant.controller, self.variant.decoupling,
                                     controlled=self.controlled, measure=self.measure)
             supervisor = Supervisor(data)
@@ -84,7 +85,7 @@ class VariantSession:
         if inst is not None:
             name = f"data/{self.variant.slug}-autocollimator.csv"
             self.ac_recorder = AutocollimatorRecorder(inst.autocollimator, Path(self.opts.out_dir) / name)
-            self.result["autocollimator_data"] = name
+            self.result.autocollimator_data = name
 
             def poll_instruments(loop):
                 if loop.cycle % self.INSTRUMENT_POLL_CYCLES == 0:
@@ -106,7 +107,7 @@ class VariantSession:
             try:
                 action()
             except BenchError as exc:
-                self.result.setdefault("stop_errors", []).append(str(exc))
+                self.result.stop_errors.append(str(exc))
                 log.error("while stopping: %s", exc)
                 errors.append(exc)
 
@@ -116,32 +117,32 @@ class VariantSession:
             if self.loop is not None:
                 self.loop.pacer.stop()
                 stats = self.loop.pacer.stats()
-                self.result["loop"] = {"period_s": self.loop.dt_s, **stats, "syncs_sent": self.loop.cycle,
-                                       "cycles": self.loop.completed}
+                self.result.loop = LoopStats(period_s=self.loop.dt_s, **stats, syncs_sent=self.loop.cycle,
+                                             cycles=self.loop.completed)
             if self.injector is not None:
-                self.result["faults_injected"] = self.injector.applied
+                self.result.faults_injected = self.injector.applied
             if self.ac_recorder is not None:  # its last poll may meet an autocollimator error
                 attempt(lambda: self.ac_recorder.close(self.loop.t_s))
-                self.result["autocollimator_samples_recorded"] = self.ac_recorder.rows
+                self.result.autocollimator_samples_recorded = self.ac_recorder.rows
             if self.backend is not None:
-                self.result["backend"] = self.backend.kind
-                self.result["amplifier_modes"] = self.backend.amplifier_modes()
-                self.result["amplifier_end_states"] = self.backend.amplifier_states()
-                self.result["can_counters"] = self.backend.counters()
+                self.result.backend = self.backend.kind
+                self.result.amplifier_modes = self.backend.amplifier_modes()
+                self.result.amplifier_end_states = self.backend.amplifier_states()
+                self.result.can_counters = self.backend.counters()
                 if self.instruments is not None:
-                    self.result["turntable_end_state"] = self.instruments.end_state()
-                    self.result["serial_counters"] = self.instruments.counters()
+                    self.result.turntable_end_state = self.instruments.end_state()
+                    self.result.serial_counters = self.instruments.counters()
         finally:
             try:
                 if self.backend is not None:
                     self.backend.close()
-                    self.result["can_log"] = self.backend.can_log_name
+                    self.result.can_log = self.backend.can_log_name
                     log_error = self.backend.can_log_error()
                     if log_error is not None and str(log_error) != str(cause):
-                        self.result.setdefault("stop_errors", []).append(str(log_error))
+                        self.result.stop_errors.append(str(log_error))
                         errors.append(log_error)
             finally:
                 attempt(self.recorder.close)
-                self.result["cycles_recorded"] = self.recorder.rows
+                self.result.cycles_recorded = self.recorder.rows
         if errors and cause is None:
             raise errors[0]
