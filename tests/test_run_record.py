@@ -1,0 +1,257 @@
+"""The typed run record (issue #13 part 2): one serializer for the runtime and the report — round trip,
+malformed records named by field (exit 2), records from before `schema_version`, and cut-off runs."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from arssp_hil.cli import main
+from arssp_hil.errors import UsageError
+from arssp_hil.report.record import load_run
+from arssp_hil.runtime import record as rec
+from arssp_hil.runtime.record import (SCHEMA_VERSION, Claim, Fault, LoopStats, Measurement, PointingPlan,
+                                      RecordError, RunRecord, VariantRecord, from_json, read_record, to_json,
+                                      write_record)
+from arssp_hil.runtime.recorder import CYCLE_COLUMNS, CycleRecorder
+
+STEP = {"axis": "pitch", "beta_deg": -1.0, "error_arcsec": 0.4, "spread_arcsec": 0.1, "samples": 10,
+        "invalid_samples": 0, "dynamic_rms_arcsec": 1.5, "dynamic_peak_arcsec": 3.0, "dynamic_samples": 40}
+
+
+def _full_record() -> RunRecord:
+    """A record with every kind of field filled (finite numbers, so equality is exact)."""
+    m = Measurement("pitch_pointing_rms_arcsec", 0.4, "arcsec", None, 5.0)
+    variant = VariantRecord(
+        label="smc-cmac, decoupling on", slug="smc-cmac-decoupling-on", controller="smc-cmac", decoupling=True,
+        controller_model="plant (perfect knowledge)", counts=True, completed=True, measurements=[m],
+        data="data/smc-cmac-decoupling-on.csv",
+        loop=LoopStats(period_s=0.001, cycles=2000, deadline_misses=1, jitter_p50_s=1e-5, jitter_p99_s=2e-5,
+                       jitter_max_s=9e-5, syncs_sent=2000, syncs_paced=2000, period_mean_s=0.001,
+                       sched="fifo", cpu=1),
+        can_log="can-smc-cmac-decoupling-on.log", backend="virtual", cycles_recorded=2000,
+        amplifier_modes={"pitch": "voltage"}, amplifier_end_states={"pitch": "QUICK STOP ACTIVE"},
+        can_counters={"missed_frames": 0}, stop_errors=["node 3: no answer"],
+        faults_injected=[{"t_s": 0.5, "name": "counter-jump", "at_s": 0.5, "reaction": "ride-through"}],
+        autocollimator_data="data/a.csv", autocollimator_samples_recorded=50,
+        turntable_end_state={"interlock": "open", "modes": {"roll": "POS", "pitch": "POS"}},
+        serial_counters={"turntable": {"commands": 12}}, steps=[dict(STEP)],
+        segments=[{"axis": "pitch", "kind": "step", "t0_s": 0.0, "t1_s": 2.0}])
+    return RunRecord(
+        protocol="pointing-accuracy", profile="sim", profile_source="sim", controller="smc-cmac",
+        decoupling="on", pacing="realtime", backend="virtual", controller_model="plant (perfect knowledge)",
+        seed=7, started="2026-01-01T00:00:00Z", finished="2026-01-01T00:01:00Z", passed=True, exit_code=0,
+        measurements=[Measurement(m.name, m.value, m.unit, m.low, m.high, variant=variant.slug)],
+        loop=LoopStats(period_s=0.001, cycles=2000, deadline_misses=1), faults=[Fault(0.5, "x", "SafetyTrip", "m")],
+        notes=["a note"], variants=[variant], can_log="can.log",
+        claims=[Claim("decoupling cuts the error", True, "0.03 → 0.006")], coupling_window_s=(0.45, 2.0),
+        pointing_plan=PointingPlan(["pitch"], [-1.0], {"pitch_pointing_rms_arcsec": (None, 5.0)}))
+
+
+def test_round_trip_write_read_is_equal(tmp_path):
+    record = _full_record()
+    assert from_json(to_json(record)) == record
+    write_record(tmp_path, record)
+    back = read_record(tmp_path)
+    assert back == record and back.schema_version == SCHEMA_VERSION
+    assert not (tmp_path / "record.json.tmp").exists()
+
+
+def test_non_finite_values_are_written_as_null_and_read_back_as_nan(tmp_path):
+    record = RunRecord(protocol="paper-sim", measurements=[Measurement("pitch_settling_time_s", float("nan"), "s")])
+    raw = json.loads(to_json(record))
+    assert raw["measurements"][0]["value"] is None and raw["measurements"][0]["passed"] is False
+    (m,) = from_json(to_json(record)).measurements
+    assert m.value != m.value and not m.passed  # NaN
+
+
+def _raw() -> dict:
+    return json.loads(to_json(_full_record()))
+
+
+def _set(path, value):
+    def edit(raw):
+        *parents, last = path
+        node = raw
+        for key in parents:
+            node = node[key]
+        node[last] = value
+    return edit
+
+
+def _delete(path):
+    def edit(raw):
+        *parents, last = path
+        node = raw
+        for key in parents:
+            node = node[key]
+        del node[last]
+    return edit
+
+
+MALFORMED = [
+    (_set(("variants", 0, "completed"), "yes"), 'variants[0].completed: expected true or false, got "yes"'),
+    (_set(("exit_code",), 1.5), "exit_code: expected a whole number, got 1.5"),
+    (_set(("seed",), True), "seed: expected a whole number, got true"),
+    (_delete(("exit_code",)), "exit_code: missing (a required field)"),
+    (_delete(("variants", 0, "slug")), "variants[0].slug: missing (a required field)"),
+    (_set(("measurements", 0, "value"), "high"), 'measurements[0].value: expected a number or null, got "high"'),
+    (_set(("variants", 0, "loop", "cycles"), "many"), 'variants[0].loop.cycles: expected a whole number'),
+    (_set(("variants",), {}), "variants: expected a list, got {}"),
+    (_set(("faults", 0), "boom"), 'faults[0]: expected an object, got "boom"'),
+    (_delete(("variants", 0, "steps", 0, "beta_deg")), "variants[0].steps[0].beta_deg: missing"),
+    (_set(("variants", 0, "segments", 0, "t1_s"), "end"), "variants[0].segments[0].t1_s: expected a number"),
+    (_set(("coupling_window_s",), [0.45]), "coupling_window_s: expected a list of 2, got 1 items"),
+    (_set(("exit_cod",), 0), "exit_cod: not a field of a schema 1 record"),
+    (_set(("measurements", 0, "passed"), False), "measurements[0].passed: recorded false, but the value and "
+                                                 "limits give true"),
+    (_set(("schema_version",), 99), "schema_version: 99 is newer than this arssp-hil reads"),
+    (_set(("schema_version",), "1"), 'schema_version: expected a whole number, got "1"'),
+]
+
+
+@pytest.mark.parametrize(("edit", "message"), MALFORMED)
+def test_a_malformed_record_is_an_error_naming_the_field(edit, message):
+    raw = _raw()
+    edit(raw)
+    with pytest.raises(RecordError) as info:
+        from_json(json.dumps(raw))
+    assert str(info.value).startswith(message)
+
+
+def test_report_of_a_malformed_record_exits_2_naming_file_and_field(tmp_path, capsys):
+    raw = _raw()
+    raw["variants"][0]["completed"] = "yes"
+    (tmp_path / "record.json").write_text(json.dumps(raw))
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'record.json'}: variants[0].completed: expected true or false" in err
+    assert "Traceback" not in err and "KeyError" not in err
+
+
+# What the runner wrote before the typed record (schema 0): no schema_version, `loop: {}` before a
+# variant closed, the session's facts only once known, no `completed` on older records, measurements
+# of the run-wide list naming their variant by label.
+OLD_RECORD = {
+    "protocol": "pointing-accuracy", "profile": "sim", "controller": "cmac-pid", "decoupling": "on",
+    "pacing": "lockstep", "backend": "virtual", "seed": 0, "started": "2025-06-01T10:00:00Z",
+    "finished": "2025-06-01T10:05:00Z", "passed": True, "exit_code": 0,
+    "measurements": [{"name": "pitch_pointing_rms_arcsec", "value": 0.4, "unit": "arcsec", "low": None,
+                      "high": 5.0, "passed": True, "variant": "cmac-pid, decoupling on"}],
+    "loop": {}, "faults": [], "notes": [], "can_log": None, "some_key_of_its_time": 1,
+    "variants": [{"label": "cmac-pid, decoupling on", "slug": "cmac-pid-decoupling-on", "controller": "cmac-pid",
+                  "decoupling": True, "data": "data/cmac-pid-decoupling-on.csv", "loop": {},
+                  "measurements": [{"name": "pitch_pointing_rms_arcsec", "value": 0.4, "unit": "arcsec",
+                                    "low": None, "high": 5.0, "passed": True}],
+                  "steps": [{"axis": "pitch", "beta_deg": -1.0, "error_arcsec": 0.4, "spread_arcsec": 0.1,
+                             "samples": 10}]}],
+}
+
+
+def test_a_record_without_schema_version_is_read_as_schema_0(tmp_path):
+    (tmp_path / "record.json").write_text(json.dumps(OLD_RECORD))
+    record = read_record(tmp_path)
+    assert record.schema_version == 0
+    assert record.loop is None and record.controller_model is None and record.profile_source is None
+    (variant,) = record.variants
+    assert variant.loop is None and variant.completed is False and variant.cycles_recorded is None
+    run = load_run(tmp_path)
+    assert [(m.name, m.variant) for m in run.measurements] == [("pitch_pointing_rms_arcsec",
+                                                                 "cmac-pid-decoupling-on")]
+    assert run.verdict == "PASS"
+    assert main(["report", str(tmp_path)]) == 0
+    md = (tmp_path / "report.md").read_text()
+    assert "| pitch_pointing_rms_arcsec | 0.4 | arcsec | ≤ 5 | PASS |" in md
+    assert "| controller model | — |" in md  # not recorded then, and the report says nothing false
+
+
+def test_a_schema_0_record_still_needs_a_protocol_and_right_types(tmp_path):
+    with pytest.raises(RecordError, match="^protocol: missing"):
+        from_json(json.dumps({k: v for k, v in OLD_RECORD.items() if k != "protocol"}))
+    with pytest.raises(RecordError, match=r"^variants\[0\]\.decoupling: expected true or false"):
+        from_json(json.dumps({**OLD_RECORD, "variants": [{**OLD_RECORD["variants"][0], "decoupling": "on"}]}))
+
+
+def _cut_off_pointing(run_dir) -> RunRecord:
+    """The record as the runner checkpoints it mid-variant: pitch's two β steps done, roll's first."""
+    steps = [dict(STEP, beta_deg=b) for b in (-1.0, 1.0)] + [dict(STEP, axis="roll")]
+    variant = VariantRecord(label="cmac-pid, decoupling on", slug="cmac-pid-decoupling-on", controller="cmac-pid",
+                            decoupling=True, controller_model="plant (perfect knowledge)",
+                            data="data/cmac-pid-decoupling-on.csv", can_log="can.log", steps=steps)
+    record = RunRecord(protocol="pointing-accuracy", profile="sim", profile_source="sim", controller="cmac-pid",
+                       decoupling="on", pacing="lockstep", backend="virtual",
+                       controller_model="plant (perfect knowledge)", seed=0, started="2026-01-01T00:00:00Z",
+                       exit_code=3, variants=[variant],
+                       pointing_plan=PointingPlan(["pitch", "roll"], [-1.0, 1.0],
+                                                  {"pitch_pointing_rms_arcsec": (None, 5.0)}))
+    with CycleRecorder(run_dir / variant.data) as cycles:
+        for k in range(1, 101):
+            cycles.write([k * 1e-3] + [0.0] * (len(CYCLE_COLUMNS) - 1))
+    write_record(run_dir, record)
+    return record
+
+
+def test_a_cut_off_record_is_read_and_reported_as_cut_off(tmp_path, capsys):
+    written = _cut_off_pointing(tmp_path)
+    raw = json.loads((tmp_path / "record.json").read_text())
+    assert raw["finished"] is None and raw["variants"][0]["completed"] is False
+    assert raw["variants"][0]["loop"] is None and raw["variants"][0]["cycles_recorded"] is None
+    assert read_record(tmp_path) == written
+    run = load_run(tmp_path)
+    assert run.cut_off and run.verdict == "ABORTED"
+    assert [m.name for m in run.rebuilt] == ["pitch_pointing_rms_arcsec", "pitch_pointing_peak_arcsec",
+                                            "pitch_pointing_dynamic_rms_arcsec", "pitch_pointing_dynamic_peak_arcsec"]
+    assert run.rebuilt[0].high == 5.0 and run.rebuilt[0].variant == "cmac-pid-decoupling-on"
+    assert main(["report", str(tmp_path)]) == 3
+    assert "cut off" in capsys.readouterr().err
+    banner = next(line for line in (tmp_path / "report.md").read_text().splitlines() if line.startswith("> **"))
+    assert "100 cycles recorded" in banner and "3 of 4 β steps completed" in banner
+
+
+def test_every_record_a_run_writes_is_a_valid_record(tmp_path, monkeypatch):
+    """Each checkpoint (run start, variant start, each β step, variant end, final) parses back."""
+    from arssp_hil.protocols import runner
+
+    seen = []
+
+    def checked_write(run_dir, record):
+        path = write_record(run_dir, record)
+        back = read_record(run_dir)
+        seen.append((back.finished, back.variants[-1].completed if back.variants else None,
+                     len(back.variants[-1].steps or []) if back.variants else 0))
+        return path
+
+    monkeypatch.setattr(runner, "write_record", checked_write)
+    out = tmp_path / "run"
+    code = main(["run", "pointing-accuracy", "--bare", "--quiet", "--decoupling", "on", "--out", str(out),
+                 "--set", "protocols.pointing-accuracy.axes=[pitch]",
+                 "--set", "protocols.pointing-accuracy.beta_deg=[-1.0, 1.0]"])
+    assert code in (0, 1)
+    assert seen[0] == (None, None, 0) and seen[1] == (None, False, 0)
+    assert (None, False, 1) in seen and (None, False, 2) in seen  # checkpointed after each β step
+    assert seen[-1][0] is not None and seen[-1][1:] == (True, 2)
+    final = read_record(out)
+    assert final.controller_model == "plant (perfect knowledge)"
+    assert [(m.name, m.variant) for m in final.measurements] == [
+        (f"pitch_pointing_{kind}_arcsec", final.variants[0].slug) for kind in ("rms", "peak", "dynamic_rms", "dynamic_peak")]
+
+
+def test_a_field_added_in_a_later_schema_reads_as_its_default_from_older_records():
+    """How #14 adds fields: `metadata=since(N)` — required from N on, the default before."""
+    from dataclasses import dataclass, field
+
+    @dataclass(slots=True)
+    class Later:
+        name: str
+        station: str | None = field(default=None, metadata=rec.since(2))
+
+    assert rec._object(Later, {"name": "x"}, "", 1) == Later("x")
+    with pytest.raises(RecordError, match="^station: missing"):
+        rec._object(Later, {"name": "x"}, "", 2)
+
+
+def test_read_record_names_the_file(tmp_path):
+    (tmp_path / "record.json").write_text("{not json")
+    with pytest.raises(UsageError, match=f"^{tmp_path / 'record.json'}: not JSON"):
+        read_record(tmp_path)
