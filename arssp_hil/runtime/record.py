@@ -301,9 +301,10 @@ def _decode(tp, raw, where: str, version: int):
         return [_decode(args[0], v, f"{where}[{i}]", version) for i, v in enumerate(raw)]
     if tp is float and raw is None:
         return math.nan  # JSON has no NaN: a non-finite number is written as null
-    ok = isinstance(raw, tp) and not (tp is not bool and isinstance(raw, bool))
     if tp is float:
         ok = isinstance(raw, (int, float)) and not isinstance(raw, bool)
+    else:  # a JSON true is a Python int too: not a whole number here
+        ok = isinstance(raw, tp) and (tp is bool or not isinstance(raw, bool))
     if not ok:
         raise RecordError(f"{where}: expected {_KINDS[tp]}, got {_show(raw)}")
     return float(raw) if tp is float else raw
