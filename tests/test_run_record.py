@@ -101,6 +101,8 @@ MALFORMED = [
     (_set(("variants",), {}), "variants: expected a list, got {}"),
     (_set(("faults", 0), "boom"), 'faults[0]: expected an object, got "boom"'),
     (_delete(("variants", 0, "steps", 0, "beta_deg")), "variants[0].steps[0].beta_deg: missing"),
+    (_delete(("variants", 0, "steps", 0, "dynamic_samples")), "variants[0].steps[0].dynamic_samples: missing"),
+    (_set(("variants", 0, "steps", 0, "samples"), 9.5), "variants[0].steps[0].samples: expected a whole number"),
     (_set(("variants", 0, "segments", 0, "t1_s"), "end"), "variants[0].segments[0].t1_s: expected a number"),
     (_set(("coupling_window_s",), [0.45]), "coupling_window_s: expected a list of 2, got 1 items"),
     (_set(("exit_cod",), 0), "exit_cod: not a field of a schema 1 record"),

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from arssp_hil.errors import UsageError
-from arssp_hil.runtime.record import RECORD_NAME, Fault, Measurement, RunRecord, VariantRecord, read_record
+from arssp_hil.runtime.record import RECORD_NAME, ROW_KEYS, Fault, Measurement, RunRecord, VariantRecord, read_record
 from arssp_hil.runtime.recorder import CYCLE_COLUMNS, read_cycles
 
 
@@ -128,6 +128,8 @@ def _rebuild_pointing(record: RunRecord) -> list[Measurement]:
         if v.measurements or v.completed:
             continue
         steps = v.steps or []
+        if not all(ROW_KEYS["steps"].keys() <= s.keys() for s in steps):
+            continue  # a schema 0 record's steps without the dynamic figures: nothing to rebuild from
         done = [a for a in plan.axes if sum(1 for s in steps if s["axis"] == a) == len(plan.beta_deg)]
         if done:
             out += [replace(m, variant=v.slug) for m in evaluate(steps, {"axes": done, "limits": plan.limits})]

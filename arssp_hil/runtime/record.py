@@ -17,6 +17,7 @@ SCHEMA_VERSION raised to N; records older than N read it as the default.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -118,9 +119,12 @@ class PointingPlan:
 
 
 ROW_KEYS = {  # the keys every row of a variant's protocol results has (the rows stay JSON objects)
-    "steps": {"axis": str, "beta_deg": float, "error_arcsec": float},
+    "steps": {"axis": str, "beta_deg": float, "error_arcsec": float, "spread_arcsec": float, "samples": int,
+              "invalid_samples": int, "dynamic_rms_arcsec": float, "dynamic_peak_arcsec": float,
+              "dynamic_samples": int},
     "segments": {"axis": str, "kind": str, "t0_s": float, "t1_s": float},
 }
+LEGACY_ROW_KEYS = {"steps": ("axis", "beta_deg", "error_arcsec"), "segments": ("axis", "kind", "t0_s", "t1_s")}
 
 
 @dataclass(slots=True)
@@ -330,7 +334,7 @@ def _object(cls, raw, where: str, version: int):
     for name in required:
         if name not in raw:
             raise RecordError(f"{prefix}{name}: missing (a required field)")
-    hints = get_type_hints(cls)
+    hints = _hints(cls)
     obj = cls(**{name: _decode(hints[name], raw[name], prefix + name, version)
                  for name in known if name in raw})
     if version > 0:
@@ -345,17 +349,25 @@ def _object(cls, raw, where: str, version: int):
     return obj
 
 
+@functools.cache
+def _hints(cls) -> dict:
+    return get_type_hints(cls)
+
+
 def _check_rows(variant: VariantRecord, prefix: str, version: int) -> None:
     """Each step / segment row is an object with the keys the report reads, of the right types."""
     for key, columns in ROW_KEYS.items():
+        required = LEGACY_ROW_KEYS[key] if version == 0 else columns
         for i, row in enumerate(getattr(variant, key) or []):
             where = f"{prefix}{key}[{i}]"
             if not isinstance(row, dict):
                 raise RecordError(f"{where}: expected an object, got {_show(row)}")
-            for column, tp in columns.items():
+            for column in required:
                 if column not in row:
                     raise RecordError(f"{where}.{column}: missing (a required field)")
-                _decode(tp, row[column], f"{where}.{column}", version)
+            for column, tp in columns.items():
+                if column in row:
+                    _decode(tp, row[column], f"{where}.{column}", version)
 
 
 def _show(value) -> str:
