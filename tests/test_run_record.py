@@ -66,6 +66,14 @@ def test_non_finite_values_are_written_as_null_and_read_back_as_nan(tmp_path):
     assert m.value != m.value and not m.passed  # NaN
 
 
+def test_a_protocols_own_fields_are_absent_until_it_gives_them_a_value():
+    raw = json.loads(to_json(RunRecord(protocol="tracking", variants=[VariantRecord(slug="v")])))
+    assert not {"claims", "coupling_window_s", "pointing_plan"} & raw.keys()
+    assert not {"steps", "segments"} & raw["variants"][0].keys()
+    assert raw["variants"][0]["loop"] is None and raw["finished"] is None  # the others: null until known
+    assert from_json(json.dumps(raw)).variants[0].steps is None
+
+
 def _raw() -> dict:
     return json.loads(to_json(_full_record()))
 

@@ -2,8 +2,8 @@
 and the one serializer both the runtime (which writes it) and the report (which reads it) use.
 
 The schema (every field, its type and unit) is in docs/reports.md "The run record". Every field is
-written on every save, `null` where not known (yet) or not applicable; `schema_version` says which
-fields a record has. Reading (`from_json`) checks every field's type and that every field the
+written on every save, `null` where not known (yet), except a protocol's own fields (`only_for`),
+written once they have a value; `schema_version` says which fields a record has. Reading (`from_json`) checks every field's type and that every field the
 record's schema version writes is there, and raises `RecordError` naming the field
 (`variants[0].completed: expected true or false, got "yes"`). A record without `schema_version` is
 from before the typed record (schema 0): read leniently (see `_LEGACY`).
@@ -36,6 +36,11 @@ RECORD_NAME = "record.json"
 def since(version: int) -> dict:
     """Field metadata: the field is written (so required) from this schema version on."""
     return {"since": version}
+
+
+def only_for(protocol: str) -> dict:
+    """Field metadata: a protocol's own field, written only once it has a value (never required)."""
+    return {"only_for": protocol}
 
 
 class RecordError(ValueError):
@@ -154,8 +159,8 @@ class VariantRecord:
     autocollimator_samples_recorded: int | None = None
     turntable_end_state: dict[str, Any] | None = None
     serial_counters: dict[str, dict[str, int]] | None = None
-    steps: list[dict[str, Any]] | None = None  # pointing-accuracy's β steps
-    segments: list[dict[str, Any]] | None = None  # tracking's completed segments
+    steps: list[dict[str, Any]] | None = field(default=None, metadata=only_for("pointing-accuracy"))
+    segments: list[dict[str, Any]] | None = field(default=None, metadata=only_for("tracking"))
 
 
 @dataclass(slots=True)
@@ -182,9 +187,9 @@ class RunRecord:
     notes: list[str] = field(default_factory=list)
     variants: list[VariantRecord] = field(default_factory=list)
     can_log: str | None = None
-    claims: list[Claim] | None = None  # paper-sim with its three variants
-    coupling_window_s: tuple[float, float] | None = None  # paper-sim
-    pointing_plan: PointingPlan | None = None  # pointing-accuracy
+    claims: list[Claim] | None = field(default=None, metadata=only_for("paper-sim"))  # its three variants
+    coupling_window_s: tuple[float, float] | None = field(default=None, metadata=only_for("paper-sim"))
+    pointing_plan: PointingPlan | None = field(default=None, metadata=only_for("pointing-accuracy"))
 
     @property
     def cut_off(self) -> bool:
@@ -262,7 +267,8 @@ def write_record(run_dir: Path, record: RunRecord) -> Path:
 
 def _encode(value):
     if is_dataclass(value):
-        out = {f.name: _encode(getattr(value, f.name)) for f in fields(value)}
+        out = {f.name: _encode(getattr(value, f.name)) for f in fields(value)
+               if not ("only_for" in f.metadata and getattr(value, f.name) is None)}
         for name in getattr(value, "DERIVED", ()):
             out[name] = getattr(value, name)
         return out
@@ -327,7 +333,8 @@ def _object(cls, raw, where: str, version: int):
         unknown = sorted(set(raw) - set(known) - set(derived))
         if unknown:
             raise RecordError(f"{prefix}{unknown[0]}: not a field of a schema {version} record")
-        required = [name for name, f in known.items() if f.metadata.get("since", 1) <= version]
+        required = [name for name, f in known.items()
+                    if f.metadata.get("since", 1) <= version and "only_for" not in f.metadata]
     else:
         required = _LEGACY.get(cls) or [name for name, f in known.items()
                                          if f.default is MISSING and f.default_factory is MISSING]
