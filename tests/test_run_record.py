@@ -219,6 +219,7 @@ def test_a_cut_off_record_is_read_and_reported_as_cut_off(tmp_path, capsys):
     assert "100 cycles recorded" in banner and "3 of 4 β steps completed" in banner
 
 
+@pytest.mark.slow
 def test_every_record_a_run_writes_is_a_valid_record(tmp_path, monkeypatch):
     """Each checkpoint (run start, variant start, each β step, variant end, final) parses back."""
     from arssp_hil.protocols import runner
