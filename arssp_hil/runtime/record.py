@@ -251,7 +251,7 @@ def write_record(run_dir: Path, record: RunRecord) -> Path:
     tmp = path.with_suffix(".json.tmp")
     text = to_json(record)
     try:
-        with tmp.open("w") as f:
+        with tmp.open("w", encoding="utf-8") as f:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
