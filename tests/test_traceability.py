@@ -21,8 +21,7 @@ def test_an_instrument_is_expired_from_the_day_after_its_due_date():
     (on_the_day,) = calibration_states(data, dt.date(2027, 3, 1))
     (after,) = calibration_states(data, dt.date(2027, 3, 2))
     assert (on_the_day.expired, after.expired) == (False, True)
-    assert after.as_dict() == {"instrument": "sensor_boards", "due": "2027-03-01", "checked": "2027-03-02",
-                               "expired": True}
+    assert (after.instrument, after.due, after.checked) == ("sensor_boards", "2027-03-01", "2027-03-02")
 
 
 @pytest.mark.parametrize("how", [["--require-calibration"], ["--set", "require_calibration=true"]])
@@ -97,6 +96,7 @@ def test_the_software_version_names_the_checkout_s_commit_and_whether_it_was_dir
     import subprocess
 
     from arssp_hil.runtime.provenance import _git
+    from arssp_hil.runtime.record import GitCommit
 
     def git(*args):
         subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
@@ -107,6 +107,6 @@ def test_the_software_version_names_the_checkout_s_commit_and_whether_it_was_dir
     git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "one")
     head = subprocess.run(["git", "-C", str(tmp_path), "rev-parse", "HEAD"], capture_output=True,
                           text=True, check=True).stdout.strip()
-    assert _git(tmp_path) == {"commit": head, "dirty": False}
+    assert _git(tmp_path) == GitCommit(commit=head, dirty=False)
     (tmp_path / "f.txt").write_text("2")
-    assert _git(tmp_path) == {"commit": head, "dirty": True}
+    assert _git(tmp_path) == GitCommit(commit=head, dirty=True)

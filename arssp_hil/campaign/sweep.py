@@ -25,6 +25,7 @@ from arssp_hil.campaign.task import entry, is_complete, run_paths
 from arssp_hil.campaign.vary import apply_values
 from arssp_hil.errors import UsageError, storage_error
 from arssp_hil.profile import load_profile
+from arssp_hil.runtime.record import read_record
 
 CAMPAIGN_FILE = "campaign.json"
 
@@ -118,7 +119,7 @@ def _task(opts: SweepOptions, base: dict, run, out: Path) -> dict:
 
 
 def _exit_code(out: Path, index: int) -> int:
-    return int(json.loads((run_paths(out, index)["run"] / "record.json").read_text())["exit_code"])
+    return int(read_record(run_paths(out, index)["run"]).exit_code)
 
 
 def _claim(out: Path, command: dict) -> None:

@@ -11,13 +11,15 @@ cluster's workers).
 
 from __future__ import annotations
 
-import json
 import shutil
 import signal
 import subprocess
 import sys
 import threading
 from pathlib import Path
+
+from arssp_hil.errors import UsageError
+from arssp_hil.runtime.record import read_record
 
 _running: set[subprocess.Popen] = set()  # this process's runs in flight, for a campaign Ctrl-C
 _lock = threading.Lock()
@@ -65,26 +67,25 @@ def entry(task: dict, paths: dict[str, Path], code: int) -> dict:
     out = {"index": task["index"], "seed": task["seed"], "params": task["params"], "exit_code": code,
            "message": None, "run_dir": str(Path("runs") / paths["run"].name), "variants": []}
     try:
-        record = json.loads((paths["run"] / "record.json").read_text())
-    except (OSError, ValueError):
+        record = read_record(paths["run"])
+    except UsageError:
         lines = [line for line in paths["log"].read_text(errors="replace").splitlines() if line.strip()]
         out["message"] = lines[-1] if lines else f"exit {code}, no record"
         return out
-    if record.get("faults"):
-        out["message"] = record["faults"][0].get("message")
-    out["variants"] = [{"slug": v.get("slug"), "label": v.get("label"), "controller": v.get("controller"),
-                        "decoupling": v.get("decoupling"),
-                        "measurements": [{k: m.get(k) for k in ("name", "value", "unit", "limits", "passed")}
-                                         for m in v.get("measurements", [])]}
-                       for v in record.get("variants", [])]
+    if record.faults:
+        out["message"] = record.faults[0].message
+    out["variants"] = [{"slug": v.slug, "label": v.label, "controller": v.controller, "decoupling": v.decoupling,
+                        "measurements": [{"name": m.name, "value": m.value, "unit": m.unit, "low": m.low,
+                                          "high": m.high, "passed": m.passed} for m in v.measurements]}
+                       for v in record.variants]
     return out
 
 
 def is_complete(campaign_dir: Path, index: int) -> bool:
     """A run is complete when its directory holds a finished record not cut short by a stop request."""
     try:
-        record = json.loads((run_paths(campaign_dir, index)["run"] / "record.json").read_text())
-    except (OSError, ValueError):
+        record = read_record(run_paths(campaign_dir, index)["run"])
+    except UsageError:
         return False
-    stopped = any("(operator stop)" in str(f.get("message")) for f in record.get("faults", []))
-    return bool(record.get("finished")) and not stopped
+    stopped = any("(operator stop)" in f.message for f in record.faults)
+    return record.finished is not None and not stopped

@@ -11,27 +11,15 @@ record (`calibration`, and a note) and in the report; with `--require-calibratio
 from __future__ import annotations
 
 import datetime as dt
-from dataclasses import asdict, dataclass
 
 from arssp_hil.errors import UsageError
+from arssp_hil.runtime.record import Calibration
 
 INSTRUMENTS = ("turntable", "autocollimator", "sensor_boards")
 
 
-@dataclass(frozen=True)
-class CalibrationState:
-    """One instrument's calibration due date (ISO) and whether it had passed on `checked` (ISO)."""
-
-    instrument: str
-    due: str
-    checked: str
-    expired: bool
-
-    def as_dict(self) -> dict:
-        return asdict(self)
-
-    def warning(self) -> str:
-        return f"warning: {self.instrument} calibration expired: due {self.due} (run on {self.checked})"
+def warning(state: Calibration) -> str:
+    return f"warning: {state.instrument} calibration expired: due {state.due} (run on {state.checked})"
 
 
 def as_date(value) -> dt.date:
@@ -43,7 +31,7 @@ def as_date(value) -> dt.date:
     return dt.date.fromisoformat(str(value))
 
 
-def calibration_states(data: dict, today: dt.date | None = None) -> list[CalibrationState]:
+def calibration_states(data: dict, today: dt.date | None = None) -> list[Calibration]:
     """Every instrument of profile `data` that has a `calibration_due`, as of `today` (local date)."""
     today = today or dt.date.today()
     out = []
@@ -51,11 +39,11 @@ def calibration_states(data: dict, today: dt.date | None = None) -> list[Calibra
         due = data["devices"][name].get("calibration_due")
         if due is not None:
             due = as_date(due)
-            out.append(CalibrationState(name, due.isoformat(), today.isoformat(), today > due))
+            out.append(Calibration(name, due.isoformat(), today.isoformat(), today > due))
     return out
 
 
-def check_calibration(data: dict, require: bool, today: dt.date | None = None) -> list[CalibrationState]:
+def check_calibration(data: dict, require: bool, today: dt.date | None = None) -> list[Calibration]:
     """The calibration states; with `require` (or the profile's `require_calibration`) an expired
     instrument is a UsageError naming each one and its due date."""
     states = calibration_states(data, today)

@@ -23,25 +23,26 @@ import yaml
 
 from arssp_hil import __version__
 from arssp_hil.errors import UsageError, storage_error
+from arssp_hil.runtime.record import GitCommit, Software
 
 LIBRARIES = ("python-can", "canopen", "cantools", "pyserial", "numpy", "numba", "pyyaml", "matplotlib")
 PROFILE_FILE = "profile.yaml"
 MAX_LABEL = 64
 
 
-def software() -> dict:
-    """{version, git: {commit, dirty} | None, python, libraries: {name: version}}."""
+def software() -> Software:
+    """The package version, its checkout, Python's and the libraries' versions."""
     libs = {}
     for name in LIBRARIES:
         try:
             libs[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             libs[name] = None
-    return {"version": __version__, "git": _git(Path(__file__).resolve().parents[2]),  # the checkout holding arssp_hil/
-            "python": platform.python_version(), "libraries": libs}
+    return Software(version=__version__, git=_git(Path(__file__).resolve().parents[2]),  # the checkout
+                    python=platform.python_version(), libraries=libs)                   # holding arssp_hil/
 
 
-def _git(folder: Path) -> dict | None:
+def _git(folder: Path) -> GitCommit | None:
     """The checkout `folder` lies in: HEAD and whether tracked files differ from it; None if none."""
     def git(*args):
         return subprocess.run(["git", "-C", str(folder), *args], capture_output=True, text=True,
@@ -49,8 +50,8 @@ def _git(folder: Path) -> dict | None:
     try:
         if Path(git("rev-parse", "--show-toplevel")) != folder:
             return None  # the package is not the checkout's own (e.g. site-packages inside another repo)
-        return {"commit": git("rev-parse", "HEAD"),
-                "dirty": bool(git("status", "--porcelain", "--untracked-files=no"))}
+        return GitCommit(commit=git("rev-parse", "HEAD"),
+                         dirty=bool(git("status", "--porcelain", "--untracked-files=no")))
     except (OSError, subprocess.SubprocessError):
         return None
 
