@@ -7,6 +7,7 @@ derandomized)."""
 import math
 import os
 import threading
+import time
 from collections import deque
 from unittest import mock
 
@@ -215,8 +216,9 @@ def test_a_position_beyond_the_range_of_motion_is_never_a_reading(scripted, magn
     assert len(port.writes) == RETRIES + 1  # retried, then raised
 
 
-def _peer(master, replies, stop):
-    """The pty master's side: answer each line the driver sends with the next scripted reply."""
+def _peer(master, replies, stop, answered):
+    """The pty master's side: answer each line the driver sends with the next scripted reply;
+    `answered[0]` counts the lines dealt with."""
     pending = bytearray()
     while not stop.is_set():
         try:
@@ -228,16 +230,27 @@ def _peer(master, replies, stop):
             del pending[:pending.index(b"\n") + 1]
             if replies:
                 os.write(master, replies.popleft())
+            answered[0] += 1
 
 
 @pytest.fixture(scope="module")
 def pty_driver():
     master, slave = os.openpty()
     driver = TurntableDriver(os.ttyname(slave), timeout_s=0.05, retries=RETRIES, table=TABLE)
-    replies, stop = deque(), threading.Event()
-    peer = threading.Thread(target=_peer, args=(master, replies, stop), daemon=True)
+    replies, stop, answered = deque(), threading.Event(), [0]
+    peer = threading.Thread(target=_peer, args=(master, replies, stop, answered), daemon=True)
     peer.start()
-    yield driver, replies
+
+    def idle(timeout_s=CALL_S):
+        """Every line the driver sent has been answered: nothing of an earlier example can still
+        reach the driver (whose next command flushes what already arrived)."""
+        deadline = time.monotonic() + timeout_s
+        while answered[0] < driver.counters["commands"] + driver.counters["resends"]:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.001)
+        return True
+    yield driver, replies, idle
     stop.set()
     driver.close()
     os.close(slave)
@@ -250,7 +263,10 @@ def pty_driver():
        replies=st.lists(reply.filter(bool), max_size=RETRIES + 1))
 @pytest.mark.slow
 def test_real_driver_over_a_pty_gives_the_value_or_a_typed_error(pty_driver, name, replies):
-    driver, queue = pty_driver
+    """On a loaded host a reply can arrive after the driver's 50 ms timeout and be read as the answer
+    to its resend: the value must then be one that a reply sent for this call gives exactly."""
+    driver, queue, peer_idle = pty_driver
+    assert peer_idle(), "the peer still answers an earlier example's line"
     queue.clear()
     queue.extend(replies)
     before = driver.counters["commands"] + driver.counters["resends"]
@@ -259,4 +275,13 @@ def test_real_driver_over_a_pty_gives_the_value_or_a_typed_error(pty_driver, nam
     except TYPED:
         return
     tries = driver.counters["commands"] + driver.counters["resends"] - before
-    _check_result(name, result, _used_line(replies, tries))
+    failures = []
+    for used in range(tries, 0, -1):  # the last try's reply first, then earlier ones arriving late
+        if b"\n" not in replies[used - 1]:
+            continue
+        try:
+            _check_result(name, result, _used_line(replies, used))
+            return
+        except AssertionError as exc:
+            failures.append(exc)
+    raise failures[0] if failures else AssertionError(f"{name} returned {result!r} with no reply line sent")
