@@ -1,0 +1,176 @@
+"""The results database: open (and migrate) it, write a run's rows, query them.
+
+One SQL layer for both databases: SQLAlchemy Core (docs/results.md says why). Every database error
+becomes a `ResultsDBError` naming the database (password hidden) and the driver's first line:
+unreachable, locked, refused credentials, not an index, newer than this code."""
+
+from __future__ import annotations
+
+from datetime import datetime, timezone
+from pathlib import Path
+
+from sqlalchemy import create_engine, delete, event, func, insert, or_, select, update
+from sqlalchemy.engine import URL
+from sqlalchemy.exc import DBAPIError, SQLAlchemyError
+from sqlalchemy.pool import NullPool
+
+from arssp_hil.errors import BenchError
+from arssp_hil.results import schema
+from arssp_hil.results.schema import devices, measurements, runs, variants
+from arssp_hil.results.source import RunRows
+from arssp_hil.results.url import shown
+
+
+class ResultsDBError(BenchError):
+    """The results database cannot be used; the message names it and why (exit 2 for `runs`)."""
+
+    exit_code = 2
+
+
+class ResultsDB:
+    """An open index: `with ResultsDB.open(url) as db: db.index(rows)`. Timeouts are class constants."""
+
+    LOCK_TIMEOUT_S = 5.0  # SQLite: how long a write waits for another writer's lock
+    CONNECT_TIMEOUT_S = 5  # PostgreSQL: how long a connection attempt may take
+
+    def __init__(self, url: URL, engine):
+        self.url = url
+        self.engine = engine
+
+    @classmethod
+    def open(cls, url: URL, create: bool = True) -> "ResultsDB":
+        """Connect and migrate to the current schema. `create=False`: a missing SQLite file is an error
+        (a query would find nothing) instead of a new empty index."""
+        sqlite = url.get_backend_name() == "sqlite"
+        if sqlite and not create and not Path(url.database).is_file():
+            raise ResultsDBError(f"no results index at {url.database}: index run directories first "
+                                 f"(arssp-hil runs index DIR…) or name one with --db")
+        args = {"timeout": cls.LOCK_TIMEOUT_S} if sqlite else {"connect_timeout": cls.CONNECT_TIMEOUT_S}
+        engine = create_engine(url, poolclass=NullPool, connect_args=args)
+        if sqlite:
+            _transactional_sqlite(engine)
+        db = cls(url, engine)
+        with db._guard("cannot open"), engine.begin() as conn:
+            schema.migrate(conn)
+        return db
+
+    def index(self, rows: RunRows) -> int:
+        """Write (or replace) one run's rows in one transaction; its id."""
+        now = datetime.now(timezone.utc).replace(tzinfo=None)
+        with self._guard("cannot index a run"), self.engine.begin() as conn:
+            run_id = conn.execute(select(runs.c.id).where(runs.c.run_dir == rows.run["run_dir"])).scalar()
+            if run_id is None:
+                run_id = conn.execute(insert(runs).values(**rows.run, indexed_at=now)).inserted_primary_key[0]
+            else:
+                for table in (measurements, devices, variants):
+                    conn.execute(delete(table).where(table.c.run_id == run_id))
+                conn.execute(update(runs).where(runs.c.id == run_id).values(**rows.run, indexed_at=now))
+            ids = {}
+            for v in rows.variants:
+                ids[v["slug"]] = conn.execute(insert(variants).values(**v, run_id=run_id)).inserted_primary_key[0]
+            for table, items in ((measurements, rows.measurements), (devices, rows.devices)):
+                if items:
+                    conn.execute(insert(table), [{**item, "run_id": run_id, "variant_id": ids.get(slug)}
+                                                 for slug, item in items])
+        return run_id
+
+    def list_runs(self, dut=None, protocol=None, since=None, failed=False) -> list:
+        """Runs, oldest first, filtered by DUT, protocol, start time (naive UTC) and verdict."""
+        query = select(runs)
+        if dut is not None:
+            query = query.where(runs.c.dut == dut)
+        if protocol is not None:
+            query = query.where(runs.c.protocol == protocol)
+        if since is not None:
+            query = query.where(runs.c.started >= since)
+        if failed:
+            query = query.where(runs.c.verdict != "PASS")
+        return self._all(query.order_by(runs.c.started, runs.c.id))
+
+    def find_run(self, key: str):
+        """The run named `key`: its id, directory (path), name, or a unique start of the name; or None."""
+        exact = [runs.c.name == key, runs.c.run_dir == str(Path(key).resolve())]
+        if key.isdigit():
+            exact.append(runs.c.id == int(key))
+        found = self._all(select(runs).where(or_(*exact)))
+        if not found:
+            found = self._all(select(runs).where(runs.c.name.startswith(key, autoescape=True)))
+        if len(found) > 1:
+            raise ResultsDBError(f"run {key!r} is ambiguous: {', '.join(r.name for r in found[:5])}"
+                                 f"{' …' if len(found) > 5 else ''}")
+        return found[0] if found else None
+
+    def details(self, run_id: int) -> tuple[list, list, list]:
+        """A run's variants, measurements (with their variant's slug) and devices."""
+        def with_slug(table):
+            return (select(table, variants.c.slug).select_from(table.outerjoin(variants))
+                    .where(table.c.run_id == run_id).order_by(table.c.id))
+        return (self._all(select(variants).where(variants.c.run_id == run_id).order_by(variants.c.position)),
+                self._all(with_slug(measurements)), self._all(with_slug(devices)))
+
+    def trend(self, name: str, dut=None) -> list:
+        """Every value of measurement `name`, oldest run first, with its run, DUT, variant and limits."""
+        query = (select(runs.c.name.label("run"), runs.c.started, runs.c.dut, runs.c.verdict,
+                        variants.c.slug.label("variant"), measurements.c.value, measurements.c.unit,
+                        measurements.c.low, measurements.c.high, measurements.c.passed)
+                 .select_from(measurements.join(runs).outerjoin(variants))
+                 .where(measurements.c.name == name))
+        if dut is not None:
+            query = query.where(runs.c.dut == dut)
+        return self._all(query.order_by(runs.c.started, runs.c.id, measurements.c.id))
+
+    def measurement_names(self) -> list[str]:
+        return [r[0] for r in self._all(select(measurements.c.name).distinct().order_by(measurements.c.name))]
+
+    def count_runs(self) -> int:
+        return self._all(select(func.count()).select_from(runs))[0][0]
+
+    def _all(self, query) -> list:
+        with self._guard("cannot read"), self.engine.connect() as conn:
+            return list(conn.execute(query))
+
+    def _guard(self, what: str):
+        return _Guard(self.url, what)
+
+    def close(self) -> None:
+        self.engine.dispose()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class _Guard:
+    """Turns a database error inside `with` into a ResultsDBError naming the database."""
+
+    def __init__(self, url: URL, what: str):
+        self.url, self.what = url, what
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if exc is None:
+            return False
+        if isinstance(exc, schema.SchemaError):
+            raise ResultsDBError(f"results database {shown(self.url)} {exc}") from None
+        if isinstance(exc, SQLAlchemyError):
+            cause = exc.orig if isinstance(exc, DBAPIError) and exc.orig is not None else exc
+            reason = (str(cause).strip().splitlines() or [type(cause).__name__])[0]
+            raise ResultsDBError(f"results database {shown(self.url)}: {self.what}: {reason}") from None
+        return False
+
+
+def _transactional_sqlite(engine) -> None:
+    """pysqlite opens no transaction for DDL; emit BEGIN ourselves so a migration is all or nothing
+    (SQLAlchemy's documented recipe)."""
+
+    @event.listens_for(engine, "connect")
+    def _connect(dbapi_conn, _record):
+        dbapi_conn.isolation_level = None
+
+    @event.listens_for(engine, "begin")
+    def _begin(conn):
+        conn.exec_driver_sql("BEGIN")
