@@ -59,6 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--fault", dest="faults", action="append", default=[], metavar="NAME:KEY=VALUE,...",
                      help="inject a fault into the virtual bench, e.g. board-mute:at_s=0.8,axis=pitch")
     run.add_argument("--quiet", action="store_true", help="print only the verdict")
+    run.add_argument("--db", default=None, metavar="URL", help="results database to index the run into "
+                     "(default $ARSSP_HIL_DB, the profile's results_db, else index.sqlite beside the run directory)")
 
     report = sub.add_parser("report", help="re-render the reports from a run's recorded data")
     report.add_argument("run_dir", type=Path)
@@ -95,6 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
         pass
     else:
         register_cli(sub)
+    from arssp_hil.results.cli import register_cli as register_runs
+
+    register_runs(sub)
     return parser
 
 
@@ -103,7 +108,7 @@ def cmd_run(args) -> int:
     from arssp_hil.progress import make_progress
     from arssp_hil.protocols.runner import RunOptions, protocol_module, run
     from arssp_hil.report import render
-
+    from arssp_hil.results.cli import RunIndexer
     from arssp_hil.runtime.faults import check_applicable, schedule_from
     from arssp_hil.runtime.rundir import RunDir
 
@@ -113,7 +118,9 @@ def cmd_run(args) -> int:
     faults = schedule_from(profile.data["faults"], args.faults)
     check_applicable(faults, "bare" if args.bare else profile.data["backend"],
                      has_instruments=args.protocol != "paper-sim")
+    indexer = RunIndexer.prepare(args.db, profile.data.get("results_db"))
     with RunDir.claim(args.out, args.protocol, args.force) as out:
+        indexer.try_open(out.parent)
         opts = RunOptions(protocol=args.protocol, profile=profile, out_dir=out, controller=args.controller,
                           decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,
                           faults=faults, rt_priority=args.rt_priority, cpu=args.cpu)
@@ -123,6 +130,7 @@ def cmd_run(args) -> int:
             record = run(opts, progress)
         finally:
             progress.close()
+            indexer.index(out)
         try:
             render(out)
         except BenchError as exc:
@@ -132,6 +140,7 @@ def cmd_run(args) -> int:
             print_verdict(record, out, args.quiet)
     for fault in record["faults"]:
         print(f"arssp-hil: stopped: {fault['message']} (motors stopped; data in {out})", file=sys.stderr)
+    indexer.report(out)
     if unrendered is not None:  # the run is over and recorded; its reports could not be written
         print(f"arssp-hil: stopped: reports not written: {unrendered} (record and data in {out})",
               file=sys.stderr)

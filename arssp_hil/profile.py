@@ -242,6 +242,7 @@ SCHEMA = {
     "description": Opt(Str()),
     "extends": Opt(Str()),
     "backend": Str(("virtual", "external")),
+    "results_db": Opt(Str()),  # the results database (a path or URL; docs/results.md)
     "sample_time_s": Num(low=1e-4, high=0.1),
     "plant": {
         **_MODEL,
