@@ -60,3 +60,35 @@ def run_cli(tmp_path, name, *args):
     record = json.loads((out / "record.json").read_text())
     assert code == record["exit_code"]
     return out, record
+
+
+@pytest.fixture(scope="session")
+def pg_server():
+    """A PostgreSQL server from the machine's packages for this test session (tests/pg_server.py), or a
+    skip saying why none could start; with ARSSP_HIL_REQUIRE_POSTGRES=1 (CI) a failure instead."""
+    import os
+
+    from pg_server import PgServer, Unavailable
+
+    server = None
+    try:
+        server = PgServer()
+        server.start()
+    except (Unavailable, OSError) as exc:
+        if server is not None:
+            server.stop()
+        if os.environ.get("ARSSP_HIL_REQUIRE_POSTGRES") == "1":
+            pytest.fail(f"ARSSP_HIL_REQUIRE_POSTGRES=1 but no PostgreSQL server could start: {exc}")
+        pytest.skip(f"no PostgreSQL server could start here: {exc}")
+    yield server
+    server.stop()
+
+
+@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
+def db_url(request, tmp_path) -> str:
+    """A results database to test on, empty: an SQLite file, then a database on `pg_server`."""
+    if request.param == "sqlite":
+        return str(tmp_path / "index.sqlite")
+    server = request.getfixturevalue("pg_server")
+    server.reset()
+    return server.url()

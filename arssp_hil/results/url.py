@@ -39,6 +39,8 @@ def parse_db(text: str, where: str = "--db") -> URL:
         url = make_url(text)
     except (ArgumentError, ValueError) as exc:
         raise UsageError(f"{where} {text!r}: not a database URL ({exc})") from None
+    if url.port is not None and not 0 < url.port < 65536:
+        raise UsageError(f"{where} {text!r}: not a database URL (port {url.port} is not 1 … 65535)")
     driver = SCHEMES.get(url.drivername)
     if driver is None:
         raise UsageError(f"{where} {url.render_as_string()!r}: unknown database scheme {url.drivername!r}; "
