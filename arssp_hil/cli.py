@@ -108,7 +108,7 @@ def cmd_run(args) -> int:
     from arssp_hil.progress import make_progress
     from arssp_hil.protocols.runner import RunOptions, protocol_module, run
     from arssp_hil.report import render
-    from arssp_hil.results.cli import RunIndexer
+    from arssp_hil.results.indexer import RunIndexer
     from arssp_hil.runtime.faults import check_applicable, schedule_from
     from arssp_hil.runtime.rundir import RunDir
 

@@ -19,7 +19,7 @@ def test_wheel_holds_drivers_and_profiles_under_arssp_hil(tmp_path):
                      "arssp_hil/drivers/turntable_commands.yaml", "arssp_hil/drivers/autocollimator_lines.yaml",
                      "arssp_hil/bench_profiles/sim.yaml", "arssp_hil/bench_profiles/paper-2023.yaml",
                      "arssp_hil/bench_profiles/vcan.yaml", "arssp_hil/bench_profiles/lab.yaml",
-                     "arssp_hil/imaging/__init__.py", "arssp_hil/cli.py"):
+                     "arssp_hil/imaging/__init__.py", "arssp_hil/results/__init__.py", "arssp_hil/cli.py"):
         assert required in names
     top_level = {n.split("/")[0] for n in names if not n.startswith("arssp_hil-")}
     assert top_level == {"arssp_hil"}

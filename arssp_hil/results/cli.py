@@ -1,7 +1,8 @@
 """`arssp-hil runs list|show|trend|index`, and the index update around `arssp-hil run`.
 
 The database is `--db`, else ARSSP_HIL_DB, else `runs/index.sqlite` (url.py). A query of a
-database that does not exist yet is an error (exit 2), never a new empty file."""
+database that does not exist yet is an error (exit 2), never a new empty file. The database code
+is imported when a command runs, so building the CLI's parser stays cheap."""
 
 from __future__ import annotations
 
@@ -13,13 +14,10 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-from arssp_hil.errors import BenchError, UsageError
-from arssp_hil.results import url as db_url
-from arssp_hil.results.database import ResultsDB, ResultsDBError
-from arssp_hil.results.source import read_run
+from arssp_hil.errors import UsageError
 
 RUNS_ROOT = Path("runs")
-DB_HELP = f"results database: a file path, sqlite:///PATH or postgresql://… (default ${db_url.ENV_VAR}, else runs/index.sqlite)"
+DB_HELP = "results database: a file path, sqlite:///PATH or postgresql://… (default $ARSSP_HIL_DB, else runs/index.sqlite)"
 
 
 def register_cli(subparsers) -> argparse.ArgumentParser:
@@ -56,6 +54,9 @@ def _since(text: str) -> datetime:
 
 
 def cmd_runs(args) -> int:
+    from arssp_hil.results import url as db_url
+    from arssp_hil.results.database import ResultsDB
+
     url = db_url.resolve(db_url.chosen_setting(args.db), RUNS_ROOT)
     if args.runs_command == "index":
         return _index(args, url)
@@ -63,10 +64,10 @@ def cmd_runs(args) -> int:
         return {"list": _list, "show": _show, "trend": _trend}[args.runs_command](args, db)
 
 
-def _list(args, db: ResultsDB) -> int:
+def _list(args, db) -> int:
     rows = db.list_runs(dut=args.dut, protocol=args.protocol, since=args.since, failed=args.failed)
     if not rows:
-        print(f"no indexed run matches (of {db.count_runs()} in {db_url.shown(db.url)})", file=sys.stderr)
+        print(f"no indexed run matches (of {db.count_runs()} in {db.name})", file=sys.stderr)
         return 0
     print(f"{'id':>5}  {'started (UTC)':19}  {'protocol':17}  {'dut':12}  {'verdict':16}  run")
     for r in rows:
@@ -75,10 +76,10 @@ def _list(args, db: ResultsDB) -> int:
     return 0
 
 
-def _show(args, db: ResultsDB) -> int:
+def _show(args, db) -> int:
     run = db.find_run(args.run)
     if run is None:
-        raise UsageError(f"no indexed run {args.run!r} in {db_url.shown(db.url)} (see `arssp-hil runs list`)")
+        raise UsageError(f"no indexed run {args.run!r} in {db.name} (see `arssp-hil runs list`)")
     variants, measurements, devices = db.details(run.id)
     facts = [("run", run.name), ("directory", run.run_dir), ("protocol", run.protocol),
              ("profile", f"{run.profile} ({run.profile_source})"), ("dut", run.dut), ("operator", run.operator),
@@ -107,14 +108,14 @@ def _show(args, db: ResultsDB) -> int:
     return 0
 
 
-def _trend(args, db: ResultsDB) -> int:
+def _trend(args, db) -> int:
     from arssp_hil.results.trend_plot import plot_trend
 
     rows = db.trend(args.measurement, dut=args.dut)
     if not rows:
         known = db.measurement_names()
         where = f" for DUT {args.dut!r}" if args.dut else ""
-        raise UsageError(f"no values of measurement {args.measurement!r}{where} in {db_url.shown(db.url)}; "
+        raise UsageError(f"no values of measurement {args.measurement!r}{where} in {db.name}; "
                          f"indexed measurements: {', '.join(known) or 'none'}")
     print(f"{'started (UTC)':19}  {'run':40}  {'dut':12}  {'variant':28}  {'value':>12}  {'limits':22}")
     for r in rows:
@@ -130,6 +131,10 @@ def _trend(args, db: ResultsDB) -> int:
 
 
 def _index(args, url) -> int:
+    from arssp_hil.results.database import ResultsDB
+    from arssp_hil.results.source import read_run
+    from arssp_hil.results.url import shown
+
     found, problems = run_dirs(args.dirs)
     if url.get_backend_name() == "sqlite":
         try:
@@ -154,7 +159,7 @@ def _index(args, url) -> int:
             counts["cut off"] += rows.run["cut_off"]
     for problem in problems:
         print(f"arssp-hil: error: {problem}", file=sys.stderr)
-    print(f"indexed {counts['indexed']} runs ({counts['cut off']} cut off) into {db_url.shown(url)} in "
+    print(f"indexed {counts['indexed']} runs ({counts['cut off']} cut off) into {shown(url)} in "
           f"{time.perf_counter() - started:.2f} s" + (f"; {counts['in progress']} still running" if counts["in progress"] else "")
           + (f"; {len(problems)} not indexed" if problems else ""))
     return 2 if problems else 0
@@ -192,55 +197,6 @@ def in_progress(run_dir: Path) -> bool:
     finally:
         os.close(fd)
     return False
-
-
-class RunIndexer:
-    """The index update of one `arssp-hil run`: the setting parsed before anything moves (`prepare`,
-    exit 2 if bad), the database tried once before the run (`try_open`), the run indexed once its
-    record is final (`index`). A database that fails is a warning: the run goes on, keeps its exit
-    code, and `arssp-hil runs index RUN_DIR` adds it later."""
-
-    def __init__(self, setting):
-        self.setting = setting
-        self.db = None
-        self.problem = None
-        self.url = None
-
-    @classmethod
-    def prepare(cls, cli_value: str | None, profile_value: str | None) -> "RunIndexer":
-        setting = db_url.chosen_setting(cli_value, profile_value)
-        if setting is not None:
-            db_url.parse_db(*setting)
-        return cls(setting)
-
-    def try_open(self, runs_root: Path) -> None:
-        self.url = db_url.resolve(self.setting, runs_root)
-        try:
-            self.db = ResultsDB.open(self.url)
-        except BenchError as exc:
-            self.problem = str(exc)
-            _warn(f"{exc}; the run goes on without the index")
-
-    def index(self, run_dir: Path) -> None:
-        """Index the run's final record (a cut-off one is flagged); never raises for the database."""
-        if self.db is not None:
-            try:
-                self.db.index(read_run(run_dir))
-            except (ResultsDBError, UsageError) as exc:
-                self.problem = str(exc)
-            finally:
-                self.db.close()
-                self.db = None
-
-    def report(self, run_dir: Path) -> None:
-        """The closing warning when the run is not in the index."""
-        if self.problem is not None:
-            _warn(f"{run_dir} is not in the results index ({self.problem}); its directory has everything: "
-                  f"`arssp-hil runs index {run_dir}` adds it")
-
-
-def _warn(message: str) -> None:
-    print(f"arssp-hil: warning: {message}", file=sys.stderr)
 
 
 def _when(value) -> str:

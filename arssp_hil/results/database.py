@@ -54,6 +54,11 @@ class ResultsDB:
             schema.migrate(conn)
         return db
 
+    @property
+    def name(self) -> str:
+        """The database as printed (password hidden)."""
+        return shown(self.url)
+
     def index(self, rows: RunRows) -> int:
         """Write (or replace) one run's rows in one transaction; its id."""
         now = datetime.now(timezone.utc).replace(tzinfo=None)
