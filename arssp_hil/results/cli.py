@@ -17,6 +17,7 @@ from pathlib import Path
 from arssp_hil.errors import UsageError
 
 RUNS_ROOT = Path("runs")
+INDEX_BATCH = 200  # runs written per transaction by `runs index`
 DB_HELP = "results database: a file path, sqlite:///PATH or postgresql://… (default $ARSSP_HIL_DB, else runs/index.sqlite)"
 
 
@@ -142,26 +143,24 @@ def _index(args, url) -> int:
         except OSError as exc:
             raise UsageError(f"{url.database}: cannot create the index there ({exc.strerror or exc})") from None
     started = time.perf_counter()
-    counts = {"indexed": 0, "cut off": 0, "in progress": 0}
+    batch, running = [], 0
+    for run_dir in found:
+        if in_progress(run_dir):
+            running += 1
+            print(f"arssp-hil: {run_dir}: still running (its own run indexes it at its end)", file=sys.stderr)
+            continue
+        try:
+            batch.append(read_run(run_dir))
+        except UsageError as exc:
+            problems.append(str(exc))
     with ResultsDB.open(url) as db:
-        for run_dir in found:
-            if in_progress(run_dir):
-                counts["in progress"] += 1
-                print(f"arssp-hil: {run_dir}: still running (its own run indexes it at its end)", file=sys.stderr)
-                continue
-            try:
-                rows = read_run(run_dir)
-            except UsageError as exc:
-                problems.append(str(exc))
-                continue
-            db.index(rows)
-            counts["indexed"] += 1
-            counts["cut off"] += rows.run["cut_off"]
+        for start in range(0, len(batch), INDEX_BATCH):
+            db.index_all(batch[start:start + INDEX_BATCH])
     for problem in problems:
         print(f"arssp-hil: error: {problem}", file=sys.stderr)
-    print(f"indexed {counts['indexed']} runs ({counts['cut off']} cut off) into {shown(url)} in "
-          f"{time.perf_counter() - started:.2f} s" + (f"; {counts['in progress']} still running" if counts["in progress"] else "")
-          + (f"; {len(problems)} not indexed" if problems else ""))
+    cut_off = sum(rows.run["cut_off"] for rows in batch)
+    print(f"indexed {len(batch)} runs ({cut_off} cut off) into {shown(url)} in {time.perf_counter() - started:.2f} s"
+          + (f"; {running} still running" if running else "") + (f"; {len(problems)} not indexed" if problems else ""))
     return 2 if problems else 0
 
 

@@ -8,17 +8,19 @@ from __future__ import annotations
 
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from sqlalchemy import create_engine, delete, event, func, insert, or_, select, update
 from sqlalchemy.engine import URL
 from sqlalchemy.exc import DBAPIError, SQLAlchemyError
-from sqlalchemy.pool import NullPool
 
 from arssp_hil.errors import BenchError
 from arssp_hil.results import schema
 from arssp_hil.results.schema import devices, measurements, runs, variants
-from arssp_hil.results.source import RunRows
 from arssp_hil.results.url import shown
+
+if TYPE_CHECKING:  # the rows' reader pulls in the report package; queries do not need it
+    from arssp_hil.results.source import RunRows
 
 
 class ResultsDBError(BenchError):
@@ -46,7 +48,7 @@ class ResultsDB:
             raise ResultsDBError(f"no results index at {url.database}: index run directories first "
                                  f"(arssp-hil runs index DIR…) or name one with --db")
         args = {"timeout": cls.LOCK_TIMEOUT_S} if sqlite else {"connect_timeout": cls.CONNECT_TIMEOUT_S}
-        engine = create_engine(url, poolclass=NullPool, connect_args=args)
+        engine = create_engine(url, pool_pre_ping=not sqlite, connect_args=args)
         if sqlite:
             _transactional_sqlite(engine)
         db = cls(url, engine)
@@ -60,24 +62,14 @@ class ResultsDB:
         return shown(self.url)
 
     def index(self, rows: RunRows) -> int:
-        """Write (or replace) one run's rows in one transaction; its id."""
+        """Write (or replace) one run's rows; its id."""
+        return self.index_all([rows])[0]
+
+    def index_all(self, many: list[RunRows]) -> list[int]:
+        """Write (or replace) each run's rows, all in one transaction; their ids."""
         now = datetime.now(timezone.utc).replace(tzinfo=None)
         with self._guard("cannot index a run"), self.engine.begin() as conn:
-            run_id = conn.execute(select(runs.c.id).where(runs.c.run_dir == rows.run["run_dir"])).scalar()
-            if run_id is None:
-                run_id = conn.execute(insert(runs).values(**rows.run, indexed_at=now)).inserted_primary_key[0]
-            else:
-                for table in (measurements, devices, variants):
-                    conn.execute(delete(table).where(table.c.run_id == run_id))
-                conn.execute(update(runs).where(runs.c.id == run_id).values(**rows.run, indexed_at=now))
-            ids = {}
-            for v in rows.variants:
-                ids[v["slug"]] = conn.execute(insert(variants).values(**v, run_id=run_id)).inserted_primary_key[0]
-            for table, items in ((measurements, rows.measurements), (devices, rows.devices)):
-                if items:
-                    conn.execute(insert(table), [{**item, "run_id": run_id, "variant_id": ids.get(slug)}
-                                                 for slug, item in items])
-        return run_id
+            return [_write(conn, rows, now) for rows in many]
 
     def list_runs(self, dut=None, protocol=None, since=None, failed=False) -> list:
         """Runs, oldest first, filtered by DUT, protocol, start time (naive UTC) and verdict."""
@@ -145,6 +137,24 @@ class ResultsDB:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _write(conn, rows: RunRows, now: datetime) -> int:
+    run_id = conn.execute(select(runs.c.id).where(runs.c.run_dir == rows.run["run_dir"])).scalar()
+    if run_id is None:
+        run_id = conn.execute(insert(runs).values(**rows.run, indexed_at=now)).inserted_primary_key[0]
+    else:
+        for table in (measurements, devices, variants):
+            conn.execute(delete(table).where(table.c.run_id == run_id))
+        conn.execute(update(runs).where(runs.c.id == run_id).values(**rows.run, indexed_at=now))
+    ids = {}
+    for v in rows.variants:
+        ids[v["slug"]] = conn.execute(insert(variants).values(**v, run_id=run_id)).inserted_primary_key[0]
+    for table, items in ((measurements, rows.measurements), (devices, rows.devices)):
+        if items:
+            conn.execute(insert(table), [{**item, "run_id": run_id, "variant_id": ids.get(slug)}
+                                         for slug, item in items])
+    return run_id
 
 
 class _Guard:

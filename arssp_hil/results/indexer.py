@@ -34,6 +34,7 @@ class RunIndexer:
         self.url = db_url.resolve(self.setting, runs_root)
         try:
             self.db = ResultsDB.open(self.url)
+            self.db.close()  # no connection held while the run runs; the engine reconnects at the end
         except BenchError as exc:
             self.problem = str(exc)
             _warn(f"{exc}; the run goes on without the index")
