@@ -10,6 +10,8 @@ name: lab
 extends: sim
 description: Template for the real rig — edit interfaces, channels, node IDs, ports before use
 backend: external
+# results_db: postgresql://bench@results.lab/arssp   # the lab's results database (docs/results.md);
+#                                                     # default: index.sqlite beside the run directories
 
 plant:                      # on the rig there is no simulated plant: only its solver settings apply
   other_axes: controlled    # on the rig every axis is driven by its own amplifier

@@ -273,3 +273,34 @@ def test_index_names_what_it_could_not_read_and_skips_a_running_run(tmp_path, ca
 def test_a_bad_since_date_is_a_usage_error(tmp_path, capsys):
     assert main(["runs", "list", "--since", "last week", "--db", str(tmp_path / "i.sqlite")]) == 2
     assert "--since 'last week': expected a date" in capsys.readouterr().err
+
+
+def test_the_setting_comes_from_db_then_the_environment_then_the_profile(monkeypatch):
+    from arssp_hil.results.url import chosen_setting
+
+    monkeypatch.delenv("ARSSP_HIL_DB", raising=False)
+    assert chosen_setting(None, None) is None
+    assert chosen_setting(None, "lab.sqlite") == ("lab.sqlite", "profile results_db")
+    monkeypatch.setenv("ARSSP_HIL_DB", "env.sqlite")
+    assert chosen_setting(None, "lab.sqlite") == ("env.sqlite", "ARSSP_HIL_DB")
+    assert chosen_setting("cli.sqlite", "lab.sqlite") == ("cli.sqlite", "--db")
+
+
+def test_a_bad_results_db_in_the_profile_is_refused_naming_it(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("ARSSP_HIL_DB", raising=False)
+    profile = tmp_path / "lab.yaml"
+    profile.write_text("extends: sim\nname: lab\nresults_db: oracle://db.lab/results\n")
+    out = tmp_path / "runs" / "r"
+    assert main([*RUN, "--profile", str(profile), "--out", str(out)]) == 2
+    assert "profile results_db 'oracle://db.lab/results': unknown database scheme" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_a_database_of_other_tables_is_not_taken_for_an_index(db_url):
+    url = parse_db(db_url)
+    engine = create_engine(url)
+    with engine.begin() as conn:
+        schema.Table("runs", schema.MetaData(), schema.Column("x", schema.Integer)).create(conn)
+    engine.dispose()
+    with pytest.raises(ResultsDBError, match="no schema_version: not an arssp-hil index"):
+        ResultsDB.open(url)
