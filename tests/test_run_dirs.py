@@ -24,7 +24,8 @@ def test_default_directories_are_distinct_within_one_instant(tmp_path):
 def test_default_run_dir_is_named_and_left_without_lock(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(BARE_RUN) in (0, 1)
-    (run_dir,) = (tmp_path / "runs").iterdir()
+    (run_dir,) = [p for p in (tmp_path / "runs").iterdir() if p.is_dir()]
+    assert (tmp_path / "runs" / "index.sqlite").is_file()  # the results index beside it (docs/results.md)
     assert run_dir.name.split("-")[1] == "paper"  # <stamp>-paper-sim-<suffix>
     assert "." in run_dir.name.split("-")[0]  # sub-second time
     assert json.loads((run_dir / "record.json").read_text())["finished"] is not None
