@@ -304,3 +304,21 @@ def test_a_database_of_other_tables_is_not_taken_for_an_index(db_url):
     engine.dispose()
     with pytest.raises(ResultsDBError, match="no schema_version: not an arssp-hil index"):
         ResultsDB.open(url)
+
+
+def test_each_variant_keeps_its_own_measurements(db_url, tmp_path):
+    run_dir = make_run(tmp_path / "runs", "compare", "2026-05-01T00:00:00Z", 3.0)
+    record = json.loads((run_dir / "record.json").read_text())
+    base = json.loads(json.dumps(record["variants"][0]))
+    base.update(label="smc, decoupling off", slug="smc-decoupling-off", decoupling=False, counts=False)
+    base["measurements"][0]["value"] = 7.0
+    record["variants"].insert(0, base)
+    (run_dir / "record.json").write_text(json.dumps(record))
+    with ResultsDB.open(parse_db(db_url)) as db:
+        db.index(read_run(run_dir))
+        series = db.trend("pitch_rms_error_arcsec")
+        assert [(r.variant, r.value) for r in series] == [("smc-decoupling-off", 7.0), ("smc-decoupling-on", 3.0)]
+        variants, measurements, devices = db.details(db.find_run("compare").id)
+        assert [(v.slug, v.counts) for v in variants] == [("smc-decoupling-off", False), ("smc-decoupling-on", True)]
+        assert sorted(m.slug for m in measurements) == ["smc-decoupling-off", "smc-decoupling-on"]
+        assert len(devices) == 4

@@ -100,7 +100,8 @@ class ResultsDB:
     def details(self, run_id: int) -> tuple[list, list, list]:
         """A run's variants, measurements (with their variant's slug) and devices."""
         def with_slug(table):
-            return (select(table, variants.c.slug).select_from(table.outerjoin(variants))
+            return (select(table, variants.c.slug)
+                    .select_from(table.outerjoin(variants, table.c.variant_id == variants.c.id))
                     .where(table.c.run_id == run_id).order_by(table.c.id))
         return (self._all(select(variants).where(variants.c.run_id == run_id).order_by(variants.c.position)),
                 self._all(with_slug(measurements)), self._all(with_slug(devices)))
@@ -110,11 +111,13 @@ class ResultsDB:
         query = (select(runs.c.name.label("run"), runs.c.started, runs.c.dut, runs.c.verdict,
                         variants.c.slug.label("variant"), measurements.c.value, measurements.c.unit,
                         measurements.c.low, measurements.c.high, measurements.c.passed)
-                 .select_from(measurements.join(runs).outerjoin(variants))
+                 .select_from(measurements.join(runs, measurements.c.run_id == runs.c.id)
+                              .outerjoin(variants, measurements.c.variant_id == variants.c.id))
                  .where(measurements.c.name == name))
         if dut is not None:
             query = query.where(runs.c.dut == dut)
-        return self._all(query.order_by(runs.c.started, runs.c.id, measurements.c.id))
+        return self._all(query.order_by(runs.c.started, runs.c.id, variants.c.position.nulls_last(),
+                                         measurements.c.id))
 
     def measurement_names(self) -> list[str]:
         return [r[0] for r in self._all(select(measurements.c.name).distinct().order_by(measurements.c.name))]
