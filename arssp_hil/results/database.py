@@ -34,6 +34,7 @@ class ResultsDB:
 
     LOCK_TIMEOUT_S = 5.0  # SQLite: how long a write waits for another writer's lock
     CONNECT_TIMEOUT_S = 5  # PostgreSQL: how long a connection attempt may take
+    STATEMENT_TIMEOUT_S = 30  # PostgreSQL: how long one statement may take (a stuck server ends no run)
 
     def __init__(self, url: URL, engine):
         self.url = url
@@ -47,7 +48,8 @@ class ResultsDB:
         if sqlite and not create and not Path(url.database).is_file():
             raise ResultsDBError(f"no results index at {url.database}: index run directories first "
                                  f"(arssp-hil runs index DIR…) or name one with --db")
-        args = {"timeout": cls.LOCK_TIMEOUT_S} if sqlite else {"connect_timeout": cls.CONNECT_TIMEOUT_S}
+        args = {"timeout": cls.LOCK_TIMEOUT_S} if sqlite else {
+            "connect_timeout": cls.CONNECT_TIMEOUT_S, "options": f"-c statement_timeout={cls.STATEMENT_TIMEOUT_S * 1000}"}
         engine = create_engine(url, pool_pre_ping=not sqlite, connect_args=args)
         if sqlite:
             _transactional_sqlite(engine)
