@@ -152,4 +152,4 @@ def test_signal_through_the_stack_leaves_the_amplifiers_quick_stopped(tmp_path, 
     record = json.loads((out / "record.json").read_text())
     variant = assert_stopped_with_data(out, record, [sig.name])
     assert set(variant["amplifier_end_states"].values()) == {"QUICK STOP ACTIVE"}
-    assert variant["cycles_recorded"] > 300
+    assert variant["cycles_recorded"] >= 300  # the 300 rows on disk when the signal went; more if the loop ran on
