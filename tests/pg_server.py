@@ -51,7 +51,9 @@ class PgServer:
     def __init__(self):
         self.bin = _bin_dir()
         self.user = _server_user()
-        self.dir = Path(tempfile.mkdtemp(prefix="arssp-pg-"))
+        # in /tmp: a TMPDIR under a 0700 home would be out of the server user's reach, and a socket path
+        # must stay short (108 bytes)
+        self.dir = Path(tempfile.mkdtemp(prefix="arssp-pg-", dir="/tmp" if os.path.isdir("/tmp") else None))
         self.port = random.randint(20000, 60000)
         self.running = False
 
