@@ -322,3 +322,27 @@ def test_each_variant_keeps_its_own_measurements(db_url, tmp_path):
         assert [(v.slug, v.counts) for v in variants] == [("smc-decoupling-off", False), ("smc-decoupling-on", True)]
         assert sorted(m.slug for m in measurements) == ["smc-decoupling-off", "smc-decoupling-on"]
         assert len(devices) == 4
+
+
+def test_runs_ending_together_all_reach_a_new_index(db_url, tmp_path):
+    """Six runs open a fresh index and write into it at once: none is refused as locked."""
+    import threading
+
+    rows = [read_run(make_run(tmp_path / "runs", f"r{i}", "2026-01-01T00:00:00Z", 1.0)) for i in range(6)]
+    errors = []
+
+    def end_of_run(one):
+        try:
+            with ResultsDB.open(parse_db(db_url)) as db:
+                db.index(one)
+        except ResultsDBError as exc:
+            errors.append(str(exc))
+
+    threads = [threading.Thread(target=end_of_run, args=(one,)) for one in rows]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    with ResultsDB.open(parse_db(db_url)) as db:
+        assert db.count_runs() == 6

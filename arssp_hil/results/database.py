@@ -185,7 +185,9 @@ class _Guard:
 
 def _transactional_sqlite(engine) -> None:
     """pysqlite opens no transaction for DDL; emit BEGIN ourselves so a migration is all or nothing
-    (SQLAlchemy's documented recipe)."""
+    (SQLAlchemy's documented recipe). IMMEDIATE: the write lock is taken at BEGIN, where SQLite waits
+    out another writer (the busy timeout); a deferred transaction that read first and then writes is
+    refused at once ("database is locked") when another writes: two runs ending together."""
 
     @event.listens_for(engine, "connect")
     def _connect(dbapi_conn, _record):
@@ -193,4 +195,4 @@ def _transactional_sqlite(engine) -> None:
 
     @event.listens_for(engine, "begin")
     def _begin(conn):
-        conn.exec_driver_sql("BEGIN")
+        conn.exec_driver_sql("BEGIN IMMEDIATE")
