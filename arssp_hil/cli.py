@@ -140,7 +140,6 @@ def cmd_run(args) -> int:
             print_verdict(record, out, args.quiet)
     for fault in record["faults"]:
         print(f"arssp-hil: stopped: {fault['message']} (motors stopped; data in {out})", file=sys.stderr)
-    indexer.report(out)
     if unrendered is not None:  # the run is over and recorded; its reports could not be written
         print(f"arssp-hil: stopped: reports not written: {unrendered} (record and data in {out})",
               file=sys.stderr)

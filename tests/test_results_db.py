@@ -346,3 +346,15 @@ def test_runs_ending_together_all_reach_a_new_index(db_url, tmp_path):
     assert errors == []
     with ResultsDB.open(parse_db(db_url)) as db:
         assert db.count_runs() == 6
+
+
+def test_a_run_stopped_by_a_device_fault_is_indexed_aborted_with_its_fault(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("ARSSP_HIL_DB", raising=False)
+    out = tmp_path / "runs" / "faulted"
+    args = [a for a in RUN if a != "--bare"]  # the fault needs the virtual amplifiers
+    assert main([*args, "--out", str(out), "--fault", "amplifier-fault:at_s=0.2"]) == 3
+    with ResultsDB.open(parse_db(str(tmp_path / "runs" / "index.sqlite")), create=False) as db:
+        (run,) = db.list_runs(failed=True)
+    assert (run.name, run.verdict, run.exit_code, run.cut_off, run.faults) == ("faulted", "ABORTED", 3, False, 1)
+    assert "EMCY 0x2310" in run.first_fault
+    assert "results index" not in capsys.readouterr().err

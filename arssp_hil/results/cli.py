@@ -70,10 +70,10 @@ def _list(args, db) -> int:
     if not rows:
         print(f"no indexed run matches (of {db.count_runs()} in {db.name})", file=sys.stderr)
         return 0
-    print(f"{'id':>5}  {'started (UTC)':19}  {'protocol':17}  {'dut':12}  {'verdict':16}  run")
+    print(f"{'id':>5}  {'started (UTC)':19}  {'protocol':17}  {'dut':12}  {'verdict':17}  run")
     for r in rows:
         verdict = r.verdict + (" (cut off)" if r.cut_off else f" (exit {r.exit_code})")
-        print(f"{r.id:>5}  {_when(r.started):19}  {r.protocol:17}  {r.dut or '—':12}  {verdict:16}  {r.name}")
+        print(f"{r.id:>5}  {_when(r.started):19}  {r.protocol:17}  {r.dut or '—':12}  {verdict:17}  {r.name}")
     return 0
 
 

@@ -14,8 +14,8 @@ from arssp_hil.results.source import read_run
 class RunIndexer:
     """The index update of one `arssp-hil run`: the setting parsed before anything moves (`prepare`,
     exit 2 if bad), the database tried once before the run (`try_open`), the run indexed once its
-    record is final (`index`). A database that fails is a warning: the run goes on, keeps its exit
-    code, and `arssp-hil runs index RUN_DIR` adds it later."""
+    record is final (`index`, also when the run raised). A database that fails is a warning: the run
+    goes on, keeps its exit code, and `arssp-hil runs index RUN_DIR` adds it later."""
 
     def __init__(self, setting):
         self.setting = setting
@@ -40,7 +40,8 @@ class RunIndexer:
             _warn(f"{exc}; the run goes on without the index")
 
     def index(self, run_dir: Path) -> None:
-        """Index the run's final record (a cut-off one is flagged); never raises for the database."""
+        """Index the run's final record (a cut-off one is flagged), or warn that it is not in the index
+        and how to add it; never raises for the database. Called on every way out of the run."""
         if self.db is not None:
             try:
                 self.db.index(read_run(run_dir))
@@ -49,9 +50,6 @@ class RunIndexer:
             finally:
                 self.db.close()
                 self.db = None
-
-    def report(self, run_dir: Path) -> None:
-        """The closing warning when the run is not in the index."""
         if self.problem is not None:
             _warn(f"{run_dir} is not in the results index ({self.problem}); its directory has everything: "
                   f"`arssp-hil runs index {run_dir}` adds it")
