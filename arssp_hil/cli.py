@@ -63,6 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--operator", default=None, metavar="NAME", help="who runs the test (default: login name)")
     run.add_argument("--require-calibration", action="store_true",
                      help="refuse to run when an instrument's calibration_due has passed")
+    run.add_argument("--db", default=None, metavar="URL", help="results database to index the run into "
+                     "(default $ARSSP_HIL_DB, the profile's results_db, else index.sqlite beside the run directory)")
 
     report = sub.add_parser("report", help="re-render the reports from a run's recorded data")
     report.add_argument("run_dir", type=Path)
@@ -102,6 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
         pass
     else:
         register_cli(sub)
+    from arssp_hil.results.cli import register_cli as register_runs
+
+    register_runs(sub)
     return parser
 
 
@@ -110,7 +115,7 @@ def cmd_run(args) -> int:
     from arssp_hil.progress import make_progress
     from arssp_hil.protocols.runner import RunOptions, protocol_module, run
     from arssp_hil.report import render
-
+    from arssp_hil.results.indexer import RunIndexer
     from arssp_hil.runtime.calibration import check_calibration
     from arssp_hil.runtime.calibration import warning as calibration_warning
     from arssp_hil.runtime.faults import check_applicable, schedule_from
@@ -128,7 +133,9 @@ def cmd_run(args) -> int:
     for state in check_calibration(profile.data, args.require_calibration):
         if state.expired:
             print(f"arssp-hil: {calibration_warning(state)}", file=sys.stderr)
+    indexer = RunIndexer.prepare(args.db, profile.data.get("results_db"))
     with RunDir.claim(args.out, args.protocol, args.force) as out:
+        indexer.try_open(out.parent)
         opts = RunOptions(protocol=args.protocol, profile=profile, out_dir=out, controller=args.controller,
                           decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,
                           faults=faults, rt_priority=args.rt_priority, cpu=args.cpu, dut=dut,
@@ -139,6 +146,7 @@ def cmd_run(args) -> int:
             record = run(opts, progress)
         finally:
             progress.close()
+            indexer.index(out)
         try:
             render(out)
         except BenchError as exc:
