@@ -2,10 +2,11 @@
 #
 # A physically plausible ARSSP for the bench, within the paper's envelope (section 2): platform
 # (three frames) ≤ 3.5 kg, camera payload ≤ 6 kg, roll ±10°, pitch ±10°, azimuth ±30°.
-# Every CAN device runs on python-can's `virtual` bus and every serial device on a pseudo-terminal,
-# so `arssp-hil run pointing-accuracy` works on a fresh machine with no hardware and no root.
+# Every CAN device runs on the in-process rig's bus (python-can interface `arssp_rig`, which answers
+# each SYNC inside its send: no receive threads) and every serial device on a pseudo-terminal, so
+# `arssp-hil run pointing-accuracy` works on a fresh machine with no hardware and no root.
 name: sim
-description: Virtual ARSSP bench (in-process twins on python-can virtual buses and ptys)
+description: Virtual ARSSP bench (in-process twins on the arssp_rig CAN bus and ptys)
 backend: virtual            # virtual: twins in this process | external: devices found on the buses
 sample_time_s: 0.001        # control period (1 kHz), SPEC §5
 
@@ -78,8 +79,8 @@ sensors:
 
 devices:
   can:
-    actuators: {interface: virtual, channel: arssp-actuators, bitrate: 1000000}
-    sensors: {interface: virtual, channel: arssp-sensors, bitrate: 1000000}
+    actuators: {interface: arssp_rig, channel: arssp-actuators, bitrate: 1000000}
+    sensors: {interface: arssp_rig, channel: arssp-sensors, bitrate: 1000000}
   amplifiers:
     node_ids: {roll: 1, pitch: 2, azimuth: 3}
     heartbeat_ms: 100            # producer period written to 0x1017

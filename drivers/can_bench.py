@@ -1,9 +1,18 @@
 """`BenchCan`: the runtime's one object for both CAN channels (SPEC §4–5).
 
 Per cycle the runtime calls `sync()` (SYNC with counter on both channels, the bench heartbeat when
-due), `collect(cycle, timeout_s)` (waits for the cycle's three TPDO1s and three board frames with
-its own deadline: a Notifier timeout does not fire for one missing frame among others) and
-`send_voltages(u_V, targets)` (three RPDO1s, applied by the amplifiers at the next SYNC).
+due), `collect(cycle, timeout_s)` (reads the buses in the caller's thread until the cycle's three
+TPDO1s and three board frames are in, or its own deadline has passed) and `send_voltages(u_V,
+targets)` (three RPDO1s, applied by the amplifiers at the next SYNC).
+
+Who reads the buses (drivers/can_channel.py): from `open()` through `start()` (NMT, SDO, PDO
+mapping) a reader thread (or, on the in-process rig's synchronous bus, the sender's thread) serves
+canopen's blocking SDO client. The first `sync()` takes both channels: from then the control loop's
+thread is the only reader — `collect` reads each bus itself (`CanChannel.read`), the cycle's frames
+decoded by their routes and every other frame (EMCY, heartbeat, SDO, NMT) handed to the same
+handlers (canopen's `Network.notify`) the reader thread uses, then whatever else is already queued
+(nothing waits for the next cycle's read). `end_cycles()` — called by `quick_stop`, `disable` and
+the backend before any SDO on the way out — hands the buses back to a reader thread.
 
 Modes per axis: the axes named in `csp_axes` run cyclic synchronous position (their RPDO carries
 the target for the end of the coming period), the others the profile's `devices.amplifiers.mode`:
@@ -11,18 +20,18 @@ the target for the end of the coming period), the others the profile's `devices.
 motor law gives at the axis rate measured by the encoders, `motor_torque_Nm`, in ‰ of the drive's
 rated torque).
 
-Faults: EMCY frames are collected in the receive thread; `collect` raises the first not yet raised
+Faults: EMCY frames are collected wherever they are read; `collect` raises the first not yet raised
 as a typed `AmplifierFault` (naming node and axis); the caller then calls `quick_stop()`. A bus error
-in a receive thread raises `CanBusError` from `collect`. ENOBUFS while sending SYNC, heartbeat or
+raises `CanBusError` from `collect`. ENOBUFS while sending SYNC, heartbeat or
 RPDOs is counted (`counters["tx_overruns"]`) and logged, not raised: the lost frame shows up as a
 missing frame or trips the amplifier's RPDO timeout, which the supervisor sees.
 
 The bench's own heartbeat (node `BENCH_NODE_ID`) goes out every `bench_heartbeat_ms` worth of
-cycles: like the twins, the bench counts time in SYNCs.
+cycles: like the twins, the bench counts time in SYNCs. With `bench_time_log` (lockstep) the CAN
+log stamps every frame with the bench's time, cycle × period, not the wall clock.
 """
 
 import logging
-import threading
 import time
 from dataclasses import dataclass
 from functools import partial
@@ -77,7 +86,7 @@ class BenchCan:
 
     BENCH_NODE_ID = 0x7F
 
-    def __init__(self, data: dict, *, log_path=None, csp_axes=()):
+    def __init__(self, data: dict, *, log_path=None, csp_axes=(), bench_time_log: bool = False):
         unknown = sorted(set(csp_axes) - set(AXES))
         if unknown:
             raise UsageError(f"BenchCan csp_axes: unknown axes {unknown}; known: {', '.join(AXES)}")
@@ -97,13 +106,14 @@ class BenchCan:
         self._heartbeat_cycles = max(1, round(float(self._amp_cfg["bench_heartbeat_ms"]) * 1e-3
                                               / self.dt_s))
         self.log_path = log_path
+        self.bench_time_log = bench_time_log
         self.recorder: CanRecorder | None = None
         self.actuators: CanChannel | None = None
         self.sensors: CanChannel | None = None
         self.amplifiers: list[AmplifierDriver] = []
         self.boards: SensorBoardDriver | None = None
         self.cycle = 0
-        self._cond = threading.Condition()
+        self._cyclic = False
         self._raised = [0, 0, 0]
         self.missed_cycles = self.missed_frames = self.stale_frames = 0
         self.tpdo_violations = 0
@@ -116,7 +126,8 @@ class BenchCan:
     def open(self) -> "BenchCan":
         """Open both channels (one if the profile puts both roles on one bus) and the drivers."""
         if self.log_path is not None:
-            self.recorder = CanRecorder(self.log_path)
+            self.recorder = CanRecorder(self.log_path, clock=(lambda: self.cycle * self.dt_s)
+                                        if self.bench_time_log else None)
         act, sen = self._can_cfg["actuators"], self._can_cfg["sensors"]
         shared = (act["interface"], str(act["channel"])) == (sen["interface"], str(sen["channel"]))
         self.actuators = CanChannel("actuators+sensors" if shared else "actuators", act["interface"],
@@ -135,10 +146,8 @@ class BenchCan:
         foreign = ((lambda can_id: (can_id & 0x780) in _CANOPEN_FUNCTIONS) if shared
                    else (lambda can_id: can_id == SYNC_COB_ID))
         self.boards = SensorBoardDriver(self.sensors, self._board_ids, self._on_board, foreign)
-        for amp in self.amplifiers:  # after the handlers above: a frame counts once it is taken in
-            self.actuators.subscribe(amp.tpdo_cob_id, partial(self._count_rx, 0))
-        for frame_id in self.boards.frame_ids:
-            self.sensors.subscribe(frame_id, partial(self._count_rx, 1))
+        self._reads = ([(self.actuators, range(6))] if shared
+                       else [(self.actuators, range(3)), (self.sensors, range(3, 6))])
         return self
 
     def start(self) -> None:
@@ -158,7 +167,6 @@ class BenchCan:
     def _new_slot(self, cycle: int) -> None:
         self._slot_counter = sync_counter(cycle) if cycle else 0
         self._have = [False] * 6  # TPDO roll, pitch, azimuth, board roll, pitch, azimuth
-        self._rx = [0, 0]  # cyclic frames taken in since this cycle's SYNC: TPDOs, board frames
         self._encoder = np.full(3, np.nan)
         self._gyro = np.full(3, np.nan)
         self._current = np.full(3, np.nan)
@@ -171,11 +179,25 @@ class BenchCan:
         except TxBufferFull as exc:
             log.warning("%s", exc)
 
+    def _channels(self) -> list[CanChannel]:
+        return list({id(c): c for c in (self.actuators, self.sensors) if c is not None}.values())
+
+    def end_cycles(self) -> None:
+        """Hand the buses back to a reader thread (acyclic traffic: SDO on the way out). Idempotent;
+        the next `sync()` takes them again."""
+        self._cyclic = False
+        for channel in self._channels():
+            channel.release()
+
     def sync(self) -> int:
-        """Start the next cycle: SYNC on both channels (and the bench heartbeat when due)."""
-        with self._cond:
-            self.cycle += 1
-            self._new_slot(self.cycle)
+        """Start the next cycle: SYNC on both channels (and the bench heartbeat when due). The first
+        takes the buses into the caller's thread (the cyclic phase)."""
+        if not self._cyclic:
+            for channel in self._channels():
+                channel.take()
+            self._cyclic = True
+        self.cycle += 1
+        self._new_slot(self.cycle)
         counter = bytes([sync_counter(self.cycle)])
         self._send(self.actuators, can.Message(arbitration_id=SYNC_COB_ID, data=counter,
                                                is_extended_id=False))
@@ -187,11 +209,6 @@ class BenchCan:
                                                    data=b"\x05", is_extended_id=False))
         return self.cycle
 
-    def _count_rx(self, channel: int, msg: can.Message) -> None:
-        with self._cond:
-            self._rx[channel] += 1
-            self._cond.notify_all()
-
     def _on_tpdo(self, i: int, msg: can.Message) -> None:
         amp = self.amplifiers[i]
         if len(msg.data) != amp.tpdo_struct.size:
@@ -201,59 +218,44 @@ class BenchCan:
                 f"expected {amp.tpdo_struct.size}"))
             return
         statusword, current_A = amp.decode_tpdo(msg.data)
-        with self._cond:
-            self._statusword[i] = statusword
-            self._current[i] = current_A
-            self._have[i] = True
-            if all(self._have):
-                self._cond.notify_all()
+        self._statusword[i] = statusword
+        self._current[i] = current_A
+        self._have[i] = True
 
     def _on_board(self, i: int, sample: BoardSample) -> None:
-        with self._cond:
-            if sample.counter != self._slot_counter:
-                self.stale_frames += 1
-                return
-            self._encoder[i] = sample.angle_rad
-            self._gyro[i] = sample.rate_rad_s
-            for flag, bad in (("counter-jump", sample.counter_jump), ("gyro-fault", not sample.gyro_ok),
-                              ("encoder-fault", not sample.encoder_ok),
-                              ("gyro-saturated", sample.gyro_saturated),
-                              ("encoder-saturated", sample.encoder_saturated)):
-                if bad:
-                    self._flags.append(f"board:{sample.axis}:{flag}")
-            self._have[3 + i] = True
-            if all(self._have):
-                self._cond.notify_all()
+        if sample.counter != self._slot_counter:
+            self.stale_frames += 1
+            return
+        self._encoder[i] = sample.angle_rad
+        self._gyro[i] = sample.rate_rad_s
+        for flag, bad in (("counter-jump", sample.counter_jump), ("gyro-fault", not sample.gyro_ok),
+                          ("encoder-fault", not sample.encoder_ok),
+                          ("gyro-saturated", sample.gyro_saturated),
+                          ("encoder-saturated", sample.encoder_saturated)):
+            if bad:
+                self._flags.append(f"board:{sample.axis}:{flag}")
+        self._have[3 + i] = True
 
-    def collect(self, cycle: int, timeout_s: float | None = None, expected=None) -> CycleSample:
-        """Wait until all of `cycle`'s frames are in or `timeout_s` (default: the profile's
-        `frame_deadline_ms`) has passed; raise the first new EMCY fault as `AmplifierFault`.
-
-        `expected` = (TPDO frames, board frames): wait for exactly that many cyclic frames instead
-        (what the devices say they sent for this cycle, counting stale and malformed ones), so the
-        outcome does not depend on how fast the host delivers them."""
+    def collect(self, cycle: int, timeout_s: float | None = None) -> CycleSample:
+        """Read the buses (in the caller's thread) until all of `cycle`'s frames are in or
+        `timeout_s` (default: the profile's `frame_deadline_ms`) has passed — 0: only what is
+        already queued, all there is on a synchronous bus — then the rest already queued; raise the
+        first new EMCY fault as `AmplifierFault`."""
         if cycle != self.cycle:
             raise UsageError(f"collect({cycle}): the current cycle is {self.cycle}")
         deadline = time.monotonic() + (self.frame_deadline_s if timeout_s is None else timeout_s)
-
-        def done() -> bool:
-            if expected is None:
-                return all(self._have)
-            return self._rx[0] >= expected[0] and self._rx[1] >= expected[1]
-
-        with self._cond:
-            while not done():
-                remaining = deadline - time.monotonic()
-                if remaining <= 0 or not self._cond.wait(remaining):
+        for channel, wanted in self._reads:
+            while not all(self._have[k] for k in wanted):
+                if channel.read(max(0.0, deadline - time.monotonic())) is None and time.monotonic() >= deadline:
                     break
-            have = list(self._have)
-            sample = CycleSample(cycle, self._encoder.copy(), self._gyro.copy(), self._current.copy(),
-                                 self._statusword.copy(),
-                                 tuple(f"{'amplifier' if k < 3 else 'board'}:{AXES[k % 3]}"
-                                       for k in range(6) if not have[k]),
-                                 tuple(self._flags))
-        self.actuators.check()
-        self.sensors.check()
+        for channel, _ in self._reads:
+            while channel.read(0) is not None:
+                pass
+        sample = CycleSample(cycle, self._encoder.copy(), self._gyro.copy(), self._current.copy(),
+                             self._statusword.copy(),
+                             tuple(f"{'amplifier' if k < 3 else 'board'}:{AXES[k % 3]}"
+                                   for k in range(6) if not self._have[k]),
+                             tuple(self._flags))
         self._update_encoder_rate(cycle, sample.encoder_rad)
         self._raise_new_fault()
         if sample.missing:
@@ -319,16 +321,18 @@ class BenchCan:
 
     def quick_stop(self) -> None:
         """Quick stop every amplifier by SDO (all are tried; the first failure is raised)."""
+        self.end_cycles()
         self._each_amplifier(AmplifierDriver.quick_stop)
 
     def disable(self) -> None:
         """Every amplifier to SWITCH ON DISABLED, then NMT PRE-OPERATIONAL (PDOs stop)."""
+        self.end_cycles()
         self._each_amplifier(AmplifierDriver.disable)
         self._each_amplifier(lambda amp: amp.nmt(NMT_PRE_OPERATIONAL))
 
     def close(self) -> None:
         """Stop the receive threads, shut the buses, close the CAN log. Idempotent."""
-        for channel in {id(c): c for c in (self.actuators, self.sensors) if c is not None}.values():
+        for channel in self._channels():
             channel.close()
         if self.recorder is not None:
             self.recorder.close()
@@ -347,7 +351,7 @@ class BenchCan:
 
     @property
     def counters(self) -> dict[str, int]:
-        channels = {id(c): c for c in (self.actuators, self.sensors) if c is not None}.values()
+        channels = self._channels()
         boards = self.boards
         return {
             "cycles": self.cycle,

@@ -1,17 +1,25 @@
-"""One owner per CAN bus: the `can.Bus`, its single `can.Notifier`, fan-out by arbitration ID.
+"""One owner per CAN bus: the `can.Bus`, who reads it when, fan-out by arbitration ID.
 
-Design (python-can #716, #1667, #1865; SPEC §11): a bus may have one active Notifier and only one
-`recv` sees each frame, so `CanChannel` is the only reader of its bus. Everything that wants frames
-registers with it: per-ID callbacks (`subscribe`), whole-bus listeners (`add_listener`), and on the
-actuators channel canopen's `MessageListener` through `CanopenNetwork`, a `canopen.Network` built on
-the channel's bus that is never `connect()`ed (connect would start a second Notifier) and that sends
-through `CanChannel.send` so every frame is counted and recorded. Exactly one Notifier per bus.
+Design (python-can #716, #1667, #1865; SPEC §11): only one `recv` sees each frame, so exactly one
+reader serves a bus at any time, and every frame it reads goes through the same dispatch: per-ID
+callbacks (`subscribe`), whole-bus listeners (`add_listener`), and on the actuators channel
+canopen's `MessageListener` through `CanopenNetwork`, a `canopen.Network` built on the channel's bus
+that is never `connect()`ed (connect would start a Notifier of its own) and that sends through
+`CanChannel.send` so every frame is counted and recorded. The reader is, by phase:
 
-Errors never kill the receive thread silently: callback exceptions are caught per callback and
+- acyclic (from `open()`, and again after `release()`): a `can.Notifier` thread — or, on a bus that
+  delivers inside the sender's `send` (`SYNCHRONOUS`, the in-process rig's `RigBus`), no thread at
+  all: the dispatch runs in the sender's thread. This serves canopen's blocking SDO client at
+  start-up and shutdown.
+- cyclic (after `take()`): the caller's thread — the control loop's — reads the bus itself
+  (`read(timeout)`), the Notifier stopped (joined) first; frames queue in the bus meanwhile, none
+  is lost across the hand-over.
+
+Errors never kill a receive thread silently: callback exceptions are caught per callback and
 counted; exceptions of the bus itself reach the error listener's `on_error` and are kept; `check()`
-raises them as `CanBusError` in the caller's thread. ENOBUFS on send is counted and raised as
-`TxBufferFull` (SocketCAN's default txqueuelen 10 overflows at 1 kHz: `ip link set vcanN txqueuelen
-1000`).
+raises them as `CanBusError` in the caller's thread (`read` raises them at once). ENOBUFS on send is
+counted and raised as `TxBufferFull` (SocketCAN's default txqueuelen 10 overflows at 1 kHz: `ip link
+set vcanN txqueuelen 1000`).
 """
 
 import errno
@@ -36,11 +44,14 @@ class CanRecorder:
 
     Shared by the channels of a run; thread-safe. Received frames are marked R, sent frames T. A write
     the disk refuses (from whichever thread) stops the log and is kept in `error` (an OSError) for the
-    bench to raise; frames are then no longer logged.
+    bench to raise; frames are then no longer logged. `clock` (None: each frame's own timestamp, the
+    wall clock) stamps every frame instead — the bench's time in lockstep, so the log is the same
+    bytes for the same run.
     """
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, clock: Callable[[], float] | None = None):
         self.path = Path(path)
+        self.clock = clock
         self._writer = can.CanutilsLogWriter(self.path)
         self._lock = threading.Lock()
         self.frames = 0
@@ -49,6 +60,8 @@ class CanRecorder:
     def record(self, msg: can.Message) -> None:
         with self._lock:
             if self._writer is not None:
+                if self.clock is not None:
+                    msg.timestamp = self.clock()
                 try:
                     self._writer.on_message_received(msg)
                 except OSError as exc:
@@ -107,7 +120,7 @@ class _Dispatcher(can.Listener):
 
 
 class CanChannel:
-    """One CAN bus and its only Notifier; frames fan out by arbitration ID.
+    """One CAN bus and its one reader at a time; frames fan out by arbitration ID.
 
     `name` is the profile's channel name (``actuators``/``sensors``); `interface`, `channel` and
     `bitrate` go to `can.Bus`. Counters: `rx_frames`, `tx_frames`, `tx_overruns` (ENOBUFS),
@@ -126,7 +139,9 @@ class CanChannel:
         self._routes: dict[int, list[FrameCallback]] = {}
         self._default: list[FrameCallback] = []
         self._listeners: list[can.Listener] = []
-        self._send_lock = threading.Lock()
+        self._send_lock = threading.RLock()  # a synchronous bus may send again from inside a send
+        self._dispatcher = _Dispatcher(self)
+        self.taken = False  # the caller's thread reads the bus (cyclic phase)
         self.rx_frames = self.tx_frames = self.tx_overruns = 0
         self.error_frames = self.callback_errors = 0
         self.last_callback_error: Exception | None = None
@@ -135,8 +150,13 @@ class CanChannel:
     def __repr__(self) -> str:
         return f"CanChannel({self.name!r}, {self.interface}:{self.channel})"
 
+    @property
+    def synchronous(self) -> bool:
+        """The bus delivers each frame inside the sender's `send` (the in-process rig's bus)."""
+        return bool(getattr(self.bus, "SYNCHRONOUS", False))
+
     def open(self) -> "CanChannel":
-        """Create the bus and start its single Notifier."""
+        """Create the bus and start serving it (acyclic phase)."""
         if self.bus is not None:
             return self
         try:
@@ -145,9 +165,62 @@ class CanChannel:
         except (can.CanError, OSError, ValueError, ImportError) as exc:
             raise CanBusError(f"CAN channel {self.name} ({self.interface}:{self.channel}): "
                               f"cannot open: {exc}") from exc
-        self.notifier = can.Notifier(self.bus, [_Dispatcher(self), *self._listeners],
-                                     timeout=self.NOTIFIER_TIMEOUT_S)
+        self._serve()
         return self
+
+    def _serve(self) -> None:
+        if self.synchronous:
+            self.bus.deliver_to(self._deliver)
+        else:
+            self.notifier = can.Notifier(self.bus, [self._dispatcher, *self._listeners],
+                                         timeout=self.NOTIFIER_TIMEOUT_S)
+
+    def _deliver(self, msg: can.Message) -> None:
+        """Dispatch one received frame: routes, then every whole-bus listener."""
+        self._dispatcher.on_message_received(msg)
+        for listener in self._listeners:
+            try:
+                listener.on_message_received(msg)
+            except Exception as exc:  # noqa: BLE001 - as the Notifier: one listener must not stop the bus
+                self.callback_errors += 1
+                self.last_callback_error = exc
+                log.exception("CAN channel %s: listener %r failed", self.name, listener)
+
+    def take(self) -> None:
+        """Cyclic phase: from now the caller's thread reads the bus (`read`); the Notifier is stopped
+        (its thread joined) so no frame has two readers. Idempotent."""
+        if self.taken or self.bus is None:
+            return
+        if self.notifier is not None:
+            self.notifier.stop(timeout=5 * self.NOTIFIER_TIMEOUT_S + 1.0)
+            self.check()
+            self.notifier = None
+        elif self.synchronous:
+            self.bus.deliver_to(None)
+        self.taken = True
+
+    def release(self) -> None:
+        """Acyclic phase again: what the caller left unread and all that follows is served by a
+        Notifier (or, synchronous, in the sender's thread). Idempotent."""
+        if not self.taken or self.bus is None:
+            return
+        self.taken = False
+        if self.synchronous:
+            while self.read(0) is not None:  # what queued meanwhile, in order, before what comes next
+                pass
+        self._serve()
+
+    def read(self, timeout_s: float) -> can.Message | None:
+        """Receive one frame in the caller's thread (cyclic phase: after `take`) within `timeout_s`
+        (0: only one already there) and dispatch it; None if there was none. A bus error raises
+        `CanBusError` here."""
+        try:
+            msg = self.bus.recv(timeout_s)
+        except (can.CanError, OSError) as exc:
+            raise CanBusError(f"CAN channel {self.name} ({self.channel}): receive failed: {exc}") from exc
+        if msg is not None:
+            self._deliver(msg)
+        return msg
 
     def subscribe(self, arbitration_id: int, callback: FrameCallback) -> None:
         """Call `callback(msg)` (in the receive thread) for every frame with this ID."""
@@ -170,6 +243,8 @@ class CanChannel:
         msg.channel = self.channel
         msg.is_rx = False
         with self._send_lock:
+            if self.recorder is not None and self.synchronous:  # the answers arrive inside send:
+                self._record_sent(msg)                          # log the cause first
             try:
                 self.bus.send(msg)
             except can.CanOperationError as exc:
@@ -184,9 +259,12 @@ class CanChannel:
                 raise CanBusError(f"CAN channel {self.name}: send 0x{msg.arbitration_id:X} "
                                   f"failed: {exc}") from exc
             self.tx_frames += 1
-            if self.recorder is not None:
-                msg.timestamp = time.time()
-                self.recorder.record(msg)
+            if self.recorder is not None and not self.synchronous:
+                self._record_sent(msg)
+
+    def _record_sent(self, msg: can.Message) -> None:
+        msg.timestamp = time.time()
+        self.recorder.record(msg)
 
     def check(self) -> None:
         """Raise `CanBusError` if the receive thread hit a bus error (python-can #1667/#1865)."""
@@ -201,6 +279,8 @@ class CanChannel:
             self.notifier.stop(timeout=5 * self.NOTIFIER_TIMEOUT_S + 1.0)
             self.notifier = None
         if self.bus is not None:
+            if self.synchronous:
+                self.bus.deliver_to(None)
             self.bus.shutdown()
             self.bus = None
 

@@ -1,5 +1,6 @@
 """Shared fixtures. `can_profile` runs a CAN test once per bus interface (python-can's back-to-back
-pattern): python-can `virtual` always, SocketCAN vcan0/vcan1 where /sys/class/net/vcan0 exists
+pattern): the in-process rig's synchronous `arssp_rig` and python-can `virtual` (receive threads, as
+on a real bus) always, SocketCAN vcan0/vcan1 where /sys/class/net/vcan0 exists
 (marked `socketcan`; tools/vcan-vm runs them inside a VM)."""
 
 import copy
@@ -15,6 +16,7 @@ from arssp_hil.profile import load_profile
 HAVE_VCAN = Path("/sys/class/net/vcan0").exists() and Path("/sys/class/net/vcan1").exists()
 
 CAN_INTERFACES = [
+    "arssp_rig",
     "virtual",
     pytest.param("socketcan", marks=[
         pytest.mark.socketcan,
@@ -33,10 +35,10 @@ def can_profile(can_interface) -> dict:
     per test, or vcan0 = actuators and vcan1 = sensors)."""
     data = copy.deepcopy(load_profile("sim").data)
     cans = data["devices"]["can"]
-    if can_interface == "virtual":
+    if can_interface in ("arssp_rig", "virtual"):
         tag = uuid.uuid4().hex[:8]
-        cans["actuators"] = {"interface": "virtual", "channel": f"act-{tag}", "bitrate": 1_000_000}
-        cans["sensors"] = {"interface": "virtual", "channel": f"sen-{tag}", "bitrate": 1_000_000}
+        cans["actuators"] = {"interface": can_interface, "channel": f"act-{tag}", "bitrate": 1_000_000}
+        cans["sensors"] = {"interface": can_interface, "channel": f"sen-{tag}", "bitrate": 1_000_000}
     else:
         cans["actuators"] = {"interface": "socketcan", "channel": "vcan0", "bitrate": 1_000_000}
         cans["sensors"] = {"interface": "socketcan", "channel": "vcan1", "bitrate": 1_000_000}

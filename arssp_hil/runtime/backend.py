@@ -24,12 +24,14 @@ profile and options name. Imports go one way: runtime → sim.
 
 Missing frames: realtime pacing holds the profile's `frame_deadline_ms`; a cycle whose frames miss it
 is counted and its values held (the supervisor trips after several in a row). In lockstep the bench
-waits instead. In process it waits for exactly the frames the twins say they sent for the cycle
-(`CanRig.frames_answered`): a frame a fault dropped is missing at once, held and counted like a
-realtime miss, and however slow the host nothing else is — lockstep does not depend on the wall
-clock (`VirtualBackend.FRAME_TIMEOUT_S` is only a safety net). On an external backend it waits up to
-`ExternalBackend.FRAME_TIMEOUT_S`, and a frame still missing then stops the run (`DeviceTimeout`,
-exit 3): an external device is never silently held.
+waits instead. In process, on the rig's synchronous bus (`arssp_rig`, the `sim` profile's), the twins
+have answered inside the SYNC's send, so `collect` reads what is queued and waits for nothing
+(timeout 0): a frame a fault dropped is missing at once, held and counted like a realtime miss, and
+however slow the host nothing else is — lockstep does not read the wall clock. (In-process twins
+on a bus with receive threads — python-can `virtual`, SocketCAN — are waited for up to the profile's
+`frame_deadline_ms`, like realtime: that is not deterministic under load.) On an external backend
+it waits up to `ExternalBackend.FRAME_TIMEOUT_S`, and a frame still missing then stops the run
+(`DeviceTimeout`, exit 3): an external device is never silently held.
 """
 
 from __future__ import annotations
@@ -54,16 +56,14 @@ class CanIO:
     """The cycle I/O the control loop drives, on top of `BenchCan`.
 
     `frame_timeout_s`: how long `collect` waits for a cycle's frames (None: the profile's
-    `frame_deadline_ms`). `strict`: a frame still missing then raises `DeviceTimeout` instead of
-    being held. `answered(cycle, timeout_s)`: how many frames in-process twins sent for the cycle
-    (`CanRig.frames_answered`); collect then waits for exactly those.
+    `frame_deadline_ms`; 0: only the frames already queued). `strict`: a frame still missing then
+    raises `DeviceTimeout` instead of being held.
     """
 
-    def __init__(self, bench: BenchCan, frame_timeout_s: float | None, strict: bool = False, answered=None):
+    def __init__(self, bench: BenchCan, frame_timeout_s: float | None, strict: bool = False):
         self.bench = bench
         self.frame_timeout_s = frame_timeout_s
         self.strict = strict
-        self.answered = answered  # in-process lockstep: cycle -> (TPDOs, board frames) the twins sent
         self._last_encoder = np.zeros(3)
         self._last_gyro = np.zeros(3)
 
@@ -74,8 +74,7 @@ class CanIO:
         log_file = self.bench.recorder
         if log_file is not None and log_file.error is not None:
             raise storage_error(log_file.path, log_file.error)
-        expected = self.answered(cycle, self.frame_timeout_s) if self.answered is not None else None
-        sample = self.bench.collect(cycle, self.frame_timeout_s, expected)
+        sample = self.bench.collect(cycle, self.frame_timeout_s)
         if sample.missing:
             if self.strict:
                 raise DeviceTimeout(f"no frame from {', '.join(sample.missing)} for cycle {cycle} within "
@@ -113,22 +112,26 @@ class Backend:
         """The twins fault injection acts on: `can`, `turntable`, `autocollimator` (None: absent)."""
         return {"can": None, "turntable": None, "autocollimator": None}
 
-    def _open_can(self, opts, can_log_path: Path, frame_timeout_s: float, strict: bool, prescribed,
-                  answered=None) -> None:
+    def _open_can(self, opts, can_log_path: Path, strict: bool, prescribed) -> None:
         csp_axes = tuple(AXES[j] for j in sorted(prescribed or {}))
-        self.can = BenchCan(opts.profile.data, log_path=can_log_path, csp_axes=csp_axes).open()
+        lockstep = opts.pacing == "lockstep"
+        self.can = BenchCan(opts.profile.data, log_path=can_log_path, csp_axes=csp_axes,
+                            bench_time_log=lockstep).open()
         self.can_log_name = can_log_path.name
         self.can.start()
-        lockstep = opts.pacing == "lockstep"
-        self.io = CanIO(self.can, frame_timeout_s if lockstep else None, strict=strict and lockstep,
-                        answered=answered if lockstep else None)
+        self.io = CanIO(self.can, self._lockstep_frame_timeout() if lockstep else None,
+                        strict=strict and lockstep)
+
+    def _lockstep_frame_timeout(self) -> float | None:
+        """How long lockstep's `collect` waits for a cycle's frames (None: `frame_deadline_ms`)."""
+        return None
 
     def safe_stop(self) -> None:
         """Quick-stop every amplifier, then stop the turntable (interlock open) and the
         autocollimator stream. Every device is tried; the first amplifier failure is raised."""
         try:
             if self.can is not None and self.can.amplifiers:
-                self.can.quick_stop()
+                self.can.quick_stop()  # hands the buses back to a reader thread first (SDO)
         finally:
             if self.instruments is not None:
                 self.instruments.safe()
@@ -137,6 +140,7 @@ class Backend:
         """Each amplifier's CiA 402 state at the end, by axis (read by SDO from the drives)."""
         if self.can is None:
             return {}
+        self.can.end_cycles()
         states = {}
         for amp in self.can.amplifiers:
             try:
@@ -226,17 +230,20 @@ class VirtualBackend(_InProcess):
     """The in-process virtual bench: the twins on the profile's CAN channels and ptys."""
 
     kind = "virtual"
-    FRAME_TIMEOUT_S = 30.0  # lockstep: a safety net only — the bench waits for what the twins sent
 
     def __init__(self, opts, can_log_path: Path, *, prescribed=None, instruments=False):
         super().__init__()
         try:
             self._open_bench(opts, can=True, prescribed=None, instruments=instruments)
-            self._open_can(opts, can_log_path, self.FRAME_TIMEOUT_S, strict=False, prescribed=prescribed,
-                           answered=self.sim.rig.frames_answered)
+            self._open_can(opts, can_log_path, strict=False, prescribed=prescribed)
         except BaseException:
             self.close()
             raise
+
+    def _lockstep_frame_timeout(self) -> float | None:
+        """0 on the rig's synchronous bus (everything is queued when SYNC's send returns), else
+        the profile's `frame_deadline_ms`."""
+        return 0.0 if all(c.synchronous for c in (self.can.actuators, self.can.sensors)) else None
 
     def amplifier_states(self) -> dict:
         """The virtual amplifiers' CiA 402 states by axis (what the motors ended in)."""
@@ -256,10 +263,13 @@ class ExternalBackend(Backend):
         try:
             if instruments:
                 self.instruments = Instruments(data, ports)
-            self._open_can(opts, can_log_path, self.FRAME_TIMEOUT_S, strict=True, prescribed=prescribed)
+            self._open_can(opts, can_log_path, strict=True, prescribed=prescribed)
         except BaseException:
             self.close()
             raise
+
+    def _lockstep_frame_timeout(self) -> float:
+        return self.FRAME_TIMEOUT_S
 
 
 def backend_kind(opts) -> str:

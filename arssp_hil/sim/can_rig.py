@@ -13,6 +13,11 @@ condition variable until cycle k's sample exists, then answer from it; so the re
 whatever order the two receive threads run in. The rig counts SYNCs itself; its time is the SYNC
 count (heartbeats every `heartbeat_ms / sample_time_s` SYNCs), never the wall clock.
 
+In process the channels are `arssp_rig` buses (`rig_bus.py`): there are no receive threads, each
+SYNC is handled inside the bench's `send` — the plant stepped, the TPDOs and board frames queued on
+the bench's bus before the send returns. On SocketCAN (`sim serve`) or python-can `virtual` each
+channel has its Notifier thread.
+
 That is `clock="sync"`, the bench's lockstep: nothing moves until a master sends SYNC. With
 `clock="wall"` the devices keep time like hardware (`arssp-hil sim serve --clock wall`): a thread
 runs one period every `sample_time_s` of the monotonic clock — RPDOs applied and the drive monitors
@@ -82,8 +87,6 @@ class CanRig:
         self._stop_ticker = threading.Event()
         self._latest_tpdos: list = []  # wall clock: each amplifier's TPDO1 of the last tick, sent on SYNC
         self.wall_periods_skipped = 0
-        self._sent = [0, 0]  # cyclic frames put on the bus in the current cycle: actuators, sensors
-        self._answered: dict[int, list] = {}  # cycle -> [actuator frames, sensor frames] once answered
 
     def start(self) -> "CanRig":
         """Open the twins' side of both channels and power the devices on (boot-up messages)."""
@@ -135,8 +138,6 @@ class CanRig:
             self._prescribing.clear()
             self.cycle = self._sensor_cycle = 0
             self._samples.clear()
-            self._answered.clear()
-            self._sent = [0, 0]
             self._new_boards()
             self.restarts += 1
 
@@ -181,36 +182,11 @@ class CanRig:
                 amp.inject_fault("bus-off")
 
     def _send_pdo(self, frame) -> None:
-        self._sent[0] += 1
         self.network.send_message(*frame)
-
-    def _send_board(self, frame) -> None:
-        self._sent[1] += 1
-        self._sensors.send(frame)
-
-    def _answered_on(self, channel: int, cycle: int) -> None:
-        """Channel `channel` (0 actuators, 1 sensors) has sent all it will send for `cycle`."""
-        with self._cond:
-            counts = self._answered.setdefault(cycle, [None, None])
-            counts[channel], self._sent[channel] = self._sent[channel], 0
-            self._answered.pop(cycle - _KEEP_SAMPLES, None)
-            self._cond.notify_all()
-
-    def frames_answered(self, cycle: int, timeout_s: float) -> tuple[int, int] | None:
-        """(actuator frames, sensor frames) the twins sent in answer to `cycle`'s SYNCs — TPDOs,
-        board frames, and delayed frames of earlier cycles released then — once both channels have
-        answered it; None after `timeout_s`. With it an in-process bench waits for exactly what
-        was sent, however slow the host: lockstep then does not depend on the wall clock."""
-        with self._cond:
-            done = self._cond.wait_for(lambda: None not in self._answered.get(cycle, [None]) or not self.channels,
-                                       timeout=timeout_s)
-            counts = self._answered.get(cycle)
-            return tuple(counts) if done and counts and None not in counts else None
 
     def _on_actuators_sync(self, msg) -> None:
         if self.clock == "sync":
             self._advance(lambda cycle, frame: self.links["actuators"].transmit(cycle, self._send_pdo, frame))
-            self._answered_on(0, self.cycle)
             self.network.tick()
             return
         with self._cond:  # wall clock: the TPDO1s of the last tick, sampled at this SYNC
@@ -287,6 +263,4 @@ class CanRig:
             for i, axis in enumerate(AXES):
                 frame = self.boards[axis].frame(counter, float(angles[i]), float(rates[i]))
                 if frame is not None:
-                    link.transmit(k, self._send_board, frame)
-        if self.clock == "sync":
-            self._answered_on(1, k)
+                    link.transmit(k, self._sensors.send, frame)
