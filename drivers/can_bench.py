@@ -11,8 +11,9 @@ canopen's blocking SDO client. The first `sync()` takes both channels: from then
 thread is the only reader — `collect` reads each bus itself (`CanChannel.read`), the cycle's frames
 decoded by their routes and every other frame (EMCY, heartbeat, SDO, NMT) handed to the same
 handlers (canopen's `Network.notify`) the reader thread uses, then whatever else is already queued
-(nothing waits for the next cycle's read). `end_cycles()` — called by `quick_stop`, `disable` and
-the backend before any SDO on the way out — hands the buses back to a reader thread.
+(nothing waits for the next cycle's read). Any SDO, NMT or boot of an `AmplifierDriver` (quick
+stop, disable, state on the way out, or a diagnostic read between cycles) first hands its channel
+back to a reader (`CanChannel.release`); the next `sync()` takes it again.
 
 Modes per axis: the axes named in `csp_axes` run cyclic synchronous position (their RPDO carries
 the target for the end of the coming period), the others the profile's `devices.amplifiers.mode`:
@@ -113,7 +114,6 @@ class BenchCan:
         self.amplifiers: list[AmplifierDriver] = []
         self.boards: SensorBoardDriver | None = None
         self.cycle = 0
-        self._cyclic = False
         self._raised = [0, 0, 0]
         self.missed_cycles = self.missed_frames = self.stale_frames = 0
         self.tpdo_violations = 0
@@ -182,20 +182,11 @@ class BenchCan:
     def _channels(self) -> list[CanChannel]:
         return list({id(c): c for c in (self.actuators, self.sensors) if c is not None}.values())
 
-    def end_cycles(self) -> None:
-        """Hand the buses back to a reader thread (acyclic traffic: SDO on the way out). Idempotent;
-        the next `sync()` takes them again."""
-        self._cyclic = False
-        for channel in self._channels():
-            channel.release()
-
     def sync(self) -> int:
         """Start the next cycle: SYNC on both channels (and the bench heartbeat when due). The first
-        takes the buses into the caller's thread (the cyclic phase)."""
-        if not self._cyclic:
-            for channel in self._channels():
-                channel.take()
-            self._cyclic = True
+        takes the buses into the caller's thread (the cyclic phase), and so does one after any SDO."""
+        for channel in self._channels():
+            channel.take()
         self.cycle += 1
         self._new_slot(self.cycle)
         counter = bytes([sync_counter(self.cycle)])
@@ -321,12 +312,10 @@ class BenchCan:
 
     def quick_stop(self) -> None:
         """Quick stop every amplifier by SDO (all are tried; the first failure is raised)."""
-        self.end_cycles()
         self._each_amplifier(AmplifierDriver.quick_stop)
 
     def disable(self) -> None:
         """Every amplifier to SWITCH ON DISABLED, then NMT PRE-OPERATIONAL (PDOs stop)."""
-        self.end_cycles()
         self._each_amplifier(AmplifierDriver.disable)
         self._each_amplifier(lambda amp: amp.nmt(NMT_PRE_OPERATIONAL))
 

@@ -1,5 +1,6 @@
-"""CanChannel against each bus interface: one Notifier per bus, fan-out by ID, errors counted and
-surfaced, ENOBUFS typed, the CAN log readable by can.LogReader, nothing left running."""
+"""CanChannel against each bus interface: one reader per bus (a Notifier, or none on the synchronous
+rig bus; the caller's thread after `take`), fan-out by ID, errors counted and surfaced, ENOBUFS
+typed, the CAN log readable by can.LogReader, nothing left running."""
 
 import errno
 import queue
@@ -49,9 +50,35 @@ def test_one_notifier_per_bus_even_with_canopen_attached(pair):
     a, _ = pair
     a.open()
     CanopenNetwork(a)
+    if a.synchronous:  # the rig bus delivers in the sender's thread: no reader thread at all
+        assert can.Notifier.find_instances(a.bus) == () and a.notifier is None
+        return
     assert len(can.Notifier.find_instances(a.bus)) == 1
     with pytest.raises(ValueError):
         can.Notifier(a.bus, [])
+
+
+def test_a_taken_channel_is_read_in_the_callers_thread_and_hands_back_what_it_left(pair):
+    """Cyclic phase: no Notifier, the frames reach the callbacks only through `read`, in the
+    caller's thread; after `release` the rest (and what follows) reaches them without it."""
+    a, b = pair
+    got = []
+    b.subscribe(0x181, lambda m: got.append((bytes(m.data), threading.current_thread())))
+    a.open(), b.open()
+    b.take()
+    assert b.notifier is None and can.Notifier.find_instances(b.bus) == ()
+    for i in range(3):
+        a.send(_frame(0x181, bytes([i])))
+    assert b.read(2.0) is not None and b.read(2.0) is not None
+    assert got == [(b"\x00", threading.current_thread()), (b"\x01", threading.current_thread())]
+    b.release()
+    a.send(_frame(0x181, b"\x03"))
+    deadline = threading.Event()
+    for _ in range(200):
+        if len(got) == 4:
+            break
+        deadline.wait(0.01)
+    assert [data for data, _ in got] == [b"\x00", b"\x01", b"\x02", b"\x03"]
 
 
 def test_a_failing_callback_is_counted_and_does_not_starve_the_others(pair):
@@ -71,11 +98,26 @@ def test_a_failing_callback_is_counted_and_does_not_starve_the_others(pair):
     b.check()  # callback bugs are counted, not bus failures
 
 
+def test_a_receive_error_in_the_callers_thread_is_a_typed_error(pair):
+    a, b = pair
+    a.open(), b.open()
+    b.take()
+
+    def broken(timeout=None):
+        raise can.CanOperationError("controller went bus-off")
+
+    b.bus.recv = broken
+    with pytest.raises(CanBusError, match="CAN channel b .*receive failed.*bus-off"):
+        b.read(0.1)
+
+
 def test_a_receive_error_is_kept_and_raised_by_check_while_frames_keep_flowing(pair):
     a, b = pair
     got = queue.Queue()
     b.subscribe(0x301, lambda m: got.put(m.arbitration_id))
     a.open(), b.open()
+    if b.synchronous:
+        pytest.skip("the rig bus has no receive thread (its errors are raised by read)")
     real_recv, failed = b.bus.recv, threading.Event()
 
     def recv_once_broken(timeout=None):

@@ -131,7 +131,7 @@ class Backend:
         autocollimator stream. Every device is tried; the first amplifier failure is raised."""
         try:
             if self.can is not None and self.can.amplifiers:
-                self.can.quick_stop()  # hands the buses back to a reader thread first (SDO)
+                self.can.quick_stop()
         finally:
             if self.instruments is not None:
                 self.instruments.safe()
@@ -140,7 +140,6 @@ class Backend:
         """Each amplifier's CiA 402 state at the end, by axis (read by SDO from the drives)."""
         if self.can is None:
             return {}
-        self.can.end_cycles()
         states = {}
         for amp in self.can.amplifiers:
             try:
