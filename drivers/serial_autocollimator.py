@@ -15,7 +15,9 @@ gone: a `DeviceError`) — reach the caller: the next public call raises it (`co
 `latest`, `mean`, `wait_for_count` and every command), and once the port is lost every command raises
 it again; the samples received before stay readable. The counter, not the host clock, is what the
 bench uses to pick a window of samples (`samples_since`, `wait_for_count`): the twin streams in
-virtual time.
+virtual time. `bytes_read` counts every byte taken from the port once its lines are handled;
+`wait_for_bytes(n)` lets an in-process lockstep bench wait until the reader has caught up with
+what its twin wrote (so a line counts in the cycle that produced it, however late the thread runs).
 """
 
 import logging
@@ -80,6 +82,7 @@ class AutocollimatorDriver:
         self._info = None
         self._bad_single = None  # a ProtocolViolation for an impossible single-shot reply
         self._count = 0
+        self.bytes_read = 0
         self.counters = {"lines": 0, "garbage": 0, "invalid": 0, "bad_readings": 0}
         self.streaming = False
         self.read_error = None  # the reader thread's last error (a DeviceError), also raised to the caller
@@ -169,6 +172,18 @@ class AutocollimatorDriver:
             if self._count < count:
                 self._raise_pending(command=True)
                 raise self._timeout(f"{self._count} of {count} readings")
+
+    def wait_for_bytes(self, n_bytes: int, timeout_s: float) -> None:
+        """Block until the reader has read and handled `n_bytes` bytes from the port in all
+        (DeviceTimeout otherwise; the lost port's DeviceError if it fails first)."""
+        with self._cond:
+            if self.bytes_read >= n_bytes:
+                return
+            self._cond.wait_for(lambda: self.bytes_read >= n_bytes or self._lost is not None, timeout_s)
+            if self.bytes_read < n_bytes:
+                self._raise_pending(command=True)
+                raise DeviceTimeout(f"autocollimator on {self.port}: {self.bytes_read} of the {n_bytes} bytes "
+                                    f"the twin wrote read within {timeout_s} s")
 
     def mean(self, window: int | Sequence[Sample]) -> MeanReading:
         """Mean of the valid readings among the last `window` samples (or of the samples given)."""
@@ -274,6 +289,9 @@ class AutocollimatorDriver:
                     with self._cond:
                         self.counters["garbage"] += 1
                 skipping = True
+            with self._cond:
+                self.bytes_read += len(data)
+                self._cond.notify_all()
 
     def _handle(self, raw: bytes, t_host_s: float) -> None:
         try:

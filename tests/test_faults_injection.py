@@ -202,27 +202,55 @@ def test_faults_list_names_every_fault_its_parameters_and_reaction(capsys, monke
     assert "delay_cycles=1" in text and "safe-stop" in text and "degrade" in text
 
 
+def _lockstep_outputs(out, record):
+    """What lockstep promises to repeat bit for bit: every variant's cycle CSV, its CAN log and its
+    autocollimator CSV without the host-time column `t_host_s`, the measurements, the frame counts."""
+    import csv
+
+    outputs = {"measurements": [v.get("measurements") for v in record["variants"]]}
+    for variant in record["variants"]:
+        outputs[variant["data"]] = (out / variant["data"]).read_bytes()
+        outputs[variant["can_log"]] = (out / variant["can_log"]).read_bytes()
+        outputs["counters " + variant["data"]] = variant["can_counters"]
+        if variant.get("autocollimator_data"):
+            with (out / variant["autocollimator_data"]).open() as f:
+                rows = list(csv.reader(f))
+            host = rows[0].index("t_host_s")
+            outputs[variant["autocollimator_data"]] = [r[:host] + r[host + 1:] for r in rows]
+    return outputs
+
+
 @pytest.mark.slow
-def test_lockstep_with_lost_frames_is_bit_identical_on_a_loaded_host(tmp_path):
-    """The in-process bench waits for exactly the frames the twins sent, never for a wall-clock
-    deadline: the same run with two busy processes beside it gives the same bytes (cycle CSV) and
-    the same frame accounting, lost frames included."""
+@pytest.mark.parametrize("protocol, fault", [
+    ([*PAPER, "--set", "protocols.paper-sim.duration_s=0.7",
+      "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.7]"],
+     "can-frame-loss:at_s=0.5,channel=sensors,rate=0.05,duration_s=0.15"),
+    ([*POINTING, "--controller", "smc-cmac", "--decoupling", "on",
+      "--set", "protocols.pointing-accuracy.settle_s=0.3"], None),
+], ids=["paper-sim-lost-frames", "pointing-accuracy"])
+def test_lockstep_is_bit_identical_on_a_loaded_host(tmp_path, protocol, fault):
+    """Lockstep reads no wall clock: the in-process rig answers each SYNC inside its send and the
+    autocollimator's lines count in the cycle that wrote them, so the same run with two busy
+    processes beside it gives the same bytes — cycle CSV, CAN log (stamped in bench time),
+    autocollimator readings (but their host receive time) — the same measurements and the same
+    frame accounting, lost frames included."""
     import subprocess
     import sys
 
-    short = [*PAPER, "--set", "protocols.paper-sim.duration_s=0.7", "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.7]"]
-    fault = "can-frame-loss:at_s=0.5,channel=sensors,rate=0.05,duration_s=0.15"
     outcomes = []
     for loaded in (False, True):
         busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2 if loaded else 0)]
         try:
-            _, variant, _ = run(tmp_path / str(loaded), short, fault, expect=0)
+            record, _, _ = run(tmp_path / str(loaded), protocol, *([fault] if fault else []), expect=0)
         finally:
             for proc in busy:
                 proc.kill()
                 proc.wait()
-        data = (tmp_path / str(loaded) / "run" / variant["data"]).read_bytes()
-        counters = {k: variant["can_counters"][k] for k in ("missed_cycles", "missed_frames", "stale_frames")}
-        outcomes.append((data, counters))
-    assert outcomes[0][1]["missed_frames"] > 0
-    assert outcomes[0] == outcomes[1]
+        outcomes.append(_lockstep_outputs(tmp_path / str(loaded) / "run", record))
+    if fault:
+        assert outcomes[0]["counters " + record["variants"][0]["data"]]["missed_frames"] > 0
+    else:
+        assert any(k.endswith("autocollimator.csv") and len(v) > 10 for k, v in outcomes[0].items())
+    assert outcomes[0].keys() == outcomes[1].keys()
+    for key in outcomes[0]:
+        assert outcomes[0][key] == outcomes[1][key], key

@@ -13,6 +13,13 @@ window: `dynamic_rms_arcsec`, `dynamic_peak_arcsec`). Per axis: RMS and peak of 
 errors (the paper's Figures 12–13), and RMS and peak of the dynamic residual — while the base turns,
 the coupling acts, so that is where decoupling shows; after settling only noise and the controller's
 static error remain. Limits from the profile.
+
+Which readings a window holds is chosen by the autocollimator's line counter read between cycles,
+never by host time. In lockstep in process every line counts in the cycle whose plant step wrote it
+(the session has the driver catch up with its twin each cycle), so the windows — and the results —
+are the same whatever the host load. On an external backend a line belongs to the cycle in which
+the driver had read it; a window then runs up to `SAMPLE_WAIT_CYCLES` more cycles for lines still
+on their way.
 """
 
 from __future__ import annotations
@@ -95,7 +102,7 @@ def _measure_step(loop, ac, axis, beta_deg, cfg, dt_s):
     samples = ac.samples_since(start_counter)
     extra = 0
     while len(samples) < expected and extra < SAMPLE_WAIT_CYCLES:
-        loop.run(1, REFS)  # lines from the instrument may trail the cycle that produced them
+        loop.run(1, REFS)  # external: lines read after the window's last cycle
         extra += 1
         samples = ac.samples_since(start_counter)
     samples = samples[:expected]

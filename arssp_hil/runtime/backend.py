@@ -112,6 +112,11 @@ class Backend:
         """The twins fault injection acts on: `can`, `turntable`, `autocollimator` (None: absent)."""
         return {"can": None, "turntable": None, "autocollimator": None}
 
+    @property
+    def autocollimator_twin(self):
+        """The autocollimator twin when it runs in this process (its `bytes_written`), else None."""
+        return None
+
     def _open_can(self, opts, can_log_path: Path, strict: bool, prescribed) -> None:
         csp_axes = tuple(AXES[j] for j in sorted(prescribed or {}))
         lockstep = opts.pacing == "lockstep"
@@ -188,6 +193,10 @@ class _InProcess(Backend):
     @property
     def fault_targets(self) -> dict:
         return self.sim.fault_targets if self.sim is not None else super().fault_targets
+
+    @property
+    def autocollimator_twin(self):
+        return self.sim.autocollimator if self.sim is not None else None
 
     def _open_bench(self, opts, can: bool, prescribed, instruments: bool) -> None:
         from arssp_hil.sim.bench import VirtualBench

@@ -1,6 +1,7 @@
 """The SYNC-driven control cycle (SPEC §5), one code path for every backend and pacing.
 
-Each cycle: pace → SYNC → read the cycle's frames (with a deadline) → supervisor → state estimate →
+Each cycle: pace → SYNC → read the cycle's frames (with a deadline) → `after_io` hooks (in-process
+lockstep: the serial drivers catch up with their twins) → supervisor → state estimate →
 references → control law → supervisor on the command → RPDOs out (voltages, and for prescribed axes
 the reference for the end of the coming period) → one recorded row.
 """
@@ -31,6 +32,7 @@ class ControlLoop:
         self.last_estimate = None
         self.base_angles_rad = None  # the base attitude when known (turntable), for the estimator
         self.hooks = []  # callables hook(loop) run between cycles: fault injection, device polls
+        self.after_io = []  # callables hook(loop) run once the cycle's frames are in (serial settling)
 
     @property
     def t_s(self) -> float:
@@ -51,6 +53,8 @@ class ControlLoop:
         self.cycle += 1
         t = self.t_s
         sample = self.io.collect(self.cycle)
+        for hook in self.after_io:
+            hook(self)
         self.supervisor.check_sample(t, sample.encoder_rad, sample.missing)
         est = self.estimator.step(sample.encoder_rad, sample.gyro_rad_s, self.base_angles_rad)
         r = evaluate(refs, t)

@@ -30,6 +30,7 @@ class VariantSession:
     """Everything one variant of a protocol runs on; `loop` is ready inside the `with` block."""
 
     INSTRUMENT_POLL_CYCLES = 50  # every 50 ms of bench time: interlock read, autocollimator lines to disk
+    SERIAL_CATCH_UP_S = 30.0  # in-process lockstep: the most the reader thread may lag its twin (a stall)
 
     def __init__(self, opts, variant, result: dict, stop, *, controlled=(True, True, True),
                  measure: str = "axis", instruments: bool = False, prescribed=None):
@@ -91,6 +92,11 @@ class VariantSession:
                     self.ac_recorder.poll(loop.t_s)
                     loop.supervisor.check_interlock(loop.t_s, inst.turntable.interlock_state() == "closed")
             self.loop.hooks.append(poll_instruments)
+            twin = self.backend.autocollimator_twin
+            if twin is not None and self.opts.pacing == "lockstep":
+                # each line counts in the cycle whose plant step wrote it, not when the reader saw it
+                self.loop.after_io.append(lambda loop: inst.autocollimator.wait_for_bytes(
+                    twin.bytes_written, self.SERIAL_CATCH_UP_S))
 
     def __exit__(self, exc_type, exc, tb):
         self._close(exc)

@@ -8,6 +8,8 @@ the info command are answered at once by the service thread, from the last sampl
 reading shows for a true tilt (noise, systematic error, resolution, ranges) is in
 `serial_autocollimator_optics`. `set_signal(False)` models a lost beam (readings flagged 'no signal');
 `send_garbage(count, n_bytes)` puts `count` lines of high-bit noise on the line (fault injection).
+`bytes_written` counts every byte the twin put on the line: an in-process lockstep bench waits
+until its driver has read that many, so each line is counted in the cycle that produced it.
 Noise comes from a numpy Generator seeded by `seed`, with separate streams for the continuous and the
 single-shot readings, so commands interleaved with the stream do not change the stream's numbers.
 """
@@ -49,6 +51,11 @@ class AutocollimatorTwin:
         self._pty = PtyDevice("autocollimator", baudrate, framing or self.format.framing,
                               self.format.max_line_bytes, self._on_line)
         self.slave_path = self._pty.slave_path
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes put on the line so far (lines, replies, garbage; what the port dropped excepted)."""
+        return self._pty.bytes_out
 
     @property
     def streaming(self) -> bool:

@@ -65,6 +65,7 @@ class PtyDevice:
         self._max_line_bytes = max_line_bytes
         self.garbled_bytes_in = 0
         self.dropped_bytes_out = 0
+        self.bytes_out = 0  # bytes accepted for the port (what a reader will get, garbled or not)
         self.overlong_lines = 0
         self._master, self._slave = os.openpty()
         self.slave_path = os.ttyname(self._slave)
@@ -99,6 +100,7 @@ class PtyDevice:
             if len(data) > room:
                 self.dropped_bytes_out += len(data)
                 return
+            self.bytes_out += len(data)
             self._out += data
             self._flush_locked()
         if self._out:
