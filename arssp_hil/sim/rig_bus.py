@@ -72,10 +72,16 @@ class RigBus(can.BusABC):
             self._ready.notify()
 
     def _recv_internal(self, timeout: float | None):
+        """The oldest queued frame that passes the filters (filtered here: a `recv(0)` must not
+        stop at a frame the filters drop while a matching one waits behind it)."""
         with self._ready:
             if not self._queue and timeout != 0:
                 self._ready.wait_for(lambda: self._queue or self._is_shutdown, timeout)
-            return (self._queue.popleft() if self._queue else None), False
+            while self._queue:
+                frame = self._queue.popleft()
+                if self._matches_filters(frame):
+                    return frame, True
+            return None, True
 
     def shutdown(self) -> None:
         if self._is_shutdown:
