@@ -10,7 +10,7 @@ synchronous position (8, target position + velocity offset in µrad and µrad/s,
 the PDO: the state machine is driven by SDO).
 
 EMCY frames become typed `AmplifierFault`s (by error code, with the node ID) appended to `faults`
-in the receive thread; the caller decides when to raise them (`BenchCan.collect` does).
+by whichever thread reads the bus; the caller decides when to raise them (`BenchCan.collect` does).
 An amplifier that does not boot or answer SDO raises `DeviceTimeout` naming its node ID within
 `BOOT_TIMEOUT_S` / `SDO_TIMEOUT_S`; an SDO abort or a mapping that reads back other than written
 raises `DeviceError` naming node and object; state changes are confirmed by reading the statusword

@@ -223,7 +223,7 @@ class CanChannel:
         return msg
 
     def subscribe(self, arbitration_id: int, callback: FrameCallback) -> None:
-        """Call `callback(msg)` (in the receive thread) for every frame with this ID."""
+        """Call `callback(msg)` (in whichever thread reads the bus) for every frame with this ID."""
         self._routes.setdefault(arbitration_id, []).append(callback)
 
     def on_unrouted(self, callback: FrameCallback) -> None:

@@ -1,7 +1,7 @@
 """Gyro/encoder boards on the sensors channel, frames from `sensor_boards.dbc` (decoded with cantools).
 
 Board `b` answers every SYNC with frame 0x100 + b (8 bytes): encoder angle, gyro rate, the SYNC
-counter it answers, status bits. Bad frames are counted, never raised in the receive thread: a wrong
+counter it answers, status bits. Bad frames are counted, never raised where they are read: a wrong
 length or an unknown ID becomes a `ProtocolViolation` kept in `violations`; a counter that is not the
 previous one + 1 (1..240 wrapping) counts as a counter jump and flags the sample.
 """
@@ -64,8 +64,9 @@ def load_board_messages(board_ids: dict[str, int]) -> dict[int, tuple[str, canto
 class SensorBoardDriver:
     """Decodes the three boards' frames on `channel` and hands each `BoardSample` to `on_sample`.
 
-    `on_sample(axis_index, sample)` runs in the channel's receive thread. `foreign(can_id)` says
-    which other IDs belong on the channel (SYNC; on a shared channel the CANopen traffic too).
+    `on_sample(axis_index, sample)` runs in the thread that reads the channel (the loop's in the
+    cyclic phase). `foreign(can_id)` says which other IDs belong on the channel (SYNC; on a shared
+    channel the CANopen traffic too).
     Counters: `frames`, `violation_count`, `counter_jumps`; `violations` keeps the latest 100.
     """
 

@@ -6,8 +6,8 @@ services with their own timeouts and are left alone, so the bench's quick stop o
 not itself a victim of the injected loss (except on bus-off, which silences the devices entirely).
 
 Every fault is a window of rig cycles [start, end), armed from the bench's thread between cycles
-and evaluated in the channel's receive thread by SYNC count, so when it starts does not depend on
-thread timing. Loss draws from a numpy generator seeded from (run seed, channel), only while a loss
+and evaluated where the twins handle the SYNC (inside the bench's send on the rig bus, a receive
+thread elsewhere) by SYNC count, so when it starts does not depend on thread timing. Loss draws from a numpy generator seeded from (run seed, channel), only while a loss
 window is open: a run with the same seed and schedule drops the same frames. Each window counts
 what it did in its `stats` dict (the fault's entry in the record).
 """
