@@ -128,6 +128,8 @@ class CanChannel:
     """
 
     NOTIFIER_TIMEOUT_S = 0.05  # receive-thread poll: bounds how long close() waits for the thread
+    HANDOVER_TIMEOUT_S = 30.0  # take(): the most to wait for the reader thread to finish its last
+    # frame (normally one poll; a starved host, e.g. the emulated VM, can stall for seconds)
 
     def __init__(self, name: str, interface: str, channel: str, bitrate: int, *,
                  recorder: CanRecorder | None = None, **bus_kwargs):
@@ -192,7 +194,10 @@ class CanChannel:
         if self.taken or self.bus is None:
             return
         if self.notifier is not None:
-            self.notifier.stop(timeout=5 * self.NOTIFIER_TIMEOUT_S + 1.0)
+            self.notifier.stop(timeout=self.HANDOVER_TIMEOUT_S)
+            if any(t.is_alive() for t in self.notifier._readers if isinstance(t, threading.Thread)):
+                raise CanBusError(f"CAN channel {self.name} ({self.channel}): the receive thread did not "
+                                  f"stop within {self.HANDOVER_TIMEOUT_S} s; the bus cannot be handed over")
             self.check()
             self.notifier = None
         elif self.synchronous:
