@@ -15,8 +15,8 @@ An amplifier that does not boot or answer SDO raises `DeviceTimeout` naming its 
 `BOOT_TIMEOUT_S` / `SDO_TIMEOUT_S`; an SDO abort or a mapping that reads back other than written
 raises `DeviceError` naming node and object; state changes are confirmed by reading the statusword
 back within `STATE_TIMEOUT_S`. The timeouts are class constants, overridable per instance.
-SDO, NMT and boot are acyclic traffic: each first hands the channel back to its reader thread
-(`CanChannel.release`), since in the cyclic phase the control loop reads the bus only in `collect`.
+SDO, NMT and boot are acyclic traffic: canopen's every send first hands the channel back to its
+reader (`CanopenNetwork`), since in the cyclic phase the control loop reads the bus only in `collect`.
 """
 
 import functools
@@ -132,7 +132,6 @@ class AmplifierDriver:
 
     # --- SDO helpers --------------------------------------------------------------------------
     def _sdo(self, index: int, subindex: int | None = None, value=None):
-        self.channel.release()
         self.node.sdo.RESPONSE_TIMEOUT = self.SDO_TIMEOUT_S
         var = self.node.sdo[index] if subindex is None else self.node.sdo[index][subindex]
         where = f"0x{index:04X}" + ("" if subindex is None else f":{subindex}")
@@ -162,7 +161,6 @@ class AmplifierDriver:
     def boot(self) -> None:
         """NMT reset communication, then wait for the boot-up message (`BOOT_TIMEOUT_S`)."""
         self._booted.clear()
-        self.channel.release()
         self.node.nmt.send_command(NMT_RESET_COMMUNICATION)
         if not self._booted.wait(self.BOOT_TIMEOUT_S):
             raise DeviceTimeout(f"amplifier node {self.node_id} ({self.axis}): no boot-up message "
@@ -224,7 +222,6 @@ class AmplifierDriver:
 
     def nmt(self, command: int) -> None:
         """Send an NMT command to this node (`NMT_START`, `NMT_PRE_OPERATIONAL`, ...)."""
-        self.channel.release()
         self.node.nmt.send_command(command)
 
     def _command(self, controlword: int, target: str) -> None:

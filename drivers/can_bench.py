@@ -11,9 +11,9 @@ canopen's blocking SDO client. The first `sync()` takes both channels: from then
 thread is the only reader — `collect` reads each bus itself (`CanChannel.read`), the cycle's frames
 decoded by their routes and every other frame (EMCY, heartbeat, SDO, NMT) handed to the same
 handlers (canopen's `Network.notify`) the reader thread uses, then whatever else is already queued
-(nothing waits for the next cycle's read). Any SDO, NMT or boot of an `AmplifierDriver` (quick
-stop, disable, state on the way out, or a diagnostic read between cycles) first hands its channel
-back to a reader (`CanChannel.release`); the next `sync()` takes it again.
+(nothing waits for the next cycle's read). Anything canopen sends — the drivers' SDO, NMT and boot
+(quick stop, disable, state on the way out, a diagnostic read between cycles), or a script's own
+SDO — first hands the channel back to a reader (`CanopenNetwork`); the next `sync()` takes it again.
 
 Modes per axis: the axes named in `csp_axes` run cyclic synchronous position (their RPDO carries
 the target for the end of the coming period), the others the profile's `devices.amplifiers.mode`:

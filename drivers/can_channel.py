@@ -291,7 +291,12 @@ class CanChannel:
 
 
 class CanopenNetwork(canopen.Network):
-    """A `canopen.Network` riding on a `CanChannel`: no Notifier of its own, sends via the channel."""
+    """A `canopen.Network` riding on a `CanChannel`: no Notifier of its own, sends via the channel.
+
+    Everything canopen sends is acyclic (SDO requests, NMT; the bench sends SYNC and PDOs on the
+    channel itself), and its SDO client then blocks for an answer: so each send first hands the
+    channel back to a reader (`release`), whoever calls canopen (a driver or a script between
+    cycles). The next SYNC takes the channel again."""
 
     def __init__(self, channel: CanChannel):
         if channel.bus is None:
@@ -301,6 +306,7 @@ class CanopenNetwork(canopen.Network):
         channel.add_listener(self.listeners[0])
 
     def send_message(self, can_id: int, data, remote: bool = False) -> None:
+        self.channel.release()
         self.channel.send(can.Message(arbitration_id=can_id, data=bytes(data or b""),
                                       is_extended_id=can_id > 0x7FF, is_remote_frame=remote))
 
