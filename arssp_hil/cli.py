@@ -59,6 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--fault", dest="faults", action="append", default=[], metavar="NAME:KEY=VALUE,...",
                      help="inject a fault into the virtual bench, e.g. board-mute:at_s=0.8,axis=pitch")
     run.add_argument("--quiet", action="store_true", help="print only the verdict")
+    run.add_argument("--can-log", choices=("candump", "blf", "asc", "none"), default="candump",
+                     help="the CAN log's format (default candump; blf for Vector tools; none: no log)")
     run.add_argument("--dut", default=None, metavar="SERIAL", help="the device under test (serial number)")
     run.add_argument("--operator", default=None, metavar="NAME", help="who runs the test (default: login name)")
     run.add_argument("--require-calibration", action="store_true",
@@ -138,8 +140,8 @@ def cmd_run(args) -> int:
         indexer.try_open(out.parent)
         opts = RunOptions(protocol=args.protocol, profile=profile, out_dir=out, controller=args.controller,
                           decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,
-                          faults=faults, rt_priority=args.rt_priority, cpu=args.cpu, dut=dut,
-                          operator=operator)
+                          faults=faults, rt_priority=args.rt_priority, cpu=args.cpu, can_log=args.can_log,
+                          dut=dut, operator=operator)
         progress = make_progress(args.quiet)
         ensure_compiled(progress.line)
         try:

@@ -87,7 +87,8 @@ class BenchCan:
 
     BENCH_NODE_ID = 0x7F
 
-    def __init__(self, data: dict, *, log_path=None, csp_axes=(), bench_time_log: bool = False):
+    def __init__(self, data: dict, *, log_path=None, log_format: str = "candump", csp_axes=(),
+                 bench_time_log: bool = False):
         unknown = sorted(set(csp_axes) - set(AXES))
         if unknown:
             raise UsageError(f"BenchCan csp_axes: unknown axes {unknown}; known: {', '.join(AXES)}")
@@ -107,6 +108,7 @@ class BenchCan:
         self._heartbeat_cycles = max(1, round(float(self._amp_cfg["bench_heartbeat_ms"]) * 1e-3
                                               / self.dt_s))
         self.log_path = log_path
+        self.log_format = log_format
         self.bench_time_log = bench_time_log
         self.recorder: CanRecorder | None = None
         self.actuators: CanChannel | None = None
@@ -127,7 +129,7 @@ class BenchCan:
         """Open both channels (one if the profile puts both roles on one bus) and the drivers."""
         if self.log_path is not None:
             self.recorder = CanRecorder(self.log_path, clock=(lambda: self.cycle * self.dt_s)
-                                        if self.bench_time_log else None)
+                                        if self.bench_time_log else None, fmt=self.log_format)
         act, sen = self._can_cfg["actuators"], self._can_cfg["sensors"]
         shared = (act["interface"], str(act["channel"])) == (sen["interface"], str(sen["channel"]))
         self.actuators = CanChannel("actuators+sensors" if shared else "actuators", act["interface"],

@@ -39,8 +39,13 @@ log = logging.getLogger(__name__)
 FrameCallback = Callable[[can.Message], None]
 
 
+LOG_FORMATS = {"candump": (".log", can.CanutilsLogWriter), "blf": (".blf", can.BLFWriter),
+               "asc": (".asc", can.ASCWriter)}  # --can-log: suffix and python-can writer
+
+
 class CanRecorder:
-    """The run's CAN log in candump format (`can.log`, readable by `can.LogReader`), both directions.
+    """The run's CAN log through a python-can writer (`fmt`: candump, blf or asc — `LOG_FORMATS`; each
+    readable by `can.LogReader`), both directions.
 
     Shared by the channels of a run; thread-safe. Received frames are marked R, sent frames T. A write
     the disk refuses (from whichever thread) stops the log and is kept in `error` (an OSError) for the
@@ -49,10 +54,10 @@ class CanRecorder:
     bytes for the same run.
     """
 
-    def __init__(self, path: str | Path, clock: Callable[[], float] | None = None):
+    def __init__(self, path: str | Path, clock: Callable[[], float] | None = None, fmt: str = "candump"):
         self.path = Path(path)
         self.clock = clock
-        self._writer = can.CanutilsLogWriter(self.path)
+        self._writer = LOG_FORMATS[fmt][1](self.path)
         self._lock = threading.Lock()
         self.frames = 0
         self.error: OSError | None = None

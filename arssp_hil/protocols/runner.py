@@ -46,6 +46,7 @@ class RunOptions:
     cpu: int | None = None  # CPU to pin the control loop to, realtime pacing
     dut: str | None = None  # the device under test: the platform's serial number
     operator: str | None = None
+    can_log: str = "candump"  # the CAN log's format: candump | blf | asc | none (drivers/can_channel.py)
 
 
 @dataclass

@@ -44,6 +44,7 @@ import numpy as np
 from arssp_hil import AXES
 from arssp_hil.drivers import can_cia402 as cia402
 from arssp_hil.drivers.can_bench import BenchCan
+from arssp_hil.drivers.can_channel import LOG_FORMATS
 from arssp_hil.errors import BenchError, DeviceTimeout, storage_error
 from arssp_hil.runtime.bare_io import BareIO
 from arssp_hil.runtime.instruments import Instruments
@@ -117,12 +118,12 @@ class Backend:
         """The autocollimator twin when it runs in this process (its `bytes_written`), else None."""
         return None
 
-    def _open_can(self, opts, can_log_path: Path, strict: bool, prescribed) -> None:
+    def _open_can(self, opts, can_log_path: Path | None, strict: bool, prescribed) -> None:
         csp_axes = tuple(AXES[j] for j in sorted(prescribed or {}))
         lockstep = opts.pacing == "lockstep"
-        self.can = BenchCan(opts.profile.data, log_path=can_log_path, csp_axes=csp_axes,
-                            bench_time_log=lockstep).open()
-        self.can_log_name = can_log_path.name
+        self.can = BenchCan(opts.profile.data, log_path=can_log_path, log_format=opts.can_log,
+                            csp_axes=csp_axes, bench_time_log=lockstep).open()
+        self.can_log_name = can_log_path.name if can_log_path is not None else None
         self.can.start()
         self.io = CanIO(self.can, self._lockstep_frame_timeout() if lockstep else None,
                         strict=strict and lockstep)
@@ -247,7 +248,7 @@ class VirtualBackend(_InProcess):
 
     kind = "virtual"
 
-    def __init__(self, opts, can_log_path: Path, *, prescribed=None, instruments=False):
+    def __init__(self, opts, can_log_path: Path | None, *, prescribed=None, instruments=False):
         super().__init__()
         try:
             self._open_bench(opts, can=True, prescribed=None, instruments=instruments)
@@ -272,7 +273,7 @@ class ExternalBackend(Backend):
     kind = "external"
     FRAME_TIMEOUT_S = 10.0  # lockstep: a served device under emulation may take seconds; then exit 3
 
-    def __init__(self, opts, can_log_path: Path, *, prescribed=None, instruments=False):
+    def __init__(self, opts, can_log_path: Path | None, *, prescribed=None, instruments=False):
         super().__init__()
         data = opts.profile.data
         ports = require_present(data, serial=instruments)
@@ -299,6 +300,7 @@ def open_backend(opts, variant_slug: str, *, prescribed=None, instruments: bool 
     kind = backend_kind(opts)
     if kind == "bare":
         return BareBackend(opts, prescribed=prescribed, instruments=instruments)
-    log_path = Path(opts.out_dir) / f"can-{variant_slug}.log"
+    log_path = (Path(opts.out_dir) / f"can-{variant_slug}{LOG_FORMATS[opts.can_log][0]}"
+                if opts.can_log != "none" else None)
     cls = VirtualBackend if kind == "virtual" else ExternalBackend
     return cls(opts, log_path, prescribed=prescribed, instruments=instruments)
