@@ -21,7 +21,7 @@ from arssp_hil.control.knowledge import controller_knowledge
 from arssp_hil.errors import BenchError, StorageError, UsageError
 from arssp_hil.profile import CONTROLLER_NAMES, PROTOCOL_NAMES, Profile
 from arssp_hil.runtime.calibration import calibration_states, warning
-from arssp_hil.runtime.provenance import PROFILE_FILE, software, write_resolved_profile
+from arssp_hil.runtime.provenance import PROFILE_FILE, resolved_profile, software, write_resolved_profile
 from arssp_hil.runtime.record import (Fault, LoopStats, RunRecord, Station, VariantRecord, utc_now,
                                       write_record)
 
@@ -150,6 +150,7 @@ def run(opts: RunOptions, progress) -> RunRecord:
     knowledge = controller_knowledge(opts.profile.data)
     station = opts.profile.data.get("station")
     calibration = calibration_states(opts.profile.data)
+    profile_yaml, profile_sha256 = resolved_profile(opts.profile.data)
     record = RunRecord(
         protocol=opts.protocol, profile=opts.profile.name, profile_source=opts.profile.source,
         controller=", ".join(dict.fromkeys(v.controller for v in variants)), decoupling=mode,
@@ -157,11 +158,12 @@ def run(opts: RunOptions, progress) -> RunRecord:
         controller_model=knowledge, seed=opts.seed, started=utc_now(), exit_code=3,
         dut=opts.dut, operator=opts.operator, station=Station(**station) if station else None,
         software=software(), profile_file=PROFILE_FILE,
-        profile_sha256=write_resolved_profile(opts.out_dir, opts.profile.data), calibration=calibration,
+        profile_sha256=profile_sha256, calibration=calibration,
         notes=[warning(state) for state in calibration if state.expired])
     if hasattr(module, "record_facts"):
         module.record_facts(opts, record)
     write_record(opts.out_dir, record)
+    write_resolved_profile(opts.out_dir, profile_yaml)  # after the record, which a refusing disk fails first
     lost = None
     with StopRequest(lambda: write_record(opts.out_dir, record)) as stop:
         try:

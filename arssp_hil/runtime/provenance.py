@@ -3,7 +3,7 @@
 - `software()`: this package's version, and in a git checkout its commit and whether the tree had
   uncommitted changes (`dirty`); Python's version and the versions of the libraries a result depends
   on. A non-editable install has no checkout: `git` is None.
-- `write_resolved_profile()`: the profile exactly as the run used it — every `extends` merged and
+- `resolved_profile()` / `write_resolved_profile()`: the profile exactly as the run used it — every `extends` merged and
   every `--set` applied — as `RUN_DIR/profile.yaml`, loadable with `--profile RUN_DIR/profile.yaml`
   to run it again, and the sha256 of that file for the record.
 - `check_label()`: `--dut` and `--operator` are free text, but one printable line of at most 64
@@ -56,19 +56,23 @@ def _git(folder: Path) -> GitCommit | None:
         return None
 
 
-def write_resolved_profile(out_dir: Path, data: dict) -> str:
-    """Write the run's resolved profile to `out_dir/profile.yaml`; returns the file's sha256 (hex)."""
+def resolved_profile(data: dict) -> tuple[bytes, str]:
+    """The run's resolved profile as the bytes of `profile.yaml`, and their sha256 (hex)."""
     tree = {key: value for key, value in data.items() if key != "extends"}  # already merged in
     text = ("# The profile of this run, fully resolved (extends merged, every --set applied).\n"
             "# Run it again with: arssp-hil run PROTOCOL --profile THIS_FILE\n"
             + yaml.safe_dump(tree, sort_keys=False, allow_unicode=True))
     raw = text.encode()
+    return raw, hashlib.sha256(raw).hexdigest()
+
+
+def write_resolved_profile(out_dir: Path, raw: bytes) -> None:
+    """Write `resolved_profile`'s bytes to `out_dir/profile.yaml` (StorageError naming it if refused)."""
     path = Path(out_dir) / PROFILE_FILE
     try:
         path.write_bytes(raw)
     except OSError as exc:
         raise storage_error(path, exc, "cannot write the resolved profile") from None
-    return hashlib.sha256(raw).hexdigest()
 
 
 def check_label(flag: str, value: str | None) -> str | None:
