@@ -27,7 +27,7 @@ from arssp_hil.errors import ProfileError
 from arssp_hil.protocols import catalog
 
 DEFAULT_PROFILE = "sim"
-PROTOCOL_NAMES = ("paper-sim", "pointing-accuracy", "tracking")
+PROTOCOL_NAMES = ("paper-sim", "pointing-accuracy", "tracking", "identify")
 _FLOAT = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)[eE][+-]?\d+")  # exponent forms YAML 1.1 leaves as strings
 
 
@@ -290,6 +290,14 @@ SCHEMA = {
             "turntable_excitation": {"amplitude_deg": Num(low=0), "frequency_hz": Num(positive=True)},
             "settling_band_pct": Num(positive=True), "limits": _LIMITS,
         },
+        "identify": {
+            "axes": ListOf(Str(AXES), nonempty=True), "amplitude_fraction": Num(positive=True, high=0.9),
+            "voltage_fraction": Num(positive=True, high=0.49), "multisine_s": Num(low=0.5, high=MAX_DURATION_S / 10),
+            "validation_s": Num(low=0.5, high=MAX_DURATION_S / 10), "multisine_hz": Vec(2, Num(positive=True), ordered=True),
+            "pass_rates_deg_s": Vec(0, Num(positive=True)), "pass_amplitude_deg": Num(positive=True),
+            "bandwidth_hz": Num(positive=True, high=100.0), "abort_error_deg": Num(positive=True),
+            "torque_constant": Str(("k_e", "prior")), "limits": _LIMITS,
+        },
     },
     "imaging": Opt({"focal_length_m": Num(positive=True), "pixel_pitch_m": Num(positive=True),
                     "exposure_s": Num(positive=True), "edge_threshold": Opt(Num(positive=True))}),
@@ -416,11 +424,11 @@ def _check_consistency(tree, problems):
     if paper["coupling_window_s"][1] > paper["duration_s"]:
         problems.append(f"protocols.paper-sim.duration_s: shorter than the coupling window "
                         f"{paper['coupling_window_s']} it measures, got {paper['duration_s']}")
-    for protocol in ("pointing-accuracy", "tracking"):
+    for protocol in ("pointing-accuracy", "tracking", "identify"):
         for key in tree["protocols"][protocol]["limits"]:
             if not catalog.declared(protocol, key):
                 problems.append(f"protocols.{protocol}.limits.{key}: {protocol} measures no such quantity; "
-                                f"it measures {catalog.names(protocol)} (axis: pitch or roll)")
+                                f"it measures {catalog.names(protocol)} (axis: {' or '.join(catalog.axes(protocol))})")
     for name in ("cmac-pid", "smc-cmac"):
         cmac = tree["controllers"][name]["cmac"]
         if cmac["generalization"] > cmac["levels"]:

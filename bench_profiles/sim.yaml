@@ -141,6 +141,25 @@ protocols:
       roll_settling_time_s: [0.0, 0.5]
       roll_steady_state_error_deg: [0.0, 0.01]
       roll_coupling_rms_deg: [0.0, 0.001]
+  identify:                      # system identification (docs/identify.md); writes RUN_DIR/model.yaml
+    axes: [roll, pitch, azimuth] # excited one at a time, the others held at 0, the turntable still
+    amplitude_fraction: 0.4      # multisine peak angle, of the nearer angle limit
+    voltage_fraction: 0.45       # command clip, of the voltage limit (below the supervisor's 0.5 stuck check)
+    multisine_s: 2.5             # fitted (inertia, viscous, electrical)
+    validation_s: 1.0            # another multisine, never fitted: the report's validation segment
+    multisine_hz: [0.4, 8.0]
+    pass_rates_deg_s: [6.0, 24.0]  # constant-rate passes, both directions (friction)
+    pass_amplitude_deg: 5.0      # passes between ±this (at most amplitude_fraction of the limit)
+    bandwidth_hz: 10.0           # the excitation loop's PD
+    abort_error_deg: 2.0         # tracking error beyond which an axis is abandoned (0 V)
+    torque_constant: k_e         # k_e: n·k_t = identified n·k_e (k_t = k_e in SI, BLDC) | prior: the model's n·k_t
+    limits:
+      roll_torque_validation_rms_pct: [0.0, 20.0]
+      pitch_torque_validation_rms_pct: [0.0, 20.0]
+      azimuth_torque_validation_rms_pct: [0.0, 20.0]
+      roll_voltage_validation_rms_pct: [0.0, 5.0]
+      pitch_voltage_validation_rms_pct: [0.0, 5.0]
+      azimuth_voltage_validation_rms_pct: [0.0, 5.0]
 
 imaging:                       # the aerial camera, for `arssp-hil sharpness --from-run`
   focal_length_m: 0.1

@@ -18,14 +18,24 @@ MEASUREMENTS = {
     "tracking": (("{axis}_tracking_rms_deg", "deg"), ("{axis}_tracking_peak_deg", "deg"),
                  ("{axis}_overshoot_pct", "%"), ("{axis}_settling_time_s", "s"),
                  ("{axis}_steady_state_error_deg", "deg"), ("{axis}_coupling_rms_deg", "deg")),
+    "identify": (("{axis}_inertia_kg_m2", "kg·m²"), ("{axis}_n_k_t_Nm_A", "N·m/A"), ("{axis}_n_k_e_V_s_rad", "V·s/rad"),
+                 ("{axis}_R_ohm", "Ω"), ("{axis}_viscous_Nm_s_rad", "N·m·s/rad"), ("{axis}_coulomb_Nm", "N·m"),
+                 ("{axis}_breakaway_Nm", "N·m"), ("{axis}_torque_fit_rms_pct", "%"),
+                 ("{axis}_torque_validation_rms_pct", "%"), ("{axis}_voltage_validation_rms_pct", "%")),
 }
 AXES_MEASURED = ("pitch", "roll")  # the axes a per-axis measurement can name
+PROTOCOL_AXES = {"identify": ("roll", "pitch", "azimuth")}  # protocols measuring other axes than those
+
+
+def axes(protocol: str) -> tuple:
+    """The axes `protocol`'s per-axis measurements can name."""
+    return PROTOCOL_AXES.get(protocol, AXES_MEASURED)
 
 
 def declared(protocol: str, name: str) -> bool:
     """Whether `protocol` declares a measurement called `name`."""
-    axes = "|".join(AXES_MEASURED)
-    return any(re.fullmatch(re.escape(pattern).replace(re.escape("{axis}"), f"(?:{axes})"), name)
+    axes_re = "|".join(axes(protocol))
+    return any(re.fullmatch(re.escape(pattern).replace(re.escape("{axis}"), f"(?:{axes_re})"), name)
                for pattern, _ in MEASUREMENTS.get(protocol, ()))
 
 

@@ -22,7 +22,8 @@ from arssp_hil.errors import BenchError, StorageError, UsageError
 from arssp_hil.profile import CONTROLLER_NAMES, PROTOCOL_NAMES, Profile
 from arssp_hil.runtime.record import utc_now, write_record
 
-PROTOCOL_MODULES = {"paper-sim": "paper_sim", "pointing-accuracy": "pointing", "tracking": "tracking"}
+PROTOCOL_MODULES = {"paper-sim": "paper_sim", "pointing-accuracy": "pointing", "tracking": "tracking",
+                    "identify": "identify"}
 PAPER_VARIANTS = (("cmac-pid", False), ("cmac-pid", True), ("smc-cmac", True))
 
 
@@ -140,7 +141,7 @@ def run(opts: RunOptions, progress) -> dict:
     record itself cannot be written at the end, StorageError (exit 3) naming it is raised once the
     motors are stopped."""
     module = protocol_module(opts.protocol)
-    mode, variants = plan_variants(opts)
+    mode, variants = (module.plan_variants if hasattr(module, "plan_variants") else plan_variants)(opts)
     backend = "bare" if opts.bare else opts.profile.data["backend"]
     knowledge = controller_knowledge(opts.profile.data)
     record = {

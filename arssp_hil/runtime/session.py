@@ -32,7 +32,7 @@ class VariantSession:
     INSTRUMENT_POLL_CYCLES = 50  # every 50 ms of bench time: interlock read, autocollimator lines to disk
 
     def __init__(self, opts, variant, result: dict, stop, *, controlled=(True, True, True),
-                 measure: str = "axis", instruments: bool = False, prescribed=None):
+                 measure: str = "axis", instruments: bool = False, prescribed=None, law=None):
         self.opts = opts
         self.variant = variant
         self.result = result
@@ -41,6 +41,7 @@ class VariantSession:
         self.measure = measure
         self.want_instruments = instruments
         self.prescribed = prescribed
+        self.law = law  # a protocol's own law (identify's excitation) instead of the variant's controller
         self.instruments = None
         self.injector = None
         self.ac_recorder = None
@@ -57,8 +58,8 @@ class VariantSession:
                                         instruments=self.want_instruments)
             self.instruments = self.backend.instruments
             self.result["can_log"] = self.backend.can_log_name  # on disk from now, even if the run is killed
-            law = build_control_law(data, self.variant.controller, self.variant.decoupling,
-                                    controlled=self.controlled, measure=self.measure)
+            law = self.law or build_control_law(data, self.variant.controller, self.variant.decoupling,
+                                                controlled=self.controlled, measure=self.measure)
             supervisor = Supervisor(data)
             self.stop.attach(supervisor)
             pacer = make_pacer(self.opts.pacing, dt_s, self.opts.rt_priority, self.opts.cpu)
