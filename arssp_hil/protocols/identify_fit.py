@@ -7,7 +7,10 @@ are central differences of the encoder.
 - Electrical, every fit row of the axis: u[k−1] = R i[k] + (n k_e) θ'[k] + u_0 (least squares).
 - Torque scale: n k_t = n k_e (`torque_constant: k_e`, a BLDC's k_t = k_e in SI) or the prior's n k_t
   (`prior`); J, the viscous term and friction are identified *in amperes* and share that scale.
-- Mechanical: i = (J θ'' + D θ' + F_c sgn θ' + τ_0)/(n k_t), D = b_m + k_v the total viscous term,
+- Mechanical: ī = (J θ'' + D θ' + F_c sgn θ' + τ_0)/(n k_t), D = b_m + k_v the total viscous term,
+  ī the current the central second difference at t_k integrates (`AxisData.mean_current`: the end
+  sample i[k] alone leads θ'' by half a period, which reads as a viscous term J ω² dt/2 — measured:
+  D twice the plant's on sim — and the static law's change within a period biases J by n² k_t k_e dt/2R),
   over the multisine and the passes where |θ'| > `V_MIN_RAD_S`, every column through the same
   zero-phase low-pass (`lowpass`, `FILTER_HZ`) so the encoder's second difference adds no noise.
 - Breakaway F_m: the largest |friction| (n k_t i − J θ'' − D θ', unfiltered) from the end of each
@@ -88,6 +91,13 @@ class AxisData:
         self.ref_v = np.gradient(self.ref, dt_s)
         self.dt_s = dt_s
 
+    def mean_current(self, nke_over_r: float) -> np.ndarray:
+        """The current the encoder's central second difference at t_k sees: the mean over periods k and
+        k + 1 (the triangle around t_k). Each period's mean is its end sample i[k] plus
+        (n k_e/R)·(θ'_k − θ'_(k−1))/2, the static law's change over the period (L = 0)."""
+        period_mean = self.i + nke_over_r * self.a * self.dt_s / 2
+        return np.concatenate(((period_mean[:-1] + period_mean[1:]) / 2, period_mean[-1:]))
+
     def rows(self, segments, kinds):
         m = np.zeros(self.t.size, dtype=bool)
         for s in segments:
@@ -132,7 +142,7 @@ def fit_axis(c: dict, axis: str, segments: list, dt_s: float, prior: dict, cfg: 
     nkt = nke if cfg["torque_constant"] == "k_e" else prior["n_k_t"]
     # mechanical, in amperes, filtered
     sgn = np.sign(lowpass(d.v, dt_s))
-    cols = [lowpass(x, dt_s) for x in (d.a, d.v, sgn, np.ones_like(d.v), d.i)]
+    cols = [lowpass(x, dt_s) for x in (d.a, d.v, sgn, np.ones_like(d.v), d.mean_current(nke / r_ohm))]
     xs, y = np.column_stack(cols[:4]), cols[4]
     mech_rows = _trim(fit_rows) & (np.abs(cols[1]) > V_MIN_RAD_S)
     (ja, da, fa, oa), se_m, _ = _lstsq(xs[mech_rows], y[mech_rows])
