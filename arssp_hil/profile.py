@@ -350,10 +350,20 @@ def _read(name_or_path: str, chain=()) -> dict:
         return tree
     if not isinstance(parent, str):
         raise ProfileError([f"extends: expected a profile name, got {_show(parent)}"])
+    parent = _beside(path, parent)
     if parent in chain:
         raise ProfileError([f"extends: profile {parent!r} extends itself"])
     base = _read(parent, chain + (parent,))
     return merge(base, tree)
+
+
+def _beside(path: Path, parent: str) -> str:
+    """`extends: PARENT` of the file at `path`: a built-in name, an absolute path, or a path relative
+    to that file's directory (then to the working directory, where older profiles meant it)."""
+    if parent in builtin_names() or Path(parent).is_absolute():
+        return parent
+    beside = path.parent / parent
+    return str(beside) if beside.exists() or not Path(parent).exists() else parent
 
 
 def merge(base: dict, over: dict) -> dict:

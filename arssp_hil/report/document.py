@@ -56,6 +56,10 @@ def build_document(run: Run, cycles: dict[str, dict | None], plots: list[Plot]) 
     sections += _measurements(run, cycles)
     if run.protocol == "pointing-accuracy":
         sections += _pointing_steps(run)
+    if run.protocol == "identify":
+        from arssp_hil.report import identify
+
+        sections += identify.sections(run, Section, Table, Paragraph, Bullets, fmt)
     if "claims" in run.record:
         sections.append(_claims(run.record.get("claims") or []))
     if run.record.get("notes"):

@@ -49,6 +49,10 @@ def render_plots(run: Run, cycles: dict[str, dict | None]) -> list[Plot]:
         plots += _pointing(out, run.variants)
     elif run.protocol == "tracking" and with_data:
         plots += _tracking(out, run.variants, with_data)
+    elif run.protocol == "identify":
+        from arssp_hil.report import identify
+
+        plots += identify.plots(out, run, _save)
     timing = timing_rows(run)
     if timing:
         plots.append(_timing(out, timing))
