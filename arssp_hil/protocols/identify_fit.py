@@ -123,7 +123,7 @@ def fit_axis(c: dict, axis: str, segments: list, dt_s: float, prior: dict, cfg: 
     ms = d.rows(segs, ("multisine",))
     moved, planned = rms(d.v[ms]), rms(d.ref_v[ms])
     if moved < MOVED_FRACTION * planned:
-        problems.append(f"{axis}: the axis never moved (encoder rate RMS {moved:.2g} rad/s against "
+        problems.append(f"{axis}: the encoder never moved (jammed axis, stuck encoder or no drive; encoder rate RMS {moved:.2g} rad/s against "
                         f"{planned:.2g} rad/s commanded): {everything} not identified")
     frozen = _longest_run(d.theta[ms]) * dt_s
     if frozen >= FROZEN_S and moved >= MOVED_FRACTION * planned:

@@ -1,0 +1,108 @@
+"""`arssp-hil run identify`: it recovers the simulated plant it cannot see from a prior ≥ 30 % off,
+writes a model.yaml usable as --profile, and refuses bad data with exit 1 and no model.yaml."""
+
+import pytest
+import yaml
+
+from arssp_hil.control.knowledge import controller_knowledge, controller_model
+from arssp_hil.control.nominal import AxisNominal
+from arssp_hil.profile import load_profile
+from conftest import run_cli
+
+AXES = ("roll", "pitch", "azimuth")
+# The prior the protocol starts from: every parameter ≥ 30 % off the plant.
+PRIOR_OFF = ["model_error.inertia=1.4", "model_error.k_t=0.7", "model_error.k_e=0.7", "model_error.R_ohm=1.3",
+             "model_error.b_m=1.5", "model_error.friction=1.5"]
+
+
+def _truth(axis):
+    """The sim plant's own numbers (the test may read plant:, identify may not)."""
+    plant = load_profile("sim").data["plant"]
+    nom = AxisNominal.from_profile({**load_profile("sim").data, "model": plant}, axis)
+    fr = plant["friction"][axis]
+    return {"J": nom.J_kg_m2, "n_k_t": nom.n * nom.k_t, "n_k_e": nom.n * nom.k_e, "R_ohm": nom.R_ohm,
+            "D": nom.b_m + fr["k_v_Nms"], "F_c": fr["F_c_Nm"]}
+
+
+TOLERANCE = {"J": 0.05, "n_k_t": 0.05, "n_k_e": 0.05, "R_ohm": 0.05, "D": 0.15, "F_c": 0.20}
+
+
+@pytest.mark.slow
+def test_identify_recovers_the_sim_plant_on_the_virtual_bench(tmp_path):
+    args = ["identify"] + [x for s in PRIOR_OFF for x in ("--set", s)]
+    out, record = run_cli(tmp_path, "id", *args)
+    assert record["exit_code"] == 0 and record["backend"] == "virtual"
+    assert load_profile("sim").data["sensors"]["gyro_noise_rad_s"] > 0  # sensor noise on
+    identified = record["variants"][0]["identified"]
+    errors = {}
+    for axis in AXES:
+        truth = _truth(axis)
+        for key, tol in TOLERANCE.items():
+            err = identified[axis][key] / truth[key] - 1
+            errors[f"{axis} {key}"] = round(100 * err, 2)
+            assert abs(err) <= tol, (axis, key, identified[axis][key], truth[key])
+    print("identified vs plant, %:", errors)
+    # model.yaml: a profile extending sim whose model: is the identified one, loadable by path
+    model_yaml = out / "model.yaml"
+    tree = yaml.safe_load(model_yaml.read_text())
+    assert tree["extends"] == "sim" and "torque_constant" not in tree
+    assert "k_t = k_e" in model_yaml.read_text()  # the assumption fixing J's scale is written down
+    profile = load_profile(str(model_yaml))
+    assert controller_knowledge(profile.data) == "model_error: {inertia: 1, k_t: 1, k_e: 1, R_ohm: 1, b_m: 1, " \
+                                                 "friction: 1} on profile model:"
+    for axis in AXES:
+        nom = AxisNominal.from_profile(profile.data, axis)
+        assert nom.J_kg_m2 == pytest.approx(_truth(axis)["J"], rel=0.05)
+        assert nom.n * nom.k_t == pytest.approx(_truth(axis)["n_k_t"], rel=0.05)
+        fr = controller_model(profile.data)["friction"][axis]
+        assert fr["F_c_Nm"] == pytest.approx(_truth(axis)["F_c"], rel=0.2)
+    # the report shows the validation torque per axis
+    report = (out / "report.md").read_text()
+    assert "## Identification" in report and all((out / "plots" / f"identify_{a}.png").is_file() for a in AXES)
+
+
+def _bad(tmp_path, name, *args):
+    out, record = run_cli(tmp_path, name, "identify", "--set", "protocols.identify.axes=[pitch]", *args)
+    assert record["exit_code"] == 1
+    assert not (out / "model.yaml").exists()
+    problems = record["variants"][0]["identification_problems"]
+    assert problems and all(p.startswith("pitch: ") for p in problems)
+    assert any(f["kind"] == "IdentificationFailed" for f in record["faults"])
+    return problems
+
+
+def test_identify_an_axis_that_cannot_move_is_refused_naming_it(tmp_path, capsys):
+    problems = _bad(tmp_path, "never", "--bare", "--set", "axes.pitch.voltage_limit_V=0.05")
+    assert any("never moved" in p and "inertia" in p for p in problems)
+    assert "pitch: the encoder never moved" in capsys.readouterr().err
+
+
+def test_identify_a_saturated_excitation_is_refused(tmp_path):
+    # the prior's R is 4× too low: the excitation it plans needs more than the 3 V limit's clip
+    problems = _bad(tmp_path, "sat", "--bare", "--set", "axes.pitch.voltage_limit_V=3",
+                    "--set", "model_error.R_ohm=0.25")
+    assert any("saturated" in p for p in problems)
+
+
+@pytest.mark.slow
+def test_identify_a_stuck_encoder_is_refused(tmp_path):
+    problems = _bad(tmp_path, "stuck", "--fault", "stuck-encoder:at_s=0.1,axis=pitch")
+    assert any("abandoned" in p or "encoder" in p for p in problems)
+
+
+def test_identify_refuses_a_controller(tmp_path, capsys):
+    from arssp_hil.cli import main
+
+    assert main(["run", "identify", "--bare", "--controller", "pid", "--out", str(tmp_path / "x")]) == 2
+    assert "--controller" in capsys.readouterr().err
+
+
+def test_profile_extends_a_path_relative_to_its_own_file(tmp_path, monkeypatch):
+    (tmp_path / "base").mkdir()
+    (tmp_path / "base" / "parent.yaml").write_text("extends: sim\nname: parent\nsample_time_s: 0.002\n")
+    (tmp_path / "base" / "child.yaml").write_text("extends: parent.yaml\nname: child\n")
+    monkeypatch.chdir(tmp_path)  # not the files' directory
+    profile = load_profile(str(tmp_path / "base" / "child.yaml"))
+    assert profile.name == "child" and profile.data["sample_time_s"] == 0.002
+    (tmp_path / "abs.yaml").write_text(f"extends: {tmp_path / 'base' / 'parent.yaml'}\nname: abs\n")
+    assert load_profile(str(tmp_path / "abs.yaml")).data["sample_time_s"] == 0.002
