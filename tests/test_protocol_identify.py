@@ -27,10 +27,16 @@ def _truth(axis):
 TOLERANCE = {"J": 0.05, "n_k_t": 0.05, "n_k_e": 0.05, "R_ohm": 0.05, "D": 0.15, "F_c": 0.20}
 
 
-@pytest.mark.slow
-def test_identify_recovers_the_sim_plant_on_the_virtual_bench(tmp_path):
+@pytest.fixture(scope="module")
+def identified_run(tmp_path_factory):
+    """identify on the full virtual stack (sensor noise on) from the prior ≥ 30 % off: (run dir, record)."""
     args = ["identify"] + [x for s in PRIOR_OFF for x in ("--set", s)]
-    out, record = run_cli(tmp_path, "id", *args)
+    return run_cli(tmp_path_factory.mktemp("identify"), "id", *args)
+
+
+@pytest.mark.slow
+def test_identify_recovers_the_sim_plant_on_the_virtual_bench(identified_run):
+    out, record = identified_run
     assert record["exit_code"] == 0 and record["backend"] == "virtual"
     assert load_profile("sim").data["sensors"]["gyro_noise_rad_s"] > 0  # sensor noise on
     identified = record["variants"][0]["identified"]
@@ -59,6 +65,21 @@ def test_identify_recovers_the_sim_plant_on_the_virtual_bench(tmp_path):
     # the report shows the validation torque per axis
     report = (out / "report.md").read_text()
     assert "## Identification" in report and all((out / "plots" / f"identify_{a}.png").is_file() for a in AXES)
+
+
+@pytest.mark.slow
+def test_pointing_with_the_identified_model_is_within_20pct_of_perfect_knowledge(identified_run, tmp_path):
+    """Issue #11 part 4: each of pointing-accuracy's eight measurements with the identified model
+    within 20 % of the perfect-knowledge run's (numbers in docs/control.md)."""
+    model_yaml = identified_run[0] / "model.yaml"
+    _, perfect = run_cli(tmp_path, "perfect", "pointing-accuracy")
+    _, ident = run_cli(tmp_path, "ident", "pointing-accuracy", "--profile", str(model_yaml))
+    assert perfect["controller_model"] == "plant (perfect knowledge)"
+    assert ident["controller_model"].endswith("on profile model:")
+    values = {m["name"]: m["value"] for m in ident["measurements"]}
+    assert len(perfect["measurements"]) == len(values) == 8
+    for m in perfect["measurements"]:
+        assert values[m["name"]] == pytest.approx(m["value"], rel=0.2), m["name"]
 
 
 def _bad(tmp_path, name, *args):
