@@ -295,6 +295,7 @@ SCHEMA = {
             "voltage_fraction": Num(positive=True, high=0.49), "multisine_s": Num(low=0.5, high=MAX_DURATION_S / 10),
             "validation_s": Num(low=0.5, high=MAX_DURATION_S / 10), "multisine_hz": Vec(2, Num(positive=True), ordered=True),
             "pass_rates_deg_s": Vec(0, Num(positive=True)), "pass_amplitude_deg": Num(positive=True),
+            "coupled_s": Num(low=0, high=MAX_DURATION_S / 10),
             "bandwidth_hz": Num(positive=True, high=100.0), "abort_error_deg": Num(positive=True),
             "torque_constant": Str(("k_e", "prior")), "limits": _LIMITS,
         },

@@ -150,6 +150,7 @@ protocols:
     multisine_hz: [0.4, 8.0]
     pass_rates_deg_s: [6.0, 24.0]  # constant-rate passes, both directions (friction)
     pass_amplitude_deg: 5.0      # passes between ±this (at most amplitude_fraction of the limit)
+    coupled_s: 3.0               # then all axes at once (regression of every moment; 0: none)
     bandwidth_hz: 10.0           # the excitation loop's PD
     abort_error_deg: 2.0         # tracking error beyond which an axis is abandoned (0 V)
     torque_constant: k_e         # k_e: n·k_t = identified n·k_e (k_t = k_e in SI, BLDC) | prior: the model's n·k_t

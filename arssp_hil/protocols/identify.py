@@ -23,7 +23,8 @@ from arssp_hil import AXES
 from arssp_hil.errors import BenchError, UsageError
 from arssp_hil.protocols.identify_excitation import build_plan
 from arssp_hil.protocols.identify_fit import fit_axis
-from arssp_hil.protocols.identify_model import identified_model, prior_axes, write_model_yaml
+from arssp_hil.protocols.identify_model import identified_model, prior_axes, prior_moments, write_model_yaml
+from arssp_hil.protocols.identify_regressor import fit_moments
 from arssp_hil.protocols.measurement import measure
 from arssp_hil.protocols.runner import Variant
 from arssp_hil.runtime.recorder import read_cycles
@@ -165,9 +166,25 @@ def _identify(opts, result, cfg, dt_s, prior, clip, aborted) -> None:
     if problems:
         result["identification_problems"] = problems
         raise IdentificationFailed("identification failed, no model.yaml written:\n  " + "\n  ".join(problems))
-    model = identified_model(opts.profile.data, params)
-    write_model_yaml(out / MODEL_YAML, opts, model, list(params), cfg["torque_constant"])
+    regression = _regression(cycles, result, params, opts.profile.data, dt_s)
+    model = identified_model(opts.profile.data, params, regression and regression["moments"])
+    write_model_yaml(out / MODEL_YAML, opts, model, list(params), cfg["torque_constant"], regression)
     result["model_yaml"] = MODEL_YAML
+
+
+def _regression(cycles, result, params, data, dt_s):
+    """Every moment by the Newton–Euler regression when all axes and the coupled segment ran; None
+    (M(0)_ii scaling) otherwise, or when it gives a moment ≤ 0 (noted)."""
+    if len(params) < len(AXES) or not any(s["kind"] == "coupled" for s in result["segments"]):
+        return None
+    prior = prior_moments(data)
+    regression = fit_moments(cycles, result["segments"], params, prior, dt_s)
+    regression["prior_moments"] = prior
+    result["inertia_regression"] = regression
+    if min(regression["moments"]) <= 0:
+        regression["rejected"] = "a moment came out ≤ 0: M(0)_ii scaling used instead"
+        return None
+    return regression
 
 
 def _measurements(axis, p, limits):

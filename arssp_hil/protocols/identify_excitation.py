@@ -3,6 +3,8 @@
 Per axis, in order: a settle; a multisine in angle (the fit's inertia data); a second multisine
 with other phases (the validation segment, never fitted); slow constant-rate passes in both
 directions at each of `pass_rates_deg_s` between ±`pass_amplitude_deg` (the friction data); back to 0.
+Then, if `coupled_s` > 0 and every axis is identified, all axes at once on disjoint harmonics (the
+`coupled` segment, for the regression of every moment of inertia).
 The multisine's components are the harmonics of 1/duration in `multisine_hz`, each with the same
 rate amplitude, Schroeder phases (low crest factor), faded in and out over `FADE_S`; its peak angle
 is `amplitude_fraction` of the axis's nearer angle limit, scaled down if the prior model says its
@@ -69,10 +71,11 @@ def _quintic(x):
     return (10 * x**3 - 15 * x**4 + 6 * x**5, 30 * x**2 - 60 * x**3 + 30 * x**4, 60 * x - 180 * x**2 + 120 * x**3)
 
 
-def multisine(t, duration_s, band_hz, phase_shift_rad=0.0):
-    """Unit-peak multisine with fade (θ, θ', θ'' arrays over t ∈ [0, duration))."""
+def multisine(t, duration_s, band_hz, phase_shift_rad=0.0, every=1, first=0):
+    """Unit-peak multisine with fade (θ, θ', θ'' arrays over t ∈ [0, duration)); harmonics k of
+    1/duration in the band with k ≡ first (mod every) — disjoint sets for simultaneous axes."""
     f0 = 1.0 / duration_s
-    ks = [k for k in range(1, int(band_hz[1] / f0) + 1) if k * f0 >= band_hz[0]]
+    ks = [k for k in range(1, int(band_hz[1] / f0) + 1) if k * f0 >= band_hz[0] and k % every == first]
     n = len(ks)
     th, th1, th2 = np.zeros_like(t), np.zeros_like(t), np.zeros_like(t)
     for m, k in enumerate(ks):
@@ -148,25 +151,44 @@ def build_plan(cfg: dict, axes_cfg: dict, prior: dict, dt_s: float) -> Plan:
         z = np.zeros(int(round(seconds / dt_s)))
         add(j, z, z, z)
 
+    def scaled(axis, y):
+        low, high = axes_cfg[axis]["limits_deg"]
+        scale = deg_to_rad(cfg["amplitude_fraction"] * min(-low, high))
+        u_max = cfg["voltage_fraction"] * axes_cfg[axis]["voltage_limit_V"]
+        peak = peak_voltage_V(prior[axis], y[1] * scale, y[2] * scale)
+        if peak > u_max:
+            scale *= 0.9 * u_max / peak
+        return [c * scale for c in y]
+
     for j, axis in enumerate(AXES):
         if axis not in cfg["axes"]:
             continue
         low, high = axes_cfg[axis]["limits_deg"]
-        amplitude = deg_to_rad(cfg["amplitude_fraction"] * min(-low, high))
-        u_max = cfg["voltage_fraction"] * axes_cfg[axis]["voltage_limit_V"]
         rest(SETTLE_S, j)
         for kind, duration, shift in (("multisine", cfg["multisine_s"], 0.0),
                                       ("validation", cfg["validation_s"], 1.0)):
             tt = np.arange(int(round(duration / dt_s))) * dt_s
-            y = multisine(tt, duration, cfg["multisine_hz"], shift)
-            scale = amplitude
-            peak = peak_voltage_V(prior[axis], y[1] * scale, y[2] * scale)
-            if peak > u_max:
-                scale *= 0.9 * u_max / peak
-            add(j, *(c * scale for c in y), kind=kind)
+            add(j, *scaled(axis, multisine(tt, duration, cfg["multisine_hz"], shift)), kind=kind)
             rest(GAP_S, j)
         a_pass = deg_to_rad(min(cfg["pass_amplitude_deg"], cfg["amplitude_fraction"] * min(-low, high)))
         add(j, *passes(a_pass, [deg_to_rad(r) for r in cfg["pass_rates_deg_s"]], dt_s), kind="passes")
         rest(GAP_S, j)
-    refs = np.array([[np.asarray(pieces[i][c]) for c in range(3)] for i in range(3)])
+    if cfg["coupled_s"] > 0 and len(cfg["axes"]) == len(AXES):
+        _coupled(cfg, scaled, pieces, segments, t, dt_s)
+    n = max(len(pieces[i][0]) for i in range(3))
+    refs = np.array([[np.pad(pieces[i][c], (0, n - len(pieces[i][c]))) for c in range(3)] for i in range(3)])
     return Plan(dt_s, refs, segments)
+
+
+def _coupled(cfg, scaled, pieces, segments, t, dt_s):
+    """All axes at once, each on its own harmonics (k ≡ j mod 3): the segment `coupled`, for the
+    regression of every moment of inertia (`identify_regressor`)."""
+    duration = cfg["coupled_s"]
+    tt = np.arange(int(round(duration / dt_s))) * dt_s
+    rest = np.zeros(int(round(SETTLE_S / dt_s)))
+    for j, axis in enumerate(AXES):
+        y = scaled(axis, multisine(tt, duration, cfg["multisine_hz"], 0.5, every=3, first=j))
+        for c in range(3):
+            pieces[j][c] = np.concatenate((pieces[j][c], rest, y[c], rest))
+    t0 = t + rest.size * dt_s
+    segments.append(Segment("all", "coupled", round(t0 + dt_s, 9), round(t0 + tt.size * dt_s + dt_s, 9)))

@@ -35,14 +35,25 @@ def prior_axes(data: dict) -> dict:
     return out
 
 
-def identified_model(data: dict, params: dict) -> dict:
-    """The prior model with each identified axis's parameters (`params`: axis → fit_axis's params)."""
+def prior_moments(data: dict) -> list:
+    """The prior's nine moments (Jrx, Jry, Jrz, Jpx, Jpy, Jpz, Jyx, Jyy, Jyz)."""
+    inertia = controller_model(data)["inertia_kg_m2"]
+    return [float(v) for frame in ("roll", "pitch", "azimuth") for v in inertia[frame]]
+
+
+def identified_model(data: dict, params: dict, moments=None) -> dict:
+    """The prior model with each identified axis's parameters (`params`: axis → fit_axis's params);
+    the nine `moments` of the regression (`identify_regressor`) when given, else each axis's set of
+    moments scaled to its identified M(0)_ii."""
     model = copy.deepcopy(controller_model(data))
     prior = prior_axes(data)
     for axis, p in params.items():
         scale = p["J"] / prior[axis]["J"]
         for frame, k in AXIS_MOMENTS[axis]:
             model["inertia_kg_m2"][frame][k] *= scale
+    if moments is not None:
+        model["inertia_kg_m2"] = {frame: list(moments[3 * i: 3 * i + 3])
+                                  for i, frame in enumerate(("roll", "pitch", "azimuth"))}
         motor, fr = model["motors"][axis], model["friction"][axis]
         n = float(motor["n"])
         b_share = float(motor["b_m"]) / prior[axis]["D"] if prior[axis]["D"] > 0 else 0.0
@@ -56,11 +67,21 @@ def identified_model(data: dict, params: dict) -> dict:
     return model
 
 
+def _inertia_note(regression: dict | None) -> str:
+    if regression is None:
+        return ("# Inertia: each M(0)_ii's moments scaled together (the prior's split kept); Jrx, Jrz, Jpz "
+                "do not act at zero angles: prior.")
+    frac = ", ".join(f"{k} {v:.2f}" for k, v in regression["identified_fraction"].items())
+    return (f"# Inertia: regression τ = Y π on all segments, {regression['directions_identified']} of 9 directions "
+            f"identified; the rest at the prior. Identified fraction per moment (1 alone, 0 not): {frac}.")
+
+
 def _sig(x: float) -> float:
     return float(f"{float(x):.6g}")
 
 
-def write_model_yaml(path: Path, opts, model: dict, identified: list, torque_constant: str) -> None:
+def write_model_yaml(path: Path, opts, model: dict, identified: list, torque_constant: str,
+                     regression: dict | None = None) -> None:
     """RUN_DIR/model.yaml: a profile extending the one identify ran on, with the identified `model:`."""
     data, source = opts.profile.data, opts.profile.source
     extends = source if source in builtin_names() else str(Path(source).resolve())
@@ -72,8 +93,9 @@ def write_model_yaml(path: Path, opts, model: dict, identified: list, torque_con
         f"# Axes identified: {', '.join(identified)}. Use: arssp-hil run ... --profile {path}",
         f"# Scale of J and n·k_t: {scale}. From voltage, current and angle alone J and n·k_t share one scale.",
         "# Identified: per axis R_ohm, n·k_e, the zero-angle inertia M(0)_ii, the total viscous b_m + k_v,",
-        "# Coulomb F_c and (a lower bound of) breakaway F_m. Kept at the prior (the profile's model:): the split",
-        "# of each M(0)_ii among its frames' moments, Jrx, Jrz, Jpz, n, L_H, the b_m/k_v split, v_s, alpha.",
+        "# Coulomb F_c and (a lower bound of) breakaway F_m. Kept at the prior (the profile's model:):",
+        "# n, L_H, the b_m/k_v split, v_s, alpha, and the moments of inertia as below.",
+        _inertia_note(regression),
         "# --set overrides of the identify run are not carried over; model_error: is neutralized.",
     ]
     tree = {"name": f"{data['name']}-identified",

@@ -55,6 +55,17 @@ def sections(run, Section, Table, Paragraph, Bullets, fmt) -> list:
         rows = [[axis, label, fmt(identified[axis].get(key)), unit]
                 for axis in AXES if axis in identified for key, label, unit in PARAMS]
         blocks.append(Table(["axis", "parameter", "identified", "unit"], rows))
+    regression = v.get("inertia_regression")
+    if regression:
+        blocks.append(Paragraph(
+            f"Moments of inertia by the Newton–Euler regression τ = Y π over every segment: "
+            f"{regression['directions_identified']} of 9 directions identified (standard error < 2 % of the prior), "
+            f"torque residual {fmt(regression['torque_rms_pct'])} %; the rest stays at the prior. Identified "
+            "fraction: 1 = the moment alone, 0 = not at all, between = only in combination."
+            + (f" Not used: {regression['rejected']}." if regression.get("rejected") else "")))
+        rows = [[name, fmt(prior), fmt(value), fmt(frac)] for (name, frac), prior, value in
+                zip(regression["identified_fraction"].items(), regression["prior_moments"], regression["moments"])]
+        blocks.append(Table(["moment", "prior (kg·m²)", "identified (kg·m²)", "identified fraction"], rows))
     if v.get("model_yaml"):
         blocks.append(Paragraph(f"Identified model: {v['model_yaml']} (use it as --profile RUN_DIR/{v['model_yaml']}); "
                                 f"scale of J and n·k_t: torque_constant "
