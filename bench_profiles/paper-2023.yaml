@@ -34,3 +34,10 @@ axes:
   roll: {limits_deg: [-10.0, 10.0], voltage_limit_V: 30.0}
   pitch: {limits_deg: [-10.0, 10.0], voltage_limit_V: 30.0}
   azimuth: {limits_deg: [-30.0, 30.0], voltage_limit_V: 30.0}
+
+protocols:
+  identify:
+    # the azimuth's gear n = 0.025 (see the caveat above) leaves it 0.019 N·m per volt: it cannot
+    # follow the friction passes within the excitation's 45 % of 30 V (measured: abandoned, saturated)
+    axes: [roll, pitch]
+    torque_constant: prior     # the printed k_t = 6 ≠ k_e = 1.2: J's scale from the model's n·k_t

@@ -78,6 +78,8 @@ def test_pointing_with_the_identified_model_is_within_20pct_of_perfect_knowledge
     assert ident["controller_model"].endswith("on profile model:")
     values = {m["name"]: m["value"] for m in ident["measurements"]}
     assert len(perfect["measurements"]) == len(values) == 8
+    print("pointing, perfect → identified:", {m["name"]: (round(m["value"], 3), round(values[m["name"]], 3))
+                                              for m in perfect["measurements"]})
     for m in perfect["measurements"]:
         assert values[m["name"]] == pytest.approx(m["value"], rel=0.2), m["name"]
 
@@ -127,3 +129,30 @@ def test_profile_extends_a_path_relative_to_its_own_file(tmp_path, monkeypatch):
     assert profile.name == "child" and profile.data["sample_time_s"] == 0.002
     (tmp_path / "abs.yaml").write_text(f"extends: {tmp_path / 'base' / 'parent.yaml'}\nname: abs\n")
     assert load_profile(str(tmp_path / "abs.yaml")).data["sample_time_s"] == 0.002
+
+
+@pytest.mark.slow
+def test_identify_moves_only_the_identifiable_moments_of_a_wrong_prior(tmp_path):
+    """A prior whose moments are off unevenly (bare: no noise): the three M(0)_ii sums come out right,
+    the moments no motion here can show (Jrx, Jrz with the base still) stay at the prior, and the
+    record says which moment was identified how far."""
+    sim = load_profile("sim").data
+    prior = {"roll": [0.042, 0.03, 0.07], "pitch": [0.03, 0.02, 0.015], "azimuth": [0.05, 0.07, 0.06]}
+    model = {"inertia_kg_m2": prior, "motors": sim["plant"]["motors"], "friction": sim["plant"]["friction"]}
+    path = tmp_path / "prior.yaml"
+    path.write_text(yaml.safe_dump({"name": "prior", "extends": "sim", "model": model}))
+    out, record = run_cli(tmp_path, "id", "identify", "--bare", "--profile", str(path))
+    assert record["exit_code"] == 0
+    regression = record["variants"][0]["inertia_regression"]
+    fraction = regression["identified_fraction"]
+    assert fraction["Jrx"] < 0.01 and fraction["Jrz"] < 0.01 and fraction["Jyz"] > 0.99
+    identified = load_profile(str(out / "model.yaml")).data
+    inertia = controller_model(identified)["inertia_kg_m2"]
+    assert inertia["roll"][0] == pytest.approx(0.042) and inertia["roll"][2] == pytest.approx(0.07)
+    for axis in AXES:
+        assert AxisNominal.from_profile(identified, axis).J_kg_m2 == pytest.approx(_truth(axis)["J"], rel=0.01)
+    # Jyy − Jyx is seen through the azimuth angle: the identified split is nearer the plant's than the prior's
+    truth = sim["plant"]["inertia_kg_m2"]["azimuth"]
+    assert abs((inertia["azimuth"][1] - inertia["azimuth"][0]) - (truth[1] - truth[0])) < \
+        abs((prior["azimuth"][1] - prior["azimuth"][0]) - (truth[1] - truth[0]))
+    assert "directions identified" in (out / "model.yaml").read_text()

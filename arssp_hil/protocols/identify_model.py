@@ -51,9 +51,6 @@ def identified_model(data: dict, params: dict, moments=None) -> dict:
         scale = p["J"] / prior[axis]["J"]
         for frame, k in AXIS_MOMENTS[axis]:
             model["inertia_kg_m2"][frame][k] *= scale
-    if moments is not None:
-        model["inertia_kg_m2"] = {frame: list(moments[3 * i: 3 * i + 3])
-                                  for i, frame in enumerate(("roll", "pitch", "azimuth"))}
         motor, fr = model["motors"][axis], model["friction"][axis]
         n = float(motor["n"])
         b_share = float(motor["b_m"]) / prior[axis]["D"] if prior[axis]["D"] > 0 else 0.0
@@ -61,7 +58,10 @@ def identified_model(data: dict, params: dict, moments=None) -> dict:
                      b_m=_sig(p["D"] * b_share))
         fr.update(F_c_Nm=_sig(p["F_c"]), F_m_Nm=_sig(max(p["F_m"], p["F_c"])),
                   k_v_Nms=_sig(p["D"] * (1 - b_share)))
-    model["inertia_kg_m2"] = {frame: [_sig(v) for v in moments] for frame, moments in model["inertia_kg_m2"].items()}
+    if moments is not None:
+        model["inertia_kg_m2"] = {frame: list(moments[3 * i: 3 * i + 3])
+                                  for i, frame in enumerate(("roll", "pitch", "azimuth"))}
+    model["inertia_kg_m2"] = {frame: [_sig(v) for v in values] for frame, values in model["inertia_kg_m2"].items()}
     for section in ("motors", "friction"):
         model[section] = {axis: {k: _sig(v) for k, v in values.items()} for axis, values in model[section].items()}
     return model
