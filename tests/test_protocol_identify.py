@@ -156,3 +156,35 @@ def test_identify_moves_only_the_identifiable_moments_of_a_wrong_prior(tmp_path)
     assert abs((inertia["azimuth"][1] - inertia["azimuth"][0]) - (truth[1] - truth[0])) < \
         abs((prior["azimuth"][1] - prior["azimuth"][0]) - (truth[1] - truth[0]))
     assert "directions identified" in (out / "model.yaml").read_text()
+
+
+def test_identify_measures_only_what_it_declares():
+    from arssp_hil.protocols import catalog, identify
+
+    p = {k: 1.0 for k in ("J", "n_k_t", "n_k_e", "R_ohm", "D", "F_c", "F_m", "torque_fit_rms_pct",
+                          "torque_validation_rms_pct", "voltage_validation_rms_pct")}
+    names = [m.name for axis in AXES for m in identify._measurements(axis, p, {})]
+    assert len(names) == 30 and all(catalog.declared("identify", n) for n in names)
+    assert not catalog.declared("identify", "yaw_R_ohm")
+
+
+def test_the_excitation_stays_inside_the_angle_and_voltage_limits():
+    import numpy as np
+
+    from arssp_hil.protocols.identify_excitation import build_plan, peak_voltage_V
+    from arssp_hil.protocols.identify_model import prior_axes
+
+    data = load_profile("sim", ["axes.pitch.voltage_limit_V=3"]).data
+    cfg, prior = data["protocols"]["identify"], prior_axes(data)
+    plan = build_plan(cfg, data["axes"], prior, data["sample_time_s"])
+    assert [s.kind for s in plan.segments] == ["multisine", "validation", "passes"] * 3 + ["coupled"]
+    for j, axis in enumerate(AXES):
+        low, high = data["axes"][axis]["limits_deg"]
+        peak_deg = np.degrees(np.max(np.abs(plan.refs[j, 0])))
+        assert peak_deg <= cfg["amplitude_fraction"] * min(-low, high) + 1e-9
+        for seg in plan.segments:
+            if seg.kind in ("multisine", "validation") and seg.axis == axis:
+                k = slice(int(round(seg.t0_s / plan.dt_s)), int(round(seg.t1_s / plan.dt_s)))
+                u = peak_voltage_V(prior[axis], plan.refs[j, 1, k], plan.refs[j, 2, k])
+                assert u <= cfg["voltage_fraction"] * data["axes"][axis]["voltage_limit_V"] + 1e-9
+        assert plan.refs[j, 0, 0] == 0.0 and abs(plan.refs[j, 0, -1]) < 1e-9  # starts and ends at rest at 0
