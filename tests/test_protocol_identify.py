@@ -108,9 +108,39 @@ def test_identify_a_saturated_excitation_is_refused(tmp_path):
 
 
 @pytest.mark.slow
-def test_identify_a_stuck_encoder_is_refused(tmp_path):
-    problems = _bad(tmp_path, "stuck", "--fault", "stuck-encoder:at_s=0.1,axis=pitch")
-    assert any("abandoned" in p or "encoder" in p for p in problems)
+def test_identify_a_stuck_encoder_is_a_safety_stop_and_no_model(tmp_path, capsys):
+    """The bench's encoder/gyro cross-check (runtime/encoder_check.py) stops the run as soon as the
+    excited axis moves under a frozen encoder: exit 3, the axis named, no model.yaml."""
+    out, record = run_cli(tmp_path, "stuck", "identify", "--set", "protocols.identify.axes=[pitch]",
+                          "--fault", "stuck-encoder:at_s=0.1,axis=pitch")
+    assert record["exit_code"] == 3 and not (out / "model.yaml").exists()
+    assert record["faults"][0]["kind"] == "SafetyTrip" and "pitch axis: encoder" in record["faults"][0]["message"]
+    assert "pitch axis: encoder disagrees with the gyros" in capsys.readouterr().err
+
+
+def test_identify_a_frozen_encoder_in_the_data_is_refused_naming_the_axis():
+    """Where no cross-check stops the run (an external rig without turntable reports), the fit itself
+    finds the encoder that never moved while commanded, and the excitation abandoned on it."""
+    import numpy as np
+
+    from arssp_hil.protocols.identify_fit import fit_axis
+    from arssp_hil.protocols.identify_model import prior_axes
+    from arssp_hil.runtime.recorder import CYCLE_COLUMNS
+
+    data = load_profile("sim").data
+    n = 4000
+    c = {name: np.zeros(n) for name in CYCLE_COLUMNS}
+    c["t_s"] = np.arange(1, n + 1) * 1e-3
+    c["ref_pitch_rad"] = 0.05 * np.sin(2 * np.pi * 2 * c["t_s"])
+    c["u_pitch_V"] = 3 * np.sin(2 * np.pi * 2 * c["t_s"])
+    c["current_pitch_A"] = c["u_pitch_V"] / 2
+    segments = [{"axis": "pitch", "kind": "multisine", "t0_s": 0.5, "t1_s": 3.0},
+                {"axis": "pitch", "kind": "validation", "t0_s": 3.0, "t1_s": 4.0}]
+    params, problems, _ = fit_axis(c, "pitch", segments, 1e-3, prior_axes(data)["pitch"],
+                                   data["protocols"]["identify"], 10.8, aborted_t_s=0.62)
+    assert params is None
+    assert any(p.startswith("pitch: the excitation was abandoned at t = 0.620 s") for p in problems)
+    assert any(p.startswith("pitch: the encoder never moved") and "inertia" in p for p in problems)
 
 
 def test_identify_refuses_a_controller(tmp_path, capsys):
