@@ -66,3 +66,18 @@ def test_intervals_with_a_missing_frame_are_left_out():
     check.base_report(0.25, np.zeros(3))
     drive(check, 0.2)
     assert max(np.abs(np.sum(check._window, axis=0))) < 1e-6
+
+
+def test_fast_joint_motion_without_a_fault_does_not_trip():
+    """identify's azimuth multisine swings the joint between ±3.3 rad/s at up to 128 rad/s²: the gyro
+    integral (trapezoid) keeps up with the encoder (the rectangle rule lagged 3 mrad: a false trip)."""
+    check = EncoderGyroCheck(DT)
+    for n in range(2000):
+        t = (n + 1) * DT
+        theta = np.array([0.0, 0.0, 0.2 * math.sin(2 * math.pi * 8 * t) + 0.1 * math.sin(2 * math.pi * 3 * t)])
+        theta_dot = np.array([0.0, 0.0, 0.2 * 2 * math.pi * 8 * math.cos(2 * math.pi * 8 * t)
+                              + 0.1 * 2 * math.pi * 3 * math.cos(2 * math.pi * 3 * t)])
+        check.observe(theta, gyro_rates(theta, theta_dot, np.zeros(3)), missing=[])
+        if (n + 1) % POLL == 0:
+            check.base_report(t, np.zeros(3))
+    assert max(np.abs(np.sum(check._window, axis=0))) < 0.1 * EncoderGyroCheck.DISAGREEMENT_RAD

@@ -48,16 +48,24 @@ class EncoderGyroCheck:
         self._gyro_joint_rad = np.zeros(3)  # ∫ L⁻¹ g dt over the interval
         self._encoder_rad = None  # the latest sample's encoder angles
         self._valid = True
+        self._last_joint = None  # the previous sample's gyro joint rates, for the trapezoid
 
     def observe(self, encoder_rad, gyro_rad_s, missing) -> None:
         """One cycle's sample (every cycle, after the supervisor's sample check)."""
         if missing:
             self._valid = False
+            self._last_joint = None
             return
         g = np.asarray(gyro_rad_s, dtype=float)
         self._encoder_rad = np.array(encoder_rad, dtype=float)
         sp = math.sin(self._encoder_rad[1])
-        self._gyro_joint_rad += np.array([g[0], g[1], g[2] + sp * g[0]]) * self.dt_s
+        joint = np.array([g[0], g[1], g[2] + sp * g[0]])
+        # trapezoid between this sample and the last: each sample is the rate at its period's end, so
+        # the rectangle rule lags half a period — (v_end − v_start)·dt/2 per window, 3 mrad at the
+        # 3 rad/s swings of identify's azimuth multisine, a false trip
+        last = joint if self._last_joint is None else self._last_joint
+        self._gyro_joint_rad += 0.5 * (joint + last) * self.dt_s
+        self._last_joint = joint
 
     def base_report(self, t_s: float, base_angles_rad) -> None:
         """The turntable's reported base angles [roll, pitch, 0] (rad) at bench time `t_s`: closes the
