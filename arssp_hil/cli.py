@@ -156,8 +156,9 @@ def cmd_run(args) -> int:
         else:
             unrendered = None
             print_verdict(record, out, args.quiet)
-    for fault in record.faults:
-        print(f"arssp-hil: stopped: {fault.message} (motors stopped; data in {out})", file=sys.stderr)
+    for fault in record.faults:  # exit 1: the run ended, but its data gave no result (identify)
+        what = "failed" if record.exit_code == 1 else "stopped"
+        print(f"arssp-hil: {what}: {fault.message} (motors stopped; data in {out})", file=sys.stderr)
     if unrendered is not None:  # the run is over and recorded; its reports could not be written
         print(f"arssp-hil: stopped: reports not written: {unrendered} (record and data in {out})",
               file=sys.stderr)
@@ -199,7 +200,8 @@ def print_verdict(record, out: Path, quiet: bool = False) -> None:
             console.print(table)
     for claim in [] if quiet else record.claims or []:
         console.print(f"claim: {claim.text}: {'holds' if claim.holds else 'does NOT hold'} ({claim.evidence})")
-    verdict = {0: "PASS", 1: "FAIL (a measurement is out of limits)", 3: "ABORTED (device fault or safety stop)"}
+    failed = "a measurement is out of limits" if not record.faults else record.faults[0].message.splitlines()[0]
+    verdict = {0: "PASS", 1: f"FAIL ({failed})", 3: "ABORTED (device fault or safety stop)"}
     console.print(f"{record.protocol}: {verdict.get(record.exit_code, record.exit_code)} — "
                   f"report: {out / 'report.html'}")
 

@@ -28,7 +28,7 @@ from arssp_hil.errors import ProfileError
 from arssp_hil.protocols import catalog
 
 DEFAULT_PROFILE = "sim"
-PROTOCOL_NAMES = ("paper-sim", "pointing-accuracy", "tracking")
+PROTOCOL_NAMES = ("paper-sim", "pointing-accuracy", "tracking", "identify")
 _FLOAT = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)[eE][+-]?\d+")  # exponent forms YAML 1.1 leaves as strings
 
 
@@ -307,6 +307,15 @@ SCHEMA = {
             "turntable_excitation": {"amplitude_deg": Num(low=0), "frequency_hz": Num(positive=True)},
             "settling_band_pct": Num(positive=True), "limits": _LIMITS,
         },
+        "identify": {
+            "axes": ListOf(Str(AXES), nonempty=True), "amplitude_fraction": Num(positive=True, high=0.9),
+            "voltage_fraction": Num(positive=True, high=0.49), "multisine_s": Num(low=0.5, high=MAX_DURATION_S / 10),
+            "validation_s": Num(low=0.5, high=MAX_DURATION_S / 10), "multisine_hz": Vec(2, Num(positive=True), ordered=True),
+            "pass_rates_deg_s": Vec(0, Num(positive=True)), "pass_amplitude_deg": Num(positive=True),
+            "coupled_s": Num(low=0, high=MAX_DURATION_S / 10),
+            "bandwidth_hz": Num(positive=True, high=100.0), "abort_error_deg": Num(positive=True),
+            "torque_constant": Str(("k_e", "prior")), "limits": _LIMITS,
+        },
     },
     "imaging": Opt({"focal_length_m": Num(positive=True), "pixel_pitch_m": Num(positive=True),
                     "exposure_s": Num(positive=True), "edge_threshold": Opt(Num(positive=True))}),
@@ -359,10 +368,20 @@ def _read(name_or_path: str, chain=()) -> dict:
         return tree
     if not isinstance(parent, str):
         raise ProfileError([f"extends: expected a profile name, got {_show(parent)}"])
+    parent = _beside(path, parent)
     if parent in chain:
         raise ProfileError([f"extends: profile {parent!r} extends itself"])
     base = _read(parent, chain + (parent,))
     return merge(base, tree)
+
+
+def _beside(path: Path, parent: str) -> str:
+    """`extends: PARENT` of the file at `path`: a built-in name, an absolute path, or a path relative
+    to that file's directory (then to the working directory, where older profiles meant it)."""
+    if parent in builtin_names() or Path(parent).is_absolute():
+        return parent
+    beside = path.parent / parent
+    return str(beside) if beside.exists() or not Path(parent).exists() else parent
 
 
 def merge(base: dict, over: dict) -> dict:
@@ -433,11 +452,11 @@ def _check_consistency(tree, problems):
     if paper["coupling_window_s"][1] > paper["duration_s"]:
         problems.append(f"protocols.paper-sim.duration_s: shorter than the coupling window "
                         f"{paper['coupling_window_s']} it measures, got {paper['duration_s']}")
-    for protocol in ("pointing-accuracy", "tracking"):
+    for protocol in ("pointing-accuracy", "tracking", "identify"):
         for key in tree["protocols"][protocol]["limits"]:
             if not catalog.declared(protocol, key):
                 problems.append(f"protocols.{protocol}.limits.{key}: {protocol} measures no such quantity; "
-                                f"it measures {catalog.names(protocol)} (axis: pitch or roll)")
+                                f"it measures {catalog.names(protocol)} (axis: {' or '.join(catalog.axes(protocol))})")
     for name in ("cmac-pid", "smc-cmac"):
         cmac = tree["controllers"][name]["cmac"]
         if cmac["generalization"] > cmac["levels"]:

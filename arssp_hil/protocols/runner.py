@@ -25,7 +25,8 @@ from arssp_hil.runtime.provenance import PROFILE_FILE, resolved_profile, softwar
 from arssp_hil.runtime.record import (Fault, LoopStats, RunRecord, Station, VariantRecord, utc_now,
                                       write_record)
 
-PROTOCOL_MODULES = {"paper-sim": "paper_sim", "pointing-accuracy": "pointing", "tracking": "tracking"}
+PROTOCOL_MODULES = {"paper-sim": "paper_sim", "pointing-accuracy": "pointing", "tracking": "tracking",
+                    "identify": "identify"}
 PAPER_VARIANTS = (("cmac-pid", False), ("cmac-pid", True), ("smc-cmac", True))
 
 
@@ -146,7 +147,7 @@ def run(opts: RunOptions, progress) -> RunRecord:
     record itself cannot be written at the end, StorageError (exit 3) naming it is raised once the
     motors are stopped."""
     module = protocol_module(opts.protocol)
-    mode, variants = plan_variants(opts)
+    mode, variants = (module.plan_variants if hasattr(module, "plan_variants") else plan_variants)(opts)
     knowledge = controller_knowledge(opts.profile.data)
     station = opts.profile.data.get("station")
     calibration = calibration_states(opts.profile.data)

@@ -115,6 +115,14 @@ class Claim:
 
 
 @dataclass(slots=True)
+class IdentifyPlan:
+    """identify's plan: the axes it excites and how the J / n·k_t scale is fixed (`torque_constant`)."""
+
+    axes: list[str]
+    torque_constant: str
+
+
+@dataclass(slots=True)
 class Station:
     """The profile's `station:` block: where the bench stands."""
 
@@ -198,7 +206,13 @@ class VariantRecord:
     serial_counters: dict[str, dict[str, int]] | None = None
     devices: dict[str, Any] | None = None  # identities read at start-up (docs/reports.md)
     steps: list[dict[str, Any]] | None = field(default=None, metadata=only_for("pointing-accuracy"))
-    segments: list[dict[str, Any]] | None = field(default=None, metadata=only_for("tracking"))
+    segments: list[dict[str, Any]] | None = field(default=None, metadata=only_for("tracking"))  # and identify
+    identified: dict[str, dict[str, Any]] | None = field(default=None, metadata=only_for("identify"))
+    aborted_axes: dict[str, float] | None = field(default=None, metadata=only_for("identify"))
+    identification_problems: list[str] | None = field(default=None, metadata=only_for("identify"))
+    torque_data: str | None = field(default=None, metadata=only_for("identify"))
+    model_yaml: str | None = field(default=None, metadata=only_for("identify"))
+    inertia_regression: dict[str, Any] | None = field(default=None, metadata=only_for("identify"))
 
 
 @dataclass(slots=True)
@@ -235,6 +249,7 @@ class RunRecord:
     claims: list[Claim] | None = field(default=None, metadata=only_for("paper-sim"))  # its three variants
     coupling_window_s: tuple[float, float] | None = field(default=None, metadata=only_for("paper-sim"))
     pointing_plan: PointingPlan | None = field(default=None, metadata=only_for("pointing-accuracy"))
+    identify_plan: IdentifyPlan | None = field(default=None, metadata=only_for("identify"))
 
     @property
     def cut_off(self) -> bool:

@@ -36,7 +36,7 @@ class VariantSession:
     SERIAL_CATCH_UP_S = 30.0  # in-process lockstep: the most the reader thread may lag its twin (a stall)
 
     def __init__(self, opts, variant, result: VariantRecord, stop, *, controlled=(True, True, True),
-                 measure: str = "axis", instruments: bool = False, prescribed=None):
+                 measure: str = "axis", instruments: bool = False, prescribed=None, law=None):
         self.opts = opts
         self.variant = variant
         self.result = result
@@ -45,6 +45,7 @@ class VariantSession:
         self.measure = measure
         self.want_instruments = instruments
         self.prescribed = prescribed
+        self.law = law  # a protocol's own law (identify's excitation) instead of the variant's controller
         self.instruments = None
         self.injector = None
         self.ac_recorder = None
@@ -62,8 +63,8 @@ class VariantSession:
             self.instruments = self.backend.instruments
             self.result.can_log = self.backend.can_log_name  # on disk from now, even if the run is killed
             self.result.devices = self.backend.identities()
-            law = build_control_law(data, self.variant.controller, self.variant.decoupling,
-                                    controlled=self.controlled, measure=self.measure)
+            law = self.law or build_control_law(data, self.variant.controller, self.variant.decoupling,
+                                                controlled=self.controlled, measure=self.measure)
             supervisor = Supervisor(data)
             self.stop.attach(supervisor)
             pacer = make_pacer(self.opts.pacing, dt_s, self.opts.rt_priority, self.opts.cpu)
