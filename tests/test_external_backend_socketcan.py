@@ -112,3 +112,26 @@ def test_tracking_external_agrees_with_in_process(served, tmp_path):
     for me, mo in zip(ext["measurements"], own["measurements"]):
         assert me["name"] == mo["name"]
         assert me["value"] == pytest.approx(mo["value"], rel=0.05, abs=1e-4), me["name"]
+
+
+IDENTIFY = ["identify", "--set", "protocols.identify.axes=[pitch]", "--set", "protocols.identify.multisine_s=1.0",
+            "--set", "protocols.identify.validation_s=0.5", "--set", "protocols.identify.pass_rates_deg_s=[24.0]",
+            "--set", "protocols.identify.pass_amplitude_deg=3.0", "--set", "protocols.identify.coupled_s=0"]
+
+
+def test_identify_on_the_external_backend_recovers_the_served_plant(served, tmp_path):
+    """identify against devices in another process sees only what the buses and ports carry; the
+    served plant is sim's, so the fit must find its pitch motor and inertia (4.5 simulated s)."""
+    from arssp_hil.control.nominal import AxisNominal
+    from arssp_hil.profile import load_profile
+
+    record = finish(start(served, tmp_path / "external", "vcan", IDENTIFY))
+    assert record["backend"] == "external" and record["exit_code"] == 0
+    sim = load_profile("sim").data  # the served plant (the test may read plant:, identify may not)
+    truth = AxisNominal.from_profile({**sim, "model": sim["plant"]}, "pitch")
+    p = record["variants"][0]["identified"]["pitch"]
+    assert p["J"] == pytest.approx(truth.J_kg_m2, rel=0.05)
+    assert p["n_k_t"] == pytest.approx(truth.n * truth.k_t, rel=0.05) and p["R_ohm"] == pytest.approx(truth.R_ohm, rel=0.05)
+    assert p["F_c"] == pytest.approx(sim["plant"]["friction"]["pitch"]["F_c_Nm"], rel=0.2)
+    assert (tmp_path / "external" / "model.yaml").exists()
+    assert any("external backend" in n for n in record["notes"])
