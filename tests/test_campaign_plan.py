@@ -68,3 +68,15 @@ def test_a_spec_that_cannot_be_drawn_is_a_usage_error_naming_it(spec, words):
 def test_a_draw_the_profile_does_not_allow_is_refused_before_any_run():
     with pytest.raises(UsageError, match=r"run 0 .* would not be a valid profile: plant.motors.roll.R_ohm"):
         plan(SIM, ["plant.motors.roll.R_ohm=-2..-1"], 1, seed=0)
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--vary", "plant.motors.pitch.k_t=±20%"], "the plant is simulated only on a virtual backend"),
+    (["--vary", "controllers.smc.c=[5,10]", "--workers", "2"], "its runs go one at a time"),
+    (["--vary", "controllers.smc.c=[5,10]", "--scheduler", "tcp://127.0.0.1:1"], "its runs go one at a time"),
+])
+def test_a_campaign_on_external_devices_never_runs_two_runs_at_once_on_them(tmp_path, capsys, extra, words):
+    from arssp_hil.cli import main
+
+    assert main(["sweep", "paper-sim", "--profile", "vcan", "--out", str(tmp_path / "c"), *extra]) == 2
+    assert words in capsys.readouterr().err and not (tmp_path / "c").exists()

@@ -65,10 +65,8 @@ class SweepOptions:
 
 def sweep(opts: SweepOptions, progress) -> int:
     profile = load_profile(opts.profile, opts.overrides)
-    if opts.bare is False and profile.data["backend"] == "external" and any(
-            v.strip().startswith("plant.") for v in opts.vary):
-        raise UsageError("--vary plant.…: the plant is simulated only on a virtual backend (or --bare); "
-                         f"profile {profile.name} drives external devices")
+    if not opts.bare and profile.data["backend"] == "external":
+        _check_external(opts, profile.name)
     base, runs = plan(profile.data, opts.vary, opts.runs, opts.seed)
     metric = metric_name(opts.protocol, opts.metric)
     out = Path(opts.out)
@@ -110,6 +108,17 @@ def sweep(opts: SweepOptions, progress) -> int:
     print(f"sweep {opts.protocol}: {'PASS' if failed == 0 else 'FAIL'} — {total} runs, {failed} failed "
           f"— report: {out / 'report.html'}")
     return 0 if failed == 0 else 1
+
+
+def _check_external(opts: SweepOptions, name: str) -> None:
+    """Devices in another process or a rig are one set of devices: its runs go one at a time, here."""
+    if any(v.strip().startswith("plant.") for v in opts.vary):
+        raise UsageError("--vary plant.…: the plant is simulated only on a virtual backend (or --bare); "
+                         f"profile {name} drives external devices")
+    if opts.scheduler or (opts.workers or 1) > 1:
+        raise UsageError(f"profile {name} drives one set of external devices: its runs go one at a time on "
+                         "this machine (--workers 1, no --scheduler)")
+    opts.workers = 1
 
 
 def _task(opts: SweepOptions, base: dict, run, out: Path) -> dict:
