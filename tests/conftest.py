@@ -4,14 +4,37 @@ on a real bus) always, SocketCAN vcan0/vcan1 where /sys/class/net/vcan0 exists
 (marked `socketcan`; tools/vcan-vm runs them inside a VM)."""
 
 import copy
+import importlib.util
 import json
+import os
+import sys
 import uuid
 from pathlib import Path
 
 import pytest
 
-from arssp_hil.cli import main
-from arssp_hil.profile import load_profile
+CHECKOUT = Path(__file__).resolve().parent.parent
+
+
+def _test_the_installed_package() -> None:
+    """`python -m pytest` puts the checkout first on sys.path, and the checkout's `arssp_hil/` has no
+    `drivers` (`drivers/` and `bench_profiles/` install into the package): with a non-editable install
+    the checkout would shadow it. Then the checkout leaves sys.path and the installed package is tested.
+    (An editable install maps `arssp_hil.drivers` itself: nothing changes.)"""
+    if importlib.util.find_spec("arssp_hil.drivers") is not None:
+        return
+    sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != CHECKOUT]
+    for name in [m for m in sys.modules if m == "arssp_hil" or m.startswith("arssp_hil.")]:
+        del sys.modules[name]
+
+
+_test_the_installed_package()
+# The same for the test's own `python -m arssp_hil …` processes, started in the checkout: Python puts
+# their working directory first on sys.path unless told not to (3.11+).
+os.environ["PYTHONSAFEPATH"] = "1"
+
+from arssp_hil.cli import main  # noqa: E402
+from arssp_hil.profile import load_profile  # noqa: E402
 
 HAVE_VCAN = Path("/sys/class/net/vcan0").exists() and Path("/sys/class/net/vcan1").exists()
 

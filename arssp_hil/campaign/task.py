@@ -43,7 +43,9 @@ def run_one(task: dict) -> dict:
     cmd = [sys.executable, "-m", "arssp_hil", "run", *task["run_args"], "--profile", str(paths["profile"]),
            "--seed", str(task["seed"]), "--out", str(paths["run"]), "--quiet"]
     with paths["log"].open("w") as log:
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        # cwd: a process started in a checkout would import its source tree before the installed package
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                cwd=task["campaign_dir"])
         with _lock:
             _running.add(proc)
         try:

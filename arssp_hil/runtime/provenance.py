@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import getpass
 import hashlib
+import os
 import platform
 import subprocess
 from importlib import metadata
@@ -44,9 +45,9 @@ def software() -> Software:
 
 def _git(folder: Path) -> GitCommit | None:
     """The checkout `folder` lies in: HEAD and whether tracked files differ from it; None if none."""
-    def git(*args):
-        return subprocess.run(["git", "-C", str(folder), *args], capture_output=True, text=True,
-                              timeout=10, check=True).stdout.strip()
+    def git(*args):  # GIT_OPTIONAL_LOCKS=0: `status` must not lock the user's index (a timeout would leave it)
+        return subprocess.run(["git", "-C", str(folder), *args], capture_output=True, text=True, timeout=10,
+                              check=True, env={**os.environ, "GIT_OPTIONAL_LOCKS": "0"}).stdout.strip()
     try:
         if Path(git("rev-parse", "--show-toplevel")) != folder:
             return None  # the package is not the checkout's own (e.g. site-packages inside another repo)
