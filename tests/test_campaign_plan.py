@@ -80,3 +80,17 @@ def test_a_campaign_on_external_devices_never_runs_two_runs_at_once_on_them(tmp_
 
     assert main(["sweep", "paper-sim", "--profile", "vcan", "--out", str(tmp_path / "c"), *extra]) == 2
     assert words in capsys.readouterr().err and not (tmp_path / "c").exists()
+
+
+def test_a_campaign_beyond_the_run_limit_is_refused_before_anything_is_drawn():
+    with pytest.raises(UsageError, match=r"--runs 50000 × 3 grid points = 150000 runs: at most 100000"):
+        plan(SIM, ["controllers.smc.c=[5, 10, 20]"], 50_000, seed=0)
+
+
+@pytest.mark.parametrize("workers", ["0", "257"])
+def test_a_worker_count_outside_its_range_is_refused(tmp_path, capsys, workers):
+    from arssp_hil.cli import main
+
+    assert main(["sweep", "paper-sim", "--bare", "--vary", "controllers.smc.c=[5]", "--workers", workers,
+                 "--out", str(tmp_path / "c")]) == 2
+    assert "--workers: expected 1 to 256" in capsys.readouterr().err and not (tmp_path / "c").exists()

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+MAX_WORKERS = 256  # local run processes at once
+
 
 def register_cli(subparsers, protocol_names, seed_type) -> argparse.ArgumentParser:
     p = subparsers.add_parser("sweep", help="a campaign of runs over drawn profile parameters")
@@ -39,8 +41,8 @@ def cmd_sweep(args) -> int:
     from arssp_hil.protocols.runner import protocol_module
 
     protocol_module(args.protocol)
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers: expected at least 1, got {args.workers}")
+    if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
+        raise UsageError(f"--workers: expected 1 to {MAX_WORKERS} (each a run process), got {args.workers}")
     opts = SweepOptions(protocol=args.protocol, out=args.out, runs=args.runs, vary=args.vary, seed=args.seed,
                         profile=args.profile, overrides=args.overrides, controller=args.controller,
                         decoupling=args.decoupling, bare=args.bare, faults=args.faults, workers=args.workers,

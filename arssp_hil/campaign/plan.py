@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +24,7 @@ from arssp_hil.errors import ProfileError, UsageError
 from arssp_hil.profile import validate
 
 RUN_SEED_LIMIT = 2**31 - 1
+MAX_RUNS = 100_000  # a campaign's runs in all (grid points × --runs): each is a run directory on disk
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,9 @@ def plan(tree: dict, vary: list[str], runs: int, seed: int) -> tuple[dict, list[
     if len({d.path for d in draws}) != len(draws):
         raise UsageError("--vary: two specs match the same key; each key may be varied once")
     grids = [([d.path for d in spec], spec[0].values) for spec in by_spec if spec[0].kind == "grid"]
+    n_points = math.prod(len(values) for _, values in grids)
+    if runs * n_points > MAX_RUNS:
+        raise UsageError(f"--runs {runs} × {n_points} grid points = {runs * n_points} runs: at most {MAX_RUNS}")
     points = list(itertools.product(*(values for _, values in grids))) or [()]
     randoms = [d for d in draws if d.kind != "grid"]
     out = []
