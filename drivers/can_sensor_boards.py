@@ -1,4 +1,5 @@
-"""Gyro/encoder boards on the sensors channel, frames from `sensor_boards.dbc` (decoded with cantools).
+"""Gyro/encoder boards on the sensors channel, frames from `sensor_boards.dbc` (the cyclic frames
+decoded by their `FrameCodec`, built from the cantools message).
 
 Board `b` answers every SYNC with frame 0x100 + b (8 bytes): encoder angle, gyro rate, the SYNC
 counter it answers, status bits. Bad frames are counted, never raised where they are read: a wrong
@@ -26,6 +27,7 @@ from arssp_hil.errors import ProfileError, ProtocolViolation
 
 from . import files
 from .can_channel import CanChannel
+from .can_frame_codec import FrameCodec
 from .can_load import BOARD_FRAME_BASE_ID
 
 log = logging.getLogger(__name__)
@@ -109,6 +111,7 @@ class SensorBoardDriver:
         self.foreign = foreign
         self.on_sample = on_sample
         self._messages = load_board_messages(board_ids)
+        self._codecs = {frame_id: FrameCodec(message) for frame_id, (_, message) in self._messages.items()}
         self._axis_index = {axis: i for i, axis in enumerate(AXES)}
         self._last_counter: dict[str, int | None] = {axis: None for axis in AXES}
         self.frames = self.violation_count = self.counter_jumps = 0
@@ -165,7 +168,7 @@ class SensorBoardDriver:
             self._violation(f"board frame 0x{msg.arbitration_id:X} ({axis}): {len(msg.data)} bytes, "
                             f"expected {message.length}")
             return
-        values = message.decode(msg.data, decode_choices=False)
+        values = self._codecs[msg.arbitration_id].decode(msg.data)
         counter = int(values["Counter"])
         last = self._last_counter[axis]
         jump = last is not None and counter != next_counter(last)

@@ -11,7 +11,7 @@ import yaml
 from arssp_hil.errors import ProfileError
 from arssp_hil.model import GimbalDynamics, MotorParams, Plant, PlantParams
 from arssp_hil.model.base_motion import RandomVibration, Sines, Steps, Still
-from arssp_hil.model.kinematics import base_rate_from_gyros
+from arssp_hil.model.kinematics import base_rate_from_gyros, c_by
 from arssp_hil.model.motor import static_current_A
 
 SIM_YAML = Path(__file__).resolve().parents[1] / "bench_profiles" / "sim.yaml"
@@ -179,6 +179,33 @@ def test_boresight_sees_the_base_turn_and_not_a_counter_rotated_one(sim, base_ax
     err = plant.boresight_error_rad()
     assert err[error_index] == pytest.approx(beta, rel=1e-12) and err[1 - error_index] == 0.0
     assert np.allclose(stabilized.boresight_error_rad(), 0.0, atol=1e-15)
+
+
+def _rotation_vector(delta):
+    """φ with exp([φ]×) = δ, checked by Rodrigues' formula."""
+    vee = 0.5 * np.array([delta[2, 1] - delta[1, 2], delta[0, 2] - delta[2, 0], delta[1, 0] - delta[0, 1]])
+    angle = math.atan2(np.linalg.norm(vee), 0.5 * (np.trace(delta) - 1.0))
+    phi = vee * angle / np.linalg.norm(vee)
+    k = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]]) / angle
+    assert np.allclose(np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * k @ k, delta, atol=1e-13)
+    return phi
+
+
+def test_boresight_is_the_rotation_of_the_camera_frame_since_the_start(sim):
+    """With every gimbal axis and the base moving, the boresight error is the X and Y parts of the
+    rotation vector of C(t)ᵀ C(0), C = C_by(θ) C_by(base angles) from the kinematics' frame matrices;
+    read twice in one step it is the same."""
+    moving = {0: _sine(0.3, 0.7), 1: _sine(0.2, 1.1), 2: _sine(0.5, 0.4)}
+    base = Sines([0.05, 0.08, 0.0], [0.9, 0.6, 0.0])
+    plant = Plant(sim, base, prescribed=moving)
+    cam0 = c_by(plant.theta) @ c_by(base.sample(0.0).angles_rad)
+    for n in range(1, 401):
+        plant.step(np.zeros(3))
+        if n % 100 == 0:
+            cam = c_by(plant.theta) @ c_by(base.sample(plant.t_s).angles_rad)
+            phi = _rotation_vector(cam.T @ cam0)
+            assert plant.boresight_error_rad() == pytest.approx((phi[0], phi[1]), rel=1e-12, abs=1e-15)
+            assert plant.boresight_error_rad() == plant.boresight_error_rad()
 
 
 def test_azimuth_turns_about_the_boresight(sim):

@@ -48,7 +48,7 @@ from arssp_hil.errors import ProfileError, UsageError
 from arssp_hil.model.base_motion import Still
 from arssp_hil.model.dynamics import GimbalDynamics, solve3
 from arssp_hil.model.friction import StribeckParams, sliding_friction_Nm, sticks
-from arssp_hil.model.kinematics import _ZERO3, _as3, c_by, gyro_rates
+from arssp_hil.model.kinematics import _ZERO3, _as3, gyro_rates
 from arssp_hil.model.motor import MotorParams, axis_torque_Nm, current_rate_A_s, static_current_A
 
 _RK4_ELECTRICAL_LIMIT = 2.5   # max R h / L, inside RK4's real-axis stability bound 2.785
@@ -198,6 +198,7 @@ class Plant:
         self.current_A = np.array(self._currents_out(v, [0.0, 0.0, 0.0]))
         self._sign = [0.0, 0.0, 0.0]     # sign of the sliding friction in the last substep
         self._cam0 = self._camera_from_inertial()
+        self._boresight, self._boresight_step = (0.0, 0.0), -1
         self._kernel = _load_kernel() if (jit_enabled() if jit is None else jit) else None
         if self._kernel is not None:
             from arssp_hil.model.plant_kernel import pack_params, stage_times
@@ -243,14 +244,22 @@ class Plant:
         return self.theta.copy()
 
     def boresight_error_rad(self):
-        """(x, y): the camera frame's rotation since t = 0 about inertial X and Y (rad)."""
-        delta = self._camera_from_inertial().T @ self._cam0
-        vee = 0.5 * np.array([delta[2, 1] - delta[1, 2], delta[0, 2] - delta[2, 0],
-                              delta[1, 0] - delta[0, 1]])
-        s = float(np.linalg.norm(vee))
-        angle = math.atan2(s, 0.5 * (np.trace(delta) - 1.0))
-        phi = vee * (angle / s if s > 1e-300 else 1.0)
-        return float(phi[0]), float(phi[1])
+        """(x, y): the camera frame's rotation since t = 0 about inertial X and Y (rad), computed
+        once per step (the autocollimator and the cycle record both read it)."""
+        if self._boresight_step != self._steps:
+            self._boresight, self._boresight_step = self._boresight_now(), self._steps
+        return self._boresight
+
+    def _boresight_now(self):
+        c, c0 = self._camera_from_inertial(), self._cam0
+        # δ = Cᵀ C0 (row-major 9-tuples), the rotation since t = 0; its axis–angle vector from the
+        # skew part and the trace
+        d = [c[i] * c0[j] + c[3 + i] * c0[3 + j] + c[6 + i] * c0[6 + j] for i in range(3) for j in range(3)]
+        vx, vy, vz = 0.5 * (d[7] - d[5]), 0.5 * (d[2] - d[6]), 0.5 * (d[3] - d[1])
+        s = math.sqrt(vx * vx + vy * vy + vz * vz)
+        angle = math.atan2(s, 0.5 * (d[0] + d[4] + d[8] - 1.0))
+        scale = angle / s if s > 1e-300 else 1.0
+        return vx * scale, vy * scale
 
     # -- internals ---------------------------------------------------------------------------
     def _step_kernel(self, u_V):
@@ -289,7 +298,8 @@ class Plant:
         self.theta, self.theta_dot, self.current_A = out[0:3], out[3:6], out[6:9]
 
     def _camera_from_inertial(self):
-        return c_by(self.theta) @ c_by(self.base_state().angles_rad)
+        """C_by(θ) C_by(base angles), inertial → camera, 9 floats row by row."""
+        return _camera_rows(self.theta, self.base_state().angles_rad)
 
     def _apply_prescribed(self, t, q, v):
         for j, fn in self.prescribed.items():
@@ -392,6 +402,30 @@ class Plant:
             out.append([x[j] + h / 6.0 * (k1[n][j] + 2.0 * k2[n][j] + 2.0 * k3[n][j] + k4[n][j])
                         for j in range(3)])
         return out
+
+
+def _turn_ypz(m, angles):
+    """C_py(a2) C_rp(a1) C_br(a0) @ M (the gimbal's turns: about Y, then X, then Z; the frames of
+    kinematics.c_br, c_rp and c_py), M and the result as 9 floats row by row."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
+    c, s = math.cos(angles[0]), math.sin(angles[0])     # C_br: rows 0 and 2
+    m00, m01, m02, m20, m21, m22 = (c * m00 - s * m20, c * m01 - s * m21, c * m02 - s * m22,
+                                    s * m00 + c * m20, s * m01 + c * m21, s * m02 + c * m22)
+    c, s = math.cos(angles[1]), math.sin(angles[1])     # C_rp: rows 1 and 2
+    m10, m11, m12, m20, m21, m22 = (c * m10 + s * m20, c * m11 + s * m21, c * m12 + s * m22,
+                                    c * m20 - s * m10, c * m21 - s * m11, c * m22 - s * m12)
+    c, s = math.cos(angles[2]), math.sin(angles[2])     # C_py: rows 0 and 1
+    m00, m01, m02, m10, m11, m12 = (c * m00 + s * m10, c * m01 + s * m11, c * m02 + s * m12,
+                                    c * m10 - s * m00, c * m11 - s * m01, c * m12 - s * m02)
+    return m00, m01, m02, m10, m11, m12, m20, m21, m22
+
+
+_IDENTITY9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
+
+def _camera_rows(theta, base_angles):
+    """C_by(θ) C_by(base): inertial → camera, 9 floats row by row."""
+    return _turn_ypz(_turn_ypz(_IDENTITY9, _as3(base_angles)), _as3(theta))
 
 
 def _constrained_solve(mm, rhs, fixed):

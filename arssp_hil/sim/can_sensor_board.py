@@ -18,17 +18,19 @@ import can
 import numpy as np
 
 from arssp_hil import __version__
+from arssp_hil.drivers.can_frame_codec import FrameCodec
 
 FAULT_KINDS = ("mute", "counter-jump", "gyro-fault", "encoder-fault", "stuck-encoder")
 
 
 class VirtualSensorBoard:
-    """Board `board_id` for `axis`, encoding with the cantools `message` of its frame ID."""
+    """Board `board_id` for `axis`, encoding the cantools `message` of its frame ID (by its `FrameCodec`)."""
 
     TWIN_SERIAL_BASE = 0x7F000000
 
     def __init__(self, board_id: int, axis: str, message, sensors: dict, seed: int = 0):
         self.board_id, self.axis, self.message = board_id, axis, message
+        self._codec = FrameCodec(message)
         self._frame = can.Message(arbitration_id=message.frame_id, is_extended_id=False)
         self._rng = np.random.default_rng([int(seed), int(board_id)])
         self.gyro_noise_rad_s = float(sensors.get("gyro_noise_rad_s", 0.0))
@@ -98,8 +100,8 @@ class VirtualSensorBoard:
             angle = self._last_angle_raw
         self._last_angle_raw = angle
         rate, rate_sat = self._quantize(rate, self._rate)
-        self._frame.data = bytearray(self.message.encode({
+        self._frame.data = bytearray(self._codec.encode_raw({
             "EncoderAngle": angle, "GyroRate": rate, "Counter": counter,
             "GyroOk": int(self.gyro_ok), "EncoderOk": int(self.encoder_ok),
-            "GyroSaturated": int(rate_sat), "EncoderSaturated": int(angle_sat)}, scaling=False))
+            "GyroSaturated": int(rate_sat), "EncoderSaturated": int(angle_sat)}))
         return self._frame

@@ -63,6 +63,7 @@ class TurntableTwin:
             for number, phase in zip(sorted(self.table.axis_names), phases)
         }
         self._lock = threading.Lock()
+        self._base_state = None   # the table top's BaseState, until the next advance or command
         self.t_s = 0.0
         self.interlock_open = self.table.power_up_interlock == self.table.interlock_words["open"]
         self.lines_answered = 0
@@ -85,22 +86,26 @@ class TurntableTwin:
             for axis in self._axes.values():
                 axis.advance(self.t_s, dt_s)
             self.t_s += dt_s
+            self._base_state = None
 
     def motion(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """True base angles, rates and accelerations [roll, pitch, 0] (rad, rad/s, rad/s²)."""
         with self._lock:
-            roll, pitch = (self._axes[self.table.axis_numbers[name]].true_motion() for name in ("roll", "pitch"))
-        return (np.array([roll[0], pitch[0], 0.0]), np.array([roll[1], pitch[1], 0.0]),
-                np.array([roll[2], pitch[2], 0.0]))
+            return self._motion()
 
     def base_state(self):
-        """The table top's motion as the plant's `BaseState`."""
-        return euler_base_state(*self.motion())
+        """The table top's motion as the plant's `BaseState`, computed once per advance or command
+        (the plant samples it at every stage of its step)."""
+        with self._lock:
+            if self._base_state is None:
+                self._base_state = euler_base_state(*self._motion())
+            return self._base_state
 
     def open_interlock(self) -> None:
         """The safety interlock opens (a door, an e-stop): every axis brakes to OFF (fault injection)."""
         with self._lock:
             self._do_interlock(self.table.interlock_words["open"])
+            self._base_state = None
 
     def garble_replies(self, count: int, n_bytes: int) -> None:
         """Line noise: one reply in each of the next `count` commands arrives as garbage."""
@@ -125,6 +130,11 @@ class TurntableTwin:
 
     def __exit__(self, *exc):
         self.close()
+
+    def _motion(self):
+        roll, pitch = (self._axes[self.table.axis_numbers[name]].true_motion() for name in ("roll", "pitch"))
+        return (np.array([roll[0], pitch[0], 0.0]), np.array([roll[1], pitch[1], 0.0]),
+                np.array([roll[2], pitch[2], 0.0]))
 
     # --- the wire side --------------------------------------------------------------------------
     def _on_line(self, raw: bytes) -> None:
@@ -174,6 +184,7 @@ class TurntableTwin:
         args = {name: self._convert(name, text) for name, text in fields.items()}
         with self._lock:
             result = getattr(self, f"_do_{command.name}")(**args)
+            self._base_state = None
         return self.table.ok if command.reply is None else command.reply.format(**result)
 
     def _convert(self, name: str, text: str):
