@@ -274,6 +274,9 @@ class Plant:
             b = bm.sample(t_start)
             self._still, self._still_row = bm, np.array([[*_as3(b.omega_b), *_as3(b.omega_b_dot)]])
             base = self._still_row
+        elif getattr(bm, "held_within_step", False):   # the same at every stage time of this step
+            b = bm.sample(t_start)
+            base = np.array([[*_as3(b.omega_b), *_as3(b.omega_b_dot)]])
         else:
             times = self._stage_times(t_start, t_end, self._h, n).tolist()
             base = np.empty((len(times), 6))

@@ -80,11 +80,13 @@ class ControlLoop:
         return angle, rate
 
     def _row(self, t, r, sample, est, u):
+        """The cycle's CSV row, of Python floats (the csv module writes them twice as fast as
+        numpy scalars)."""
         if self.truth is not None:
             base = self.truth.base_state().angles_rad
-            bx, by = self.truth.boresight_error_rad()
-            truth = [base[0], base[1], bx, by]
+            truth = [float(base[0]), float(base[1]), *self.truth.boresight_error_rad()]
         else:
             truth = [float("nan")] * 4
-        return [t, *r[:, 0], *sample.encoder_rad, *est.theta_dot, *sample.gyro_rad_s, *u,
-                *sample.current_A, *truth, len(sample.missing)]
+        return [t, *r[:, 0].tolist(), *sample.encoder_rad.tolist(), *est.theta_dot.tolist(),
+                *sample.gyro_rad_s.tolist(), *np.asarray(u).tolist(), *sample.current_A.tolist(), *truth,
+                len(sample.missing)]

@@ -23,7 +23,10 @@ from .serial_turntable import TurntableTwin
 
 
 class TwinBase:
-    """The turntable twin's table-top motion as a plant base motion (`sample(t) -> BaseState`)."""
+    """The turntable twin's table-top motion as a plant base motion (`sample(t) -> BaseState`): the
+    twin moves between plant steps, so its state is held over each step (`held_within_step`)."""
+
+    held_within_step = True
 
     def __init__(self, twin: TurntableTwin):
         self.twin = twin
