@@ -98,6 +98,7 @@ class BenchCan:
         self.modes = tuple(cia402.MODE_CYCLIC_SYNC_POSITION if axis in csp_axes else mode for axis in AXES)
         self.loads = check_bus_load(data, [mode_pdo_bytes(m) for m in self.modes])
         self._csp = [i for i, m in enumerate(self.modes) if m == cia402.MODE_CYCLIC_SYNC_POSITION]
+        self._cst = cia402.MODE_CYCLIC_SYNC_TORQUE in self.modes
         self._motors = ([AxisNominal.from_profile(data, axis) for axis in AXES]
                         if cia402.MODE_CYCLIC_SYNC_TORQUE in self.modes else [])
         self.dt_s = float(data["sample_time_s"])
@@ -254,7 +255,8 @@ class BenchCan:
                              tuple(f"{'amplifier' if k < 3 else 'board'}:{AXES[k % 3]}"
                                    for k in range(6) if not self._have[k]),
                              tuple(self._flags))
-        self._update_encoder_rate(cycle, sample.encoder_rad)
+        if self._cst:  # the rate only converts voltages to CST torque demands
+            self._update_encoder_rate(cycle, sample.encoder_rad)
         self._raise_new_fault()
         if sample.missing:
             self.missed_cycles += 1

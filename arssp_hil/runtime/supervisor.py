@@ -31,8 +31,9 @@ class Supervisor:
         self.max_missing_cycles = max_missing_cycles
         self.missing_run = 0
         self._stop_reason: str | None = None
-        self._stuck_cycles = np.zeros(3, dtype=int)
-        self._stuck_ref_rad = np.zeros(3)
+        self._stuck_cycles = [0, 0, 0]
+        self._stuck_ref_rad = [0.0, 0.0, 0.0]
+        self._driven_V = (self.STUCK_VOLTAGE_FRACTION * self.u_max_V).tolist()
 
     def request_stop(self, reason: str) -> None:
         """Ask the loop to stop at the next check (safe to call from a signal handler)."""
@@ -68,14 +69,15 @@ class Supervisor:
         """A stuck encoder or a jammed axis: an axis commanded at ≥ half its voltage limit for
         `STUCK_CYCLES` cycles whose encoder has not moved by `STUCK_MOTION_RAD` cannot be real (half
         the limit is far above the friction breakaway on every profile), so the run is stopped."""
-        driven = np.abs(u_V) >= self.STUCK_VOLTAGE_FRACTION * self.u_max_V
-        still = np.abs(encoder_rad - self._stuck_ref_rad) < self.STUCK_MOTION_RAD
-        self._stuck_cycles = np.where(driven & still, self._stuck_cycles + 1, 0)
-        self._stuck_ref_rad = np.where(driven & still, self._stuck_ref_rad, encoder_rad)
-        worst = int(np.argmax(self._stuck_cycles))
-        if self._stuck_cycles[worst] >= self.STUCK_CYCLES:
-            raise SafetyTrip(f"{AXES[worst]} axis: stuck encoder or jammed axis — commanded "
-                             f"{u_V[worst]:+.1f} V for {self.STUCK_CYCLES} cycles without moving at t = {t_s:.3f} s")
+        cycles, ref = self._stuck_cycles, self._stuck_ref_rad
+        for i, (u, angle) in enumerate(zip(np.asarray(u_V).tolist(), np.asarray(encoder_rad).tolist())):
+            if abs(u) >= self._driven_V[i] and abs(angle - ref[i]) < self.STUCK_MOTION_RAD:
+                cycles[i] += 1
+                if cycles[i] >= self.STUCK_CYCLES:
+                    raise SafetyTrip(f"{AXES[i]} axis: stuck encoder or jammed axis — commanded "
+                                     f"{u:+.1f} V for {self.STUCK_CYCLES} cycles without moving at t = {t_s:.3f} s")
+            else:
+                cycles[i], ref[i] = 0, angle
 
     def check_interlock(self, t_s: float, closed: bool) -> None:
         if not closed:
