@@ -36,8 +36,8 @@ class VirtualSensorBoard:
         self.gyro_noise_rad_s = float(sensors.get("gyro_noise_rad_s", 0.0))
         self.gyro_bias_rad_s = float(sensors.get("gyro_bias_rad_s", 0.0))
         self.encoder_noise_rad = float(sensors.get("encoder_noise_rad", 0.0))
-        self._angle = message.get_signal_by_name("EncoderAngle")
-        self._rate = message.get_signal_by_name("GyroRate")
+        self._angle = self._raw_range(message.get_signal_by_name("EncoderAngle"))
+        self._rate = self._raw_range(message.get_signal_by_name("GyroRate"))
         self.muted = False
         self.gyro_ok = self.encoder_ok = True
         self._skip_counter = False
@@ -74,10 +74,15 @@ class VirtualSensorBoard:
             raise ValueError(f"unknown sensor board fault kind {kind!r}; expected one of {FAULT_KINDS}")
 
     @staticmethod
-    def _quantize(value: float, signal) -> tuple[int, bool]:
-        """The raw signal integer nearest to `value`, clamped to the signal's range."""
-        raw = round(value / signal.scale)
-        low, high = round(signal.minimum / signal.scale), round(signal.maximum / signal.scale)
+    def _raw_range(signal) -> tuple[float, int, int]:
+        """(scale, lowest raw, highest raw) of a DBC signal."""
+        return signal.scale, round(signal.minimum / signal.scale), round(signal.maximum / signal.scale)
+
+    @staticmethod
+    def _quantize(value: float, raw_range) -> tuple[int, bool]:
+        """The raw signal integer nearest to `value`, clamped to the signal's range; saturated?"""
+        scale, low, high = raw_range
+        raw = round(value / scale)
         return min(max(raw, low), high), not low <= raw <= high
 
     def frame(self, counter: int, angle_rad: float, rate_rad_s: float) -> can.Message | None:
