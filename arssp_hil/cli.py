@@ -100,12 +100,9 @@ def build_parser() -> argparse.ArgumentParser:
     from arssp_hil.campaign.cli import register_cli as register_sweep
 
     register_sweep(sub, PROTOCOL_NAMES, _seed)
-    try:
-        from arssp_hil.imaging.cli import register_cli
-    except ImportError:
-        pass
-    else:
-        register_cli(sub)
+    from arssp_hil.imaging.cli import register_cli as register_sharpness
+
+    register_sharpness(sub)
     from arssp_hil.results.cli import register_cli as register_runs
 
     register_runs(sub)

@@ -26,8 +26,6 @@ from rich.table import Table
 
 from arssp_hil.errors import UsageError
 from arssp_hil.imaging import motion_blur
-from arssp_hil.imaging.io import load_luminance, save_luminance_png
-from arssp_hil.imaging.plot import bar_plot
 from arssp_hil.imaging.run_trace import load_traces
 from arssp_hil.imaging.settings import ImagingSettings
 from arssp_hil.imaging.sharpness import edge_strength, normalize_max
@@ -126,12 +124,16 @@ def _measure_images(args, settings: ImagingSettings) -> dict:
     if plot is not None:
         groups = {s: [r["normalized"] for r in rows if r["set"] == s] for s in sets if sets[s]}
         labels = [Path(p).name for p in sets["images"]] if list(groups) == ["images"] else None
+        from arssp_hil.imaging.plot import bar_plot  # matplotlib: imported only when a plot is drawn
+
         bar_plot(groups, plot, xlabels=labels, title="Edge strength")
     return {"threshold": _threshold_source(settings), "images": rows,
             "plot": str(plot) if plot is not None else None}
 
 
 def _luminance(path):
+    from arssp_hil.imaging.io import load_luminance  # Pillow: imported only when an image is read
+
     lum = load_luminance(path)
     if min(lum.shape) < 3:
         raise UsageError(f"{path}: too small for a gradient (need at least 3x3 pixels, got {lum.shape})")
@@ -158,6 +160,8 @@ def _from_run(args, settings: ImagingSettings) -> dict:
                "start_s": start_s, "blur_rms_px": psf.rms_px, "blur_extent_px": psf.extent_px,
                "edge_strength": e.value, "threshold": e.threshold}
         if args.save_blurred:
+            from arssp_hil.imaging.io import save_luminance_png
+
             row["blurred_image"] = str(save_luminance_png(
                 blurred, Path(args.save_blurred) / f"{re.sub(r'[^A-Za-z0-9._-]+', '_', trace.label)}.png"))
         rows.append(row)
@@ -166,6 +170,8 @@ def _from_run(args, settings: ImagingSettings) -> dict:
         row["normalized"] = float(norm)
     plot = _plot_path(args, Path(args.from_run) / "sharpness.png")
     if plot is not None:
+        from arssp_hil.imaging.plot import bar_plot
+
         bar_plot({"edge strength": list(norms)}, plot, xlabels=["sharp"] + [r["label"] for r in rows],
                  title=f"Edge strength, {settings.exposure_s * 1e3:g} ms exposure")
     return {"image": args.image, "run_dir": args.from_run, "exposure_s": settings.exposure_s,
