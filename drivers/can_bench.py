@@ -34,8 +34,8 @@ log stamps every frame with the bench's time, cycle × period, not the wall cloc
 
 import logging
 import time
-from dataclasses import dataclass
 from functools import partial
+from typing import NamedTuple
 
 import can
 import numpy as np
@@ -56,8 +56,7 @@ log = logging.getLogger(__name__)
 _CANOPEN_FUNCTIONS = {0x000, 0x080, 0x180, 0x200, 0x580, 0x600, 0x700}
 
 
-@dataclass(frozen=True)
-class CycleSample:
+class CycleSample(NamedTuple):  # a NamedTuple: built every cycle, 3x cheaper than a dataclass
     """What arrived for one cycle; NaN (or 0 for statusword) where `missing` names the source."""
 
     cycle: int
