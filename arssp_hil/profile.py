@@ -244,6 +244,7 @@ def _with_overrides(block):
 
 _LIMITS = AnyMap(Vec(2, ordered=True))
 MAX_DURATION_S = 3600.0  # a protocol's simulated time: an hour is 3.6 M cycles, far beyond any test
+MAX_FRICTION_SCALE = 10.0  # paper-sim's claims: plant friction torques × at most this
 _CAN_CHANNEL = {"interface": Str(), "channel": Str(), "bitrate": Num(low=10_000, high=8_000_000, integer=True)}
 _SERIAL = {"port": Port(), "baudrate": Num(positive=True, integer=True), "timeout_s": Num(positive=True),
            "framing": Opt(Str())}
@@ -295,7 +296,10 @@ SCHEMA = {
     "station": Opt({"id": Str(), "location": Opt(Str())}),
     "protocols": {
         "paper-sim": {"duration_s": Num(positive=True, high=MAX_DURATION_S), "coupling_window_s": Vec(2, ordered=True),
-                      "settling_band_pct": Num(positive=True)},
+                      "settling_band_pct": Num(positive=True),
+                      "claims": {"friction_scales": Vec(0, Num(low=0, high=MAX_FRICTION_SCALE)),
+                                 "binding_friction_scales": Vec(0, Num(low=0, high=MAX_FRICTION_SCALE))},
+                      "limits": _LIMITS},
         "pointing-accuracy": {
             "axes": ListOf(Str(("pitch", "roll")), nonempty=True), "beta_deg": Vec(0, Num(low=-45, high=45)),
             "move_rate_deg_s": Num(positive=True), "settle_s": Num(positive=True),
@@ -452,6 +456,7 @@ def _check_consistency(tree, problems):
     if paper["coupling_window_s"][1] > paper["duration_s"]:
         problems.append(f"protocols.paper-sim.duration_s: shorter than the coupling window "
                         f"{paper['coupling_window_s']} it measures, got {paper['duration_s']}")
+    _check_paper_claims(paper, problems)
     for protocol in ("pointing-accuracy", "tracking", "identify"):
         for key in tree["protocols"][protocol]["limits"]:
             if not catalog.declared(protocol, key):
@@ -461,6 +466,26 @@ def _check_consistency(tree, problems):
         cmac = tree["controllers"][name]["cmac"]
         if cmac["generalization"] > cmac["levels"]:
             problems.append(f"controllers.{name}.cmac.generalization: must not exceed levels ({cmac['levels']})")
+
+
+def _check_paper_claims(paper, problems):
+    """paper-sim's claims: judged with friction off, which always binds; limits of declared names."""
+    scales, binding = paper["claims"]["friction_scales"], paper["claims"]["binding_friction_scales"]
+    where = "protocols.paper-sim.claims"
+    if len(set(scales)) != len(scales):
+        problems.append(f"{where}.friction_scales: each scale once, got {scales}")
+    if 0 not in scales:
+        problems.append(f"{where}.friction_scales: must include 0 (friction off, where a failing claim fails "
+                        f"the run), got {scales}")
+    if 0 not in binding:
+        problems.append(f"{where}.binding_friction_scales: must include 0 (a claim failing with friction off "
+                        f"always fails the run), got {binding}")
+    if extra := [s for s in binding if s not in scales]:
+        problems.append(f"{where}.binding_friction_scales: {extra} not among friction_scales {scales}")
+    for key in paper["limits"]:
+        if not catalog.declared("paper-sim", key):
+            problems.append(f"protocols.paper-sim.limits.{key}: paper-sim measures no such quantity; "
+                            f"it measures {catalog.names('paper-sim')}")
 
 
 def load_profile(name_or_path: str | None = None, overrides=()) -> Profile:

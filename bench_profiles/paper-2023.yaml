@@ -36,6 +36,11 @@ axes:
   azimuth: {limits_deg: [-30.0, 30.0], voltage_limit_V: 30.0}
 
 protocols:
+  paper-sim:
+    claims:
+      # 0.3: pitch's breakaway (0.135 N·m) between the RMS (0.10) and the peak (0.37 N·m) torque roll
+      # and yaw put on it in the coupling window
+      friction_scales: [0.0, 0.3, 1.0]
   identify:
     # the azimuth's gear n = 0.025 (see the caveat above) leaves it 0.019 N·m per volt: it cannot
     # follow the friction passes within the excitation's 45 % of 30 V (measured: abandoned, saturated)

@@ -107,6 +107,18 @@ protocols:
     duration_s: 2.0
     coupling_window_s: [0.45, 2.0]
     settling_band_pct: 2.0
+    claims:                      # the paper's claims, measured apart (docs/paper-sim.md)
+      # plant friction torques × these; 0 friction off, 1 this profile's own. 0.1: pitch's breakaway
+      # (0.006 N·m) between the RMS (0.0046) and the peak (0.016 N·m) torque roll and yaw put on it.
+      # Per scale 6 extra runs of duration_s (each variant moving and still; 3 fewer at scale 1).
+      friction_scales: [0.0, 0.1, 1.0]
+      binding_friction_scales: [0.0]   # a claim failing here fails the run (0 always does)
+    limits:
+      decoupling_coupling_reduction_pct: [50.0, 100.0]   # decoupling cuts it at least by half
+      smc_cmac_coupling_margin_pct: [0.0, 100.0]         # SMC-CMAC's is the least
+      # SMC-CMAC's overshoot is the least; differences within 0.01 % of the 1° step (0.36″, the
+      # gyro-noise level: friction off, all three overshoot < 0.001 %) are ties
+      smc_cmac_overshoot_margin_pct: [-0.01, 100.0]
   pointing-accuracy:
     axes: [pitch, roll]
     beta_deg: [-5.0, -4.0, -3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0]

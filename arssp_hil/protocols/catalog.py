@@ -11,7 +11,10 @@ import re
 
 MEASUREMENTS = {
     "paper-sim": (("pitch_overshoot_pct", "%"), ("pitch_settling_time_s", "s"),
-                  ("pitch_coupling_rms_deg", "deg"), ("pitch_coupling_peak_deg", "deg")),
+                  ("pitch_coupling_rms_deg", "deg"), ("pitch_coupling_peak_deg", "deg"),
+                  # the claims (paper_claims.py), recorded per friction scale as `<name>@friction_<scale>`
+                  ("decoupling_coupling_reduction_pct", "%"), ("smc_cmac_coupling_margin_pct", "%"),
+                  ("smc_cmac_overshoot_margin_pct", "%")),
     "pointing-accuracy": (("{axis}_pointing_rms_arcsec", "arcsec"), ("{axis}_pointing_peak_arcsec", "arcsec"),
                           ("{axis}_pointing_dynamic_rms_arcsec", "arcsec"),
                           ("{axis}_pointing_dynamic_peak_arcsec", "arcsec")),

@@ -15,32 +15,33 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from arssp_hil.protocols import metrics
+from arssp_hil.protocols import metrics, paper_claims
 from arssp_hil.protocols.measurement import measure
-from arssp_hil.protocols.references import paper_sim_references
-from arssp_hil.runtime.record import Claim, RunRecord, VariantRecord
+from arssp_hil.protocols.references import PAPER_STEP_RAD, PAPER_STEP_TIME_S, paper_sim_references
+from arssp_hil.runtime.record import RunRecord, VariantRecord
 from arssp_hil.runtime.recorder import read_cycles
 from arssp_hil.runtime.session import VariantSession
-from arssp_hil.units import deg_to_rad, rad_to_deg
-
-STEP_TIME_S = 0.25
-STEP_RAD = deg_to_rad(1.0)
+from arssp_hil.units import rad_to_deg
 
 
 def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
+    run_session(opts, variant, result, progress, stop, paper_sim_references())
+    result.measurements = evaluate(Path(opts.out_dir) / result.data, opts.profile.data["protocols"]["paper-sim"])
+
+
+def run_session(opts, variant, result: VariantRecord, progress, stop, refs) -> None:
+    """One session of `variant` tracking `refs` (roll, pitch, azimuth) for the profile's duration,
+    recorded to `result.data`; with `other_axes: prescribed` roll and azimuth follow their refs."""
     data = opts.profile.data
     cfg = data["protocols"]["paper-sim"]
-    dt_s = data["sample_time_s"]
-    refs = paper_sim_references()
     prescribed_mode = data["plant"]["other_axes"] == "prescribed"
     prescribed = {0: refs[0], 2: refs[2]} if prescribed_mode else None
     controlled = (not prescribed_mode, True, not prescribed_mode)
-    n_cycles = int(round(cfg["duration_s"] / dt_s))
+    n_cycles = int(round(cfg["duration_s"] / data["sample_time_s"]))
     with VariantSession(opts, variant, result, stop, controlled=controlled, prescribed=prescribed) as session:
-        progress.start(variant.label, n_cycles)
+        progress.start(result.label, n_cycles)
         session.loop.run(n_cycles, refs, on_cycle=_status(progress))
         progress.finish()
-    result.measurements = evaluate(Path(opts.out_dir) / result.data, cfg)
 
 
 def record_facts(opts, record: RunRecord) -> None:
@@ -67,35 +68,15 @@ def evaluate(csv_path: Path, cfg: dict):
     err_deg = rad_to_deg(pitch - ref)
     limits = cfg.get("limits", {})
     return [
-        measure("pitch_overshoot_pct", metrics.overshoot_pct(t, pitch, STEP_TIME_S, 0.0, STEP_RAD), "%", limits),
-        measure("pitch_settling_time_s", metrics.settling_time_s(t, pitch, STEP_TIME_S, w0, 0.0, STEP_RAD,
+        measure("pitch_overshoot_pct", metrics.overshoot_pct(t, pitch, PAPER_STEP_TIME_S, 0.0, PAPER_STEP_RAD), "%", limits),
+        measure("pitch_settling_time_s", metrics.settling_time_s(t, pitch, PAPER_STEP_TIME_S, w0, 0.0, PAPER_STEP_RAD,
                                                                   cfg["settling_band_pct"]), "s", limits),
         measure("pitch_coupling_rms_deg", metrics.rms(err_deg[window]), "deg", limits),
         measure("pitch_coupling_peak_deg", metrics.peak(err_deg[window]), "deg", limits),
     ]
 
 
-def summarize(record: RunRecord) -> None:
-    """State whether the paper's two claims hold in this run (only with the paper's three variants)."""
-    by = {(v.controller, v.decoupling): {m.name: m.value for m in v.measurements} for v in record.variants}
-    base, dec, smc = by.get(("cmac-pid", False)), by.get(("cmac-pid", True)), by.get(("smc-cmac", True))
-    if not (base and dec and smc):
-        return
-    rms_key, peak_key, os_key = "pitch_coupling_rms_deg", "pitch_coupling_peak_deg", "pitch_overshoot_pct"
-    claims = []
-    holds = dec[rms_key] < base[rms_key]
-    claims.append(Claim(
-        text="Decoupling cuts the coupling-induced pitch error (CMAC-PID off → on)",
-        holds=bool(holds),
-        evidence=f"coupling-window RMS {base[rms_key]:.4f}° → {dec[rms_key]:.4f}°, "
-                 f"peak {base[peak_key]:.4f}° → {dec[peak_key]:.4f}°"))
-    others = [base, dec]
-    least_err = all(smc[rms_key] <= o[rms_key] for o in others)
-    least_os = all(smc[os_key] <= o[os_key] for o in others)
-    claims.append(Claim(
-        text="SMC-CMAC with decoupling has the least overshoot and error",
-        holds=bool(least_err and least_os),
-        evidence=f"overshoot {base[os_key]:.2f} / {dec[os_key]:.2f} / {smc[os_key]:.2f} %, coupling RMS "
-                 f"{base[rms_key]:.4f} / {dec[rms_key]:.4f} / {smc[rms_key]:.4f}° "
-                 "(CMAC-PID, CMAC-PID + decoupling, SMC-CMAC + decoupling)"))
-    record.claims = claims
+def analyse(opts, record: RunRecord, progress, stop) -> None:
+    """The paper's claims, once its three variants have run (`paper_claims.py`)."""
+    if record.decoupling == "paper":
+        paper_claims.analyse(opts, record, progress, stop, run_session)

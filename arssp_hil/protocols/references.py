@@ -93,6 +93,10 @@ def evaluate(refs, t_s: float) -> np.ndarray:
     return np.array([ref(t_s) for ref in refs], dtype=float)
 
 
+PAPER_STEP_TIME_S = 0.25  # paper-sim's pitch step: at 0.25 s, to 1°
+PAPER_STEP_RAD = deg_to_rad(1.0)
+
+
 def paper_sim_references(step_ramp_s: float = 0.005, prescribed_ramp_s: float = 0.05):
     """SPEC §6 paper-sim references (roll, pitch, azimuth), each returning (θ, θ', θ'') in rad.
 
@@ -103,7 +107,7 @@ def paper_sim_references(step_ramp_s: float = 0.005, prescribed_ramp_s: float = 
     (50 ms, the rise time of a roll loop of ≈ 30 rad/s bandwidth): a real axis cannot jump 2° in 5 ms.
     """
     two = deg_to_rad(2.0)
-    pitch = SmoothStep(0.25, deg_to_rad(1.0), step_ramp_s)
+    pitch = SmoothStep(PAPER_STEP_TIME_S, PAPER_STEP_RAD, step_ramp_s)
     roll = Piecewise(((0.0, SmoothStep(0.5, two, prescribed_ramp_s)),
                       (1.0, Sine(two, 2.0, 0.0, two))))
     yaw = Piecewise(((0.0, zero), (1.5, Sine(two, 3.0, math.pi))))

@@ -97,6 +97,7 @@ class StopRequest:
     def __init__(self, save=None):
         self.supervisor = None
         self.reason = None
+        self.running = None  # the slug of the session running, for the fault that stops it
         self._save = save
         self._old = {}
         self._tty_fds = []
@@ -173,15 +174,17 @@ def run(opts: RunOptions, progress) -> RunRecord:
                                        decoupling=variant.decoupling, controller_model=knowledge,
                                        counts=variant.counts, data=f"data/{variant.slug}.csv")
                 record.variants.append(result)
+                stop.running = variant.slug
                 write_record(opts.out_dir, record)
                 module.run_variant(opts, variant, progress, stop, result)
                 result.completed = True
                 if variant.counts:
                     record.measurements += [replace(m, variant=variant.slug) for m in result.measurements]
                 write_record(opts.out_dir, record)
+            if hasattr(module, "analyse"):  # work on the completed variants that may add measurements
+                module.analyse(opts, record, progress, stop)
         except BenchError as exc:
-            variant = record.variants[-1].slug if record.variants else None
-            record.faults.append(Fault(getattr(exc, "t_s", None), variant, type(exc).__name__, str(exc)))
+            record.faults.append(Fault(getattr(exc, "t_s", None), stop.running, type(exc).__name__, str(exc)))
             record.exit_code = exc.exit_code
         except Exception as exc:  # a bug: recorded as such, then shown in full by the CLI (exit 4)
             record.faults.append(Fault(None, None, "InternalError", repr(exc)))

@@ -11,8 +11,9 @@ from before the typed record (schema 0): read leniently (see `_LEGACY`).
 The runner rewrites the record atomically (`write_record`) as each variant starts, as each step
 completes, at the end and on abort.
 
-Adding a field (issue #14 will): a dataclass field with a default and `metadata=since(N)`, and
-SCHEMA_VERSION raised to N; records older than N read it as the default.
+Adding a field: a dataclass field with a default and `metadata=since(N)`, and SCHEMA_VERSION
+raised to N; records older than N read it as the default. Schema 2 (issue #16): a paper-sim claim
+is judged at a friction scale and carries its measurement (`Claim`), and `claim_analysis` says how.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from typing import Any, ClassVar, Union, get_args, get_origin, get_type_hints
 
 from arssp_hil.errors import UsageError, storage_error
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 RECORD_NAME = "record.json"
 
 
@@ -107,11 +108,21 @@ class LoopStats:
 
 @dataclass(slots=True)
 class Claim:
-    """One of the paper's claims (paper-sim, its three variants): whether it holds in this run, and why."""
+    """One of the paper's claims (paper-sim, its three variants) judged at one friction scale: its
+    measurement with the profile's limits (`holds` is whether that passed, checked on reading),
+    whether a failure fails the run (`binding`), the values it compares (variant slug → value in
+    `values_unit`: coupling-induced RMS pitch error, deg, or step overshoot, %) and how much
+    decoupling cut CMAC-PID's coupling-induced error at that scale (`reduction_pct`)."""
 
     text: str
     holds: bool
     evidence: str
+    friction_scale: float | None = field(default=None, metadata=since(2))
+    binding: bool = field(default=False, metadata=since(2))
+    measurement: Measurement | None = field(default=None, metadata=since(2))
+    values: dict[str, float] = field(default_factory=dict, metadata=since(2))
+    values_unit: str = field(default="", metadata=since(2))
+    reduction_pct: float | None = field(default=None, metadata=since(2))
 
 
 @dataclass(slots=True)
@@ -216,6 +227,23 @@ class VariantRecord:
 
 
 @dataclass(slots=True)
+class ClaimAnalysis:
+    """How paper-sim judged its claims: the friction scales (plant friction torques × scale; 0 is
+    friction off, 1 the profile's own) and those whose failures fail the run, the pitch breakaway
+    friction at scale 1 and the torque the other axes' motion puts on pitch (N·m, over the coupling
+    window), and the extra runs (each variant per scale with the other axes moving and held still).
+    `not_evaluated` says why there are no claims (an external backend: no simulated plant)."""
+
+    friction_scales: list[float]
+    binding_friction_scales: list[float]
+    breakaway_friction_Nm: float | None = None
+    coupling_torque_rms_Nm: float | None = None
+    coupling_torque_peak_Nm: float | None = None
+    runs: list[VariantRecord] = field(default_factory=list)
+    not_evaluated: str | None = None
+
+
+@dataclass(slots=True)
 class RunRecord:
     """The whole run: what was asked, on what, what the controllers knew, the outcome and the variants."""
 
@@ -248,6 +276,7 @@ class RunRecord:
     calibration: list[Calibration] = field(default_factory=list)
     claims: list[Claim] | None = field(default=None, metadata=only_for("paper-sim"))  # its three variants
     coupling_window_s: tuple[float, float] | None = field(default=None, metadata=only_for("paper-sim"))
+    claim_analysis: ClaimAnalysis | None = field(default=None, metadata=only_for("paper-sim"))
     pointing_plan: PointingPlan | None = field(default=None, metadata=only_for("pointing-accuracy"))
     identify_plan: IdentifyPlan | None = field(default=None, metadata=only_for("identify"))
 
@@ -409,6 +438,9 @@ def _object(cls, raw, where: str, version: int):
             if name in raw and raw[name] != getattr(obj, name):
                 raise RecordError(f"{prefix}{name}: recorded {_show(raw[name])}, but the value and limits "
                                   f"give {_show(getattr(obj, name))}")
+    if cls is Claim and obj.measurement is not None and obj.holds != obj.measurement.passed:
+        raise RecordError(f"{prefix}holds: recorded {_show(obj.holds)}, but its measurement "
+                          f"{'passed' if obj.measurement.passed else 'failed'} its limits")
     if cls is VariantRecord:
         _check_rows(obj, prefix, version)
         if version == 0 and not obj.label:
