@@ -199,8 +199,12 @@ def print_verdict(record, out: Path, quiet: bool = False) -> None:
         if variant.measurements:
             console.print(table)
     for claim in [] if quiet else record.claims or []:
-        console.print(f"claim: {claim.text}: {'holds' if claim.holds else 'does NOT hold'} ({claim.evidence})")
-    failed = "a measurement is out of limits" if not record.faults else record.faults[0].message.splitlines()[0]
+        where = "" if claim.friction_scale is None else \
+            f" at friction ×{claim.friction_scale:g} ({'counts' if claim.binding else 'reported'})"
+        console.print(f"claim{where}: {claim.text}: {'holds' if claim.holds else 'does NOT hold'} ({claim.evidence})")
+    out_of_limits = [m.name for m in record.measurements if not m.passed]
+    failed = (f"{out_of_limits[0] if out_of_limits else 'a measurement'} is out of limits" if not record.faults
+              else record.faults[0].message.splitlines()[0])
     verdict = {0: "PASS", 1: f"FAIL ({failed})", 3: "ABORTED (device fault or safety stop)"}
     console.print(f"{record.protocol}: {verdict.get(record.exit_code, record.exit_code)} — "
                   f"report: {out / 'report.html'}")

@@ -11,8 +11,8 @@ from arssp_hil.cli import main
 from arssp_hil.errors import UsageError
 from arssp_hil.report.record import load_run
 from arssp_hil.runtime import record as rec
-from arssp_hil.runtime.record import (SCHEMA_VERSION, Claim, Fault, LoopStats, Measurement, PointingPlan,
-                                      RecordError, RunRecord, VariantRecord, from_json, read_record, to_json,
+from arssp_hil.runtime.record import (SCHEMA_VERSION, Claim, ClaimAnalysis, Fault, LoopStats, Measurement,
+                                      PointingPlan, RecordError, RunRecord, VariantRecord, from_json, read_record, to_json,
                                       write_record)
 from arssp_hil.runtime.recorder import CYCLE_COLUMNS, CycleRecorder
 
@@ -45,7 +45,12 @@ def _full_record() -> RunRecord:
         measurements=[Measurement(m.name, m.value, m.unit, m.low, m.high, variant=variant.slug)],
         loop=LoopStats(period_s=0.001, cycles=2000, deadline_misses=1), faults=[Fault(0.5, "x", "SafetyTrip", "m")],
         notes=["a note"], variants=[variant], can_log="can.log",
-        claims=[Claim("decoupling cuts the error", True, "0.03 → 0.006")], coupling_window_s=(0.45, 2.0),
+        claims=[Claim("decoupling cuts the error", True, "0.03 → 0.006", friction_scale=0.0, binding=True,
+                      measurement=Measurement("decoupling_coupling_reduction_pct@friction_0", 80.0, "%", 50.0, 100.0),
+                      values={"cmac-pid-decoupling-off": 0.03, "cmac-pid-decoupling-on": 0.006}, values_unit="deg",
+                      reduction_pct=80.0)],
+        claim_analysis=ClaimAnalysis([0.0, 1.0], [0.0], 0.06, 0.0046, 0.016, runs=[VariantRecord(slug="c")]),
+        coupling_window_s=(0.45, 2.0),
         pointing_plan=PointingPlan(["pitch"], [-1.0], {"pitch_pointing_rms_arcsec": (None, 5.0)}))
 
 
@@ -68,7 +73,7 @@ def test_non_finite_values_are_written_as_null_and_read_back_as_nan(tmp_path):
 
 def test_a_protocols_own_fields_are_absent_until_it_gives_them_a_value():
     raw = json.loads(to_json(RunRecord(protocol="tracking", variants=[VariantRecord(slug="v")])))
-    assert not {"claims", "coupling_window_s", "pointing_plan"} & raw.keys()
+    assert not {"claims", "claim_analysis", "coupling_window_s", "pointing_plan"} & raw.keys()
     assert not {"steps", "segments"} & raw["variants"][0].keys()
     assert raw["variants"][0]["loop"] is None and raw["finished"] is None  # the others: null until known
     assert from_json(json.dumps(raw)).variants[0].steps is None
@@ -113,7 +118,13 @@ MALFORMED = [
     (_set(("variants", 0, "steps", 0, "samples"), 9.5), "variants[0].steps[0].samples: expected a whole number"),
     (_set(("variants", 0, "segments", 0, "t1_s"), "end"), "variants[0].segments[0].t1_s: expected a number"),
     (_set(("coupling_window_s",), [0.45]), "coupling_window_s: expected a list of 2, got 1 items"),
-    (_set(("exit_cod",), 0), "exit_cod: not a field of a schema 1 record"),
+    (_set(("exit_cod",), 0), "exit_cod: not a field of a schema 2 record"),
+    (_delete(("claims", 0, "friction_scale")), "claims[0].friction_scale: missing (a required field)"),
+    (_set(("claims", 0, "holds"), False), "claims[0].holds: recorded false, but its measurement passed its limits"),
+    (_set(("claims", 0, "values", "cmac-pid-decoupling-on"), "small"), 'claims[0].values.cmac-pid-decoupling-on: '
+                                                                      'expected a number or null, got "small"'),
+    (_delete(("claim_analysis", "friction_scales")), "claim_analysis.friction_scales: missing (a required field)"),
+    (_set(("claim_analysis", "runs", 0, "completed"), 1), "claim_analysis.runs[0].completed: expected true or false"),
     (_set(("measurements", 0, "passed"), False), "measurements[0].passed: recorded false, but the value and "
                                                  "limits give true"),
     (_set(("schema_version",), 99), "schema_version: 99 is newer than this arssp-hil reads"),
@@ -128,6 +139,19 @@ def test_a_malformed_record_is_an_error_naming_the_field(edit, message):
     with pytest.raises(RecordError) as info:
         from_json(json.dumps(raw))
     assert str(info.value).startswith(message)
+
+
+def test_a_schema_1_record_with_the_claims_of_its_time_still_reads():
+    raw = _raw()
+    raw["schema_version"] = 1
+    raw["claims"] = [{"text": "Decoupling cuts the coupling-induced pitch error", "holds": False,
+                      "evidence": "coupling-window RMS 0.0019° → 0.0023°"}]
+    del raw["claim_analysis"]
+    (claim,) = from_json(json.dumps(raw)).claims
+    assert (claim.holds, claim.friction_scale, claim.measurement) == (False, None, None)
+    raw["schema_version"] = 2
+    with pytest.raises(RecordError, match=r"^claims\[0\]\.friction_scale: missing"):
+        from_json(json.dumps(raw))
 
 
 def test_report_of_a_malformed_record_exits_2_naming_file_and_field(tmp_path, capsys):

@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass, field
 
 from arssp_hil.report.plots import TIMING_KEYS, Plot, timing_rows
-from arssp_hil.report.record import Run
+from arssp_hil.report.record import Run, coupling_errors
 from arssp_hil.runtime.record import Calibration, Claim, Measurement, RunRecord, Software, Station, VariantRecord
 
 
@@ -61,8 +61,8 @@ def build_document(run: Run, cycles: dict[str, dict | None], plots: list[Plot]) 
         from arssp_hil.report import identify
 
         sections += identify.sections(run, Section, Table, Paragraph, Bullets, fmt)
-    if run.record.claims is not None:
-        sections.append(_claims(run.record.claims))
+    if run.record.claims is not None or run.record.claim_analysis is not None:
+        sections.append(_claims(run))
     if run.record.notes:
         sections.append(Section("Notes", [Bullets(list(run.record.notes))]))
     sections.append(_faults(run))
@@ -238,7 +238,7 @@ def _measurements(run: Run, cycles: dict[str, dict | None]) -> list[Section]:
         ms = run.variant_measurements(variant)
         blocks.append(_measurement_table(ms) if ms else Paragraph("No measurements recorded."))
         sections.append(Section(variant.label, blocks, level=3))
-    run_wide = run.run_wide_measurements()
+    run_wide = [m for m in run.run_wide_measurements() if m.name not in run.claim_measurement_names]
     if run_wide:
         heading = "Across variants" if run.variants else "Run"
         sections.append(Section(heading, [_measurement_table(run_wide)], level=3))
@@ -260,11 +260,52 @@ def _pointing_steps(run: Run) -> list[Section]:
     return sections
 
 
-def _claims(claims: list[Claim]) -> Section:
+def _claims(run: Run) -> Section:
+    """The claims: why they were not evaluated, or the coupling-induced error per friction scale and
+    each claim with its measurement (schema 1 records: text, holds, evidence)."""
+    title = "The paper's claims"
+    analysis, claims = run.record.claim_analysis, run.record.claims or []
+    if analysis is not None and analysis.not_evaluated:
+        return Section(title, [Paragraph(f"Not evaluated: {analysis.not_evaluated}.")])
     if not claims:
-        return Section("The paper's claims", [Paragraph("No claims evaluated.")])
-    rows = [[c.text, "yes" if c.holds else "no", c.evidence] for c in claims]
-    return Section("The paper's claims", [Table(["claim", "holds", "evidence"], rows)])
+        return Section(title, [Paragraph("No claims evaluated.")])
+    if analysis is None or any(c.measurement is None for c in claims):
+        return Section(title, [Table(["claim", "holds", "evidence"],
+                                     [[c.text, "yes" if c.holds else "no", c.evidence] for c in claims])])
+    blocks = [Paragraph(_claims_intro(run, analysis))]
+    errors = coupling_errors(claims)
+    labels = {v.slug: v.label for v in run.variants}
+    slugs = list(dict.fromkeys(slug for row in errors.values() for slug in row))
+    rows = [[fmt(scale), fmt(scale * analysis.breakaway_friction_Nm if analysis.breakaway_friction_Nm is not None
+                             else None)] + [_sci(errors[scale].get(slug)) for slug in slugs]
+            + [fmt(next(c.reduction_pct for c in claims if c.friction_scale == scale))] for scale in errors]
+    blocks.append(Table(["friction scale", "pitch breakaway (N·m)"]
+                        + [f"{labels.get(slug, slug)} (deg RMS)" for slug in slugs] + ["decoupling cut (%)"], rows))
+    blocks.append(Table(["claim", "friction scale", "measurement", "value (%)", "limits", "holds", "counts"],
+                        [[c.text, fmt(c.friction_scale), c.measurement.name, fmt(c.measurement.value),
+                          limits_text(c.measurement), "yes" if c.holds else "NO",
+                          "fails the run" if c.binding else "reported"] for c in claims]))
+    return Section(title, blocks)
+
+
+def _claims_intro(run: Run, analysis) -> str:
+    w = run.record.coupling_window_s
+    text = ("Coupling-induced pitch error: a variant's pitch error with roll and azimuth moving minus, sample by "
+            "sample, the same run with them held still"
+            + (f", over the coupling window {fmt(w[0])}–{fmt(w[1])} s" if w else "")
+            + ". Friction scale: the plant's friction torques × scale (0: friction off).")
+    f_m, rms, peak = (analysis.breakaway_friction_Nm, analysis.coupling_torque_rms_Nm,
+                      analysis.coupling_torque_peak_Nm)
+    if f_m is not None and rms is not None and peak is not None:
+        text += (f" The torque roll and azimuth put on pitch: RMS {rms:.3g} N·m, peak {peak:.3g} N·m; pitch's "
+                 f"breakaway friction {f_m:.3g} N·m at scale 1")
+        text += (f", so pitch's breakaway equals the RMS coupling torque at scale {rms / f_m:.3g} and its peak at "
+                 f"{peak / f_m:.3g} (above that, pitch can stick)." if f_m > 0 else " (friction disabled).")
+    return text
+
+
+def _sci(value) -> str:
+    return "—" if value is None else f"{value:.3g}"
 
 
 def _faults(run: Run) -> Section:

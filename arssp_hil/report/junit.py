@@ -1,8 +1,11 @@
 """junit.xml: one <testcase> per measurement, so CI systems show a run's results like a test suite.
 
 classname is `<protocol>.<variant slug>` (`<protocol>.run` for a measurement of no variant), name the
-measurement name; a failing measurement carries a <failure> with its value and limits. An aborted run
-adds a testcase `<protocol>` / `run` with an <error> holding the faults.
+measurement name; a failing measurement carries a <failure> with its value and limits. paper-sim's
+claims are testcases `paper-sim.claims` named by their measurement (`<claim>@friction_<scale>`): a
+failing binding claim carries a <failure>, a failing claim that does not count for the verdict is
+<skipped> with the reason. An aborted run adds a testcase `<protocol>` / `run` with an <error>
+holding the faults.
 """
 
 from __future__ import annotations
@@ -18,15 +21,30 @@ def to_junit(run: Run) -> bytes:
     protocol = run.protocol
     suites = ET.Element("testsuites")
     suite = ET.SubElement(suites, "testsuite", name=f"arssp-hil.{protocol}")
-    failures = errors = 0
-    for m in run.measurements:
+    failures = errors = skipped = 0
+    claimed = run.claim_measurement_names
+    measurements = [m for m in run.measurements if m.name not in claimed]
+    for m in measurements:
         case = ET.SubElement(suite, "testcase", classname=f"{protocol}.{m.variant or 'run'}",
                              name=m.name, time="0")
         if not m.passed:
             failures += 1
-            value = f"{fmt(m.value)} {m.unit}".strip()
-            message = f"{m.name} = {value} outside limits {limits_text(m)}"
-            ET.SubElement(case, "failure", message=message, type="OutOfLimits").text = message
+            ET.SubElement(case, "failure", message=_out_of_limits(m), type="OutOfLimits").text = _out_of_limits(m)
+    claims = [c for c in run.record.claims or [] if c.measurement is not None]
+    for claim in claims:
+        case = ET.SubElement(suite, "testcase", classname=f"{protocol}.claims", name=claim.measurement.name,
+                             time="0")
+        if claim.holds:
+            continue
+        message = (f"{claim.text}: does not hold at friction ×{fmt(claim.friction_scale)}: "
+                   f"{_out_of_limits(claim.measurement)}")
+        if claim.binding:
+            failures += 1
+            ET.SubElement(case, "failure", message=message, type="ClaimFails").text = claim.evidence
+        else:
+            skipped += 1
+            ET.SubElement(case, "skipped", message=f"{message} (reported; not counted at this friction "
+                                                   "scale)").text = claim.evidence
     if run.aborted:
         errors += 1
         case = ET.SubElement(suite, "testcase", classname=protocol, name="run", time="0")
@@ -35,12 +53,17 @@ def to_junit(run: Run) -> bytes:
         exit_code = fmt(run.record.exit_code)
         ET.SubElement(case, "error", message=f"run aborted (exit code {exit_code}): {lines[0]}",
                       type="Aborted").text = "\n".join(lines)
-    tests = len(run.measurements) + (1 if run.aborted else 0)
+    tests = len(measurements) + len(claims) + (1 if run.aborted else 0)
     for element in (suites, suite):
         element.set("tests", str(tests))
         element.set("failures", str(failures))
         element.set("errors", str(errors))
+        element.set("skipped", str(skipped))
     if run.record.started:
         suite.set("timestamp", run.record.started)
     ET.indent(suites)
     return ET.tostring(suites, encoding="utf-8", xml_declaration=True)
+
+
+def _out_of_limits(m) -> str:
+    return f"{m.name} = {f'{fmt(m.value)} {m.unit}'.strip()} outside limits {limits_text(m)}"

@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
 
-from arssp_hil.report.record import Run
+from arssp_hil.report.record import Run, coupling_errors
 from arssp_hil.runtime.record import LoopStats, VariantRecord
 from arssp_hil.units import rad_to_deg
 
@@ -46,6 +47,8 @@ def render_plots(run: Run, cycles: dict[str, dict | None]) -> list[Plot]:
         plots += [_pitch_response(out, v, d) for v, d in with_data]
         if with_data:
             plots.append(_coupling_error(out, run, with_data))
+        if coupling_errors(run.record.claims or []):
+            plots.append(_claims_friction(out, run))
     elif run.protocol == "pointing-accuracy":
         plots += _pointing(out, run.variants)
     elif run.protocol == "tracking" and with_data:
@@ -125,6 +128,38 @@ def _coupling_error(out: Path, run: Run, with_data: list[tuple[VariantRecord, di
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best")
     return _save(fig, out, "pitch_error_coupling.png", title)
+
+
+def _claims_friction(out: Path, run: Run) -> Plot:
+    """Coupling-induced RMS pitch error vs friction scale per variant (symlog: an axis held by stiction
+    has exactly 0), the scales where pitch's breakaway friction equals the RMS and the peak coupling
+    torque marked, and the breakaway in N·m on the top axis."""
+    title = "Coupling-induced pitch error vs friction scale"
+    errors = coupling_errors(run.record.claims)
+    analysis = run.record.claim_analysis
+    labels = {v.slug: v.label for v in run.variants}
+    scales = list(errors)
+    fig = Figure(figsize=(7, 4))
+    ax = fig.add_subplot()
+    positive = [v for row in errors.values() for v in row.values() if v > 0]
+    ax.set_yscale("symlog", linthresh=min(positive) / 2 if positive else 1e-9)
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.0e}" if v else "0"))  # no mathtext
+    for slug in dict.fromkeys(slug for row in errors.values() for slug in row):
+        ax.plot(scales, [errors[s].get(slug, math.nan) for s in scales], marker="o", label=labels.get(slug, slug))
+    f_m = analysis.breakaway_friction_Nm if analysis is not None else None
+    if f_m:
+        for torque, name, style in ((analysis.coupling_torque_rms_Nm, "RMS", ":"),
+                                    (analysis.coupling_torque_peak_Nm, "peak", "--")):
+            if torque is not None:
+                ax.axvline(torque / f_m, color="0.3", linestyle=style,
+                           label=f"breakaway = {name} coupling torque ({torque:.3g} N·m)")
+        top = ax.secondary_xaxis("top", functions=(lambda x: x * f_m, lambda x: x / f_m))
+        top.set_xlabel("pitch breakaway friction (N·m)")
+    ax.set(title=title, xlabel="friction scale (plant friction torques × scale; 0: off)",
+           ylabel="coupling-induced RMS pitch error (deg)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    return _save(fig, out, "claims_friction.png", title)
 
 
 def _pointing(out: Path, variants: list[VariantRecord]) -> list[Plot]:

@@ -28,7 +28,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from arssp_hil.errors import UsageError
-from arssp_hil.runtime.record import RECORD_NAME, ROW_KEYS, Fault, Measurement, RunRecord, VariantRecord, read_record
+from arssp_hil.runtime.record import (RECORD_NAME, ROW_KEYS, Claim, Fault, Measurement, RunRecord, VariantRecord,
+                                      read_record)
 from arssp_hil.runtime.recorder import CYCLE_COLUMNS, read_cycles
 
 
@@ -77,6 +78,11 @@ class Run:
     def run_wide_measurements(self) -> list[Measurement]:
         slugs = {v.slug for v in self.variants}
         return [m for m in self.measurements if m.variant not in slugs]
+
+    @property
+    def claim_measurement_names(self) -> set[str]:
+        """The names of the measurements paper-sim's claims carry (reported as claims, not twice)."""
+        return {c.measurement.name for c in self.record.claims or [] if c.measurement is not None}
 
     def cycles(self, variant: VariantRecord) -> dict | None:
         """The variant's cycle data as {column: array}, or None when its CSV was never written."""
@@ -134,3 +140,12 @@ def _rebuild_pointing(record: RunRecord) -> list[Measurement]:
         if done:
             out += [replace(m, variant=v.slug) for m in evaluate(steps, {"axes": done, "limits": plan.limits})]
     return out
+
+
+def coupling_errors(claims: list[Claim]) -> dict[float, dict[str, float]]:
+    """friction scale → {variant slug: coupling-induced RMS pitch error (deg)}, from the claims' values."""
+    out: dict[float, dict[str, float]] = {}
+    for c in claims:
+        if c.values_unit == "deg" and c.friction_scale is not None:
+            out.setdefault(c.friction_scale, {}).update(c.values)
+    return dict(sorted(out.items()))
