@@ -48,6 +48,23 @@ def test_paper_sim_on_external_devices_matches_the_in_process_bench(devices, tmp
             assert me["value"] == pytest.approx(mo["value"], rel=1e-6, abs=1e-12), me["name"]
 
 
+@pytest.mark.slow
+def test_paper_sim_on_external_devices_runs_the_papers_variants_and_says_the_claims_need_the_virtual_bench(
+        devices, tmp_path):
+    bench, sets = devices
+    out, record = run(tmp_path, "paper", "paper-sim", *SHORT_PAPER_SIM, *sets)
+    assert record["backend"] == "external" and record["exit_code"] in (0, 1) and not record["faults"]
+    assert [v["slug"] for v in record["variants"]] == ["cmac-pid-decoupling-off", "cmac-pid-decoupling-on",
+                                                       "smc-cmac-decoupling-on"]
+    assert bench.rig.restarts >= 3  # the three variants, and no counterfactual or friction-scale run
+    analysis = record["claim_analysis"]
+    assert "claims" not in record and analysis["runs"] == []
+    assert "needs the virtual bench" in analysis["not_evaluated"]
+    assert any("claims not evaluated" in note for note in record["notes"])
+    assert "Not evaluated: the claim analysis needs the virtual bench" in (out / "report.md").read_text()
+    assert not list((out / "data").glob("claims/*")) and "paper-sim.claims" not in (out / "junit.xml").read_text()
+
+
 def test_external_lockstep_stops_on_a_missing_frame_instead_of_holding_it(devices, tmp_path, monkeypatch):
     bench, sets = devices
     monkeypatch.setattr(ExternalBackend, "FRAME_TIMEOUT_S", 0.5)
