@@ -39,7 +39,11 @@ def test_paper_sim_bare_writes_complete_record(tmp_path, profile):
         rows = (out / variant["data"]).read_text().splitlines()
         assert len(rows) == 1 + 2000  # header + one row per 1 ms cycle of the 2 s run
     assert record["loop"]["cycles"] == 3 * 2000
-    assert len(record["claims"]) == 2
+    # the claims: 3 at each of the profile's 3 friction scales, from 15 extra runs (6 per scale, the
+    # variants' own being the moving runs at ×1); with friction off the paper's claims hold, so exit 0
+    assert len(record["claims"]) == 9 and len(record["claim_analysis"]["runs"]) == 15
+    assert all(c["holds"] for c in record["claims"] if c["friction_scale"] == 0.0), record["claims"]
+    assert proc.returncode == 0
     assert (out / "report.md").is_file()
     assert list((out / "plots").glob("*.png"))
 
