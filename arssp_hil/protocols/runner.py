@@ -7,7 +7,9 @@ the outcome. Exit codes (SPEC §7): 0 all counted measurements within limits, 1 
 
 Which measurements count for the verdict: every variant's, except that in `--decoupling compare` the
 "before" variant (decoupling off) is the baseline the paper compares against, so only the "after"
-variant is judged; the baseline's measurements are still recorded with their limits.
+variant is judged; the baseline's measurements are still recorded with their limits. A protocol's
+`analyse(opts, record, progress, stop)`, run once every variant has completed, may add run-wide
+measurements that count too (paper-sim's binding claims, `paper_claims.py`).
 """
 
 from __future__ import annotations
