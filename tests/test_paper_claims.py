@@ -20,7 +20,8 @@ from arssp_hil.runtime.recorder import CYCLE_COLUMNS, CycleRecorder, read_cycles
 from conftest import run_cli as run
 
 # the roll step (0.5–0.55 s) is the coupling; the pitch step at 0.25 s has settled by 0.45 s
-SHORT = ["--bare", "--set", "protocols.paper-sim.duration_s=0.8", "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.8]"]
+SHORT = ["--bare", "--set", "protocols.paper-sim.duration_s=0.8",
+         "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.8]"]
 ONE_SCALE = ["--set", "protocols.paper-sim.claims.friction_scales=[0]"]
 SLUGS = ("cmac-pid-decoupling-off", "cmac-pid-decoupling-on", "smc-cmac-decoupling-on")
 
@@ -75,7 +76,8 @@ def test_the_report_tabulates_and_plots_the_claims_and_junit_has_a_testcase_each
     out, record = short_run
     md = (out / "report.md").read_text()
     assert "| friction scale | pitch breakaway (N·m) |" in md and "| claim | friction scale | measurement |" in md
-    assert "| Decoupling cuts CMAC-PID's coupling-induced pitch error | 0 | decoupling_coupling_reduction_pct@friction_0 |" in md
+    assert ("| Decoupling cuts CMAC-PID's coupling-induced pitch error | 0 | "
+            "decoupling_coupling_reduction_pct@friction_0 |") in md
     assert (out / "plots" / "claims_friction.png").stat().st_size > 0
     cases = ET.parse(out / "junit.xml").getroot().iter("testcase")
     claim_cases = [c.get("name") for c in cases if c.get("classname") == "paper-sim.claims"]

@@ -68,7 +68,8 @@ def evaluate(csv_path: Path, cfg: dict):
     err_deg = rad_to_deg(pitch - ref)
     limits = cfg.get("limits", {})
     return [
-        measure("pitch_overshoot_pct", metrics.overshoot_pct(t, pitch, PAPER_STEP_TIME_S, 0.0, PAPER_STEP_RAD), "%", limits),
+        measure("pitch_overshoot_pct", metrics.overshoot_pct(t, pitch, PAPER_STEP_TIME_S, 0.0, PAPER_STEP_RAD), "%",
+                limits),
         measure("pitch_settling_time_s", metrics.settling_time_s(t, pitch, PAPER_STEP_TIME_S, w0, 0.0, PAPER_STEP_RAD,
                                                                   cfg["settling_band_pct"]), "s", limits),
         measure("pitch_coupling_rms_deg", metrics.rms(err_deg[window]), "deg", limits),
