@@ -202,6 +202,8 @@ def print_verdict(record, out: Path, quiet: bool = False) -> None:
         where = "" if claim.friction_scale is None else \
             f" at friction ×{claim.friction_scale:g} ({'counts' if claim.binding else 'reported'})"
         console.print(f"claim{where}: {claim.text}: {'holds' if claim.holds else 'does NOT hold'} ({claim.evidence})")
+    if not quiet and record.claim_analysis is not None and record.claim_analysis.not_evaluated:
+        console.print(f"claims not evaluated: {record.claim_analysis.not_evaluated}")
     out_of_limits = [m.name for m in record.measurements if not m.passed]
     failed = (f"{out_of_limits[0] if out_of_limits else 'a measurement'} is out of limits" if not record.faults
               else record.faults[0].message.splitlines()[0])
