@@ -8,7 +8,8 @@ only pitch is controlled, so their coupling into pitch is what is studied.
 Measurements (pitch): overshoot of the 1° step; settling time of the step into ±band % of it, judged
 before the coupling window opens (the roll step at 0.5 s would otherwise be counted as not settled);
 RMS and peak pitch error in the coupling window (0.45–2 s by default). They are computed from the
-recorded CSV, so `arssp-hil report` sees exactly what the verdict saw.
+recorded CSV, so `arssp-hil report` sees exactly what the verdict saw. After the paper's three
+variants, `analyse` judges the paper's claims (`paper_claims.py`, docs/paper-sim.md).
 """
 
 from __future__ import annotations
