@@ -178,3 +178,23 @@ def test_a_bad_claims_setting_is_a_profile_error(capsys, override, message):
     assert main(["run", "paper-sim", "--bare", "--quiet", "--set", override, "--out", "/nonexistent/x"]) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_a_trip_in_a_claim_run_stops_the_run_naming_that_run(tmp_path, monkeypatch):
+    from arssp_hil.errors import SafetyTrip
+
+    real = paper_sim.run_session
+
+    def trips_in_the_first_still_run(opts, variant, result, progress, stop, refs):
+        if result.slug.endswith("-friction-0-still"):
+            raise SafetyTrip("pitch angle outside limits (injected by the test)")
+        real(opts, variant, result, progress, stop, refs)
+
+    monkeypatch.setattr(paper_sim, "run_session", trips_in_the_first_still_run)
+    out, record = run(tmp_path, "trip", "paper-sim", *SHORT, *ONE_SCALE)
+    assert record["exit_code"] == 3 and record["finished"]
+    (fault,) = record["faults"]
+    assert (fault["kind"], fault["variant"]) == ("SafetyTrip", "cmac-pid-decoupling-off-friction-0-still")
+    runs = record["claim_analysis"]["runs"]
+    assert [r["completed"] for r in runs] == [True, False]  # the moving run is on disk, the still one stopped
+    assert len(read_cycles(out / runs[0]["data"])["t_s"]) == 800 and "claims" not in record
