@@ -139,7 +139,7 @@ def _claims_friction(out: Path, run: Run) -> Plot:
     analysis = run.record.claim_analysis
     labels = {v.slug: v.label for v in run.variants}
     scales = list(errors)
-    fig = Figure(figsize=(7, 4))
+    fig = Figure(figsize=(9, 4))
     ax = fig.add_subplot()
     positive = [v for row in errors.values() for v in row.values() if v > 0]
     ax.set_yscale("symlog", linthresh=min(positive) / 2 if positive else 1e-9)
@@ -158,7 +158,7 @@ def _claims_friction(out: Path, run: Run) -> Plot:
     ax.set(title=title, xlabel="friction scale (plant friction torques × scale; 0: off)",
            ylabel="coupling-induced RMS pitch error (deg)")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)  # beside: lines cross anywhere
     return _save(fig, out, "claims_friction.png", title)
 
 
