@@ -28,7 +28,7 @@ from arssp_hil.errors import ProfileError
 from arssp_hil.protocols import catalog
 
 DEFAULT_PROFILE = "sim"
-PROTOCOL_NAMES = ("paper-sim", "pointing-accuracy", "tracking", "identify")
+PROTOCOL_NAMES = ("paper-sim", "pointing-accuracy", "tracking", "identify", "isolation")
 _FLOAT = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)[eE][+-]?\d+")  # exponent forms YAML 1.1 leaves as strings
 
 
@@ -316,6 +316,12 @@ SCHEMA = {
             "bandwidth_hz": Num(positive=True, high=100.0), "abort_error_deg": Num(positive=True),
             "torque_constant": Str(("k_e", "prior")), "limits": _LIMITS,
         },
+        "isolation": {
+            "axes": ListOf(Str(("pitch", "roll")), nonempty=True),
+            "frequencies_hz": Vec(0, Num(positive=True), ordered=True), "amplitude_deg": Num(positive=True),
+            "cycles_per_point": Num(low=1, high=1000, integer=True), "settle_cycles": Num(low=0, high=100, integer=True),
+            "limits": ListOf({"band_hz": Vec(2, Num(low=0), ordered=True), "limits": _LIMITS}),
+        },
     },
     "imaging": Opt({"focal_length_m": Num(positive=True), "pixel_pitch_m": Num(positive=True),
                     "exposure_s": Num(positive=True), "edge_threshold": Opt(Num(positive=True))}),
@@ -457,10 +463,34 @@ def _check_consistency(tree, problems):
             if not catalog.declared(protocol, key):
                 problems.append(f"protocols.{protocol}.limits.{key}: {protocol} measures no such quantity; "
                                 f"it measures {catalog.names(protocol)} (axis: {' or '.join(catalog.axes(protocol))})")
+    _check_isolation(tree["protocols"]["isolation"], problems)
     for name in ("cmac-pid", "smc-cmac"):
         cmac = tree["controllers"][name]["cmac"]
         if cmac["generalization"] > cmac["levels"]:
             problems.append(f"controllers.{name}.cmac.generalization: must not exceed levels ({cmac['levels']})")
+
+
+def _check_isolation(cfg, problems):
+    """isolation: distinct frequencies within MAX_DURATION_S, bands that do not overlap, declared limits."""
+    path = "protocols.isolation"
+    freqs = cfg["frequencies_hz"]
+    if len(set(freqs)) != len(freqs):
+        problems.append(f"{path}.frequencies_hz: each frequency once, got {freqs}")
+    duration_s = len(cfg["axes"]) * sum((cfg["cycles_per_point"] + cfg["settle_cycles"]) / f for f in freqs)
+    if duration_s > MAX_DURATION_S:
+        problems.append(f"{path}: {duration_s:.0f} s of sines, beyond {MAX_DURATION_S:.0f} s (fewer low "
+                        f"frequencies or cycles_per_point)")
+    bands = sorted(band["band_hz"] for band in cfg["limits"])
+    for (_, high), (low, _) in zip(bands, bands[1:]):
+        if low < high:
+            problems.append(f"{path}.limits: frequency bands overlap ({high:g} Hz > {low:g} Hz); a band holds "
+                            f"low ≤ f < high")
+    for i, band in enumerate(cfg["limits"]):
+        for key in band["limits"]:
+            if not catalog.band_declared("isolation", key):
+                problems.append(f"{path}.limits[{i}].limits.{key}: isolation takes no band limit of that name; "
+                                f"it takes {', '.join(p for p, _ in catalog.BAND_LIMITS['isolation'])} "
+                                f"(axis: {' or '.join(catalog.axes('isolation'))})")
 
 
 def load_profile(name_or_path: str | None = None, overrides=()) -> Profile:

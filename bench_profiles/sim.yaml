@@ -162,6 +162,13 @@ protocols:
       roll_voltage_validation_rms_pct: [0.0, 5.0]
       pitch_voltage_validation_rms_pct: [0.0, 5.0]
       azimuth_voltage_validation_rms_pct: [0.0, 5.0]
+  isolation:                     # base sines over frequency, boresight residual vs base motion (dB)
+    axes: [pitch, roll]          # the turntable axis driven, one after the other
+    frequencies_hz: [0.1, 0.2, 0.5, 1.0, 2.0, 4.0]  # ≤ what the table's 90°/s and 150°/s² allow
+    amplitude_deg: 0.2           # 150°/s² reaches 4.36 Hz at 0.2°, 1.95 Hz at 1°
+    cycles_per_point: 2          # periods fitted per frequency (least squares at the known frequency)
+    settle_cycles: 1             # periods run first and not fitted (the sine's start, the transient)
+    limits: []                   # per band [low, high) Hz: {band_hz: [low, high], limits: {pitch_isolation_db: [lo, hi]}}
 
 imaging:                       # the aerial camera, for `arssp-hil sharpness --from-run`
   focal_length_m: 0.1

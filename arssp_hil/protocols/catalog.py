@@ -22,7 +22,11 @@ MEASUREMENTS = {
                  ("{axis}_R_ohm", "Ω"), ("{axis}_viscous_Nm_s_rad", "N·m·s/rad"), ("{axis}_coulomb_Nm", "N·m"),
                  ("{axis}_breakaway_Nm", "N·m"), ("{axis}_torque_fit_rms_pct", "%"),
                  ("{axis}_torque_validation_rms_pct", "%"), ("{axis}_voltage_validation_rms_pct", "%")),
+    "isolation": (("{axis}_isolation_worst_db", "dB"), ("{axis}_isolation_{hz}hz_db", "dB")),
 }
+BAND_LIMITS = {"isolation": (("{axis}_isolation_db", "dB"),)}  # limits given per frequency band: the
+# quantity without its frequency (`protocols.isolation.limits[i].limits`)
+FREQUENCY = r"\d+(?:\.\d+)?(?:e[+-]?\d+)?"  # `{hz}` in a name: the frequency as Python's `{:g}` writes it
 AXES_MEASURED = ("pitch", "roll")  # the axes a per-axis measurement can name
 PROTOCOL_AXES = {"identify": ("roll", "pitch", "azimuth")}  # protocols measuring other axes than those
 
@@ -34,9 +38,18 @@ def axes(protocol: str) -> tuple:
 
 def declared(protocol: str, name: str) -> bool:
     """Whether `protocol` declares a measurement called `name`."""
+    return _matches(MEASUREMENTS.get(protocol, ()), protocol, name)
+
+
+def band_declared(protocol: str, name: str) -> bool:
+    """Whether `name` is a quantity `protocol` takes limits on per frequency band."""
+    return _matches(BAND_LIMITS.get(protocol, ()), protocol, name)
+
+
+def _matches(patterns, protocol: str, name: str) -> bool:
     axes_re = "|".join(axes(protocol))
-    return any(re.fullmatch(re.escape(pattern).replace(re.escape("{axis}"), f"(?:{axes_re})"), name)
-               for pattern, _ in MEASUREMENTS.get(protocol, ()))
+    return any(re.fullmatch(re.escape(pattern).replace(re.escape("{axis}"), f"(?:{axes_re})")
+                            .replace(re.escape("{hz}"), FREQUENCY), name) for pattern, _ in patterns)
 
 
 def names(protocol: str) -> str:

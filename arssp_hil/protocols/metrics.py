@@ -39,3 +39,15 @@ def rms(x: np.ndarray) -> float:
 
 def peak(x: np.ndarray) -> float:
     return float(np.max(np.abs(x))) if x.size else float("nan")
+
+
+def sine_amplitude(t_s: np.ndarray, y: np.ndarray, frequency_hz: float) -> float:
+    """Amplitude of the component of y at `frequency_hz`: least-squares fit of a·sin(ωt) + b·cos(ωt)
+    + c + d·t (an offset and a linear drift beside the sine), √(a² + b²); nan with fewer than 5 samples."""
+    if t_s.size < 5:
+        return float("nan")
+    w = 2.0 * np.pi * frequency_hz
+    tc = t_s - t_s.mean()
+    basis = np.column_stack([np.sin(w * t_s), np.cos(w * t_s), np.ones_like(t_s), tc])
+    (a, b, _, _), *_ = np.linalg.lstsq(basis, y, rcond=None)
+    return float(np.hypot(a, b))

@@ -70,18 +70,18 @@ def _run_steps(session, cfg, dt_s, progress, variant, steps):
     for axis in cfg["axes"]:
         for beta_deg in cfg["beta_deg"]:
             move_counter = ac.counter
-            _move(loop, tt, axis, deg_to_rad(beta_deg), rate, dt_s)
+            move_axis(loop, tt, axis, deg_to_rad(beta_deg), rate, dt_s)
             step = _measure_step(loop, ac, axis, beta_deg, cfg, dt_s)
             step.update(_dynamic(ac.samples_since(move_counter), axis))
             steps.append(step)
             session.checkpoint()
             progress.update(len(steps), f"{axis} β {beta_deg:+5.1f}°  error "
                                         f"{step['error_arcsec']:+8.2f}″  t {loop.t_s:6.1f} s")
-        _move(loop, tt, axis, 0.0, rate, dt_s)
+        move_axis(loop, tt, axis, 0.0, rate, dt_s)
     progress.finish()
 
 
-def _move(loop, tt, axis, target_rad, rate_rad_s, dt_s):
+def move_axis(loop, tt, axis, target_rad, rate_rad_s, dt_s):
     """Command the turntable axis to target and run the loop until it reports in position."""
     distance = abs(target_rad - tt.read_position(axis))
     tt.move_to(axis, target_rad, rate_rad_s)

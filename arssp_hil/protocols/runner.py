@@ -26,7 +26,7 @@ from arssp_hil.runtime.record import (Fault, LoopStats, RunRecord, Station, Vari
                                       write_record)
 
 PROTOCOL_MODULES = {"paper-sim": "paper_sim", "pointing-accuracy": "pointing", "tracking": "tracking",
-                    "identify": "identify"}
+                    "identify": "identify", "isolation": "isolation"}
 PAPER_VARIANTS = (("cmac-pid", False), ("cmac-pid", True), ("smc-cmac", True))
 
 

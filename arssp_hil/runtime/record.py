@@ -168,6 +168,18 @@ class PointingPlan:
     limits: dict[str, tuple[float | None, float | None]]
 
 
+@dataclass(slots=True)
+class IsolationPoint:
+    """isolation: one frequency on one axis — the fitted base and boresight-residual amplitudes (rad)
+    and isolation_db = 20·log10(residual / base)."""
+
+    axis: str
+    frequency_hz: float
+    base_amplitude_rad: float
+    residual_amplitude_rad: float
+    isolation_db: float
+
+
 ROW_KEYS = {  # the keys every row of a variant's protocol results has (the rows stay JSON objects)
     "steps": {"axis": str, "beta_deg": float, "error_arcsec": float, "spread_arcsec": float, "samples": int,
               "invalid_samples": int, "dynamic_rms_arcsec": float, "dynamic_peak_arcsec": float,
@@ -213,6 +225,7 @@ class VariantRecord:
     torque_data: str | None = field(default=None, metadata=only_for("identify"))
     model_yaml: str | None = field(default=None, metadata=only_for("identify"))
     inertia_regression: dict[str, Any] | None = field(default=None, metadata=only_for("identify"))
+    isolation: list[IsolationPoint] | None = field(default=None, metadata=only_for("isolation"))
 
 
 @dataclass(slots=True)

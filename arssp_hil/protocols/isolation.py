@@ -1,0 +1,180 @@
+"""`isolation`: disturbance isolation over frequency — the stabilization field's main figure (SPEC §6).
+
+The turntable drives a sine of `amplitude_deg` on one of its axes (its own SINE mode), one frequency
+after another, first on each axis of `axes`, while the platform holds the camera still in inertial
+space (as in pointing-accuracy: every axis controls its frame's inertial angle to 0). Per frequency
+the boresight residual's amplitude (autocollimator: X for pitch, Y for roll) is compared with the
+base motion's (the turntable's reported angle of that axis): isolation = 20·log10(residual / base)
+in dB; the more negative, the better the platform isolates the camera from the base.
+
+Amplitude estimation (`metrics.sine_amplitude`): after `settle_cycles` whole periods (the sine's
+start-up and the platform's transient), `cycles_per_point` whole periods are fitted by least squares
+with sine and cosine at the known frequency plus an offset and a linear drift; the amplitude is
+√(a² + b²). The residual is the autocollimator's valid readings (25 Hz), each stamped with the bench
+time of the cycle in which the driver had it (in process in lockstep: the cycle whose plant step
+wrote it); the base is the turntable's reported angle, read every `BASE_POLL_CYCLES` cycles.
+
+Between frequencies the axis returns to 0 in POS mode. A frequency the turntable cannot drive at
+the amplitude (peak angle, rate or acceleration beyond its limits in drivers/turntable_commands.yaml)
+is refused before anything starts (exit 2, naming the frequency and the limit).
+
+Measurements: per axis and frequency `<axis>_isolation_<f>hz_db`, with the limits of the profile's
+frequency band holding f (`limits: [{band_hz: [low, high], limits: {<axis>_isolation_db: [lo, hi]}}]`,
+a band holds low ≤ f < high); per axis `<axis>_isolation_worst_db`, the highest isolation over the
+frequencies (no limits: the band limits judge each point). The variant's `isolation` rows hold
+every point (`runtime/record.py` `IsolationPoint`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from arssp_hil.errors import UsageError
+from arssp_hil.protocols import metrics
+from arssp_hil.protocols.measurement import compare_notes, measure
+from arssp_hil.protocols.pointing import REFS, RESIDUAL_COMPONENT, move_axis
+from arssp_hil.runtime.record import IsolationPoint, RunRecord, VariantRecord
+from arssp_hil.runtime.session import VariantSession
+from arssp_hil.units import deg_to_rad
+
+BASE_POLL_CYCLES = 10  # the turntable's angle read every 10 ms of bench time (≥ 25 per period at 4 Hz)
+START_SETTLE_S = 0.5  # the platform settles on its inertial hold before the first sine
+RETURN_RATE_DEG_S = 20.0  # the axis back to 0 between frequencies
+
+
+def plan_variants(opts):
+    """The runner's plan, once every frequency is within the turntable's limits at the amplitude."""
+    from arssp_hil.drivers.serial_tables import TurntableTable
+    from arssp_hil.protocols.runner import plan_variants as plan
+
+    check_frequencies(opts.profile.data["protocols"]["isolation"], TurntableTable().limits)
+    return plan(opts)
+
+
+def max_frequency_hz(amplitude_rad: float, limits: dict) -> tuple[float, str]:
+    """The highest sine frequency the turntable drives at `amplitude_rad`, and the limit that sets it."""
+    rate = deg_to_rad(float(limits["max_rate_deg_s"]))
+    accel = deg_to_rad(float(limits["accel_deg_s2"]))
+    by_rate, by_accel = rate / amplitude_rad / (2 * math.pi), math.sqrt(accel / amplitude_rad) / (2 * math.pi)
+    if by_rate < by_accel:
+        return by_rate, f"max rate {float(limits['max_rate_deg_s']):g}°/s"
+    return by_accel, f"max acceleration {float(limits['accel_deg_s2']):g}°/s²"
+
+
+def check_frequencies(cfg: dict, limits: dict) -> None:
+    """UsageError naming each frequency the turntable cannot drive at the amplitude, and the limit."""
+    amplitude_deg = float(cfg["amplitude_deg"])
+    if amplitude_deg > float(limits["angle_deg"]):
+        raise UsageError(f"protocols.isolation.amplitude_deg: {amplitude_deg:g}° beyond the turntable's "
+                         f"range of motion ±{float(limits['angle_deg']):g}°")
+    top_hz, limit = max_frequency_hz(deg_to_rad(amplitude_deg), limits)
+    beyond = [f for f in cfg["frequencies_hz"] if f > top_hz * (1.0 + 1e-9)]
+    if beyond:
+        raise UsageError(f"protocols.isolation.frequencies_hz: {', '.join(f'{f:g} Hz' for f in beyond)} beyond "
+                         f"the turntable's {limit} at amplitude {amplitude_deg:g}° (at most {top_hz:.3g} Hz)")
+
+
+def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
+    cfg = opts.profile.data["protocols"]["isolation"]
+    points = result.isolation = []
+    with VariantSession(opts, variant, result, stop, measure="inertial", instruments=True) as session:
+        loop, tt, ac = session.loop, session.instruments.turntable, session.instruments.autocollimator
+        tt.interlock("close")
+        for axis in ("roll", "pitch"):
+            tt.set_mode(axis, "POS")
+        ac.start_continuous()
+        loop.run(int(round(START_SETTLE_S / loop.dt_s)), REFS)
+        progress.start(f"{variant.label}: isolation", len(cfg["axes"]) * len(cfg["frequencies_hz"]),
+                       unit="frequencies")
+        for axis in cfg["axes"]:
+            for frequency_hz in cfg["frequencies_hz"]:
+                point = _measure_point(loop, tt, ac, axis, frequency_hz, cfg)
+                points.append(point)
+                session.checkpoint()
+                progress.update(len(points), f"{axis} {frequency_hz:6.3g} Hz  isolation "
+                                             f"{point.isolation_db:+7.1f} dB  t {loop.t_s:6.1f} s")
+        progress.finish()
+    result.measurements = evaluate(points, cfg)
+
+
+def _measure_point(loop, tt, ac, axis, frequency_hz, cfg) -> IsolationPoint:
+    """One frequency on one axis: the sine, its settle periods, the fitted periods, back to 0."""
+    amplitude_rad = deg_to_rad(cfg["amplitude_deg"])
+    period_cycles = 1.0 / frequency_hz / loop.dt_s
+    tt.set_mode(axis, "SINE")
+    tt.set_sine(axis, amplitude_rad, frequency_hz)
+    loop.run(int(round(cfg["settle_cycles"] * period_cycles)), REFS)
+    trace = _Trace(ac, tt, axis)
+    loop.run(int(round(cfg["cycles_per_point"] * period_cycles)), REFS, on_cycle=trace.on_cycle)
+    tt.set_mode(axis, "POS")
+    move_axis(loop, tt, axis, 0.0, deg_to_rad(RETURN_RATE_DEG_S), loop.dt_s)
+    base = metrics.sine_amplitude(*trace.base(), frequency_hz)
+    residual = metrics.sine_amplitude(*trace.residual(), frequency_hz)
+    isolation_db = 20.0 * math.log10(residual / base) if base > 0 and residual > 0 else math.nan
+    return IsolationPoint(axis=axis, frequency_hz=float(frequency_hz), base_amplitude_rad=base,
+                          residual_amplitude_rad=residual, isolation_db=isolation_db)
+
+
+class _Trace:
+    """The fitted periods' samples: each autocollimator reading stamped with the bench time of the
+    cycle in which the driver had it, and the turntable's angle every BASE_POLL_CYCLES cycles."""
+
+    def __init__(self, ac, tt, axis):
+        self.ac, self.tt, self.axis = ac, tt, axis
+        self.k = RESIDUAL_COMPONENT[axis]
+        self.counter = ac.counter
+        self.residual_t, self.residual_rad, self.base_t, self.base_rad = [], [], [], []
+
+    def on_cycle(self, loop) -> None:
+        if self.ac.counter != self.counter:
+            samples = self.ac.samples_since(self.counter)
+            self.counter = samples[-1].counter
+            for s in samples:
+                if s.valid:
+                    self.residual_t.append(loop.t_s)
+                    self.residual_rad.append((s.x_rad, s.y_rad)[self.k])
+        if loop.cycle % BASE_POLL_CYCLES == 0:
+            self.base_t.append(loop.t_s)
+            self.base_rad.append(self.tt.read_position(self.axis))
+
+    def base(self):
+        return np.array(self.base_t), np.array(self.base_rad)
+
+    def residual(self):
+        return np.array(self.residual_t), np.array(self.residual_rad)
+
+
+def band_limits(cfg: dict, frequency_hz: float) -> dict:
+    """The limits of the first band holding `frequency_hz` (low ≤ f < high), else none."""
+    for band in cfg["limits"]:
+        low, high = band["band_hz"]
+        if low <= frequency_hz < high:
+            return band["limits"]
+    return {}
+
+
+def point_name(axis: str, frequency_hz: float) -> str:
+    return f"{axis}_isolation_{frequency_hz:g}hz_db"
+
+
+def evaluate(points: list[IsolationPoint], cfg: dict):
+    """Per point its isolation with its band's limits; per axis the worst (highest) isolation."""
+    out = []
+    for axis in cfg["axes"]:
+        mine = [p for p in points if p.axis == axis]
+        for p in mine:
+            limits = band_limits(cfg, p.frequency_hz).get(f"{axis}_isolation_db")
+            out.append(measure(point_name(axis, p.frequency_hz), p.isolation_db, "dB",
+                               {point_name(axis, p.frequency_hz): limits} if limits else None))
+        values = [p.isolation_db for p in mine]
+        worst = max(values) if values and all(math.isfinite(v) for v in values) else math.nan
+        out.append(measure(f"{axis}_isolation_worst_db", worst, "dB"))
+    return out
+
+
+def summarize(record: RunRecord) -> None:
+    """With before/after variants, note how decoupling changed each point's isolation."""
+    compare_notes(record, "hz_db", "{:.1f} dB")
+
