@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from arssp_hil.report.plots import TIMING_KEYS, Plot, timing_rows
 from arssp_hil.report.record import Run
 from arssp_hil.runtime.record import Calibration, Claim, Measurement, RunRecord, Software, Station, VariantRecord
+from arssp_hil.units import rad_to_arcsec, rad_to_deg
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,8 @@ def build_document(run: Run, cycles: dict[str, dict | None], plots: list[Plot]) 
     sections += _measurements(run, cycles)
     if run.protocol == "pointing-accuracy":
         sections += _pointing_steps(run)
+    if run.protocol == "isolation":
+        sections += _isolation_points(run)
     if run.protocol == "identify":
         from arssp_hil.report import identify
 
@@ -129,6 +132,8 @@ def _cut_off_variant(run: Run, variant: VariantRecord, data: dict | None) -> str
         text += f", {len(variant.steps or [])}{f' of {total}' if total else ''} β steps completed"
     if run.protocol == "tracking":
         text += f", {len(variant.segments or [])} axis segments completed"
+    if run.protocol == "isolation":
+        text += f", {len(variant.isolation or [])} frequency points completed"
     if variant.completed:
         text += " (variant finished)"
     return text
@@ -257,6 +262,20 @@ def _pointing_steps(run: Run) -> list[Section]:
         sections.append(Section(f"Pointing steps — {variant.label}",
                                 [Table(["axis", "β (deg)", "error (arcsec)", "spread (arcsec)", "samples"],
                                        rows)], level=3))
+    return sections
+
+
+def _isolation_points(run: Run) -> list[Section]:
+    """Per variant every frequency point: base and residual amplitude, isolation."""
+    sections = []
+    for variant in run.variants:
+        if not variant.isolation:
+            continue
+        rows = [[p.axis, fmt(p.frequency_hz), fmt(rad_to_deg(p.base_amplitude_rad)),
+                 fmt(rad_to_arcsec(p.residual_amplitude_rad)), fmt(p.isolation_db)] for p in variant.isolation]
+        sections.append(Section(f"Isolation — {variant.label}", [Table(
+            ["axis", "frequency (Hz)", "base amplitude (deg)", "residual amplitude (arcsec)", "isolation (dB)"],
+            rows)], level=3))
     return sections
 
 

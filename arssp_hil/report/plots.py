@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, NullFormatter
 
 from arssp_hil.report.record import Run
 from arssp_hil.runtime.record import LoopStats, VariantRecord
@@ -50,6 +51,8 @@ def render_plots(run: Run, cycles: dict[str, dict | None]) -> list[Plot]:
         plots += _pointing(out, run.variants)
     elif run.protocol == "tracking" and with_data:
         plots += _tracking(out, run.variants, with_data)
+    elif run.protocol == "isolation":
+        plots += _isolation(out, run.variants)
     elif run.protocol == "identify":
         from arssp_hil.report import identify
 
@@ -147,6 +150,30 @@ def _pointing(out: Path, variants: list[VariantRecord]) -> list[Plot]:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", title="bars: ± spread")
         plots.append(_save(fig, out, f"pointing_{axis}.png", title))
+    return plots
+
+
+def _isolation(out: Path, variants: list[VariantRecord]) -> list[Plot]:
+    """Bode-style: isolation (dB) against frequency (log) per driven axis, a curve per variant."""
+    axes_seen = [a for a in ("pitch", "roll") if any(p.axis == a for v in variants for p in v.isolation or [])]
+    plots = []
+    for axis in axes_seen:
+        title = f"Disturbance isolation — {axis} axis"
+        fig = Figure(figsize=(7, 3.8))
+        ax = fig.add_subplot()
+        frequencies = sorted({p.frequency_hz for v in variants for p in v.isolation or [] if p.axis == axis})
+        for variant in variants:
+            points = sorted((p for p in variant.isolation or [] if p.axis == axis), key=lambda p: p.frequency_hz)
+            if points:
+                ax.semilogx([p.frequency_hz for p in points], [p.isolation_db for p in points], marker="o",
+                            label=variant.label)
+        ax.set_xticks(frequencies)  # a tick at each measured frequency, in plain numbers (no mathtext)
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.set(title=title, xlabel="base motion frequency (Hz)", ylabel="isolation 20·log10(residual / base) (dB)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(loc="best")
+        plots.append(_save(fig, out, f"isolation_{axis}.png", title))
     return plots
 
 

@@ -1,0 +1,116 @@
+"""`run isolation`: turntable sines over frequency, the boresight residual against the base motion in dB
+(issue #16 part 5), on the bare model and the in-process bench, with short configurations."""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from arssp_hil.cli import main
+from arssp_hil.protocols import catalog, metrics
+from arssp_hil.protocols.isolation import check_frequencies, max_frequency_hz
+from arssp_hil.drivers.serial_tables import TurntableTable
+from arssp_hil.runtime.record import IsolationPoint, from_json, read_record, to_json
+from arssp_hil.units import deg_to_rad
+from conftest import run_cli as run
+
+SHORT = ["--set", "protocols.isolation.frequencies_hz=[0.5, 2.0]", "--set", "protocols.isolation.cycles_per_point=2"]
+AMPLITUDE_RAD = deg_to_rad(0.2)
+
+
+def _points(variant, axis):
+    return sorted((p for p in variant["isolation"] if p["axis"] == axis), key=lambda p: p["frequency_hz"])
+
+
+def test_sine_amplitude_fits_the_known_frequency_beside_offset_drift_and_noise():
+    t = np.arange(0.0, 2.0, 0.04)  # the autocollimator's 25 Hz, two periods at 1 Hz
+    rng = np.random.default_rng(1)
+    y = 3e-5 * np.sin(2 * np.pi * t + 0.7) + 1e-4 + 2e-5 * t + 1e-7 * rng.standard_normal(t.size)
+    assert metrics.sine_amplitude(t, y, 1.0) == pytest.approx(3e-5, rel=0.01)
+    assert metrics.sine_amplitude(t, y, 3.0) < 3e-6  # not the 1 Hz sine (a little leaks through the drift term)
+    assert math.isnan(metrics.sine_amplitude(t[:4], y[:4], 1.0))
+
+
+def test_the_turntable_limits_set_the_highest_frequency():
+    limits = TurntableTable().limits  # 150°/s²: ~4 Hz at 0.2°, ~2 Hz at 1°
+    assert max_frequency_hz(deg_to_rad(0.2), limits)[0] == pytest.approx(4.36, abs=0.01)
+    assert max_frequency_hz(deg_to_rad(1.0), limits)[0] == pytest.approx(1.95, abs=0.01)
+    assert "acceleration" in max_frequency_hz(deg_to_rad(1.0), limits)[1]
+    slow = {**limits, "max_rate_deg_s": 1.0}  # a table whose rate binds first: 1°/s at 1° is 0.16 Hz
+    assert max_frequency_hz(deg_to_rad(1.0), slow) == (pytest.approx(1 / (2 * math.pi)), "max rate 1°/s")
+    check_frequencies({"amplitude_deg": 1.0, "frequencies_hz": [0.1, 1.9]}, limits)
+
+
+def test_isolation_on_the_bare_model(tmp_path):
+    out, record = run(tmp_path, "bare", "isolation", "--bare", "--decoupling", "on", *SHORT)
+    assert record["exit_code"] == 0 and record["backend"] == "bare"
+    (variant,) = record["variants"]
+    for axis in ("pitch", "roll"):
+        low, high = _points(variant, axis)
+        assert [low["frequency_hz"], high["frequency_hz"]] == [0.5, 2.0]
+        for p in (low, high):  # the table drives the amplitude asked for; the platform holds the boresight
+            assert p["base_amplitude_rad"] == pytest.approx(AMPLITUDE_RAD, rel=0.02)
+            assert p["isolation_db"] == pytest.approx(20 * math.log10(p["residual_amplitude_rad"]
+                                                                      / p["base_amplitude_rad"]))
+            assert p["isolation_db"] < -30.0
+        assert high["residual_amplitude_rad"] > low["residual_amplitude_rad"]  # isolation falls with frequency
+    names = {m["name"] for m in variant["measurements"]}
+    assert names == {f"{a}_isolation_{f}hz_db" for a in ("pitch", "roll") for f in ("0.5", "2")} | {
+        "pitch_isolation_worst_db", "roll_isolation_worst_db"}
+    assert all(catalog.declared("isolation", n) for n in names)
+    assert (out / "plots" / "isolation_pitch.png").is_file() and (out / "plots" / "isolation_roll.png").is_file()
+    assert "Isolation — smc-cmac, decoupling on" in (out / "report.md").read_text()
+
+
+def test_isolation_compare_in_process_and_the_record_round_trips(tmp_path):
+    out, record = run(tmp_path, "cmp", "isolation", "--decoupling", "compare", *SHORT,
+                      "--set", "protocols.isolation.axes=[roll]")
+    assert record["backend"] == "virtual" and record["exit_code"] == 0
+    off, on = record["variants"]
+    assert [off["decoupling"], on["decoupling"]] == [False, True]
+    for variant in (off, on):
+        assert [p["axis"] for p in variant["isolation"]] == ["roll", "roll"]
+        assert all(p["isolation_db"] < -30.0 for p in variant["isolation"])
+    typed = read_record(out)
+    point = typed.variants[1].isolation[0]
+    assert isinstance(point, IsolationPoint) and point.frequency_hz == 0.5
+    assert from_json(to_json(typed)) == typed
+    assert (out / "plots" / "isolation_roll.png").is_file() and not (out / "plots" / "isolation_pitch.png").exists()
+    assert any(n.startswith("roll_isolation_2hz_db: decoupling off") for n in record["notes"])
+
+
+def test_band_limits_fail_the_run(tmp_path):
+    bands = ("protocols.isolation.limits=[{band_hz: [0.0, 1.0], limits: {pitch_isolation_db: [-200, -30]}},"
+             " {band_hz: [1.0, 5.0], limits: {pitch_isolation_db: [-200, -80]}}]")
+    out, record = run(tmp_path, "lim", "isolation", "--bare", "--decoupling", "on", *SHORT,
+                      "--set", "protocols.isolation.axes=[pitch]", "--set", bands)
+    assert record["exit_code"] == 1 and not record["passed"]
+    by_name = {m["name"]: m for m in record["measurements"]}
+    assert by_name["pitch_isolation_0.5hz_db"]["passed"] and by_name["pitch_isolation_0.5hz_db"]["high"] == -30
+    assert not by_name["pitch_isolation_2hz_db"]["passed"] and by_name["pitch_isolation_2hz_db"]["high"] == -80
+    failures = [c.get("name") for c in ET.parse(out / "junit.xml").iter("testcase") if c.find("failure") is not None]
+    assert failures == ["pitch_isolation_2hz_db"]
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("protocols.isolation.frequencies_hz=[1.0, 5.0]",
+     "protocols.isolation.frequencies_hz: 5 Hz beyond the turntable's max acceleration 150°/s² at amplitude 0.2°"),
+    ("protocols.isolation.amplitude_deg=1.0",
+     "protocols.isolation.frequencies_hz: 2 Hz, 4 Hz beyond the turntable's max acceleration 150°/s² at amplitude 1°"),
+    ("protocols.isolation.cycles=3", "protocols.isolation.cycles: unknown key"),
+    ("protocols.isolation.frequencies_hz=[1.0, 1.0]", "protocols.isolation.frequencies_hz: each frequency once"),
+    ("protocols.isolation.frequencies_hz=[2.0, 1.0]", "protocols.isolation.frequencies_hz: expected increasing"),
+    ("protocols.isolation.frequencies_hz=[0.001]", "protocols.isolation: 6000 s of sines"),
+    ("protocols.isolation.limits=[{band_hz: [0, 1], limits: {pich_isolation_db: [-200, -30]}}]",
+     "protocols.isolation.limits[0].limits.pich_isolation_db: isolation takes no band limit of that name"),
+    ("protocols.isolation.limits=[{band_hz: [0, 2], limits: {}}, {band_hz: [1, 3], limits: {}}]",
+     "protocols.isolation.limits: frequency bands overlap"),
+])
+def test_bad_isolation_settings_are_refused(tmp_path, capsys, setting, message):
+    code = main(["run", "isolation", "--bare", "--quiet", "--out", str(tmp_path / "r"), "--set", setting])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    assert message in err
