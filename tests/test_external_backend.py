@@ -61,3 +61,22 @@ def test_external_lockstep_stops_on_a_missing_frame_instead_of_holding_it(device
     variant = record["variants"][0]
     assert variant["cycles_recorded"] == 0 and variant["can_counters"]["missed_cycles"] == 1
     assert set(variant["amplifier_end_states"].values()) == {"QUICK STOP ACTIVE"}
+
+
+ISOLATION_VM = ["isolation", "--set", "protocols.isolation.axes=[pitch]", "--set", "protocols.isolation.frequencies_hz=[2.0, 4.0]",
+                "--set", "protocols.isolation.cycles_per_point=2"]  # the VM's configuration: two frequencies, two cycles
+
+
+def test_isolation_on_external_devices_agrees_with_the_in_process_bench(devices, tmp_path):
+    """Only the drivers see the devices: the base amplitude from the turntable's reported angle, the
+    residual from the autocollimator's lines, stamped with the cycle that read them."""
+    bench, sets = devices
+    _, ext = run(tmp_path, "external", *ISOLATION_VM, *sets)
+    _, own = run(tmp_path, "in-process", *ISOLATION_VM)
+    assert ext["backend"] == "external" and own["backend"] == "virtual" and ext["exit_code"] == own["exit_code"] == 0
+    pe, po = ext["variants"][0]["isolation"], own["variants"][0]["isolation"]
+    assert [(p["axis"], p["frequency_hz"]) for p in pe] == [("pitch", 2.0), ("pitch", 4.0)]
+    for a, b in zip(pe, po, strict=True):
+        assert a["base_amplitude_rad"] == pytest.approx(b["base_amplitude_rad"], rel=1e-3)
+        assert a["isolation_db"] == pytest.approx(b["isolation_db"], abs=0.5)
+        assert a["isolation_db"] < -30.0

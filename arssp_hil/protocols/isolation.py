@@ -10,9 +10,8 @@ in dB; the more negative, the better the platform isolates the camera from the b
 Amplitude estimation (`metrics.sine_amplitude`): after `settle_cycles` whole periods (the sine's
 start-up and the platform's transient), `cycles_per_point` whole periods are fitted by least squares
 with sine and cosine at the known frequency plus an offset and a linear drift; the amplitude is
-√(a² + b²). The residual is the autocollimator's valid readings (25 Hz), each stamped with the bench
-time of the cycle in which the driver had it (in process in lockstep: the cycle whose plant step
-wrote it); the base is the turntable's reported angle, read every `BASE_POLL_CYCLES` cycles.
+√(a² + b²). The residual is the autocollimator's valid readings (25 Hz), timed by their place in its
+stream (`_Trace`); the base is the turntable's reported angle, read every `BASE_POLL_CYCLES` cycles.
 
 Between frequencies the axis returns to 0 in POS mode. A frequency the turntable cannot drive at
 the amplitude (peak angle, rate or acceleration beyond its limits in drivers/turntable_commands.yaml)
@@ -118,23 +117,28 @@ def _measure_point(loop, tt, ac, axis, frequency_hz, cfg) -> IsolationPoint:
 
 
 class _Trace:
-    """The fitted periods' samples: each autocollimator reading stamped with the bench time of the
-    cycle in which the driver had it, and the turntable's angle every BASE_POLL_CYCLES cycles."""
+    """The fitted periods' samples: the autocollimator's readings and the turntable's angle every
+    BASE_POLL_CYCLES cycles, each in bench time.
+
+    A reading's time is its place in the instrument's stream — line n of the window at n / rate_hz —
+    anchored where the earliest-read line says (no line is read before it is written): on an
+    external backend a line reaches the bench a varying number of cycles after it was measured, and
+    that lag would otherwise jitter the phase. In process in lockstep every line is read in the cycle
+    that wrote it, and both give the same times."""
 
     def __init__(self, ac, tt, axis):
         self.ac, self.tt, self.axis = ac, tt, axis
         self.k = RESIDUAL_COMPONENT[axis]
-        self.counter = ac.counter
-        self.residual_t, self.residual_rad, self.base_t, self.base_rad = [], [], [], []
+        self.period_s = 1.0 / float(ac.format.instrument["rate_hz"])
+        self.first = self.counter = ac.counter
+        self.seen = []  # (counter, bench time of the cycle that read it, value rad) of the valid readings
+        self.base_t, self.base_rad = [], []
 
     def on_cycle(self, loop) -> None:
         if self.ac.counter != self.counter:
             samples = self.ac.samples_since(self.counter)
             self.counter = samples[-1].counter
-            for s in samples:
-                if s.valid:
-                    self.residual_t.append(loop.t_s)
-                    self.residual_rad.append((s.x_rad, s.y_rad)[self.k])
+            self.seen += [(s.counter, loop.t_s, (s.x_rad, s.y_rad)[self.k]) for s in samples if s.valid]
         if loop.cycle % BASE_POLL_CYCLES == 0:
             self.base_t.append(loop.t_s)
             self.base_rad.append(self.tt.read_position(self.axis))
@@ -143,7 +147,11 @@ class _Trace:
         return np.array(self.base_t), np.array(self.base_rad)
 
     def residual(self):
-        return np.array(self.residual_t), np.array(self.residual_rad)
+        if not self.seen:
+            return np.array([]), np.array([])
+        counter, t_read, value = (np.array(c, dtype=float) for c in zip(*self.seen))
+        stream_s = (counter - self.first) * self.period_s
+        return stream_s + np.min(t_read - stream_s), value
 
 
 def band_limits(cfg: dict, frequency_hz: float) -> dict:
