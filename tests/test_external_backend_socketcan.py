@@ -26,6 +26,8 @@ POINTING = ["pointing-accuracy", "--set", "protocols.pointing-accuracy.axes=[pit
             "--set", "protocols.pointing-accuracy.beta_deg=[-1.0,0.0,1.0]",
             "--set", "protocols.pointing-accuracy.settle_s=0.2", "--set", "protocols.pointing-accuracy.window_s=0.2"]
 TRACKING = ["tracking", "--set", "protocols.tracking.segment_s=1.0", "--set", "protocols.tracking.axes=[pitch]"]
+ISOLATION = ["isolation", "--set", "protocols.isolation.axes=[pitch]", "--set", "protocols.isolation.frequencies_hz=[2.0,4.0]",
+             "--set", "protocols.isolation.cycles_per_point=2"]  # two frequencies, two periods: 3.3 simulated s
 
 
 @pytest.fixture(scope="module")
@@ -112,6 +114,15 @@ def test_tracking_external_agrees_with_in_process(served, tmp_path):
     for me, mo in zip(ext["measurements"], own["measurements"]):
         assert me["name"] == mo["name"]
         assert me["value"] == pytest.approx(mo["value"], rel=0.05, abs=1e-4), me["name"]
+
+
+def test_isolation_external_agrees_with_in_process(served, tmp_path):
+    ext, own, _, _ = both(served, tmp_path, ISOLATION)
+    pe, po = ext["variants"][0]["isolation"], own["variants"][0]["isolation"]
+    assert [(p["axis"], p["frequency_hz"]) for p in pe] == [("pitch", 2.0), ("pitch", 4.0)]
+    for a, b in zip(pe, po, strict=True):
+        assert a["base_amplitude_rad"] == pytest.approx(b["base_amplitude_rad"], rel=1e-3)
+        assert a["isolation_db"] == pytest.approx(b["isolation_db"], abs=0.5)
 
 
 IDENTIFY = ["identify", "--set", "protocols.identify.axes=[pitch]", "--set", "protocols.identify.multisine_s=1.0",
