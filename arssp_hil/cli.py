@@ -124,11 +124,13 @@ def cmd_run(args) -> int:
     from arssp_hil.runtime.provenance import check_label, login_name
     from arssp_hil.runtime.rundir import RunDir
 
-    protocol_module(args.protocol)
+    module = protocol_module(args.protocol)
     _check_run_args(args)
     dut = check_label("--dut", args.dut)
     operator = check_label("--operator", args.operator) or login_name()
     profile = load_profile(args.profile, args.overrides)
+    if hasattr(module, "check_profile"):  # a protocol's own refusals, before the run directory exists
+        module.check_profile(profile.data)
     faults = schedule_from(profile.data["faults"], args.faults)
     check_applicable(faults, "bare" if args.bare else profile.data["backend"],
                      has_instruments=args.protocol != "paper-sim")

@@ -114,3 +114,4 @@ def test_bad_isolation_settings_are_refused(tmp_path, capsys, setting, message):
     err = capsys.readouterr().err
     assert code == 2 and "Traceback" not in err
     assert message in err
+    assert not (tmp_path / "r").exists()  # refused before the run directory is made

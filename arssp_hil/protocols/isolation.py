@@ -30,6 +30,7 @@ import math
 
 import numpy as np
 
+from arssp_hil.drivers.serial_tables import TurntableTable
 from arssp_hil.errors import UsageError
 from arssp_hil.protocols import metrics
 from arssp_hil.protocols.measurement import compare_notes, measure
@@ -43,13 +44,9 @@ START_SETTLE_S = 0.5  # the platform settles on its inertial hold before the fir
 RETURN_RATE_DEG_S = 20.0  # the axis back to 0 between frequencies
 
 
-def plan_variants(opts):
-    """The runner's plan, once every frequency is within the turntable's limits at the amplitude."""
-    from arssp_hil.drivers.serial_tables import TurntableTable
-    from arssp_hil.protocols.runner import plan_variants as plan
-
-    check_frequencies(opts.profile.data["protocols"]["isolation"], TurntableTable().limits)
-    return plan(opts)
+def check_profile(data: dict) -> None:
+    """Before anything starts: every frequency within the turntable's limits at the amplitude."""
+    check_frequencies(data["protocols"]["isolation"], TurntableTable().limits)
 
 
 def max_frequency_hz(amplitude_rad: float, limits: dict) -> tuple[float, str]:

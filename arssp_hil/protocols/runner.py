@@ -147,6 +147,8 @@ def run(opts: RunOptions, progress) -> RunRecord:
     record itself cannot be written at the end, StorageError (exit 3) naming it is raised once the
     motors are stopped."""
     module = protocol_module(opts.protocol)
+    if hasattr(module, "check_profile"):
+        module.check_profile(opts.profile.data)
     mode, variants = (module.plan_variants if hasattr(module, "plan_variants") else plan_variants)(opts)
     knowledge = controller_knowledge(opts.profile.data)
     station = opts.profile.data.get("station")
