@@ -115,3 +115,27 @@ def test_bad_isolation_settings_are_refused(tmp_path, capsys, setting, message):
     assert code == 2 and "Traceback" not in err
     assert message in err
     assert not (tmp_path / "r").exists()  # refused before the run directory is made
+
+
+def test_a_cut_off_run_is_judged_on_the_axes_whose_points_all_completed(tmp_path, capsys):
+    from arssp_hil.report.record import load_run
+    from arssp_hil.runtime.record import IsolationBand, IsolationPlan, RunRecord, VariantRecord, write_record
+
+    def point(axis, f, db):
+        return IsolationPoint(axis, f, AMPLITUDE_RAD, AMPLITUDE_RAD * 10 ** (db / 20), db)
+    variant = VariantRecord(label="smc-cmac, decoupling on", slug="smc-cmac-decoupling-on", controller="smc-cmac",
+                            decoupling=True, isolation=[point("pitch", 0.5, -55.0), point("pitch", 2.0, -35.0),
+                                                        point("roll", 0.5, -54.0)])  # roll's 2 Hz never ran
+    plan = IsolationPlan(["pitch", "roll"], [0.5, 2.0], [IsolationBand((0.0, 1.0), {"pitch_isolation_db": (-100.0, -50.0)}),
+                                                         IsolationBand((1.0, 5.0), {"pitch_isolation_db": (-100.0, -40.0)})])
+    record = RunRecord(protocol="isolation", started="2026-01-01T00:00:00Z", exit_code=3, variants=[variant],
+                       isolation_plan=plan)
+    write_record(tmp_path, record)
+    assert read_record(tmp_path) == record
+    run = load_run(tmp_path)
+    assert [(m.name, m.passed) for m in run.rebuilt] == [
+        ("pitch_isolation_0.5hz_db", True), ("pitch_isolation_2hz_db", False), ("pitch_isolation_worst_db", True)]
+    assert main(["report", str(tmp_path)]) == 3
+    capsys.readouterr()
+    banner = next(line for line in (tmp_path / "report.md").read_text().splitlines() if line.startswith("> **"))
+    assert "3 frequency points completed" in banner and "pitch_isolation_2hz_db" in banner

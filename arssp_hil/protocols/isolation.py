@@ -35,7 +35,7 @@ from arssp_hil.errors import UsageError
 from arssp_hil.protocols import metrics
 from arssp_hil.protocols.measurement import compare_notes, measure
 from arssp_hil.protocols.pointing import REFS, RESIDUAL_COMPONENT, move_axis
-from arssp_hil.runtime.record import IsolationPoint, RunRecord, VariantRecord
+from arssp_hil.runtime.record import IsolationBand, IsolationPlan, IsolationPoint, RunRecord, VariantRecord
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.units import deg_to_rad
 
@@ -72,6 +72,14 @@ def check_frequencies(cfg: dict, limits: dict) -> None:
                          f"the turntable's {limit} at amplitude {amplitude_deg:g}° (at most {top_hz:.3g} Hz)")
 
 
+def record_facts(opts, record: RunRecord) -> None:
+    """What `report` needs to judge the completed points of a run cut off before its record closed."""
+    cfg = opts.profile.data["protocols"]["isolation"]
+    record.isolation_plan = IsolationPlan(
+        axes=list(cfg["axes"]), frequencies_hz=[float(f) for f in cfg["frequencies_hz"]],
+        bands=_bands(cfg))
+
+
 def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
     cfg = opts.profile.data["protocols"]["isolation"]
     points = result.isolation = []
@@ -92,7 +100,7 @@ def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
                 progress.update(len(points), f"{axis} {frequency_hz:6.3g} Hz  isolation "
                                              f"{point.isolation_db:+7.1f} dB  t {loop.t_s:6.1f} s")
         progress.finish()
-    result.measurements = evaluate(points, cfg)
+    result.measurements = evaluate(points, cfg["axes"], _bands(cfg))
 
 
 def _measure_point(loop, tt, ac, axis, frequency_hz, cfg) -> IsolationPoint:
@@ -151,12 +159,12 @@ class _Trace:
         return stream_s + np.min(t_read - stream_s), value
 
 
-def band_limits(cfg: dict, frequency_hz: float) -> dict:
-    """The limits of the first band holding `frequency_hz` (low ≤ f < high), else none."""
-    for band in cfg["limits"]:
-        low, high = band["band_hz"]
+def band_limits(bands: list[IsolationBand], frequency_hz: float) -> dict:
+    """The limits of the band holding `frequency_hz` (low ≤ f < high), else none."""
+    for band in bands:
+        low, high = band.band_hz
         if low <= frequency_hz < high:
-            return band["limits"]
+            return band.limits
     return {}
 
 
@@ -164,13 +172,17 @@ def point_name(axis: str, frequency_hz: float) -> str:
     return f"{axis}_isolation_{frequency_hz:g}hz_db"
 
 
-def evaluate(points: list[IsolationPoint], cfg: dict):
-    """Per point its isolation with its band's limits; per axis the worst (highest) isolation."""
+def _bands(cfg: dict) -> list[IsolationBand]:
+    return [IsolationBand(tuple(b["band_hz"]), {k: tuple(v) for k, v in b["limits"].items()}) for b in cfg["limits"]]
+
+
+def evaluate(points: list[IsolationPoint], axes, bands: list[IsolationBand]):
+    """Per point of `axes` its isolation with its band's limits; per axis the worst (highest) isolation."""
     out = []
-    for axis in cfg["axes"]:
+    for axis in axes:
         mine = [p for p in points if p.axis == axis]
         for p in mine:
-            limits = band_limits(cfg, p.frequency_hz).get(f"{axis}_isolation_db")
+            limits = band_limits(bands, p.frequency_hz).get(f"{axis}_isolation_db")
             out.append(measure(point_name(axis, p.frequency_hz), p.isolation_db, "dB",
                                {point_name(axis, p.frequency_hz): limits} if limits else None))
         values = [p.isolation_db for p in mine]

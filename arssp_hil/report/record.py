@@ -18,7 +18,8 @@ What the report decides on top:
 - a run is CUT OFF when `finished` is null: killed (SIGKILL, power) before it closed its record. The
   record holds every variant that started and every step that completed; for pointing-accuracy the
   measurements of each axis whose β steps all completed are rebuilt from those steps
-  (`Run.rebuilt`), with the limits the run recorded (`pointing_plan`);
+  (`Run.rebuilt`), with the limits the run recorded (`pointing_plan`), and for isolation those of
+  each axis whose frequency points all completed (`isolation_plan`);
 - only files inside RUN_DIR are read: a variant's `data` that resolves outside it is a UsageError.
 """
 
@@ -112,8 +113,26 @@ def load_run(run_dir) -> Run:
     listed = {(m.variant, m.name) for m in top}
     extra = [replace(m, variant=v.slug) for v in variants for m in v.measurements
              if (v.slug, m.name) not in listed]
-    rebuilt = _rebuild_pointing(record) if record.cut_off else []
+    rebuilt = _rebuild_pointing(record) + _rebuild_isolation(record) if record.cut_off else []
     return Run(run_dir, record, top + extra + rebuilt, rebuilt)
+
+
+def _rebuild_isolation(record: RunRecord) -> list[Measurement]:
+    """A cut-off isolation run's measurements for each axis whose frequencies all completed."""
+    plan = record.isolation_plan
+    if record.protocol != "isolation" or plan is None:
+        return []
+    from arssp_hil.protocols.isolation import evaluate
+
+    out = []
+    for v in record.variants:
+        if v.measurements or v.completed:
+            continue
+        points = v.isolation or []
+        done = [a for a in plan.axes if sum(1 for p in points if p.axis == a) == len(plan.frequencies_hz)]
+        if done:
+            out += [replace(m, variant=v.slug) for m in evaluate(points, done, plan.bands)]
+    return out
 
 
 def _rebuild_pointing(record: RunRecord) -> list[Measurement]:

@@ -180,6 +180,23 @@ class IsolationPoint:
     isolation_db: float
 
 
+@dataclass(slots=True)
+class IsolationBand:
+    """One frequency band of isolation's limits: low ≤ f < high (Hz), and the limits on its points."""
+
+    band_hz: tuple[float, float]
+    limits: dict[str, tuple[float | None, float | None]]
+
+
+@dataclass(slots=True)
+class IsolationPlan:
+    """isolation's plan, so `report` can judge the completed points of a cut-off run."""
+
+    axes: list[str]
+    frequencies_hz: list[float]
+    bands: list[IsolationBand]
+
+
 ROW_KEYS = {  # the keys every row of a variant's protocol results has (the rows stay JSON objects)
     "steps": {"axis": str, "beta_deg": float, "error_arcsec": float, "spread_arcsec": float, "samples": int,
               "invalid_samples": int, "dynamic_rms_arcsec": float, "dynamic_peak_arcsec": float,
@@ -263,6 +280,7 @@ class RunRecord:
     coupling_window_s: tuple[float, float] | None = field(default=None, metadata=only_for("paper-sim"))
     pointing_plan: PointingPlan | None = field(default=None, metadata=only_for("pointing-accuracy"))
     identify_plan: IdentifyPlan | None = field(default=None, metadata=only_for("identify"))
+    isolation_plan: IsolationPlan | None = field(default=None, metadata=only_for("isolation"))
 
     @property
     def cut_off(self) -> bool:
