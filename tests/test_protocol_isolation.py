@@ -101,6 +101,7 @@ def test_band_limits_fail_the_run(tmp_path):
     ("protocols.isolation.amplitude_deg=1.0",
      "protocols.isolation.frequencies_hz: 2 Hz, 4 Hz beyond the turntable's max acceleration 150°/s² at amplitude 1°"),
     ("protocols.isolation.cycles=3", "protocols.isolation.cycles: unknown key"),
+    ("protocols.isolation.amplitude_deg=12", "12° is beyond what the platform's pitch axis can compensate"),
     ("protocols.isolation.frequencies_hz=[1.0, 1.0]", "protocols.isolation.frequencies_hz: each frequency once"),
     ("protocols.isolation.frequencies_hz=[2.0, 1.0]", "protocols.isolation.frequencies_hz: expected increasing"),
     ("protocols.isolation.frequencies_hz=[0.001]", "protocols.isolation: 6000 s of sines"),

@@ -45,8 +45,15 @@ RETURN_RATE_DEG_S = 20.0  # the axis back to 0 between frequencies
 
 
 def check_profile(data: dict) -> None:
-    """Before anything starts: every frequency within the turntable's limits at the amplitude."""
-    check_frequencies(data["protocols"]["isolation"], TurntableTable().limits)
+    """Before anything starts: every frequency within the turntable's limits at the amplitude, and an
+    amplitude the platform's axes can compensate."""
+    cfg = data["protocols"]["isolation"]
+    for axis in cfg["axes"]:
+        reach_deg = min(-data["axes"][axis]["limits_deg"][0], data["axes"][axis]["limits_deg"][1])
+        if cfg["amplitude_deg"] >= reach_deg:
+            raise UsageError(f"protocols.isolation.amplitude_deg: {cfg['amplitude_deg']:g}° is beyond what the "
+                             f"platform's {axis} axis can compensate (axes.{axis}.limits_deg ±{reach_deg:g}°)")
+    check_frequencies(cfg, TurntableTable().limits)
 
 
 def max_frequency_hz(amplitude_rad: float, limits: dict) -> tuple[float, str]:
@@ -91,7 +98,7 @@ def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
         ac.start_continuous()
         loop.run(int(round(START_SETTLE_S / loop.dt_s)), REFS)
         progress.start(f"{variant.label}: isolation", len(cfg["axes"]) * len(cfg["frequencies_hz"]),
-                       unit="frequencies")
+                       unit="points")
         for axis in cfg["axes"]:
             for frequency_hz in cfg["frequencies_hz"]:
                 point = _measure_point(loop, tt, ac, axis, frequency_hz, cfg)
