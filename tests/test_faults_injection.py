@@ -223,7 +223,8 @@ def _lockstep_outputs(out, record):
     autocollimator CSV without the host-time column `t_host_s`, the measurements, the frame counts."""
     import csv
 
-    outputs = {"measurements": [v.get("measurements") for v in record["variants"]]}
+    outputs = {"measurements": [v.get("measurements") for v in record["variants"]],
+               "isolation": [v.get("isolation") for v in record["variants"]]}
     for variant in record["variants"]:
         outputs[variant["data"]] = (out / variant["data"]).read_bytes()
         outputs[variant["can_log"]] = (out / variant["can_log"]).read_bytes()
@@ -243,7 +244,9 @@ def _lockstep_outputs(out, record):
      "can-frame-loss:at_s=0.5,channel=sensors,rate=0.05,duration_s=0.15"),
     ([*POINTING, "--controller", "smc-cmac", "--decoupling", "on",
       "--set", "protocols.pointing-accuracy.settle_s=0.3"], None),
-], ids=["paper-sim-lost-frames", "pointing-accuracy"])
+    (["isolation", "--set", "protocols.isolation.axes=[pitch]", "--set", "protocols.isolation.frequencies_hz=[2.0,4.0]",
+      "--set", "protocols.isolation.cycles_per_point=1"], None),
+], ids=["paper-sim-lost-frames", "pointing-accuracy", "isolation"])
 def test_lockstep_is_bit_identical_on_a_loaded_host(tmp_path, protocol, fault):
     """Lockstep reads no wall clock: the in-process rig answers each SYNC inside its send and the
     autocollimator's lines count in the cycle that wrote them, so the same run with two busy
