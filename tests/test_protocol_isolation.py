@@ -44,8 +44,13 @@ def test_the_turntable_limits_set_the_highest_frequency():
     check_frequencies({"amplitude_deg": 1.0, "frequencies_hz": [0.1, 1.9]}, limits)
 
 
-def test_isolation_on_the_bare_model(tmp_path):
-    out, record = run(tmp_path, "bare", "isolation", "--bare", "--decoupling", "on", *SHORT)
+@pytest.fixture(scope="module")
+def bare_run(tmp_path_factory):
+    return run(tmp_path_factory.mktemp("isolation"), "bare", "isolation", "--bare", "--decoupling", "on", *SHORT)
+
+
+def test_isolation_on_the_bare_model(bare_run):
+    out, record = bare_run
     assert record["exit_code"] == 0 and record["backend"] == "bare"
     (variant,) = record["variants"]
     for axis in ("pitch", "roll"):
@@ -65,7 +70,7 @@ def test_isolation_on_the_bare_model(tmp_path):
     assert "Isolation — smc-cmac, decoupling on" in (out / "report.md").read_text()
 
 
-def test_isolation_compare_in_process_and_the_record_round_trips(tmp_path):
+def test_isolation_compare_in_process_and_the_record_round_trips(tmp_path, bare_run):
     out, record = run(tmp_path, "cmp", "isolation", "--decoupling", "compare", *SHORT,
                       "--set", "protocols.isolation.axes=[roll]")
     assert record["backend"] == "virtual" and record["exit_code"] == 0
@@ -80,6 +85,8 @@ def test_isolation_compare_in_process_and_the_record_round_trips(tmp_path):
     assert from_json(to_json(typed)) == typed
     assert (out / "plots" / "isolation_roll.png").is_file() and not (out / "plots" / "isolation_pitch.png").exists()
     assert any(n.startswith("roll_isolation_2hz_db: decoupling off") for n in record["notes"])
+    for full, bare in zip(on["isolation"], _points(bare_run[1]["variants"][0], "roll"), strict=True):
+        assert full["isolation_db"] == pytest.approx(bare["isolation_db"], abs=1.0)  # the bare model is the same bench
 
 
 def test_band_limits_fail_the_run(tmp_path):
