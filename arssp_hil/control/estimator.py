@@ -3,25 +3,33 @@
 - θ: the encoder angles as read.
 - θ': backward difference of the encoder angles through a first-order low-pass at `rate_filter_hz`
   (zero on the first period after `reset()`).
-- ω_b: the base rate recovered from the gyros, K⁻¹(g − L θ') (`kinematics.base_rate_from_gyros`).
-- inertial angles of the three frames about their own axes, for pointing: the gyro rates
-  integrated, and, when the base attitude is given, pulled toward encoder + base attitude by a
-  complementary filter with crossover `attitude_crossover_hz` (the gyro rules above it, the
-  encoder + base below it, so gyro drift and bias do not accumulate). encoder + base is the
-  small-angle sum θ_i + base_i, base attitude in the gimbal's own Y–X–Z sequence (SPEC: the platform's
-  ±10°/±10°/±30° range). Without a base attitude the integral starts from the encoder angles (the
-  base taken as level at the first period) and then runs on the gyros alone.
+- the gyro bias b, estimated while the base is still (below); every use of the gyros is g − b.
+- ω_b: the base rate recovered from the gyros, K⁻¹(g − b − L θ') (`kinematics.base_rate_from_gyros`).
+- inertial angles of the three frames about their own axes, for pointing: the gyro rates integrated
+  (rectangle rule, every period including the first), starting from the encoder angles of the first
+  period taken as those one period before it (the bench starts at rest, the base taken as level):
+  a base that starts turning in the first period counts from t = 0, as the boresight does.
+
+Still-base correction (`base_still`): whoever knows when the base stood still — the session, from
+the turntable's reported angles at each instrument poll — says so for the interval since its last
+report. With the base still each frame turns in inertial space by exactly what its encoders say,
+L(θ) Δθ (the gyro equation with ω_b = 0), so the integral's error over that interval is known:
+it is taken out of the inertial angles at once, and a fraction `bias_gain` of it, divided by the
+interval, goes into the bias estimate. The correction uses the turntable only as "it did not move",
+never its absolute angle (±15″ rotation accuracy, far outside the pointing budget): with no still
+interval (a turning base) the estimate runs on the gyros alone, as before.
 """
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
 
 from arssp_hil.control.pid import lowpass_gain
-from arssp_hil.model.kinematics import base_rate_from_gyros
+from arssp_hil.model.kinematics import base_rate_from_gyros, gyro_rates
+
+_ZERO3 = np.zeros(3)
 
 
 class StateEstimate(NamedTuple):
@@ -31,41 +39,54 @@ class StateEstimate(NamedTuple):
     theta_dot: np.ndarray            # axis rates, rad/s
     omega_b: np.ndarray              # base inertial rate in base coordinates, rad/s
     inertial_angle_rad: np.ndarray   # each frame's inertial angle about its own axis, rad
-    inertial_rate_rad_s: np.ndarray  # each frame's inertial rate about its own axis (the gyros), rad/s
+    inertial_rate_rad_s: np.ndarray  # each frame's inertial rate about its own axis (gyros − bias), rad/s
 
 
 class StateEstimator:
-    """Encoders + gyros → `StateEstimate`, once per control period."""
+    """Encoders + gyros → `StateEstimate`, once per control period; `base_still` between periods."""
 
-    def __init__(self, dt_s: float, rate_filter_hz: float = 150.0,
-                 attitude_crossover_hz: float = 0.1):
+    def __init__(self, dt_s: float, rate_filter_hz: float = 150.0, bias_gain: float = 0.1):
         self.dt_s = float(dt_s)
         self._a = lowpass_gain(self.dt_s, rate_filter_hz)
-        w = 2.0 * math.pi * attitude_crossover_hz * self.dt_s
-        self._k = w / (1.0 + w)
+        self.bias_gain = float(bias_gain)
         self.reset()
 
     def reset(self) -> None:
-        """Forget the rate filter and the integrated inertial angles."""
+        """Forget the rate filter, the integrated inertial angles and the bias estimate."""
         self._prev_theta = None
         self._rate = np.zeros(3)
         self._inertial = None
+        self.bias_rad_s = np.zeros(3)
+        self._open_interval()
 
-    def step(self, encoder_rad, gyro_rad_s, base_angles_rad=None) -> StateEstimate:
-        """The estimate for this period's encoder angles (3,), gyro rates (3,) and, if known, the
-        base attitude (3,) in rad."""
+    def _open_interval(self) -> None:
+        self._gyro_sum = np.zeros(3)   # ∫ (g − b) dt since the last report
+        self._still_sum = np.zeros(3)  # Σ L(θ) Δθ: the frames' inertial turn if the base was still
+        self._periods = 0
+
+    def step(self, encoder_rad, gyro_rad_s) -> StateEstimate:
+        """The estimate for this period's encoder angles (3,) and gyro rates (3,), rad and rad/s."""
         theta = np.array(encoder_rad, dtype=float)
-        g = np.array(gyro_rad_s, dtype=float)
+        g = np.array(gyro_rad_s, dtype=float) - self.bias_rad_s
         if self._prev_theta is not None:
-            self._rate += self._a * ((theta - self._prev_theta) / self.dt_s - self._rate)
+            delta = theta - self._prev_theta
+            self._rate += self._a * (delta / self.dt_s - self._rate)
+            self._still_sum += gyro_rates(theta, delta, _ZERO3)
+            self._gyro_sum += g * self.dt_s
+            self._periods += 1
         self._prev_theta = theta
         rate = self._rate.copy()
         omega_b = base_rate_from_gyros(theta, rate, g)
-        absolute = theta if base_angles_rad is None else theta + np.asarray(base_angles_rad, float)
-        if self._inertial is None:
-            self._inertial = absolute.copy()
-        else:
-            self._inertial += g * self.dt_s
-            if base_angles_rad is not None:
-                self._inertial += self._k * (absolute - self._inertial)
+        if self._inertial is None:  # the bench starts at rest: the encoders one period ago
+            self._inertial = theta.copy()
+        self._inertial += g * self.dt_s
         return StateEstimate(theta, rate, omega_b, self._inertial.copy(), g)
+
+    def base_still(self, still: bool) -> None:
+        """The base stood still (True) or may have moved (False) over the periods since the last
+        call: a still interval corrects the inertial angles and the bias estimate (module doc)."""
+        if still and self._periods and self._inertial is not None:
+            error = self._gyro_sum - self._still_sum
+            self._inertial -= error
+            self.bias_rad_s += self.bias_gain * error / (self._periods * self.dt_s)
+        self._open_interval()

@@ -110,8 +110,9 @@ class Backend:
 
     @property
     def fault_targets(self) -> dict:
-        """The twins fault injection acts on: `can`, `turntable`, `autocollimator` (None: absent)."""
-        return {"can": None, "turntable": None, "autocollimator": None}
+        """The twins fault injection acts on: `can`, `boards` (the sensor boards' measurement:
+        the CAN rig, or the bare model's boards), `turntable`, `autocollimator` (None: absent)."""
+        return {"can": None, "boards": None, "turntable": None, "autocollimator": None}
 
     @property
     def autocollimator_twin(self):
@@ -233,10 +234,14 @@ class BareBackend(_InProcess):
         super().__init__()
         try:
             self._open_bench(opts, can=False, prescribed=prescribed, instruments=instruments)
-            self.io = BareIO(self.sim.stepped)
+            self.io = BareIO(self.sim.stepped, opts.profile.data, opts.seed)
         except BaseException:
             self.close()
             raise
+
+    @property
+    def fault_targets(self) -> dict:
+        return {**super().fault_targets, "boards": self.io}
 
     def safe_stop(self) -> None:
         self.io.quick_stop()

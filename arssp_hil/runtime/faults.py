@@ -27,7 +27,8 @@ class FaultSpec:
     description: str
     reaction: str
     params: dict = field(default_factory=dict)
-    needs: str = "can"  # can | turntable | autocollimator | serial (the `device` parameter says which)
+    needs: str = "can"  # can | boards (a board's measurement, bare too) | turntable | autocollimator |
+    # serial (the `device` parameter says which)
 
 
 FAULTS = {
@@ -53,12 +54,12 @@ FAULTS = {
         "communication-loss reaction)", "safe-stop", {"channel": "sensors"}),
     "stuck-encoder": FaultSpec(
         "a board's encoder angle freezes at its last value, status still good", "safe-stop",
-        {"axis": "pitch"}),
+        {"axis": "pitch"}, needs="boards"),
     "gyro-bias-step": FaultSpec("a board's gyro output steps by `bias_rad_s` and stays", "degrade",
-                                {"axis": "pitch", "bias_rad_s": 1.0e-3}),
+                                {"axis": "pitch", "bias_rad_s": 1.0e-3}, needs="boards"),
     "gyro-noise-burst": FaultSpec("a board's gyro gets extra white noise of σ `sigma_rad_s` for "
                                   "`duration_s`", "degrade",
-                                  {"axis": "pitch", "sigma_rad_s": 1.0e-3, "duration_s": 0.2}),
+                                  {"axis": "pitch", "sigma_rad_s": 1.0e-3, "duration_s": 0.2}, needs="boards"),
     "axis-limit": FaultSpec(
         "an amplifier's output stage adds `offset_V` to every command (clamped to its limit): the "
         "axis runs into its angle limit", "safe-stop", {"axis": "pitch", "offset_V": 30.0}),
@@ -172,7 +173,7 @@ def check_applicable(schedule, backend: str, has_instruments: bool) -> None:
             why = "an external backend's devices are not twins in this process (inject faults on the virtual bench)"
         elif needs == "can" and backend == "bare":
             why = "--bare runs have no CAN twins"
-        elif needs != "can" and not has_instruments:
+        elif needs not in ("can", "boards") and not has_instruments:
             why = "this protocol uses no serial instruments"
         if why:
             raise UsageError(f"fault {fault.name} needs the virtual {needs} twin: {why}")

@@ -30,7 +30,6 @@ class ControlLoop:
         self.completed = 0  # cycles run to the end and recorded
         self.last_u_V = np.zeros(3)
         self.last_estimate = None
-        self.base_angles_rad = None  # the base attitude when known (turntable), for the estimator
         self.encoder_check = None  # an `EncoderGyroCheck` when the turntable reports the base angles
         self.hooks = []  # callables hook(loop) run between cycles: fault injection, device polls
         self.after_io = []  # callables hook(loop) run once the cycle's frames are in (serial settling)
@@ -59,7 +58,7 @@ class ControlLoop:
         self.supervisor.check_sample(t, sample.encoder_rad, sample.missing)
         if self.encoder_check is not None:
             self.encoder_check.observe(sample.encoder_rad, sample.gyro_rad_s, sample.missing)
-        est = self.estimator.step(sample.encoder_rad, sample.gyro_rad_s, self.base_angles_rad)
+        est = self.estimator.step(sample.encoder_rad, sample.gyro_rad_s)
         r = evaluate(refs, t)
         u = self.law.step(r, est)
         self.supervisor.check_command(t, u)

@@ -31,8 +31,8 @@ log = logging.getLogger(__name__)
 class VariantSession:
     """Everything one variant of a protocol runs on; `loop` is ready inside the `with` block."""
 
-    INSTRUMENT_POLL_CYCLES = 50  # every 50 ms of bench time: interlock and base angles read,
-    # autocollimator lines to disk
+    INSTRUMENT_POLL_CYCLES = 50  # every 50 ms of bench time: interlock and base angles read (the
+    # encoder check; the estimator's still-base correction), autocollimator lines to disk
     SERIAL_CATCH_UP_S = 30.0  # in-process lockstep: the most the reader thread may lag its twin (a stall)
 
     def __init__(self, opts, variant, result: VariantRecord, stop, *, controlled=(True, True, True),
@@ -93,6 +93,7 @@ class VariantSession:
             self.result.autocollimator_data = name
             self.loop.encoder_check = EncoderGyroCheck(self.loop.dt_s)
             tt = inst.turntable
+            last_base = [None]
 
             def poll_instruments(loop):
                 if loop.cycle % self.INSTRUMENT_POLL_CYCLES == 0:
@@ -100,6 +101,9 @@ class VariantSession:
                     loop.supervisor.check_interlock(loop.t_s, tt.interlock_state() == "closed")
                     base = (tt.read_position("roll"), tt.read_position("pitch"), 0.0)
                     loop.encoder_check.base_report(loop.t_s, base)
+                    # the same reported angles at both ends of the interval: the base stood still
+                    loop.estimator.base_still(base == last_base[0])
+                    last_base[0] = base
             self.loop.hooks.append(poll_instruments)
             twin = self.backend.autocollimator_twin
             if twin is not None and self.opts.pacing == "lockstep":

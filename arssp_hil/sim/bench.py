@@ -95,8 +95,9 @@ class VirtualBench:
 
     @property
     def fault_targets(self) -> dict:
-        """What fault injection acts on: `can` (the rig), `turntable`, `autocollimator`."""
-        return {"can": self.rig, "turntable": self.turntable, "autocollimator": self.autocollimator}
+        """What fault injection acts on: `can` and `boards` (the rig), `turntable`, `autocollimator`."""
+        return {"can": self.rig, "boards": self.rig, "turntable": self.turntable,
+                "autocollimator": self.autocollimator}
 
     def describe(self) -> dict:
         """The devices' addresses: CAN channels, node and board IDs, pty paths."""

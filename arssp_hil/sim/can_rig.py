@@ -43,13 +43,13 @@ import numpy as np
 from arssp_hil import AXES
 from arssp_hil.drivers.can_channel import CanChannel
 from arssp_hil.drivers.can_sensor_boards import (IDENTITY_ALL_BOARDS, IDENTITY_REQUEST, SYNC_COB_ID,
-                                                  identity_message, load_board_messages, sensor_board_db)
+                                                  identity_message, sensor_board_db)
 from arssp_hil.model.motor import MotorParams
 
 from .can_amplifier import EMCY_CODES, VirtualAmplifier
 from .can_faults import LinkFaults, Window
 from .can_network import VirtualTimeNetwork
-from .can_sensor_board import VirtualSensorBoard
+from .can_sensor_board import VirtualSensorBoard, boards_for
 
 log = logging.getLogger(__name__)
 
@@ -124,10 +124,7 @@ class CanRig:
         return self
 
     def _new_boards(self) -> None:
-        dev = self.data["devices"]
-        for axis, message in load_board_messages(dev["sensor_boards"]["board_ids"]).values():
-            self.boards[axis] = VirtualSensorBoard(int(dev["sensor_boards"]["board_ids"][axis]), axis,
-                                                   message, self.data.get("sensors", {}), self.seed)
+        self.boards.update(boards_for(self.data, self.seed))
 
     def _on_identity_request(self, msg) -> None:
         """Each board named (or every board) answers with its identity frame."""

@@ -17,7 +17,8 @@ firmware (major.minor).
 import can
 import numpy as np
 
-from arssp_hil import __version__
+from arssp_hil import AXES, __version__
+from arssp_hil.drivers.can_sensor_boards import load_board_messages
 
 FAULT_KINDS = ("mute", "counter-jump", "gyro-fault", "encoder-fault", "stuck-encoder")
 
@@ -85,6 +86,18 @@ class VirtualSensorBoard:
         if self._skip_counter:
             self._skip_counter = False
             return None
+        angle, rate, angle_sat, rate_sat = self.measure(angle_rad, rate_rad_s)
+        self._frame.data = bytearray(self.message.encode({
+            "EncoderAngle": angle, "GyroRate": rate, "Counter": counter,
+            "GyroOk": int(self.gyro_ok), "EncoderOk": int(self.encoder_ok),
+            "GyroSaturated": int(rate_sat), "EncoderSaturated": int(angle_sat)}, scaling=False))
+        return self._frame
+
+    def measure(self, angle_rad: float, rate_rad_s: float) -> tuple[int, int, bool, bool]:
+        """What the board measures of a true sample, as the frame carries it: (encoder raw, gyro
+        raw, encoder saturated, gyro saturated) — bias, noise (one draw each from the board's
+        stream), the stuck-encoder fault, the DBC quantization and clamp. The bare model
+        (`runtime/bare_io.py`) reads its sensors through this too."""
         rate = rate_rad_s + self.gyro_bias_rad_s + self.extra_gyro_bias_rad_s
         if self.gyro_noise_rad_s:
             rate += self.gyro_noise_rad_s * self._rng.standard_normal()
@@ -98,8 +111,17 @@ class VirtualSensorBoard:
             angle = self._last_angle_raw
         self._last_angle_raw = angle
         rate, rate_sat = self._quantize(rate, self._rate)
-        self._frame.data = bytearray(self.message.encode({
-            "EncoderAngle": angle, "GyroRate": rate, "Counter": counter,
-            "GyroOk": int(self.gyro_ok), "EncoderOk": int(self.encoder_ok),
-            "GyroSaturated": int(rate_sat), "EncoderSaturated": int(angle_sat)}, scaling=False))
-        return self._frame
+        return angle, rate, angle_sat, rate_sat
+
+    def to_si(self, angle_raw: int, rate_raw: int) -> tuple[float, float]:
+        """Raw signal values → (rad, rad/s), by cantools' own conversion (what the driver decodes)."""
+        return (float(self._angle.conversion.raw_to_scaled(angle_raw, False)),
+                float(self._rate.conversion.raw_to_scaled(rate_raw, False)))
+
+
+def boards_for(data: dict, seed: int) -> dict[str, "VirtualSensorBoard"]:
+    """The profile's three boards by axis (roll, pitch, azimuth), their noise streams from `seed`."""
+    board_ids = data["devices"]["sensor_boards"]["board_ids"]
+    boards = {axis: VirtualSensorBoard(int(board_ids[axis]), axis, message, data.get("sensors", {}), seed)
+              for axis, message in load_board_messages(board_ids).values()}
+    return {axis: boards[axis] for axis in AXES}
