@@ -99,24 +99,50 @@ def test_inertial_measure_controls_the_frames_inertial_angle(sim):
         build_control_law(sim, "pid", decoupling=False, measure="camera")
 
 
-def test_state_estimator_recovers_rates_base_rate_and_corrected_inertial_angles():
+def test_state_estimator_recovers_rates_and_base_rate_and_integrates_the_gyros():
     dt = 1e-3
-    est = StateEstimator(dt, rate_filter_hz=150.0, attitude_crossover_hz=0.5)
+    est = StateEstimator(dt, rate_filter_hz=150.0)
     rate = np.array([0.02, 0.0, 0.0])               # roll turns, about the base Y axis
     omega_b = np.array([0.0, 0.01, 0.0])            # so does the base
-    bias = np.array([1e-3, 1e-3, 1e-3])                       # a gyro bias the encoder corrects
+    bias = np.array([1e-3, 1e-3, 1e-3])             # never corrected: the base never stands still
     for k in range(3000):
         theta = rate * k * dt
-        base = omega_b[[1, 0, 2]] * k * dt    # small angles: attitude about Y, X, Z (axis order)
-        out = est.step(theta, gyro_rates(theta, rate, omega_b) + bias, base_angles_rad=base)
+        out = est.step(theta, gyro_rates(theta, rate, omega_b) + bias)
+        est.base_still(False)
     assert out.theta_dot == pytest.approx(rate, rel=1e-3)
     assert out.omega_b == pytest.approx(omega_b + 1e-3, abs=2e-4)    # the bias passes through
-    # 3 mrad of integrated bias, held to bias/(2π f_c) ≈ 0.32 mrad by the correction
-    assert out.inertial_angle_rad == pytest.approx(theta + base, abs=0.4e-3)
+    # small angles: each frame turned by its joint plus the base about its axis (Y, X, Z), and drifted
+    # by the bias; 3000 periods integrated, the first one included
+    assert out.inertial_angle_rad == pytest.approx((rate + omega_b[[1, 0, 2]] + bias) * 3000 * dt, abs=1e-9)
     est.reset()
-    first = est.step(np.ones(3), np.zeros(3))
+    first = est.step(np.ones(3), np.full(3, 0.5))
     assert np.array_equal(first.theta_dot, np.zeros(3))
-    assert np.array_equal(first.inertial_angle_rad, np.ones(3))
+    # the first period counts: the bench started at rest at these encoder angles one period ago
+    assert first.inertial_angle_rad == pytest.approx(np.ones(3) + 0.5 * dt, abs=1e-15)
+
+
+@pytest.mark.parametrize("bias_step", [1e-3, -2e-5])
+def test_a_still_base_cancels_a_gyro_bias_and_its_drift(bias_step):
+    """With the base reported still every 50 periods the frames' inertial angles follow the encoders,
+    whatever the bias; the bias estimate converges to the bias (then the gyro alone drifts no more)."""
+    dt = 1e-3
+    est = StateEstimator(dt)
+    rng = np.random.default_rng(1)
+    wobble = np.array([0.0, 2e-5, 0.0])          # the pitch axis holds, 4″ of wobble, on a still base
+    bias = np.array([0.0, bias_step, 0.0])
+    for k in range(1, 3001):
+        theta = wobble * (1.0 - np.cos(2 * np.pi * k * dt))   # from rest
+        theta_dot = wobble * 2 * np.pi * np.sin(2 * np.pi * k * dt)
+        out = est.step(theta, gyro_rates(theta, theta_dot, np.zeros(3)) + bias + 2e-5 * rng.standard_normal(3))
+        if k % 50 == 0:
+            est.base_still(True)
+            assert est._inertial == pytest.approx(theta, abs=2e-6)    # not bias × time: corrected
+    assert est.bias_rad_s == pytest.approx(bias, abs=5e-6)
+    assert out.inertial_rate_rad_s[1] == pytest.approx(theta_dot[1], abs=1e-4)   # debiased rate
+    for _ in range(500):                           # then the base turns (not still): gyro alone
+        out = est.step(theta, gyro_rates(theta, np.zeros(3), np.zeros(3)) + bias)
+        est.base_still(False)
+    assert abs(out.inertial_angle_rad[1] - theta[1]) < 3e-6  # 0.5 s at the residual bias, not 0.5·bias
 
 
 def test_control_law_steps_repeat_bit_for_bit_within_limits(sim):

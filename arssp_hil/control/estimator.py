@@ -45,7 +45,7 @@ class StateEstimate(NamedTuple):
 class StateEstimator:
     """Encoders + gyros → `StateEstimate`, once per control period; `base_still` between periods."""
 
-    def __init__(self, dt_s: float, rate_filter_hz: float = 150.0, bias_gain: float = 0.1):
+    def __init__(self, dt_s: float, rate_filter_hz: float = 150.0, bias_gain: float = 0.3):
         self.dt_s = float(dt_s)
         self._a = lowpass_gain(self.dt_s, rate_filter_hz)
         self.bias_gain = float(bias_gain)
