@@ -112,13 +112,28 @@ def test_state_estimator_recovers_rates_and_base_rate_and_integrates_the_gyros()
     assert out.theta_dot == pytest.approx(rate, rel=1e-3)
     assert out.omega_b == pytest.approx(omega_b + 1e-3, abs=2e-4)    # the bias passes through
     # small angles: each frame turned by its joint plus the base about its axis (Y, X, Z), and drifted
-    # by the bias; 3000 periods integrated, the first one included
-    assert out.inertial_angle_rad == pytest.approx((rate + omega_b[[1, 0, 2]] + bias) * 3000 * dt, abs=1e-9)
+    # by the bias; 3000 periods by the trapezoid rule, the first from the gyros at rest before it
+    assert out.inertial_angle_rad == pytest.approx((rate + omega_b[[1, 0, 2]] + bias) * 2999.5 * dt, abs=1e-9)
     est.reset()
     first = est.step(np.ones(3), np.full(3, 0.5))
     assert np.array_equal(first.theta_dot, np.zeros(3))
     # the first period counts: the bench started at rest at these encoder angles one period ago
-    assert first.inertial_angle_rad == pytest.approx(np.ones(3) + 0.5 * dt, abs=1e-15)
+    assert first.inertial_angle_rad == pytest.approx(np.ones(3) + 0.5 * 0.5 * dt, abs=1e-15)
+
+
+def test_the_inertial_integral_follows_a_moving_frame_between_samples():
+    """Trapezoid rule: a frame turning (here on a still base) is tracked to O(dt²) at every sample,
+    not dt/2 · θ' behind or ahead as by the rectangle rule (0.1–0.2″ left in each pointing step)."""
+    dt = 1e-3
+    est = StateEstimator(dt)
+    worst = 0.0
+    for k in range(1, 400):
+        t = k * dt
+        theta = np.array([1e-3 * (1.0 - np.cos(4 * np.pi * t)), 0.0, 0.0])
+        theta_dot = np.array([4e-3 * np.pi * np.sin(4 * np.pi * t), 0.0, 0.0])
+        out = est.step(theta, gyro_rates(theta, theta_dot, np.zeros(3)))
+        worst = max(worst, abs(out.inertial_angle_rad[0] - theta[0]))
+    assert worst < 2e-7   # dt²/12 · ω'' · t ≈ 7e-8; the rectangle rule: up to dt/2 · 0.0126 rad/s = 6.3e-6
 
 
 @pytest.mark.parametrize("bias_step", [1e-3, -2e-5])

@@ -6,9 +6,13 @@
 - the gyro bias b, estimated while the base is still (below); every use of the gyros is g − b.
 - ω_b: the base rate recovered from the gyros, K⁻¹(g − b − L θ') (`kinematics.base_rate_from_gyros`).
 - inertial angles of the three frames about their own axes, for pointing: the gyro rates integrated
-  (rectangle rule, every period including the first), starting from the encoder angles of the first
-  period taken as those one period before it (the bench starts at rest, the base taken as level):
-  a base that starts turning in the first period counts from t = 0, as the boresight does.
+  by the trapezoid rule, every period including the first, from the encoder angles of the first
+  period taken as those one period before it and the gyros at rest then (the bench starts at rest,
+  the base taken as level): a base that starts turning in the first period counts from t = 0, as
+  the boresight does. Trapezoid, not the rectangle rule: between two moments at rest they agree
+  for a stepwise base (the turntable twin's), but the rectangle rule is off by dt/2 · Δω for a
+  gimbal frame still settling when the base comes to rest — 0.1–0.2″ per pointing step,
+  uncorrected, and different with and without decoupling (measured, docs/control.md).
 
 Still-base correction (`base_still`): whoever knows when the base stood still — the session, from
 the turntable's reported angles at each instrument poll — says so for the interval since its last
@@ -56,6 +60,7 @@ class StateEstimator:
         self._prev_theta = None
         self._rate = np.zeros(3)
         self._inertial = None
+        self._prev_g = np.zeros(3)  # the gyros before the first period: at rest
         self.bias_rad_s = np.zeros(3)
         self._open_interval()
 
@@ -68,18 +73,20 @@ class StateEstimator:
         """The estimate for this period's encoder angles (3,) and gyro rates (3,), rad and rad/s."""
         theta = np.array(encoder_rad, dtype=float)
         g = np.array(gyro_rad_s, dtype=float) - self.bias_rad_s
+        turn = 0.5 * (g + self._prev_g) * self.dt_s  # trapezoid rule (module doc)
+        self._prev_g = g
         if self._prev_theta is not None:
             delta = theta - self._prev_theta
             self._rate += self._a * (delta / self.dt_s - self._rate)
             self._still_sum += gyro_rates(theta, delta, _ZERO3)
-            self._gyro_sum += g * self.dt_s
+            self._gyro_sum += turn
             self._periods += 1
         self._prev_theta = theta
         rate = self._rate.copy()
         omega_b = base_rate_from_gyros(theta, rate, g)
         if self._inertial is None:  # the bench starts at rest: the encoders one period ago
             self._inertial = theta.copy()
-        self._inertial += g * self.dt_s
+        self._inertial += turn
         return StateEstimate(theta, rate, omega_b, self._inertial.copy(), g)
 
     def base_still(self, still: bool) -> None:
