@@ -83,6 +83,7 @@ class AutocollimatorDriver:
         self._bad_single = None  # a ProtocolViolation for an impossible single-shot reply
         self._count = 0
         self.bytes_read = 0
+        self.bytes_sent = 0  # command bytes written to the port
         self.counters = {"lines": 0, "garbage": 0, "invalid": 0, "bad_readings": 0}
         self.streaming = False
         self.read_error = None  # the reader thread's last error (a DeviceError), also raised to the caller
@@ -226,8 +227,10 @@ class AutocollimatorDriver:
 
     # --- the wire -------------------------------------------------------------------------------
     def _send(self, command: str) -> None:
+        data = self.format.command_bytes(command)
         try:
-            self._serial.write(self.format.command_bytes(command))
+            self._serial.write(data)
+            self.bytes_sent += len(data)
         except serial.SerialTimeoutException:
             raise DeviceTimeout(f"autocollimator on {self.port}: could not send {command!r} within "
                                 f"{self.timeout_s} s (the port does not take output)") from None

@@ -14,7 +14,7 @@ import logging
 from pathlib import Path
 
 from arssp_hil.control import StateEstimator, build_control_law
-from arssp_hil.errors import BenchError
+from arssp_hil.errors import BenchError, DeviceTimeout
 from arssp_hil.runtime.backend import open_backend
 from arssp_hil.runtime.encoder_check import EncoderGyroCheck
 from arssp_hil.runtime.faults import FaultInjector
@@ -110,6 +110,14 @@ class VariantSession:
                 # each line counts in the cycle whose plant step wrote it, not when the reader saw it
                 self.loop.after_io.append(lambda loop: inst.autocollimator.wait_for_bytes(
                     twin.bytes_written, self.SERIAL_CATCH_UP_S))
+                # a command (continuous mode: no reply to wait for) acts before the next period,
+                # not whenever the twin's thread gets to it: the stream's phase is the bench's
+                self.loop.hooks.append(lambda loop: self._twin_caught_up(twin, inst.autocollimator))
+
+    def _twin_caught_up(self, twin, driver) -> None:
+        if not twin.wait_for_bytes_in(driver.bytes_sent, self.SERIAL_CATCH_UP_S):
+            raise DeviceTimeout(f"autocollimator twin: the commands written were not read within "
+                                f"{self.SERIAL_CATCH_UP_S} s (a stalled host)")
 
     def __exit__(self, exc_type, exc, tb):
         self._close(exc)

@@ -57,6 +57,10 @@ class AutocollimatorTwin:
         """Bytes put on the line so far (lines, replies, garbage; what the port dropped excepted)."""
         return self._pty.bytes_out
 
+    def wait_for_bytes_in(self, n_bytes: int, timeout_s: float) -> bool:
+        """Until the twin has read and handled `n_bytes` command bytes in all (False: timed out)."""
+        return self._pty.wait_for_bytes_in(n_bytes, timeout_s)
+
     @property
     def streaming(self) -> bool:
         return self._stream is not None

@@ -66,6 +66,8 @@ class PtyDevice:
         self.garbled_bytes_in = 0
         self.dropped_bytes_out = 0
         self.bytes_out = 0  # bytes accepted for the port (what a reader will get, garbled or not)
+        self.bytes_in = 0  # bytes read from the port and handled (their lines answered), garbled or not
+        self._in_cond = threading.Condition()
         self.overlong_lines = 0
         self._master, self._slave = os.openpty()
         self.slave_path = os.ttyname(self._slave)
@@ -150,9 +152,19 @@ class PtyDevice:
             if not self.line_settings_match():
                 self.garbled_bytes_in += len(data)
                 pending.clear()
-                continue
-            pending += data
-            pending = self._split_lines(pending)
+            else:
+                pending += data
+                pending = self._split_lines(pending)
+            with self._in_cond:
+                self.bytes_in += len(data)
+                self._in_cond.notify_all()
+
+    def wait_for_bytes_in(self, n_bytes: int, timeout_s: float) -> bool:
+        """Block until `n_bytes` bytes in all have been read from the port and handled (the
+        in-process lockstep: a command the master wrote takes effect before the next period);
+        False if that took longer than `timeout_s`."""
+        with self._in_cond:
+            return self._in_cond.wait_for(lambda: self.bytes_in >= n_bytes or self._closed, timeout_s)
 
     def _split_lines(self, pending: bytearray) -> bytearray:
         while True:
