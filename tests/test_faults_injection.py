@@ -122,8 +122,9 @@ def test_a_stuck_encoder_while_the_base_turns_safe_stops(tmp_path):
 @pytest.mark.slow
 def test_gyro_faults_while_the_base_turns_degrade_and_do_not_trip(tmp_path):
     record, variant, _ = run(tmp_path, POINTING, "gyro-bias-step:at_s=0.3", "gyro-noise-burst:at_s=0.6",
-                             expect=1)  # the bias drifts the boresight past the limits: no trip
+                             expect=0)  # no trip, and the still-base correction keeps the step in its limits
     assert record["faults"] == [] and variant["steps"]
+    assert [f["reaction"] for f in variant["faults_injected"]] == ["degrade", "degrade"]
 
 
 @pytest.mark.slow
