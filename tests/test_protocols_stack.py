@@ -10,9 +10,10 @@ from conftest import run_cli as run
 
 @pytest.mark.slow
 def test_paper_sim_full_stack_agrees_with_bare_model(tmp_path):
-    """Same timing (u of cycle k applied at SYNC k+1 in both), so only the DBC quantization
-    (1 µrad encoder, gyro LSB) and the gyro noise separate them: the pitch trajectories agree to
-    well under 0.001° (17 µrad) — measured 6e-5° max."""
+    """Same timing (u of cycle k applied at SYNC k+1 in both), and the bare model reads its sensors
+    through the rig's own board model (noise stream, DBC quantization) and rounds voltages to the
+    RPDO's mV: the controlled pitch axis is identical cycle for cycle; the prescribed roll and
+    azimuth differ only by the CSP targets' µrad rounding on the stack."""
     args = ["paper-sim", "--controller", "smc-cmac", "--decoupling", "on"]
     stack_dir, stack = run(tmp_path, "stack", *args)
     bare_dir, bare = run(tmp_path, "bare", *args, "--bare")
@@ -20,7 +21,10 @@ def test_paper_sim_full_stack_agrees_with_bare_model(tmp_path):
     a = read_cycles(stack_dir / stack["variants"][0]["data"])
     b = read_cycles(bare_dir / bare["variants"][0]["data"])
     assert len(a["t_s"]) == len(b["t_s"]) == 2000
-    assert np.max(np.abs(a["theta_pitch_rad"] - b["theta_pitch_rad"])) < np.radians(0.001)
+    assert np.array_equal(a["theta_pitch_rad"], b["theta_pitch_rad"])
+    assert np.array_equal(a["gyro_pitch_rad_s"], b["gyro_pitch_rad_s"])
+    for axis in ("roll", "azimuth"):
+        assert np.max(np.abs(a[f"theta_{axis}_rad"] - b[f"theta_{axis}_rad"])) <= 1e-6
     for m_stack, m_bare in zip(stack["measurements"], bare["measurements"]):
         assert m_stack["name"] == m_bare["name"]
     # every frame of the run is in the CAN log: per cycle 2 SYNC + 3 RPDO + 3 TPDO + 3 board frames
