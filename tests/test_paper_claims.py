@@ -28,8 +28,10 @@ SLUGS = ("cmac-pid-decoupling-off", "cmac-pid-decoupling-on", "smc-cmac-decoupli
 
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
-    """A short bare paper-sim with its three variants, claims at friction ×0 and ×1."""
-    return run(tmp_path_factory.mktemp("claims"), "run", "paper-sim", *SHORT,
+    """The default bare paper-sim (2 s: the roll step and the yaw sine) with its three variants,
+    claims at friction ×0 and ×1. (The roll step alone moves pitch by less than the sensors' noise
+    and quantization, which the bare model has as the boards do: too little to judge a claim by.)"""
+    return run(tmp_path_factory.mktemp("claims"), "run", "paper-sim", "--bare",
                "--set", "protocols.paper-sim.claims.friction_scales=[0,1]")
 
 
@@ -59,7 +61,7 @@ def test_the_counterfactual_is_the_same_run_until_the_other_axes_move(short_run)
     # friction ×1 in lockstep: the variants' own runs are the moving runs; only their still runs are extra
     assert sorted(runs) == sorted([f"{s}-friction-0-{how}" for s in SLUGS for how in ("moving", "still")]
                                   + [f"{s}-friction-1-still" for s in SLUGS])
-    assert all(r["completed"] and r["cycles_recorded"] == 800 and not r["counts"] for r in runs.values())
+    assert all(r["completed"] and r["cycles_recorded"] == 2000 and not r["counts"] for r in runs.values())
     for slug in SLUGS:
         moving = read_cycles(out / runs[f"{slug}-friction-0-moving"]["data"])
         still = read_cycles(out / runs[f"{slug}-friction-0-still"]["data"])
