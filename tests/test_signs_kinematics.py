@@ -1,0 +1,59 @@
+"""The kinematics against rotations built independently (issue #16 part 4: a flipped sign or swapped
+component in model/kinematics.py fails here).
+
+The frames' attitudes are built from Rodrigues' formula (tests/attitude.py), not from kinematics.c_*,
+and their rates read off them by finite differences.
+"""
+
+import numpy as np
+import pytest
+
+from attitude import E, attitudes, rates_by_differences, turn
+from arssp_hil.model.kinematics import (base_rate_from_gyros, c_br, c_by, c_py, c_rp, frame_rates,
+                                        gyro_matrices, gyro_rates)
+
+RANGE = np.radians([10.0, 10.0, 30.0])
+
+
+def _states(n, seed=21, scale=3.0):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        yield rng.uniform(-1, 1, 3) * RANGE * scale, rng.normal(0, 1, 3), rng.normal(0, 1, 3)
+
+
+def test_frame_matrices_are_the_turns_about_their_axes():
+    for angle in (0.3, -1.1, 2.5):
+        np.testing.assert_allclose(c_br(angle), turn(E[1], angle).T, atol=1e-15)
+        np.testing.assert_allclose(c_rp(angle), turn(E[0], angle).T, atol=1e-15)
+        np.testing.assert_allclose(c_py(angle), turn(E[2], angle).T, atol=1e-15)
+    theta = np.array([0.3, -0.2, 0.7])
+    np.testing.assert_allclose(c_by(theta), attitudes(theta, E[0], 0.0)[3], atol=1e-15)
+
+
+def test_frame_rates_and_gyros_match_differentiated_attitudes():
+    for theta, theta_dot, omega_b in _states(30):
+        expected = rates_by_differences(theta, theta_dot, omega_b)
+        for got, want in zip(frame_rates(theta, theta_dot, omega_b), expected):
+            np.testing.assert_allclose(got, want, atol=1e-8)
+        w_r, w_p, w_y = expected            # roll gyro on roll Y, pitch on pitch X, azimuth on azimuth Z
+        np.testing.assert_allclose(gyro_rates(theta, theta_dot, omega_b), [w_r[1], w_p[0], w_y[2]],
+                                   atol=1e-8)
+        k, l_ = gyro_matrices(theta)
+        np.testing.assert_allclose(k @ omega_b + l_ @ theta_dot, [w_r[1], w_p[0], w_y[2]], atol=1e-8)
+
+
+def test_gyro_matrix_determinant_is_minus_cos_pitch():
+    """So ω_b is recoverable from the gyros everywhere but θp = ±90° (module docstring)."""
+    for theta, _, _ in _states(20, seed=4):
+        assert np.linalg.det(gyro_matrices(theta)[0]) == pytest.approx(-np.cos(theta[1]), abs=1e-14)
+
+
+def test_lists_give_the_same_as_arrays():
+    for theta, theta_dot, omega_b in _states(5, seed=9):
+        g = gyro_rates(theta, theta_dot, omega_b)
+        assert gyro_rates(list(theta), tuple(theta_dot), list(omega_b)).tolist() == g.tolist()
+        for a, b in zip(frame_rates(list(theta), list(theta_dot), tuple(omega_b)),
+                        frame_rates(theta, theta_dot, omega_b)):
+            assert a.tolist() == b.tolist()
+        np.testing.assert_allclose(base_rate_from_gyros(list(theta), list(theta_dot), list(g)),
+                                   omega_b, atol=1e-12)
