@@ -12,7 +12,7 @@ E = np.eye(3)
 
 
 def turn(axis, angle):
-    """Rodrigues: the rotation by `angle` about unit `axis` (a frame turned by it, in parent coordinates)."""
+    """Rodrigues: the turn by `angle` about unit `axis` (a frame turned so, in parent coordinates)."""
     k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
     return E + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
 

@@ -13,16 +13,16 @@ _E = np.eye(3)
 
 def momenta(dyn, theta, rate, omega_b, step=0.1):
     """∂KE/∂θ' (3,), kg·m²/s."""
-    return np.array([(dyn.kinetic_energy(theta, rate + step * e, omega_b)
-                      - dyn.kinetic_energy(theta, rate - step * e, omega_b)) / (2 * step) for e in _E])
+    ke = lambda v: dyn.kinetic_energy(theta, v, omega_b)  # noqa: E731
+    return np.array([(ke(rate + step * e) - ke(rate - step * e)) / (2 * step) for e in _E])
 
 
 def mass_matrix(dyn, theta, step=0.1):
     """∂²KE/∂θ'² (3, 3), kg·m²: KE at θ' = 0 and no base rate is ½ θ'ᵀ M θ'."""
     z = np.zeros(3)
     ke = lambda v: dyn.kinetic_energy(theta, v, z)  # noqa: E731
-    return np.array([[(ke(step * (a + b)) - ke(step * (a - b)) - ke(step * (b - a)) + ke(-step * (a + b)))
-                      / (4 * step * step) for b in _E] for a in _E])
+    return np.array([[(ke(step * (a + b)) - ke(step * (a - b)) - ke(step * (b - a))
+                       + ke(-step * (a + b))) / (4 * step * step) for b in _E] for a in _E])
 
 
 def torques(dyn, motion, t, dt=1e-5, dq=1e-6):
@@ -41,6 +41,7 @@ def uniform_acceleration(theta0, rate0, accel, omega_b0, omega_b_dot):
     omega_b0, omega_b_dot = np.asarray(omega_b0), np.asarray(omega_b_dot)
 
     def motion(t):
-        return theta0 + rate0 * t + 0.5 * accel * t * t, rate0 + accel * t, omega_b0 + omega_b_dot * t
+        theta = theta0 + rate0 * t + 0.5 * accel * t * t
+        return theta, rate0 + accel * t, omega_b0 + omega_b_dot * t
 
     return motion

@@ -41,12 +41,14 @@ def _run(dec, steps=STEPS, as_lists=False):
 
 def _coupling_truth(t, accel=ACCEL):
     """τ_c = T − diag(M) θ'' from the Lagrangian along MOTION at time t."""
-    return lagrangian.torques(DYN, MOTION, t) - np.diag(lagrangian.mass_matrix(DYN, MOTION(t)[0])) * accel
+    m = lagrangian.mass_matrix(DYN, MOTION(t)[0])
+    return lagrangian.torques(DYN, MOTION, t) - np.diag(m) * accel
 
 
 def _motor_torque(u, rate):
     """What each axis's motor gives for voltages u at rate (static current, L = 0)."""
-    return np.array([m.n * m.k_t * static_current_A(m, ui, ri) for m, ui, ri in zip(MOTORS, u, rate)])
+    return np.array([m.n * m.k_t * static_current_A(m, ui, ri)
+                     for m, ui, ri in zip(MOTORS, u, rate)])
 
 
 def test_decoupler_cancels_the_lagrangian_coupling_torque_on_every_axis():
@@ -80,7 +82,8 @@ def test_after_reset_the_first_period_has_no_derivatives():
     dec = CrossFeedbackDecoupler(DYN, MOTORS, DT, 50.0)
     _run(dec, steps=50)
     dec.reset()
-    assert dec.coupling_Nm.tolist() == dec.theta_ddot.tolist() == dec.omega_b_dot.tolist() == [0.0] * 3
+    for telemetry in (dec.coupling_Nm, dec.theta_ddot, dec.omega_b_dot):
+        assert telemetry.tolist() == [0.0] * 3
     theta, rate, wb = MOTION(0.2)
     dec.step(theta, rate, wb)
     assert dec.theta_ddot.tolist() == dec.omega_b_dot.tolist() == [0.0] * 3

@@ -60,7 +60,8 @@ def test_mass_matrix_is_the_kinetic_energy_hessian_and_positive_definite():
 def test_forward_dynamics_gives_the_acceleration_lagranges_torques_produce():
     for (theta, qd, qdd, wb, wbd), motion in _motions(40, seed=5):
         torque = lagrangian.torques(DYN, motion, 0.0)
-        np.testing.assert_allclose(DYN.forward(theta, qd, torque, wb, wbd), qdd, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(DYN.forward(theta, qd, torque, wb, wbd), qdd,
+                                   rtol=1e-5, atol=1e-6)
 
 
 def test_solve3_solves_any_well_conditioned_system():

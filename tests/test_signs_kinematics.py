@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from attitude import E, attitudes, rates_by_differences, turn
+from arssp_hil.model import kinematics
 from arssp_hil.model.kinematics import (base_rate_from_gyros, c_br, c_by, c_py, c_rp, frame_rates,
                                         gyro_matrices, gyro_rates)
 
@@ -30,16 +31,33 @@ def test_frame_matrices_are_the_turns_about_their_axes():
     np.testing.assert_allclose(c_by(theta), attitudes(theta, E[0], 0.0)[3], atol=1e-15)
 
 
+def test_the_scalar_helpers_are_the_rotations_they_name():
+    """The tuple helpers the recursion runs on (model/dynamics.py) turn whole vectors, every component
+    (the recursion reads only some of them today)."""
+    v = np.array([0.3, -1.2, 0.7])
+    for angle in (0.4, -2.2):
+        c, s = np.cos(angle), np.sin(angle)
+        for helper, matrix in ((kinematics._rot_y, turn(E[1], angle).T),
+                               (kinematics._rot_x, turn(E[0], angle).T),
+                               (kinematics._rot_x_t, turn(E[0], angle)),
+                               (kinematics._rot_z, turn(E[2], angle).T),
+                               (kinematics._rot_z_t, turn(E[2], angle))):
+            np.testing.assert_allclose(helper(c, s, tuple(v)), matrix @ v, atol=1e-15)
+    u = (2.0, 0.5, -1.0)
+    np.testing.assert_allclose(kinematics._cross(tuple(v), u), np.cross(v, u), atol=1e-15)
+
+
 def test_frame_rates_and_gyros_match_differentiated_attitudes():
     for theta, theta_dot, omega_b in _states(30):
         expected = rates_by_differences(theta, theta_dot, omega_b)
         for got, want in zip(frame_rates(theta, theta_dot, omega_b), expected):
             np.testing.assert_allclose(got, want, atol=1e-8)
-        w_r, w_p, w_y = expected            # roll gyro on roll Y, pitch on pitch X, azimuth on azimuth Z
+        w_r, w_p, w_y = expected            # gyros: roll on roll Y, pitch on pitch X, az. on az. Z
         np.testing.assert_allclose(gyro_rates(theta, theta_dot, omega_b), [w_r[1], w_p[0], w_y[2]],
                                    atol=1e-8)
         k, l_ = gyro_matrices(theta)
-        np.testing.assert_allclose(k @ omega_b + l_ @ theta_dot, [w_r[1], w_p[0], w_y[2]], atol=1e-8)
+        np.testing.assert_allclose(k @ omega_b + l_ @ theta_dot, [w_r[1], w_p[0], w_y[2]],
+                                   atol=1e-8)
 
 
 def test_gyro_matrix_determinant_is_minus_cos_pitch():

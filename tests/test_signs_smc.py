@@ -58,7 +58,8 @@ def test_smc_tracks_a_moving_reference_to_zero_error():
     errors = []
     for k in range(1500):
         t = k * DT
-        ref = AxisRef(amp * math.sin(w * t), amp * w * math.cos(w * t), -amp * w * w * math.sin(w * t))
+        sin, cos = math.sin(w * t), math.cos(w * t)
+        ref = AxisRef(amp * sin, amp * w * cos, -amp * w * w * sin)
         errors.append(abs(theta - ref.angle_rad))
         u = smc.step(ref, AxisMeas(theta, rate))
         for _ in range(20):
