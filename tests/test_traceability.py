@@ -65,7 +65,7 @@ def test_the_record_says_who_ran_which_software_on_what_and_the_resolved_profile
 
     from arssp_hil.runtime.recorder import read_cycles
 
-    short = ["paper-sim", "--bare", "--quiet", "--set", "protocols.paper-sim.duration_s=1.0",
+    short = ["paper-sim", "--bare", "--quiet", "--controller", "smc-cmac", "--set", "protocols.paper-sim.duration_s=1.0",
              "--set", "protocols.paper-sim.coupling_window_s=[0.45,1.0]"]
     first, again = tmp_path / "first", tmp_path / "again"
     assert main(["run", *short, "--out", str(first), "--dut", "ARSSP-0042", "--operator", "A. Tester",
