@@ -93,8 +93,8 @@ def _mutate(data, tree):
         del parent[last]
     elif action == "retype":
         parent[last] = data.draw(st.one_of(edge, scalar, tree_value))
-    else:
-        parent[data.draw(key.filter(lambda k: k not in parent))] = parent.pop(last)
+    else:  # a key renamed to `extends` is not a misnamed key but another profile to load: not a rename
+        parent[data.draw(key.filter(lambda k: k not in parent and k != "extends"))] = parent.pop(last)
     return ".".join(map(str, path[:-1]))
 
 
