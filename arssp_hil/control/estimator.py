@@ -26,14 +26,13 @@ interval (a turning base) the estimate runs on the gyros alone, as before.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
 from arssp_hil.control.pid import lowpass_gain
-from arssp_hil.model.kinematics import base_rate_from_gyros, gyro_rates
-
-_ZERO3 = np.zeros(3)
+from arssp_hil.model.kinematics import base_rate_from_gyros
 
 
 class StateEstimate(NamedTuple):
@@ -58,42 +57,46 @@ class StateEstimator:
     def reset(self) -> None:
         """Forget the rate filter, the integrated inertial angles and the bias estimate."""
         self._prev_theta = None
-        self._rate = np.zeros(3)
+        self._rate = [0.0, 0.0, 0.0]
         self._inertial = None
-        self._prev_g = np.zeros(3)  # the gyros before the first period: at rest
+        self._prev_g = [0.0, 0.0, 0.0]  # the gyros before the first period: at rest
         self.bias_rad_s = np.zeros(3)
         self._open_interval()
 
     def _open_interval(self) -> None:
-        self._gyro_sum = np.zeros(3)   # ∫ (g − b) dt since the last report
-        self._still_sum = np.zeros(3)  # Σ L(θ) Δθ: the frames' inertial turn if the base was still
+        self._gyro_sum = [0.0, 0.0, 0.0]   # ∫ (g − b) dt since the last report
+        self._still_sum = [0.0, 0.0, 0.0]  # Σ L(θ) Δθ: the frames' inertial turn if the base was still
         self._periods = 0
 
     def step(self, encoder_rad, gyro_rad_s) -> StateEstimate:
-        """The estimate for this period's encoder angles (3,) and gyro rates (3,), rad and rad/s."""
-        theta = np.array(encoder_rad, dtype=float)
-        g = np.array(gyro_rad_s, dtype=float) - self.bias_rad_s
-        turn = 0.5 * (g + self._prev_g) * self.dt_s  # trapezoid rule (module doc)
+        """The estimate for this period's encoder angles (3,) and gyro rates (3,), rad and rad/s.
+        (Per component in Python floats: numpy's per-call overhead dominates on 3-vectors.)"""
+        theta = np.asarray(encoder_rad, dtype=float).tolist()
+        g = [x - b for x, b in zip(np.asarray(gyro_rad_s, dtype=float).tolist(), self.bias_rad_s.tolist())]
+        half_dt = 0.5 * self.dt_s
+        turn = [half_dt * (now + before) for now, before in zip(g, self._prev_g)]  # trapezoid (module doc)
         self._prev_g = g
         if self._prev_theta is not None:
-            delta = theta - self._prev_theta
-            self._rate += self._a * (delta / self.dt_s - self._rate)
-            self._still_sum += gyro_rates(theta, delta, _ZERO3)
-            self._gyro_sum += turn
+            delta = [now - before for now, before in zip(theta, self._prev_theta)]
+            a, dt = self._a, self.dt_s
+            self._rate = [r + a * (d / dt - r) for r, d in zip(self._rate, delta)]
+            # L(θ) Δθ (kinematics.gyro_matrices): the frames' inertial turn were the base still
+            still = (delta[0], delta[1], delta[2] - math.sin(theta[1]) * delta[0])
+            self._still_sum = [x + y for x, y in zip(self._still_sum, still)]
+            self._gyro_sum = [x + y for x, y in zip(self._gyro_sum, turn)]
             self._periods += 1
         self._prev_theta = theta
-        rate = self._rate.copy()
-        omega_b = base_rate_from_gyros(theta, rate, g)
         if self._inertial is None:  # the bench starts at rest: the encoders one period ago
-            self._inertial = theta.copy()
-        self._inertial += turn
-        return StateEstimate(theta, rate, omega_b, self._inertial.copy(), g)
+            self._inertial = theta
+        self._inertial = [x + y for x, y in zip(self._inertial, turn)]
+        return StateEstimate(np.array(theta), np.array(self._rate), base_rate_from_gyros(theta, self._rate, g),
+                             np.array(self._inertial), np.array(g))
 
     def base_still(self, still: bool) -> None:
         """The base stood still (True) or may have moved (False) over the periods since the last
         call: a still interval corrects the inertial angles and the bias estimate (module doc)."""
         if still and self._periods and self._inertial is not None:
-            error = self._gyro_sum - self._still_sum
-            self._inertial -= error
-            self.bias_rad_s += self.bias_gain * error / (self._periods * self.dt_s)
+            error = [x - y for x, y in zip(self._gyro_sum, self._still_sum)]
+            self._inertial = [x - e for x, e in zip(self._inertial, error)]
+            self.bias_rad_s = self.bias_rad_s + self.bias_gain * np.array(error) / (self._periods * self.dt_s)
         self._open_interval()
