@@ -40,3 +40,12 @@ def test_a_big_endian_signal_is_refused_naming_it():
         'VERSION ""\nBU_: A\nBO_ 1 M: 8 A\n SG_ Big : 7|16@0+ (1,0) [0|65535] "" A\n', "dbc")
     with pytest.raises(ValueError, match=r"M\.Big is not a plain little-endian integer signal"):
         FrameCodec(db.messages[0])
+
+
+def test_a_raw_value_its_bits_cannot_hold_is_refused_naming_the_signal():
+    codec = FrameCodec(DB.get_message_by_name("SensorBoard1"))
+    ok = {signal.name: 0 for signal in DB.get_message_by_name("SensorBoard1").signals}
+    codec.encode_raw({**ok, "Counter": 255, "EncoderAngle": -(1 << 27)})  # the extremes fit
+    for name, value in (("Counter", 256), ("EncoderAngle", 1 << 27), ("GyroOk", -1)):
+        with pytest.raises(ValueError, match=rf"{name} = {value} does not fit"):
+            codec.encode_raw({**ok, name: value})
