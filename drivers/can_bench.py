@@ -11,7 +11,9 @@ canopen's blocking SDO client. The first `sync()` takes both channels: from then
 thread is the only reader — `collect` reads each bus itself (`CanChannel.read`), the cycle's frames
 decoded by their routes and every other frame (EMCY, heartbeat, SDO, NMT) handed to the same
 handlers (canopen's `Network.notify`) the reader thread uses, then whatever else is already queued
-(nothing waits for the next cycle's read). Anything canopen sends — the drivers' SDO, NMT and boot
+(nothing waits for the next cycle's read). On the in-process rig's synchronous bus the twins answer
+inside the bench's own SYNC send, so the cycle's frames reach the same handlers in the loop's thread
+before `sync()` returns and `collect` has nothing to read. Anything canopen sends — the drivers' SDO, NMT and boot
 (quick stop, disable, state on the way out, a diagnostic read between cycles), or a script's own
 SDO — first hands the channel back to a reader (`CanopenNetwork`); the next `sync()` takes it again.
 
@@ -33,6 +35,7 @@ log stamps every frame with the bench's time, cycle × period, not the wall cloc
 """
 
 import logging
+import math
 import time
 from functools import partial
 from typing import NamedTuple
@@ -148,8 +151,10 @@ class BenchCan:
         foreign = ((lambda can_id: (can_id & 0x780) in _CANOPEN_FUNCTIONS) if shared
                    else (lambda can_id: can_id == SYNC_COB_ID))
         self.boards = SensorBoardDriver(self.sensors, self._board_ids, self._on_board, foreign)
-        self._reads = ([(self.actuators, range(6))] if shared
-                       else [(self.actuators, range(3)), (self.sensors, range(3, 6))])
+        reads = ([(self.actuators, (0, 6))] if shared  # (channel, the slice of _have it fills)
+                 else [(self.actuators, (0, 3)), (self.sensors, (3, 6))])
+        # a synchronous bus has dispatched its frames inside the cycle's sends: nothing to read
+        self._reads = [(channel, part) for channel, part in reads if not channel.synchronous]
         return self
 
     def start(self) -> None:
@@ -237,13 +242,15 @@ class BenchCan:
     def collect(self, cycle: int, timeout_s: float | None = None) -> CycleSample:
         """Read the buses (in the caller's thread) until all of `cycle`'s frames are in or
         `timeout_s` (default: the profile's `frame_deadline_ms`) has passed — 0: only what is
-        already queued, all there is on a synchronous bus — then the rest already queued; raise the
-        first new EMCY fault as `AmplifierFault`."""
+        already queued — then the rest already queued; raise the first new EMCY fault as
+        `AmplifierFault`. A synchronous bus (the in-process rig) is not read: its frames were
+        dispatched inside `sync`'s sends."""
         if cycle != self.cycle:
             raise UsageError(f"collect({cycle}): the current cycle is {self.cycle}")
         deadline = time.monotonic() + (self.frame_deadline_s if timeout_s is None else timeout_s)
-        for channel, wanted in self._reads:
-            while not all(self._have[k] for k in wanted):
+        have = self._have
+        for channel, (first, end) in self._reads:
+            while False in have[first:end]:
                 if channel.read(max(0.0, deadline - time.monotonic())) is None and time.monotonic() >= deadline:
                     break
         for channel, _ in self._reads:
@@ -251,8 +258,9 @@ class BenchCan:
                 pass
         sample = CycleSample(cycle, self._encoder.copy(), self._gyro.copy(), self._current.copy(),
                              self._statusword.copy(),
+                             () if False not in have else
                              tuple(f"{'amplifier' if k < 3 else 'board'}:{AXES[k % 3]}"
-                                   for k in range(6) if not self._have[k]),
+                                   for k in range(6) if not have[k]),
                              tuple(self._flags))
         if self._cst:  # the rate only converts voltages to CST torque demands
             self._update_encoder_rate(cycle, sample.encoder_rad)
@@ -285,26 +293,26 @@ class BenchCan:
         CST axes the motor torque `u_V` gives at the measured encoder rate (`motor_torque_Nm`);
         CSP axes `targets` = (position_rad (3,), velocity_rad_s (3,)), the state for the END of
         the coming period (read only at the CSP axes' indices; required when there are any)."""
-        u = np.asarray(u_V, dtype=float)
-        if u.shape != (3,) or not np.all(np.isfinite(u)):
-            raise SafetyTrip(f"voltage command {u!r} is not three finite numbers")
+        u = _three_floats(u_V)
+        if u is None or not all(map(math.isfinite, u)):
+            raise SafetyTrip(f"voltage command {np.asarray(u_V)!r} is not three finite numbers")
         if self._csp:
             if targets is None:
                 raise UsageError(f"send_voltages: {', '.join(AXES[i] for i in self._csp)} run in CSP: "
                                  f"pass targets=(position_rad, velocity_rad_s)")
-            position, velocity = (np.asarray(x, dtype=float) for x in targets)
-            if (position.shape != (3,) or velocity.shape != (3,)
-                    or not np.all(np.isfinite(position[self._csp]) & np.isfinite(velocity[self._csp]))):
-                raise SafetyTrip(f"CSP targets {position!r}, {velocity!r} are not finite for "
-                                 f"{', '.join(AXES[i] for i in self._csp)}")
+            position, velocity = (_three_floats(x) for x in targets)
+            if (position is None or velocity is None
+                    or not all(math.isfinite(position[i]) and math.isfinite(velocity[i]) for i in self._csp)):
+                raise SafetyTrip(f"CSP targets {np.asarray(targets[0])!r}, {np.asarray(targets[1])!r} are "
+                                 f"not finite for {', '.join(AXES[i] for i in self._csp)}")
         for i, (amp, mode) in enumerate(zip(self.amplifiers, self.modes)):
             if mode == cia402.MODE_VOLTAGE:
-                msg = amp.rpdo_voltage(float(u[i]))
+                msg = amp.rpdo_voltage(u[i])
             elif mode == cia402.MODE_CYCLIC_SYNC_TORQUE:
-                msg = amp.rpdo_torque(motor_torque_Nm(self._motors[i], float(u[i]),
+                msg = amp.rpdo_torque(motor_torque_Nm(self._motors[i], u[i],
                                                       float(self.encoder_rate_rad_s[i])))
             else:
-                msg = amp.rpdo_position(float(position[i]), float(velocity[i]))
+                msg = amp.rpdo_position(position[i], velocity[i])
             self._send(self.actuators, msg)
 
     # --- stopping -------------------------------------------------------------------------------
@@ -363,3 +371,14 @@ class BenchCan:
             "faults": len(self.faults),
             "torque_clips": sum(amp.torque_clips for amp in self.amplifiers),
         }
+
+
+def _three_floats(x) -> list[float] | None:
+    """A 3-vector (array or sequence) as three Python floats; None if it is not one."""
+    values = x.tolist() if isinstance(x, np.ndarray) else x
+    try:
+        if len(values) != 3:
+            return None
+        return [float(v) for v in values]
+    except (TypeError, ValueError):
+        return None

@@ -13,7 +13,9 @@ that is never `connect()`ed (connect would start a Notifier of its own) and that
   start-up and shutdown.
 - cyclic (after `take()`): the caller's thread — the control loop's — reads the bus itself
   (`read(timeout)`), the Notifier stopped (joined) first; frames queue in the bus meanwhile, none
-  is lost across the hand-over.
+  is lost across the hand-over. A `SYNCHRONOUS` bus keeps dispatching in the sender's thread: the
+  cycle's frames are sent by the devices inside the loop's own SYNC and RPDO sends, so they are
+  dispatched in the loop's thread before its `send` returns, with no queue to read.
 
 Errors never kill a receive thread silently: callback exceptions are caught per callback and
 counted; exceptions of the bus itself reach the error listener's `on_error` and are kept; `check()`
@@ -195,7 +197,8 @@ class CanChannel:
 
     def take(self) -> None:
         """Cyclic phase: from now the caller's thread reads the bus (`read`); the Notifier is stopped
-        (its thread joined) so no frame has two readers. Idempotent."""
+        (its thread joined) so no frame has two readers. A synchronous bus goes on dispatching in
+        the sender's thread (module doc). Idempotent."""
         if self.taken or self.bus is None:
             return
         if self.notifier is not None:
@@ -205,8 +208,6 @@ class CanChannel:
                                   f"stop within {self.HANDOVER_TIMEOUT_S} s; the bus cannot be handed over")
             self.check()
             self.notifier = None
-        elif self.synchronous:
-            self.bus.deliver_to(None)
         self.taken = True
 
     def release(self) -> None:
@@ -215,10 +216,8 @@ class CanChannel:
         if not self.taken or self.bus is None:
             return
         self.taken = False
-        if self.synchronous:
-            while self.read(0) is not None:  # what queued meanwhile, in order, before what comes next
-                pass
-        self._serve()
+        if not self.synchronous:
+            self._serve()
 
     def read(self, timeout_s: float) -> can.Message | None:
         """Receive one frame in the caller's thread (cyclic phase: after `take`) within `timeout_s`

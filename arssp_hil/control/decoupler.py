@@ -76,9 +76,8 @@ class CrossFeedbackDecoupler:
                 qdd[i] += a * ((qd[i] - pq[i]) * inv_dt - qdd[i])
                 wbd[i] += a * ((wb[i] - pw[i]) * inv_dt - wbd[i])
         self._prev_rate, self._prev_wb = qd, wb
-        dyn = self.nominal
-        h = dyn.bias(q, qd, wb, wbd).tolist()
-        (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = dyn.mass_matrix(q).tolist()
+        h, ((_, m01, m02), (m10, _, m12), (m20, m21, _)) = self.nominal.bias_and_mass_rows(
+            q, qd, wb, wbd)
         tau = (h[0] + m01 * qdd[1] + m02 * qdd[2],
                h[1] + m10 * qdd[0] + m12 * qdd[2],
                h[2] + m20 * qdd[0] + m21 * qdd[1])

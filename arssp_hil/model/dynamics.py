@@ -71,6 +71,13 @@ class GimbalDynamics:
         c2 = self._static_torques(trig, _UNIT[2])
         return ((c0[0], c1[0], c2[0]), (c0[1], c1[1], c2[1]), (c0[2], c1[2], c2[2]))
 
+    def bias_and_mass_rows(self, theta, theta_dot, omega_b, omega_b_dot):
+        """(h, M rows) as float tuples from float 3-tuples, one trig evaluation: what the decoupler
+        needs each period, without numpy's per-call overhead (the same numbers as `bias` and
+        `mass_matrix`)."""
+        trig = _trig(theta)
+        return self._torques(trig, theta_dot, _ZERO3, omega_b, omega_b_dot), self._mass_rows(trig)
+
     # -- public numpy API ----------------------------------------------------------------------
     def inverse(self, theta, theta_dot, theta_ddot, omega_b, omega_b_dot):
         """Joint torques [T_roll, T_pitch, T_az] (N·m) for the given motion and base motion."""

@@ -286,11 +286,13 @@ class Plant:
                 base[r, 3:] = b.omega_b_dot
         if self.prescribed:
             times = times or self._stage_times(t_start, t_end, self._h, n).tolist()
-            p_on, presc = np.zeros(3, dtype=np.bool_), np.empty((len(times), 3, 3))
+            p_on = np.zeros(3, dtype=np.bool_)
+            rows = [[_ZERO3, _ZERO3, _ZERO3] for _ in times]   # one array from lists: no per-cell copy
             for j, fn in self.prescribed.items():
                 p_on[j] = True
-                for r, t in enumerate(times):
-                    presc[r, j] = fn(t)
+                for row, t in zip(rows, times):
+                    row[j] = fn(t)
+            presc = np.array(rows, dtype=np.float64)
         else:
             p_on, presc = self._no_prescription
         out = self._kernel(self._packed, n, t_start, t_end, self._h, base, p_on, presc,

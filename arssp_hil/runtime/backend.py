@@ -25,8 +25,8 @@ profile and options name. Imports go one way: runtime → sim.
 Missing frames: realtime pacing holds the profile's `frame_deadline_ms`; a cycle whose frames miss it
 is counted and its values held (the supervisor trips after several in a row). In lockstep the bench
 waits instead. In process, on the rig's synchronous bus (`arssp_rig`, the `sim` profile's), the twins
-have answered inside the SYNC's send, so `collect` reads what is queued and waits for nothing
-(timeout 0): a frame a fault dropped is missing at once, held and counted like a realtime miss, and
+have answered inside the SYNC's send (their frames dispatched before it returns), so `collect`
+waits for nothing (timeout 0): a frame a fault dropped is missing at once, held and counted like a realtime miss, and
 however slow the host nothing else is — lockstep does not read the wall clock. (In-process twins
 on a bus with receive threads — python-can `virtual`, SocketCAN — are waited for up to the profile's
 `frame_deadline_ms`, like realtime: that is not deterministic under load.) On an external backend
@@ -263,7 +263,7 @@ class VirtualBackend(_InProcess):
             raise
 
     def _lockstep_frame_timeout(self) -> float | None:
-        """0 on the rig's synchronous bus (everything is queued when SYNC's send returns), else
+        """0 on the rig's synchronous bus (everything is in when SYNC's send returns), else
         the profile's `frame_deadline_ms`."""
         return 0.0 if all(c.synchronous for c in (self.can.actuators, self.can.sensors)) else None
 

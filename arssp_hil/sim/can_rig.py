@@ -38,7 +38,6 @@ import logging
 import threading
 import time
 
-import numpy as np
 
 from arssp_hil import AXES
 from arssp_hil.drivers.can_channel import CanChannel
@@ -74,7 +73,7 @@ class CanRig:
         self.dt_s = float(data["sample_time_s"])
         self.cycle = 0
         self._sensor_cycle = 0
-        self._samples: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._samples: dict[int, tuple[list[float], list[float]]] = {}
         self._cond = threading.Condition()
         self.channels: list[CanChannel] = []
         self.amplifiers: dict[str, VirtualAmplifier] = {}
@@ -214,10 +213,10 @@ class CanRig:
         `send(cycle, frame)`."""
         amps = list(self.amplifiers.values())
         plant = self.plant
-        t_s, theta, rate = float(plant.t_s), plant.theta, plant.theta_dot
-        u_V = np.zeros(3)
+        t_s, theta, rate = float(plant.t_s), plant.theta.tolist(), plant.theta_dot.tolist()
+        u_V = [0.0, 0.0, 0.0]
         for j, amp in enumerate(amps):
-            u_V[j] = amp.begin_cycle(t_s, float(theta[j]), float(rate[j]))
+            u_V[j] = amp.begin_cycle(t_s, theta[j], rate[j])
             if amp.trajectory is not None:
                 plant.prescribed[j] = amp.trajectory
                 self._prescribing.add(j)
@@ -225,9 +224,8 @@ class CanRig:
                 del plant.prescribed[j]
                 self._prescribing.discard(j)
         plant.step(u_V)
-        current_A = np.array(self.plant.current_A, dtype=float)
-        sample = (np.array(self.plant.encoder_angles(), dtype=float),
-                  np.array(self.plant.gyro_rates(), dtype=float))
+        current_A = plant.current_A.tolist()
+        sample = (plant.theta.tolist(), plant.gyro_rates().tolist())  # (rad, rad/s) floats by axis
         with self._cond:
             self.cycle += 1
             self._samples[self.cycle] = sample
@@ -236,7 +234,7 @@ class CanRig:
         self.links["actuators"].release(self.cycle)
         cycle = self.cycle
         for amp, i_A in zip(amps, current_A):
-            amp.end_cycle(float(i_A), send=lambda frame: send(cycle, frame))
+            amp.end_cycle(i_A, send=lambda frame: send(cycle, frame))
 
     def _run_wall_clock(self) -> None:
         """`clock="wall"`: one period at each `dt_s` deadline of the monotonic clock, absolute
@@ -275,6 +273,6 @@ class CanRig:
             link = self.links["sensors"]
             link.release(k)
             for i, axis in enumerate(AXES):
-                frame = self.boards[axis].frame(counter, float(angles[i]), float(rates[i]))
+                frame = self.boards[axis].frame(counter, angles[i], rates[i])
                 if frame is not None:
                     link.transmit(k, self._sensors.send, frame)

@@ -17,7 +17,6 @@ from inside its call (a twin answering an SDO request does), which delivers on a
 
 from __future__ import annotations
 
-import copy
 import threading
 import time
 from collections import deque
@@ -60,7 +59,7 @@ class RigBus(can.BusABC):
                 peer._take(msg, stamp)
 
     def _take(self, msg: can.Message, stamp: float) -> None:
-        frame = copy.copy(msg)
+        frame = msg.__copy__()  # what copy.copy calls, without its dispatch
         frame.timestamp, frame.channel, frame.is_rx = stamp, self.channel_id, True
         receiver = self._receiver
         if receiver is not None:
