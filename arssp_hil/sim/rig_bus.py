@@ -7,8 +7,8 @@ frame another bus on that channel sends (the bench side and the twins' side are 
 unlike it, there is no receive thread: `send` hands a copy of the frame to each other bus before it
 returns — to the receiver that bus was given with `deliver_to` (called in the sender's thread), or
 else into its queue for `recv`. So when the bench's SYNC `send` returns, the twins have already
-stepped the plant and every frame of the cycle is queued on the bench's bus: lockstep needs no
-wall-clock deadline to know that nothing more is coming (`SYNCHRONOUS`).
+stepped the plant and every frame of the cycle has reached the bench (its receiver, or its queue):
+lockstep needs no wall-clock deadline to know that nothing more is coming (`SYNCHRONOUS`).
 
 Delivered copies carry the receiving bus's channel name, `is_rx` and a `time.time()` timestamp
 (the CAN log restamps them in bench time in lockstep). A bus is thread-safe; a receiver may send
