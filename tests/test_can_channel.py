@@ -9,7 +9,7 @@ import threading
 import can
 import pytest
 
-from arssp_hil.drivers.can_channel import CanChannel, CanopenNetwork, CanRecorder
+from arssp_hil.drivers.can_channel import CandumpWriter, CanChannel, CanopenNetwork, CanRecorder
 from arssp_hil.drivers.can_errors import CanBusError, TxBufferFull
 
 pytestmark = pytest.mark.usefixtures("no_can_threads_left")
@@ -192,6 +192,27 @@ def test_the_recorded_can_log_reads_back_with_every_frame_in_both_directions(pai
     assert sorted((f.is_rx, bytes(f.data)) for f in frames) == sorted(
         [(False, bytes([i, i + 1])) for i in range(5)] + [(True, bytes([i, i + 1])) for i in range(5)])
     assert {f.arbitration_id for f in frames} == {0x200}
+
+
+def test_the_candump_log_is_byte_for_byte_python_cans_own(tmp_path):
+    """CandumpWriter's one-line format for the common frame writes what python-can's writer does,
+    and every other kind of frame goes to python-can's code."""
+    def frame(**kw):
+        return can.Message(**{"timestamp": 2.5, "arbitration_id": 0x181, "data": b"\x01\xAB",
+                              "is_extended_id": False, "channel": "arssp-actuators", **kw})
+
+    frames = [frame(), frame(is_rx=False), frame(timestamp=3.000001, data=b""),
+              frame(arbitration_id=0x18FF00AB, is_extended_id=True), frame(timestamp=1.0),
+              frame(timestamp=None), frame(channel=None), frame(channel=0), frame(channel="1"),
+              frame(is_remote_frame=True, data=b"", dlc=2), frame(is_error_frame=True),
+              frame(is_fd=True, bitrate_switch=True, data=bytes(range(12))), frame(timestamp=4.0, data=bytes(8))]
+    for cls, name in ((CandumpWriter, "ours.log"), (can.CanutilsLogWriter, "python-can.log")):
+        writer = cls(tmp_path / name, channel="vcan9")
+        for msg in frames:
+            writer.on_message_received(msg)
+        writer.stop()
+    ours, theirs = ((tmp_path / n).read_bytes() for n in ("ours.log", "python-can.log"))
+    assert ours == theirs and ours.count(b"\n") == len(frames)
 
 
 def test_echo_round_trip_keeps_every_frame_and_its_order(pair):
