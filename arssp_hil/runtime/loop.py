@@ -70,10 +70,11 @@ class ControlLoop:
         self.completed += 1
 
     def _targets(self, t_end_s):
-        """(angle_rad (3,), rate_rad_s (3,)) of the prescribed axes at the end of the coming period."""
+        """([angle_rad] * 3, [rate_rad_s] * 3) of the prescribed axes at the end of the coming period
+        (0 for the others)."""
         if not self.prescribed:
             return None
-        angle, rate = np.zeros(3), np.zeros(3)
+        angle, rate = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
         for j, fn in self.prescribed.items():
             angle[j], rate[j], _ = fn(t_end_s)
         return angle, rate
