@@ -13,9 +13,10 @@ decoded by their routes and every other frame (EMCY, heartbeat, SDO, NMT) handed
 handlers (canopen's `Network.notify`) the reader thread uses, then whatever else is already queued
 (nothing waits for the next cycle's read). On the in-process rig's synchronous bus the twins answer
 inside the bench's own SYNC send, so the cycle's frames reach the same handlers in the loop's thread
-before `sync()` returns and `collect` has nothing to read. Anything canopen sends — the drivers' SDO, NMT and boot
-(quick stop, disable, state on the way out, a diagnostic read between cycles), or a script's own
-SDO — first hands the channel back to a reader (`CanopenNetwork`); the next `sync()` takes it again.
+before `sync()` returns and `collect` has nothing to read. Anything canopen sends — the drivers'
+SDO, NMT and boot (quick stop, disable, state on the way out, a diagnostic read between cycles), or
+a script's own SDO — first hands the channel back to a reader (`CanopenNetwork`); the next `sync()`
+takes it again.
 
 Modes per axis: the axes named in `csp_axes` run cyclic synchronous position (their RPDO carries
 the target for the end of the coming period), the others the profile's `devices.amplifiers.mode`:

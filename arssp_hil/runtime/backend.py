@@ -26,8 +26,8 @@ Missing frames: realtime pacing holds the profile's `frame_deadline_ms`; a cycle
 is counted and its values held (the supervisor trips after several in a row). In lockstep the bench
 waits instead. In process, on the rig's synchronous bus (`arssp_rig`, the `sim` profile's), the twins
 have answered inside the SYNC's send (their frames dispatched before it returns), so `collect`
-waits for nothing (timeout 0): a frame a fault dropped is missing at once, held and counted like a realtime miss, and
-however slow the host nothing else is — lockstep does not read the wall clock. (In-process twins
+waits for nothing (timeout 0): a frame a fault dropped is missing at once, held and counted like a
+realtime miss, and however slow the host nothing else is — lockstep does not read the wall clock. (In-process twins
 on a bus with receive threads — python-can `virtual`, SocketCAN — are waited for up to the profile's
 `frame_deadline_ms`, like realtime: that is not deterministic under load.) On an external backend
 it waits up to `ExternalBackend.FRAME_TIMEOUT_S`, and a frame still missing then stops the run

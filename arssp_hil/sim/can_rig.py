@@ -38,7 +38,6 @@ import logging
 import threading
 import time
 
-
 from arssp_hil import AXES
 from arssp_hil.drivers.can_channel import CanChannel
 from arssp_hil.drivers.can_sensor_boards import (IDENTITY_ALL_BOARDS, IDENTITY_REQUEST, SYNC_COB_ID,
