@@ -26,6 +26,7 @@ from arssp_hil.control.knowledge import MODEL_ERROR_KEYS
 from arssp_hil.drivers.serial_port import port_problem
 from arssp_hil.errors import ProfileError
 from arssp_hil.protocols import catalog
+from arssp_hil.runtime.still_base import tolerance_problem
 
 DEFAULT_PROFILE = "sim"
 PROTOCOL_NAMES = ("paper-sim", "pointing-accuracy", "tracking", "identify", "isolation")
@@ -277,7 +278,8 @@ SCHEMA = {
         "decoupler": {"derivative_filter_hz": Num(positive=True), "back_emf": Bool()},
         "friction_compensation": {"enabled": Bool(), "smooth_rate_rad_s": Num(positive=True)},
     },
-    "sensors": {"gyro_noise_rad_s": Num(low=0), "gyro_bias_rad_s": Num(), "encoder_noise_rad": Num(low=0)},
+    "sensors": {"gyro_noise_rad_s": Num(low=0), "gyro_bias_rad_s": Num(), "encoder_noise_rad": Num(low=0),
+                "turntable_dither_arcsec": Opt(Num(low=0, high=15.0))},
     "devices": {
         "can": {"actuators": _CAN_CHANNEL, "sensors": _CAN_CHANNEL},
         "amplifiers": {
@@ -289,7 +291,8 @@ SCHEMA = {
         },
         "sensor_boards": {"board_ids": _per_axis(Num(low=0, high=15, integer=True)),
                           "frame_deadline_ms": Num(positive=True), "calibration_due": Opt(Date())},
-        "turntable": {**_SERIAL, "retries": Num(low=0, high=10, integer=True), "calibration_due": Opt(Date())},
+        "turntable": {**_SERIAL, "retries": Num(low=0, high=10, integer=True), "calibration_due": Opt(Date()),
+                      "still_tolerance_arcsec": Opt(Num(low=0))},
         "autocollimator": {**_SERIAL, "line_format": Str(), "calibration_due": Opt(Date())},
     },
     "require_calibration": Opt(Bool()),
@@ -448,6 +451,9 @@ def _check_consistency(tree, problems):
         problems.append("model: missing: with backend: external the controllers need the model of the "
                         "platform on the buses (inertia_kg_m2, motors, friction, as in plant:), or "
                         "`model: plant` when the devices simulate this profile's plant: (sim serve)")
+    tolerance = tree["devices"]["turntable"].get("still_tolerance_arcsec")
+    if tolerance is not None and (problem := tolerance_problem(tolerance, tree["sample_time_s"])):
+        problems.append(f"devices.turntable.still_tolerance_arcsec: {problem}")
     ids = tree["devices"]["amplifiers"]["node_ids"]
     if len(set(ids.values())) != len(ids):
         problems.append(f"devices.amplifiers.node_ids: node IDs must differ, got {ids}")

@@ -49,7 +49,10 @@ devices:
   sensor_boards:
     board_ids: {roll: 1, pitch: 2, azimuth: 3}
     frame_deadline_ms: 0.9
-  turntable: {port: /dev/ttyUSB0, baudrate: 115200, timeout_s: 0.5, retries: 2}
+  # The base counts as still (the estimator's gyro-bias correction) while no axis reports moving and
+  # each reported angle changes by at most this between two 50 ms polls. Watch POS? of YOUR table at
+  # rest: set it above twice its hold jitter, below 1.8″ (docs/control.md, "Pointing drift").
+  turntable: {port: /dev/ttyUSB0, baudrate: 115200, timeout_s: 0.5, retries: 2, still_tolerance_arcsec: 1.0}
   autocollimator: {port: /dev/ttyUSB1, baudrate: 115200, timeout_s: 1.0, line_format: elcomat}
 
 axes:                       # mechanical stops are at ±12° / ±12° / ±32°: keep a margin

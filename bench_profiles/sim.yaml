@@ -76,6 +76,10 @@ sensors:
   gyro_noise_rad_s: 2.0e-5       # white noise σ per 1 kHz sample (fibre-optic gyro class)
   gyro_bias_rad_s: 0.0
   encoder_noise_rad: 0.0         # the encoder is exact to its resolution (DBC scale)
+  # The turntable twin's hold jitter: at rest a real table's encoder reads ±1 count about its angle;
+  # the twin's reported angle is off by −1, 0 or +1 × this, drawn per period from the seed. 0.15″ is
+  # one count of a 23-bit encoder (1296000″ / 2^23); at most 15″ (the table's rotation accuracy).
+  turntable_dither_arcsec: 0.15
 
 devices:
   can:
@@ -99,7 +103,10 @@ devices:
   sensor_boards:
     board_ids: {roll: 1, pitch: 2, azimuth: 3}
     frame_deadline_ms: 0.9       # all of a cycle's frames must be in within this after SYNC
-  turntable: {port: virtual, baudrate: 115200, timeout_s: 0.5, retries: 2}
+  # still_tolerance_arcsec: the most a reported angle may change between two instrument polls (50 ms)
+  # for the base to count as still (with no axis reporting moving): above the hold jitter, below the
+  # 1.8″ the slowest rate (0.01°/s) covers in a poll (docs/control.md, "Pointing drift")
+  turntable: {port: virtual, baudrate: 115200, timeout_s: 0.5, retries: 2, still_tolerance_arcsec: 1.0}
   autocollimator: {port: virtual, baudrate: 115200, timeout_s: 1.0, line_format: elcomat}
 
 protocols:

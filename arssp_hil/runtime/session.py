@@ -23,6 +23,7 @@ from arssp_hil.runtime.loop import ControlLoop
 from arssp_hil.runtime.pacing import make_pacer
 from arssp_hil.runtime.record import LoopStats, VariantRecord
 from arssp_hil.runtime.recorder import CycleRecorder
+from arssp_hil.runtime.still_base import INSTRUMENT_POLL_CYCLES, StillBase
 from arssp_hil.runtime.supervisor import Supervisor
 
 log = logging.getLogger(__name__)
@@ -31,8 +32,8 @@ log = logging.getLogger(__name__)
 class VariantSession:
     """Everything one variant of a protocol runs on; `loop` is ready inside the `with` block."""
 
-    INSTRUMENT_POLL_CYCLES = 50  # every 50 ms of bench time: interlock and base angles read (the
-    # encoder check; the estimator's still-base correction), autocollimator lines to disk
+    INSTRUMENT_POLL_CYCLES = INSTRUMENT_POLL_CYCLES  # every 50 ms of bench time: interlock, base angles
+    # and moving flags read (the encoder check; the still-base correction), autocollimator lines to disk
     SERIAL_CATCH_UP_S = 30.0  # in-process lockstep: the most the reader thread may lag its twin (a stall)
 
     def __init__(self, opts, variant, result: VariantRecord, stop, *, controlled=(True, True, True),
@@ -93,7 +94,7 @@ class VariantSession:
             self.result.autocollimator_data = name
             self.loop.encoder_check = EncoderGyroCheck(self.loop.dt_s)
             tt = inst.turntable
-            last_base = [None]
+            still = StillBase.from_profile(self.opts.profile.data)
 
             def poll_instruments(loop):
                 if loop.cycle % self.INSTRUMENT_POLL_CYCLES == 0:
@@ -101,9 +102,8 @@ class VariantSession:
                     loop.supervisor.check_interlock(loop.t_s, tt.interlock_state() == "closed")
                     base = (tt.read_position("roll"), tt.read_position("pitch"), 0.0)
                     loop.encoder_check.base_report(loop.t_s, base)
-                    # the same reported angles at both ends of the interval: the base stood still
-                    loop.estimator.base_still(base == last_base[0])
-                    last_base[0] = base
+                    moving = any(tt.read_status(axis)["moving"] for axis in ("roll", "pitch"))
+                    loop.estimator.base_still(still.report(base, moving))
             self.loop.hooks.append(poll_instruments)
             twin = self.backend.autocollimator_twin
             if twin is not None and self.opts.pacing == "lockstep":

@@ -17,6 +17,7 @@ Imports go one way: runtime → sim, never back.
 from __future__ import annotations
 
 from arssp_hil.model import Plant, PlantParams
+from arssp_hil.units import arcsec_to_rad
 
 from .serial_autocollimator import AutocollimatorTwin
 from .serial_turntable import TurntableTwin
@@ -67,7 +68,8 @@ class VirtualBench:
         dev = data["devices"]
         self.rig = None
         self.autocollimator = None
-        self.turntable = TurntableTwin(seed=seed, baudrate=dev["turntable"]["baudrate"])
+        self.turntable = TurntableTwin(seed=seed, baudrate=dev["turntable"]["baudrate"],
+                                       dither_rad=arcsec_to_rad(data["sensors"].get("turntable_dither_arcsec", 0.0)))
         try:
             self.plant = self._plant()
             self.autocollimator = AutocollimatorTwin(lambda: self.plant.boresight_error_rad(), seed=seed,

@@ -12,6 +12,12 @@ demand needs its mode (POS/RATE/SINE) and a closed interlock; the sine runs abou
 had when SINE was commanded, and is refused when its peak, peak rate or peak acceleration exceeds a
 limit; a non-zero rate (or slew rate) below the 0.01°/s minimum is refused.
 
+Hold jitter (`dither_rad`, the profile's `sensors.turntable_dither_arcsec`): a real table's encoder
+does not read one constant angle at rest — its servo holds the axis within a count or so. The twin's
+reported angle (`POS?`) is the encoder's plus −1, 0 or +1 times `dither_rad`, drawn once per control
+period and axis from a stream seeded by `seed` (so lockstep stays bit-identical, however often and
+whenever the angle is read); the table top itself (`base_state()`) and the status bits do not see it.
+
 Fault hooks: `open_interlock()`; `garble_replies(count, n_bytes)` — the next `count` commands
 each get one reply replaced by a line of `n_bytes` high-bit noise bytes (every other reply, so the
 driver's resend of that command is answered cleanly; the command itself is carried out);
@@ -42,8 +48,10 @@ class _Refused(Exception):
 class TurntableTwin:
     """The turntable's virtual twin. `slave_path` is the port to open; `close()` ends it."""
 
+    DITHER_BLOCK = 1024  # control periods of hold jitter drawn at a time
+
     def __init__(self, seed: int = 0, baudrate: int = 115200, framing: tuple[int, str, int] | None = None,
-                 table: TurntableTable | None = None):
+                 table: TurntableTable | None = None, dither_rad: float = 0.0):
         self.table = table or TurntableTable()
         limits = self.table.limits
         self._angle_limit_deg = float(limits["angle_deg"])
@@ -75,6 +83,10 @@ class TurntableTwin:
         self._garble_this = True
         self._silent_left = 0.0
         self._noise = np.random.default_rng([int(seed), 0x6A])
+        self.dither_rad = float(dither_rad)
+        self._dither_rng = np.random.default_rng([int(seed), 0x7D])
+        self._dither_counts, self._dither_next = np.zeros((0, len(self._axes))), 0
+        self._dither = dict.fromkeys(self._axes, 0.0)  # this period's hold jitter per axis, rad
         self._pty = PtyDevice("turntable", baudrate, framing or self.table.framing,
                               self.table.max_line_bytes, self._on_line)
         self.slave_path = self._pty.slave_path
@@ -87,6 +99,8 @@ class TurntableTwin:
                 axis.advance(self.t_s, dt_s)
             self.t_s += dt_s
             self._base_state = None
+            if self.dither_rad:
+                self._next_dither()
 
     def motion(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """True base angles, rates and accelerations [roll, pitch, 0] (rad, rad/s, rad/s²)."""
@@ -118,9 +132,9 @@ class TurntableTwin:
             self._silent_left = math.inf if commands <= 0 else int(commands)
 
     def encoder_angles_rad(self) -> dict[str, float]:
-        """The angles the table reports, by axis name."""
+        """The angles the table reports (hold jitter included), by axis name."""
         with self._lock:
-            return {self.table.axis_names[n]: axis.angle_rad for n, axis in self._axes.items()}
+            return {self.table.axis_names[n]: self._reported_rad(n) for n in self._axes}
 
     def close(self) -> None:
         self._pty.close()
@@ -130,6 +144,18 @@ class TurntableTwin:
 
     def __exit__(self, *exc):
         self.close()
+
+    def _next_dither(self) -> None:
+        """This period's hold jitter: −1, 0 or +1 count per axis (module doc)."""
+        if self._dither_next == len(self._dither_counts):
+            self._dither_counts = self._dither_rng.integers(-1, 2, size=(self.DITHER_BLOCK, len(self._axes)))
+            self._dither_next = 0
+        counts = self._dither_counts[self._dither_next]
+        self._dither_next += 1
+        self._dither = {n: float(c) * self.dither_rad for n, c in zip(self._axes, counts)}
+
+    def _reported_rad(self, number: int) -> float:
+        return self._axes[number].angle_rad + self._dither[number]
 
     def _motion(self):
         roll, pitch = (self._axes[self.table.axis_numbers[name]].true_motion() for name in ("roll", "pitch"))
@@ -270,7 +296,7 @@ class TurntableTwin:
         self._axes[axis].slew_rate_rad_s = deg_to_rad(rate_deg_s)
 
     def _do_read_position(self, axis):
-        return {"angle_deg": f"{rad_to_deg(self._axes[axis].angle_rad):.6f}"}
+        return {"angle_deg": f"{rad_to_deg(self._reported_rad(axis)):.6f}"}
 
     def _do_read_rate(self, axis):
         return {"rate_deg_s": f"{rad_to_deg(self._axes[axis].rate_rad_s):.6f}"}
