@@ -42,7 +42,8 @@ limits:
 status_bits:
   enabled: 0          # mode is not OFF
   in_position: 1      # POS mode, within in_position_deg of the demand and at rest
-  moving: 2           # rate not zero
+  moving: 2           # the axis's motion (its profiled rate) not zero; a servo's hold jitter at rest
+                      # does not set it (the bench's still-base decision relies on that, docs/control.md)
   at_limit: 3         # at the ±angle_deg end of travel
   interlock_open: 4   # the safety interlock is open: no motion allowed
 
