@@ -26,7 +26,7 @@ from arssp_hil.control.knowledge import MODEL_ERROR_KEYS
 from arssp_hil.drivers.serial_port import port_problem
 from arssp_hil.errors import ProfileError
 from arssp_hil.protocols import catalog
-from arssp_hil.runtime.still_base import tolerance_problem
+from arssp_hil.runtime.still_base import DEFAULT_TOLERANCE_ARCSEC, tolerance_problem
 
 DEFAULT_PROFILE = "sim"
 PROTOCOL_NAMES = ("paper-sim", "pointing-accuracy", "tracking", "identify", "isolation")
@@ -451,8 +451,8 @@ def _check_consistency(tree, problems):
         problems.append("model: missing: with backend: external the controllers need the model of the "
                         "platform on the buses (inertia_kg_m2, motors, friction, as in plant:), or "
                         "`model: plant` when the devices simulate this profile's plant: (sim serve)")
-    tolerance = tree["devices"]["turntable"].get("still_tolerance_arcsec")
-    if tolerance is not None and (problem := tolerance_problem(tolerance, tree["sample_time_s"])):
+    tolerance = tree["devices"]["turntable"].get("still_tolerance_arcsec", DEFAULT_TOLERANCE_ARCSEC)
+    if problem := tolerance_problem(tolerance, tree["sample_time_s"]):
         problems.append(f"devices.turntable.still_tolerance_arcsec: {problem}")
     ids = tree["devices"]["amplifiers"]["node_ids"]
     if len(set(ids.values())) != len(ids):

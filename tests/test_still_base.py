@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from arssp_hil.drivers.serial_turntable import TurntableDriver
+from arssp_hil.errors import ProfileError
 from arssp_hil.profile import load_profile
 from arssp_hil.runtime import session, still_base
 from arssp_hil.runtime.still_base import StillBase
@@ -116,6 +117,13 @@ def test_a_tolerance_that_could_not_tell_motion_from_rest_is_refused(tmp_path, c
     code = run_main(tmp_path, "--set", f"devices.turntable.still_tolerance_arcsec={value}")
     err = capsys.readouterr().err
     assert code == 2 and message in err and "Traceback" not in err
+
+
+def test_the_tolerance_is_held_to_the_poll_that_a_faster_loop_makes_shorter():
+    """The poll is 50 periods: at 2 kHz 25 ms, in which the slowest rate covers 0.9″ — under 1″."""
+    with pytest.raises(ProfileError, match=r"still_tolerance_arcsec: must be below 0\.9″.*\(25 ms\)"):
+        load_profile("sim", ["sample_time_s=0.0005"])
+    assert load_profile("sim", ["sample_time_s=0.0005", "devices.turntable.still_tolerance_arcsec=0.8"])
 
 
 @pytest.mark.parametrize("value", ["-0.1", "16"])
