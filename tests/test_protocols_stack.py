@@ -66,8 +66,9 @@ def test_pointing_accuracy_compare_through_the_stack(tmp_path):
                                                                ("roll", -3.0), ("roll", 3.0)]
         assert all(s["samples"] == 10 for s in steps)  # 0.4 s window at 25 Hz, every sample valid
         names = {m["name"] for m in variant["measurements"]}
-        assert names == {f"{axis}_pointing_{kind}_arcsec" for axis in ("pitch", "roll")
-                         for kind in ("rms", "peak", "dynamic_rms", "dynamic_peak")}
+        assert names == {f"{axis}_{kind}_arcsec" for axis in ("pitch", "roll")
+                         for kind in ("pointing_rms", "pointing_peak", "pointing_dynamic_rms", "pointing_dynamic_peak",
+                                      "holding_rms", "estimate_drift_rms")}
         # the platform compensated β = ±3° (10 800″) down to a residual of a few arcseconds
         assert all(abs(s["error_arcsec"]) < 20 for s in steps)
         c = read_cycles(out / variant["data"])

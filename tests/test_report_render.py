@@ -80,6 +80,7 @@ def make_run(root, protocol, *, rows=2000, aborted=False, pacing="realtime", fai
                    "loop": loop}
         if protocol == "pointing-accuracy":
             variant["steps"] = [{"axis": axis, "beta_deg": float(b), "error_arcsec": coupling * (3 * b + 1),
+                                 "holding_arcsec": 0.25, "estimate_drift_arcsec": coupling * (3 * b + 1) - 0.25,
                                  "spread_arcsec": 0.5, "samples": 10}
                                 for axis in ("pitch", "roll") for b in range(-5, 6)]
         if protocol == "tracking":
@@ -178,8 +179,9 @@ def test_paper_sim_claims_table(rendered):
 def test_pointing_steps_are_tabulated_in_arcsec(rendered):
     run_dir, _ = rendered("pointing-accuracy")
     md = _md(run_dir)
-    assert "| axis | β (deg) | error (arcsec) | spread (arcsec) | samples |" in md
-    assert "| roll | -5 | -14 | 0.5 | 10 |" in md  # decoupling off: 3·(-5)+1
+    assert ("| axis | β (deg) | error (arcsec) | holding (arcsec) | estimate drift (arcsec) | spread (arcsec) "
+            "| samples |") in md
+    assert "| roll | -5 | -14 | 0.25 | -14.25 | 0.5 | 10 |" in md  # decoupling off: 3·(-5)+1
 
 
 @pytest.mark.parametrize("protocol", sorted(VARIANTS))

@@ -17,7 +17,8 @@ from arssp_hil.runtime.record import (SCHEMA_VERSION, Claim, ClaimAnalysis, Faul
 from arssp_hil.runtime.recorder import CYCLE_COLUMNS, CycleRecorder
 
 STEP = {"axis": "pitch", "beta_deg": -1.0, "error_arcsec": 0.4, "spread_arcsec": 0.1, "samples": 10,
-        "invalid_samples": 0, "dynamic_rms_arcsec": 1.5, "dynamic_peak_arcsec": 3.0, "dynamic_samples": 40}
+        "invalid_samples": 0, "dynamic_rms_arcsec": 1.5, "dynamic_peak_arcsec": 3.0, "dynamic_samples": 40,
+        "holding_arcsec": 0.05, "estimate_drift_arcsec": 0.35}
 
 
 def _full_record() -> RunRecord:
@@ -118,7 +119,7 @@ MALFORMED = [
     (_set(("variants", 0, "steps", 0, "samples"), 9.5), "variants[0].steps[0].samples: expected a whole number"),
     (_set(("variants", 0, "segments", 0, "t1_s"), "end"), "variants[0].segments[0].t1_s: expected a number"),
     (_set(("coupling_window_s",), [0.45]), "coupling_window_s: expected a list of 2, got 1 items"),
-    (_set(("exit_cod",), 0), "exit_cod: not a field of a schema 2 record"),
+    (_set(("exit_cod",), 0), "exit_cod: not a field of a schema 3 record"),
     (_delete(("claims", 0, "friction_scale")), "claims[0].friction_scale: missing (a required field)"),
     (_set(("claims", 0, "holds"), False), "claims[0].holds: recorded false, but its measurement passed its limits"),
     (_set(("claims", 0, "values", "cmac-pid-decoupling-on"), "small"), 'claims[0].values.cmac-pid-decoupling-on: '
@@ -151,6 +152,17 @@ def test_a_schema_1_record_with_the_claims_of_its_time_still_reads():
     assert (claim.holds, claim.friction_scale, claim.measurement) == (False, None, None)
     raw["schema_version"] = 2
     with pytest.raises(RecordError, match=r"^claims\[0\]\.friction_scale: missing"):
+        from_json(json.dumps(raw))
+
+
+def test_a_schema_2_pointing_step_without_its_error_decomposition_still_reads():
+    raw = _raw()
+    raw["schema_version"] = 2
+    for key in ("holding_arcsec", "estimate_drift_arcsec"):
+        del raw["variants"][0]["steps"][0][key]
+    assert "holding_arcsec" not in from_json(json.dumps(raw)).variants[0].steps[0]
+    raw["schema_version"] = 3
+    with pytest.raises(RecordError, match=r"^variants\[0\]\.steps\[0\]\.holding_arcsec: missing"):
         from_json(json.dumps(raw))
 
 
@@ -235,7 +247,8 @@ def test_a_cut_off_record_is_read_and_reported_as_cut_off(tmp_path, capsys):
     run = load_run(tmp_path)
     assert run.cut_off and run.verdict == "ABORTED"
     assert [m.name for m in run.rebuilt] == ["pitch_pointing_rms_arcsec", "pitch_pointing_peak_arcsec",
-                                            "pitch_pointing_dynamic_rms_arcsec", "pitch_pointing_dynamic_peak_arcsec"]
+                                            "pitch_pointing_dynamic_rms_arcsec", "pitch_pointing_dynamic_peak_arcsec",
+                                            "pitch_holding_rms_arcsec", "pitch_estimate_drift_rms_arcsec"]
     assert run.rebuilt[0].high == 5.0 and run.rebuilt[0].variant == "cmac-pid-decoupling-on"
     assert main(["report", str(tmp_path)]) == 3
     assert "cut off" in capsys.readouterr().err
@@ -269,7 +282,9 @@ def test_every_record_a_run_writes_is_a_valid_record(tmp_path, monkeypatch):
     final = read_record(out)
     assert final.controller_model == "plant (perfect knowledge)"
     assert [(m.name, m.variant) for m in final.measurements] == [
-        (f"pitch_pointing_{kind}_arcsec", final.variants[0].slug) for kind in ("rms", "peak", "dynamic_rms", "dynamic_peak")]
+        (f"pitch_{kind}_arcsec", final.variants[0].slug)
+        for kind in ("pointing_rms", "pointing_peak", "pointing_dynamic_rms", "pointing_dynamic_peak", "holding_rms",
+                     "estimate_drift_rms")]
 
 
 def test_a_field_added_in_a_later_schema_reads_as_its_default_from_older_records():

@@ -14,6 +14,14 @@ errors (the paper's Figures 12–13), and RMS and peak of the dynamic residual �
 the coupling acts, so that is where decoupling shows; after settling only noise and the controller's
 static error remain. Limits from the profile.
 
+The settled error decomposed, as a rig can (the controller's estimate is in the loop's process on
+every backend): `holding_arcsec`, the controller's own error — the mean over the window's valid
+readings of its estimate (the frame's inertial angle) less the reference 0, taken in the cycle each
+reading counted in — and `estimate_drift_arcsec` = error − holding, what the estimate has lost of
+the truth (the gyro's random walk over the moves, seen by nothing finer than the turntable's ±15″:
+docs/control.md). Per axis the RMS of each over the steps (`<axis>_holding_rms_arcsec`,
+`<axis>_estimate_drift_rms_arcsec`); the error's RMS is not their sum — they may cancel.
+
 Which readings a window holds is chosen by the autocollimator's line counter read between cycles,
 never by host time. In lockstep in process every line counts in the cycle whose plant step wrote it
 (the session has the driver catch up with its twin each cycle), so the windows — and the results —
@@ -35,6 +43,8 @@ from arssp_hil.units import deg_to_rad, rad_to_arcsec, rad_to_deg
 
 REFS = (zero, zero, zero)
 RESIDUAL_COMPONENT = {"pitch": 0, "roll": 1}  # autocollimator X ↔ pitch, Y ↔ roll
+ESTIMATE_AXIS = {"pitch": 1, "roll": 0}  # the frame whose inertial angle (roll about Y, pitch about X) that is
+DECOMPOSITION = ("holding", "estimate_drift")  # error = holding + estimate drift, per step (module doc)
 POLL_CYCLES = 20  # turntable status is polled every 20 ms of bench time
 SAMPLE_WAIT_CYCLES = 200  # at most this many extra cycles for the last window samples to arrive
 
@@ -98,21 +108,38 @@ def _measure_step(loop, ac, axis, beta_deg, cfg, dt_s):
     loop.run(int(round(cfg["settle_s"] / dt_s)), REFS)
     start_counter = ac.counter
     window = int(round(cfg["window_s"] / dt_s))
-    loop.run(window, REFS)
+    seen = []  # per cycle: (the autocollimator's counter, the controller's estimate of the axis, rad)
+    k = ESTIMATE_AXIS[axis]
+
+    def track(loop):
+        seen.append((ac.counter, loop.last_estimate.inertial_angle_rad[k]))
+    loop.run(window, REFS, track)
     expected = max(1, int(cfg["window_s"] * float(ac.format.instrument["rate_hz"])))
     samples = ac.samples_since(start_counter)
     extra = 0
     while len(samples) < expected and extra < SAMPLE_WAIT_CYCLES:
-        loop.run(1, REFS)  # external: lines read after the window's last cycle
+        loop.run(1, REFS, track)  # external: lines read after the window's last cycle
         extra += 1
         samples = ac.samples_since(start_counter)
     samples = samples[:expected]
     values = _residuals_rad(samples, axis)
+    held = _estimate_at(seen, [s.counter for s in samples if s.valid])
     error = rad_to_arcsec(values.mean()) if values.size else float("nan")
     spread = rad_to_arcsec(values.std()) if values.size else float("nan")
+    holding = rad_to_arcsec(held.mean()) if values.size else float("nan")
     return {"axis": axis, "beta_deg": float(beta_deg), "error_arcsec": float(error),
             "spread_arcsec": float(spread), "samples": int(values.size),
-            "invalid_samples": int(len(samples) - values.size)}
+            "invalid_samples": int(len(samples) - values.size),
+            "holding_arcsec": float(holding), "estimate_drift_arcsec": float(error - holding)}
+
+
+def _estimate_at(seen, counters) -> np.ndarray:
+    """The estimate (rad) in the cycle each autocollimator line counted in: the first cycle whose
+    counter had reached the line's (the last cycle's, should the line have come later still)."""
+    marks = np.array([c for c, _ in seen])
+    estimates = np.array([e for _, e in seen])
+    at = np.minimum(np.searchsorted(marks, counters, side="left"), len(seen) - 1)
+    return estimates[at] if len(counters) else np.array([])
 
 
 def _residuals_rad(samples, axis) -> np.ndarray:
@@ -132,22 +159,32 @@ def _dynamic(samples, axis):
 
 
 def evaluate(steps, cfg):
-    """Per-axis RMS and peak pointing error over the β steps, with the profile's limits."""
+    """Per-axis RMS and peak pointing error over the β steps, with the profile's limits; and the RMS
+    of the error's two parts, where every step has them (a schema 3 record's)."""
     limits = cfg["limits"]
     out = []
     for axis in cfg["axes"]:
-        errors = np.array([s["error_arcsec"] for s in steps if s["axis"] == axis])
-        rms = float(np.sqrt(np.mean(errors**2))) if errors.size else float("nan")
-        peak = float(np.max(np.abs(errors))) if errors.size else float("nan")
-        dyn = np.array([s["dynamic_rms_arcsec"] for s in steps if s["axis"] == axis])
-        weights = np.array([s["dynamic_samples"] for s in steps if s["axis"] == axis])
+        mine = [s for s in steps if s["axis"] == axis]
+        rms, peak = _rms_peak([s["error_arcsec"] for s in mine])
+        dyn = np.array([s["dynamic_rms_arcsec"] for s in mine])
+        weights = np.array([s["dynamic_samples"] for s in mine])
         dyn_rms = float(np.sqrt(np.sum(weights * dyn**2) / weights.sum())) if weights.sum() else float("nan")
-        dyn_peak = max((s["dynamic_peak_arcsec"] for s in steps if s["axis"] == axis), default=float("nan"))
+        dyn_peak = max((s["dynamic_peak_arcsec"] for s in mine), default=float("nan"))
         out += [measure(f"{axis}_pointing_rms_arcsec", rms, "arcsec", limits),
                 measure(f"{axis}_pointing_peak_arcsec", peak, "arcsec", limits),
                 measure(f"{axis}_pointing_dynamic_rms_arcsec", dyn_rms, "arcsec", limits),
                 measure(f"{axis}_pointing_dynamic_peak_arcsec", float(dyn_peak), "arcsec", limits)]
+        if all("holding_arcsec" in s for s in mine):
+            out += [measure(f"{axis}_{part}_rms_arcsec", _rms_peak([s[f"{part}_arcsec"] for s in mine])[0],
+                            "arcsec", limits) for part in DECOMPOSITION]
     return out
+
+
+def _rms_peak(values) -> tuple[float, float]:
+    v = np.array(values, dtype=float)
+    if not v.size:
+        return float("nan"), float("nan")
+    return float(np.sqrt(np.mean(v**2))), float(np.max(np.abs(v)))
 
 
 def summarize(record: RunRecord) -> None:

@@ -258,9 +258,11 @@ def _pointing_steps(run: Run) -> list[Section]:
         if not variant.steps:
             continue
         rows = [[fmt(s.get("axis")), fmt(s.get("beta_deg")), fmt(s.get("error_arcsec")),
+                 fmt(s.get("holding_arcsec")), fmt(s.get("estimate_drift_arcsec")),
                  fmt(s.get("spread_arcsec")), fmt(s.get("samples"))] for s in variant.steps or []]
         sections.append(Section(f"Pointing steps — {variant.label}",
-                                [Table(["axis", "β (deg)", "error (arcsec)", "spread (arcsec)", "samples"],
+                                [Table(["axis", "β (deg)", "error (arcsec)", "holding (arcsec)",
+                                        "estimate drift (arcsec)", "spread (arcsec)", "samples"],
                                        rows)], level=3))
     return sections
 

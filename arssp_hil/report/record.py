@@ -29,8 +29,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from arssp_hil.errors import UsageError
-from arssp_hil.runtime.record import (RECORD_NAME, ROW_KEYS, Claim, Fault, Measurement, RunRecord, VariantRecord,
-                                      read_record)
+from arssp_hil.runtime.record import (RECORD_NAME, Claim, Fault, Measurement, RunRecord, VariantRecord,
+                                      read_record, row_keys)
 from arssp_hil.runtime.recorder import CYCLE_COLUMNS, read_cycles
 
 
@@ -153,7 +153,7 @@ def _rebuild_pointing(record: RunRecord) -> list[Measurement]:
         if v.measurements or v.completed:
             continue
         steps = v.steps or []
-        if not all(ROW_KEYS["steps"].keys() <= s.keys() for s in steps):
+        if not all(set(row_keys("steps", 2)) <= s.keys() for s in steps):
             continue  # a schema 0 record's steps without the dynamic figures: nothing to rebuild from
         done = [a for a in plan.axes if sum(1 for s in steps if s["axis"] == a) == len(plan.beta_deg)]
         if done:

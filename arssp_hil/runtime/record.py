@@ -14,6 +14,7 @@ completes, at the end and on abort.
 Adding a field: a dataclass field with a default and `metadata=since(N)`, and SCHEMA_VERSION
 raised to N; records older than N read it as the default. Schema 2 (issue #16): a paper-sim claim
 is judged at a friction scale and carries its measurement (`Claim`), and `claim_analysis` says how.
+Schema 3: a pointing step carries its error's decomposition (`holding_arcsec`, `estimate_drift_arcsec`).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from typing import Any, ClassVar, Union, get_args, get_origin, get_type_hints
 
 from arssp_hil.errors import UsageError, storage_error
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 RECORD_NAME = "record.json"
 
 
@@ -211,9 +212,17 @@ class IsolationPlan:
 ROW_KEYS = {  # the keys every row of a variant's protocol results has (the rows stay JSON objects)
     "steps": {"axis": str, "beta_deg": float, "error_arcsec": float, "spread_arcsec": float, "samples": int,
               "invalid_samples": int, "dynamic_rms_arcsec": float, "dynamic_peak_arcsec": float,
-              "dynamic_samples": int},
+              "dynamic_samples": int, "holding_arcsec": float, "estimate_drift_arcsec": float},
     "segments": {"axis": str, "kind": str, "t0_s": float, "t1_s": float},
 }
+ROW_KEYS_SINCE = {"holding_arcsec": 3, "estimate_drift_arcsec": 3}  # row keys a later schema added
+
+
+def row_keys(key: str, version: int) -> tuple:
+    """The keys every `key` row ("steps", "segments") of a schema `version` record has."""
+    if version == 0:
+        return LEGACY_ROW_KEYS[key]
+    return tuple(c for c in ROW_KEYS[key] if ROW_KEYS_SINCE.get(c, 0) <= version)
 LEGACY_ROW_KEYS = {"steps": ("axis", "beta_deg", "error_arcsec"), "segments": ("axis", "kind", "t0_s", "t1_s")}
 
 
@@ -487,7 +496,7 @@ def _hints(cls) -> dict:
 def _check_rows(variant: VariantRecord, prefix: str, version: int) -> None:
     """Each step / segment row is an object with the keys the report reads, of the right types."""
     for key, columns in ROW_KEYS.items():
-        required = LEGACY_ROW_KEYS[key] if version == 0 else columns
+        required = row_keys(key, version)
         for i, row in enumerate(getattr(variant, key) or []):
             where = f"{prefix}{key}[{i}]"
             if not isinstance(row, dict):
