@@ -55,3 +55,31 @@ def test_the_drift_is_the_plants_truth_less_the_estimate_and_the_holding_the_est
     names = _measurements(variant)
     for axis in ("pitch", "roll"):
         assert {f"{axis}_holding_rms_arcsec", f"{axis}_estimate_drift_rms_arcsec"} <= names.keys()
+
+
+def _steps(tmp_path, name, *args):
+    _, record = run(tmp_path, name, *SHORT, "--decoupling", "compare", *args)
+    assert record["exit_code"] == 0
+    off, on = record["variants"]
+    return off["steps"], on["steps"]
+
+
+def test_the_gyros_random_walk_is_common_to_both_variants_and_the_controller_holds_its_estimate(tmp_path):
+    """The cause of part 3, measured (docs/control.md): the settled error is the estimate's drift, and
+    the gyro noise's share of it — the same seed's run less the noise-free one — is the same with
+    decoupling and without (the same noise sequence, integrated over the same turntable moves), so it
+    decides a single seed's comparison whatever the controller does; with the noise off the controller
+    holds its estimate to ≈ 0.014″ either way. Measured on this run: pitch's share per step 0.054 and
+    0.17″, the same in both variants to 0.001″; roll's 0.06–0.19″, the same to 0.07″ (the frames' motion
+    responds to the noise through stiction differently with decoupling: not separated further);
+    holding at most 0.02″."""
+    noisy = _steps(tmp_path, "noisy")
+    exact = _steps(tmp_path, "exact", "--set", "sensors.gyro_noise_rad_s=0")
+    share = [[n["estimate_drift_arcsec"] - e["estimate_drift_arcsec"] for n, e in zip(*pair)]
+             for pair in zip(noisy, exact)]  # per variant (off, on), per step
+    for k, s in enumerate(noisy[0]):
+        tolerance = {"pitch": 0.01, "roll": 0.1}[s["axis"]]
+        assert share[1][k] == pytest.approx(share[0][k], abs=tolerance), (s["axis"], s["beta_deg"], share)
+    assert max(abs(x) for x in share[0]) > 0.1  # the noise's share is not nothing
+    for steps in exact:
+        assert all(abs(s["holding_arcsec"]) < 0.03 for s in steps), steps
