@@ -107,6 +107,8 @@ def test_pointing_external_agrees_with_in_process(served, tmp_path):
         assert se["samples"] >= 4
         sigma_mean = max(se["spread_arcsec"], so["spread_arcsec"]) / np.sqrt(se["samples"])
         assert abs(se["error_arcsec"] - so["error_arcsec"]) <= 3 * sigma_mean + 0.01, (se, so)
+        # the decomposition needs only the loop's own estimate: on the external backend too
+        assert se["holding_arcsec"] + se["estimate_drift_arcsec"] == pytest.approx(se["error_arcsec"], abs=1e-9)
 
 
 def test_tracking_external_agrees_with_in_process(served, tmp_path):
