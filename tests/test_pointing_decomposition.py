@@ -60,6 +60,8 @@ def test_the_drift_is_the_plants_truth_less_the_estimate_and_the_holding_the_est
 def _steps(tmp_path, name, *args):
     _, record = run(tmp_path, name, *SHORT, "--decoupling", "compare", *args)
     assert record["exit_code"] == 0
+    for name in ("holding", "estimate_drift"):  # the compare notes say which part decoupling changed
+        assert any(n.startswith(f"roll_{name}_rms_arcsec: decoupling off ") for n in record["notes"])
     off, on = record["variants"]
     return off["steps"], on["steps"]
 

@@ -188,5 +188,6 @@ def _rms_peak(values) -> tuple[float, float]:
 
 
 def summarize(record: RunRecord) -> None:
-    """With before/after variants, note how decoupling changed the RMS error."""
-    compare_notes(record, "_rms_arcsec", "{:.2f}″")
+    """With before/after variants, note how decoupling changed the RMS error and each of its parts
+    (to the milliarcsecond: the holding error is hundredths)."""
+    compare_notes(record, "_rms_arcsec", "{:.3f}″")
