@@ -17,9 +17,10 @@ static error remain. Limits from the profile.
 The settled error decomposed, as a rig can (the controller's estimate is in the loop's process on
 every backend): `holding_arcsec`, the controller's own error — the mean over the window's valid
 readings of its estimate (the frame's inertial angle) less the reference 0, taken in the cycle each
-reading counted in — and `estimate_drift_arcsec` = error − holding, what the estimate has lost of
-the truth (the gyro's random walk over the moves, seen by nothing finer than the turntable's ±15″:
-docs/control.md). Per axis the RMS of each over the steps (`<axis>_holding_rms_arcsec`,
+reading counted in (on an external backend: the cycle the driver had read it in) — and
+`estimate_drift_arcsec` = error − holding, what the estimate has lost of the truth (mostly the gyro's
+random walk over the moves, seen by nothing finer than the turntable's ±15″: docs/control.md).
+Per axis the RMS of each over the steps (`<axis>_holding_rms_arcsec`,
 `<axis>_estimate_drift_rms_arcsec`); the error's RMS is not their sum — they may cancel.
 
 Which readings a window holds is chosen by the autocollimator's line counter read between cycles,
@@ -43,7 +44,8 @@ from arssp_hil.units import deg_to_rad, rad_to_arcsec, rad_to_deg
 
 REFS = (zero, zero, zero)
 RESIDUAL_COMPONENT = {"pitch": 0, "roll": 1}  # autocollimator X ↔ pitch, Y ↔ roll
-ESTIMATE_AXIS = {"pitch": 1, "roll": 0}  # the frame whose inertial angle (roll about Y, pitch about X) that is
+ESTIMATE_AXIS = {"pitch": 1, "roll": 0}  # the frame (AXES index) turning about that component's axis:
+# the pitch frame about X, the roll frame about Y
 DECOMPOSITION = ("holding", "estimate_drift")  # error = holding + estimate drift, per step (module doc)
 POLL_CYCLES = 20  # turntable status is polled every 20 ms of bench time
 SAMPLE_WAIT_CYCLES = 200  # at most this many extra cycles for the last window samples to arrive

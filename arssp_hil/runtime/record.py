@@ -216,6 +216,7 @@ ROW_KEYS = {  # the keys every row of a variant's protocol results has (the rows
     "segments": {"axis": str, "kind": str, "t0_s": float, "t1_s": float},
 }
 ROW_KEYS_SINCE = {"holding_arcsec": 3, "estimate_drift_arcsec": 3}  # row keys a later schema added
+LEGACY_ROW_KEYS = {"steps": ("axis", "beta_deg", "error_arcsec"), "segments": ("axis", "kind", "t0_s", "t1_s")}
 
 
 def row_keys(key: str, version: int) -> tuple:
@@ -223,7 +224,6 @@ def row_keys(key: str, version: int) -> tuple:
     if version == 0:
         return LEGACY_ROW_KEYS[key]
     return tuple(c for c in ROW_KEYS[key] if ROW_KEYS_SINCE.get(c, 0) <= version)
-LEGACY_ROW_KEYS = {"steps": ("axis", "beta_deg", "error_arcsec"), "segments": ("axis", "kind", "t0_s", "t1_s")}
 
 
 @dataclass(slots=True)
