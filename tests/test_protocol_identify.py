@@ -77,10 +77,11 @@ def test_pointing_with_the_identified_model_is_within_20pct_of_perfect_knowledge
     assert perfect["controller_model"] == "plant (perfect knowledge)"
     assert ident["controller_model"].endswith("on profile model:")
     values = {m["name"]: m["value"] for m in ident["measurements"]}
-    assert len(perfect["measurements"]) == len(values) == 8
+    errors = [m for m in perfect["measurements"] if "_pointing_" in m["name"]]  # not the error's parts
+    assert len(perfect["measurements"]) == len(values) == 12 and len(errors) == 8
     print("pointing, perfect → identified:", {m["name"]: (round(m["value"], 3), round(values[m["name"]], 3))
                                               for m in perfect["measurements"]})
-    for m in perfect["measurements"]:
+    for m in errors:
         assert values[m["name"]] == pytest.approx(m["value"], rel=0.2), m["name"]
 
 
