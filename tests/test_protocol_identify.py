@@ -69,7 +69,7 @@ def test_identify_recovers_the_sim_plant_on_the_virtual_bench(identified_run):
 
 @pytest.mark.slow
 def test_pointing_with_the_identified_model_is_within_20pct_of_perfect_knowledge(identified_run, tmp_path):
-    """Issue #11 part 4: each of pointing-accuracy's eight measurements with the identified model
+    """Issue #11 part 4: each of pointing-accuracy's eight error measurements with the identified model
     within 20 % of the perfect-knowledge run's (numbers in docs/control.md)."""
     model_yaml = identified_run[0] / "model.yaml"
     _, perfect = run_cli(tmp_path, "perfect", "pointing-accuracy")
