@@ -69,7 +69,7 @@ def test_identify_recovers_the_sim_plant_on_the_virtual_bench(identified_run):
 
 @pytest.mark.slow
 def test_pointing_with_the_identified_model_is_within_20pct_of_perfect_knowledge(identified_run, tmp_path):
-    """Issue #11 part 4: each of pointing-accuracy's eight measurements with the identified model
+    """Issue #11 part 4: each of pointing-accuracy's eight error measurements with the identified model
     within 20 % of the perfect-knowledge run's (numbers in docs/control.md)."""
     model_yaml = identified_run[0] / "model.yaml"
     _, perfect = run_cli(tmp_path, "perfect", "pointing-accuracy")
@@ -77,10 +77,11 @@ def test_pointing_with_the_identified_model_is_within_20pct_of_perfect_knowledge
     assert perfect["controller_model"] == "plant (perfect knowledge)"
     assert ident["controller_model"].endswith("on profile model:")
     values = {m["name"]: m["value"] for m in ident["measurements"]}
-    assert len(perfect["measurements"]) == len(values) == 8
+    errors = [m for m in perfect["measurements"] if "_pointing_" in m["name"]]  # not the error's parts
+    assert len(perfect["measurements"]) == len(values) == 12 and len(errors) == 8
     print("pointing, perfect → identified:", {m["name"]: (round(m["value"], 3), round(values[m["name"]], 3))
                                               for m in perfect["measurements"]})
-    for m in perfect["measurements"]:
+    for m in errors:
         assert values[m["name"]] == pytest.approx(m["value"], rel=0.2), m["name"]
 
 
