@@ -109,6 +109,7 @@ def test_pointing_external_agrees_with_in_process(served, tmp_path):
         assert abs(se["error_arcsec"] - so["error_arcsec"]) <= 3 * sigma_mean + 0.01, (se, so)
         # the decomposition needs only the loop's own estimate: on the external backend too
         assert se["holding_arcsec"] + se["estimate_drift_arcsec"] == pytest.approx(se["error_arcsec"], abs=1e-9)
+        assert abs(se["holding_arcsec"]) < 0.2, se  # the controller holds its own estimate (0.03–0.06″ in process)
 
 
 def test_tracking_external_agrees_with_in_process(served, tmp_path):
