@@ -10,17 +10,27 @@ harmless (a repeated SINE restarts its phase). An error reply is not retried: it
 device server gone) is a `DeviceError`. Demands are checked against the table's limits before they
 are sent (`DemandOutOfRange`, naming the limit). SI at this API, degrees on the wire. Axes are named
 `roll` (outer, wire axis 1) and `pitch` (inner, wire axis 2). Every error names the port.
+
+Split phase, for the control loop's per-cycle poll (docs/control.md "The turntable poll"): `send_query`
+writes one query (interlock, an axis's angle or status) and returns at once; `take_query` takes its
+reply when it is there — without waiting (None while it has not come) or, with `wait=True`, blocking
+like a command. The same timeout, resends and errors as a command: a reply that has not come within
+`timeout_s` of its send is resent, and after the last try is a `DeviceTimeout`; the last unusable one
+a `ProtocolViolation`. One query is in flight at a time. A blocking command sent while one is in
+flight first waits for that reply and keeps it (or its error) for `take_query`, so no reply is read by
+the wrong caller.
 """
 
 import logging
 import math
 import termios
 import threading
+import time
 from collections.abc import Mapping
 
 import serial
 
-from arssp_hil.errors import DeviceError, DeviceFault, DeviceTimeout, ProtocolViolation, UsageError
+from arssp_hil.errors import BenchError, DeviceError, DeviceFault, DeviceTimeout, ProtocolViolation, UsageError
 from arssp_hil.units import deg_to_rad, rad_to_deg
 
 from .serial_port import open_port
@@ -42,7 +52,22 @@ class DemandOutOfRange(UsageError):
     """A demand beyond the turntable's limits, refused before it was sent."""
 
 
+class _Exchange:
+    """One command on the wire: its line, the try it is on, the bytes of its reply so far."""
+
+    def __init__(self, command, line: str, payload: bytes):
+        self.command, self.line, self.payload = command, line, payload
+        self.attempt = 0
+        self.unusable = None  # (the reply as received, why it is no reply) of the last unusable one
+        self.received = b""
+        self.deadline = 0.0  # time.monotonic() by which this try's reply is due (split phase)
+        self.convert = None  # the query's reply values -> its SI value (split phase)
+        self.outcome = None  # (value, error) once a blocking command finished it for `take_query`
+
+
 class TurntableDriver:
+    QUERIES = ("interlock", "position", "status")  # what `send_query` asks
+
     def __init__(self, port: str, baudrate: int = 115200, timeout_s: float = 0.5, retries: int = 2,
                  framing: str | tuple | None = None, table: TurntableTable | None = None):
         self.table = table or TurntableTable()
@@ -56,6 +81,7 @@ class TurntableDriver:
         self._serial = open_port("turntable", port, baudrate, timeout_s, self.framing)
         self._terminator = self.table.terminator.encode(self.table.encoding)
         self._lock = threading.Lock()
+        self._in_flight = None  # the split-phase query whose reply `take_query` has not taken
         self.counters = {"commands": 0, "resends": 0, "timeouts": 0, "garbage_replies": 0, "bad_replies": 0,
                          "refused": 0}
         lim = self.table.limits
@@ -110,7 +136,7 @@ class TurntableDriver:
 
     def read_position(self, axis: str) -> float:
         """Encoder angle, rad."""
-        return deg_to_rad(self._transact("read_position", axis=self._axis(axis))["angle_deg"])
+        return self._angle(self._transact("read_position", axis=self._axis(axis)))
 
     def read_rate(self, axis: str) -> float:
         """Axis rate, rad/s."""
@@ -118,8 +144,7 @@ class TurntableDriver:
 
     def read_status(self, axis: str) -> dict:
         """The status bits by name (drivers/turntable_commands.yaml `status_bits`)."""
-        bits = self._transact("read_status", axis=self._axis(axis))["bits"]
-        return {name: bool(bits >> bit & 1) for name, bit in self.table.status_bits.items()}
+        return self._status_bits(self._transact("read_status", axis=self._axis(axis)))
 
     def limits(self, axis: str) -> dict:
         """The limits the device reports: min_rad, max_rad, max_rate_rad_s, accel_rad_s2."""
@@ -137,8 +162,45 @@ class TurntableDriver:
     def interlock_state(self) -> str:
         """`"open"` or `"closed"`: closed only on exactly CLOSED, open only on exactly OPEN (anything else
         is retried, then a ProtocolViolation)."""
-        words = self.table.interlock_words
-        return {words["open"]: "open", words["closed"]: "closed"}[self._transact("read_interlock")["state"]]
+        return self._interlock_word(self._transact("read_interlock"))
+
+    # --- split phase (module doc) ---------------------------------------------------------------
+    def send_query(self, what: str, axis: str | None = None) -> None:
+        """Write one query — `"interlock"`, or an axis's `"position"` or `"status"` — and return without
+        waiting; `take_query` gives its reply as `interlock_state`, `read_position` or `read_status` would."""
+        name, convert = {"interlock": ("read_interlock", self._interlock_word),
+                         "position": ("read_position", self._angle),
+                         "status": ("read_status", self._status_bits)}[what]
+        fields = {} if what == "interlock" else {"axis": self._axis(axis)}
+        with self._lock:
+            if self._in_flight is not None:
+                raise RuntimeError(f"turntable on {self.port}: a query is in flight "
+                                   f"({self._in_flight.line!r}); take its reply first")
+            exchange = self._start(name, fields)
+            exchange.convert = convert
+            self._in_flight = exchange
+
+    def take_query(self, wait: bool = False):
+        """The reply to the query in flight as its value, or None while it has not come (`wait=False`);
+        `wait=True` blocks for it as a command does. A reply overdue is resent, as an unusable one is."""
+        with self._lock:
+            exchange = self._in_flight
+            if exchange is None:
+                raise RuntimeError(f"turntable on {self.port}: no query in flight")
+            if exchange.outcome is None:
+                try:
+                    values = self._settle(exchange, wait)
+                except BaseException:
+                    self._in_flight = None
+                    raise
+                if values is None:
+                    return None
+                exchange.outcome = (exchange.convert(values), None)
+            self._in_flight = None
+        value, error = exchange.outcome
+        if error is not None:
+            raise error
+        return value
 
     def stop(self) -> None:
         """Every axis to OFF: brake to rest at the acceleration limit and hold."""
@@ -180,62 +242,131 @@ class TurntableDriver:
             raise DemandOutOfRange(f"turntable on {self.port}: {what} {rad_to_deg(abs(rate_rad_s)):.6g}°/s "
                                    f"below the minimum rate {rad_to_deg(self.min_rate_rad_s):.6g}°/s")
 
+    def _angle(self, reply: dict) -> float:
+        return deg_to_rad(reply["angle_deg"])
+
+    def _status_bits(self, reply: dict) -> dict:
+        return {name: bool(reply["bits"] >> bit & 1) for name, bit in self.table.status_bits.items()}
+
+    def _interlock_word(self, reply: dict) -> str:
+        words = self.table.interlock_words
+        return {words["open"]: "open", words["closed"]: "closed"}[reply["state"]]
+
     def _transact(self, name: str, **fields) -> dict:
         """Send one command and return its reply's values (TurntableTable.read_reply), with resends."""
+        with self._lock:
+            self._finish_in_flight()
+            return self._settle(self._start(name, fields), wait=True)
+
+    def _finish_in_flight(self) -> None:
+        """A query in flight gets its reply (or its error) before a command goes out, kept for
+        `take_query`: the command's flush of stale input must not throw it away."""
+        exchange = self._in_flight
+        if exchange is None or exchange.outcome is not None:
+            return
+        try:
+            exchange.outcome = (exchange.convert(self._settle(exchange, wait=True)), None)
+        except BenchError as exc:
+            exchange.outcome = (None, exc)
+
+    def _start(self, name: str, fields: dict) -> _Exchange:
         command = self.table.commands[name]
         line = command.send.format(**fields)
-        payload = self.table.encode(line)
-        unusable = None  # (the reply as received, why it is no reply) of the last unusable one
-        with self._lock:
-            self.counters["commands"] += 1
-            for attempt in range(self.retries + 1):
-                if attempt:
-                    self.counters["resends"] += 1
-                raw = self._exchange(payload, line)
-                if not raw:
-                    self.counters["timeouts"] += 1
-                    continue
-                reply = self._decode(raw)
-                if reply is None:
-                    self.counters["garbage_replies"] += 1
-                    unusable = (raw, None)
-                    continue
-                refusal = self.table.error.parse(reply)
-                if refusal is not None:
-                    self.counters["refused"] += 1
-                    code = int(refusal["code"]) if refusal["code"].isdigit() else -1
-                    meaning = self.table.errors.get(code, "unknown error")
-                    raise CommandRefused(f"turntable on {self.port} refused {line!r}: error {code} ({meaning}): "
-                                         f"{refusal['message']}", code, refusal["message"])
-                try:
-                    return self.table.read_reply(command, reply)
-                except BadReply as why:
-                    self.counters["bad_replies"] += 1
-                    unusable = (reply, str(why))
-        tries = self.retries + 1
-        settings = f"{self.baudrate} baud {''.join(map(str, self.framing))}"
-        if unusable is None:
-            raise DeviceTimeout(f"turntable on {self.port}: no reply to {line!r} within {self.timeout_s} s "
-                                f"({tries} tries); check the device is on and set to {settings}")
-        reply, why = unusable
-        if why is None:
-            raise ProtocolViolation(f"turntable on {self.port}: unreadable reply {reply[:40]!r} to {line!r} "
-                                    f"({tries} tries); check the baud rate and framing ({settings})")
-        raise ProtocolViolation(f"turntable on {self.port}: reply {reply[:60]!r} to {line!r} is no valid reply: "
-                                f"{why} ({tries} tries)")
+        exchange = _Exchange(command, line, self.table.encode(line))
+        self.counters["commands"] += 1
+        self._send(exchange)
+        return exchange
 
-    def _exchange(self, payload: bytes, line: str) -> bytes:
-        """Flush stale input, send, read up to one reply line (b"" on silence)."""
+    def _settle(self, exchange: _Exchange, wait: bool) -> dict | None:
+        """The command's reply values once a usable reply is in; None while it is still due (`wait`
+        False). Silence or an unusable reply resends (stale input flushed first) while tries are left."""
+        while True:
+            raw = self._receive(exchange, wait)
+            if raw is None:
+                return None
+            values = self._evaluate(exchange, raw)
+            if values is not None:
+                return values
+            exchange.attempt += 1
+            if exchange.attempt > self.retries:
+                raise self._failure(exchange)
+            self.counters["resends"] += 1
+            self._send(exchange)
+
+    def _evaluate(self, exchange: _Exchange, raw: bytes) -> dict | None:
+        """The reply's values, or None for silence or an unusable reply (counted, kept for the error)."""
+        if not raw:
+            self.counters["timeouts"] += 1
+            return None
+        reply = self._decode(raw)
+        if reply is None:
+            self.counters["garbage_replies"] += 1
+            exchange.unusable = (raw, None)
+            return None
+        refusal = self.table.error.parse(reply)
+        if refusal is not None:
+            self.counters["refused"] += 1
+            code = int(refusal["code"]) if refusal["code"].isdigit() else -1
+            meaning = self.table.errors.get(code, "unknown error")
+            raise CommandRefused(f"turntable on {self.port} refused {exchange.line!r}: error {code} ({meaning}): "
+                                 f"{refusal['message']}", code, refusal["message"])
+        try:
+            return self.table.read_reply(exchange.command, reply)
+        except BadReply as why:
+            self.counters["bad_replies"] += 1
+            exchange.unusable = (reply, str(why))
+            return None
+
+    def _failure(self, exchange: _Exchange) -> DeviceError:
+        line, tries = exchange.line, self.retries + 1
+        settings = f"{self.baudrate} baud {''.join(map(str, self.framing))}"
+        if exchange.unusable is None:
+            return DeviceTimeout(f"turntable on {self.port}: no reply to {line!r} within {self.timeout_s} s "
+                                 f"({tries} tries); check the device is on and set to {settings}")
+        reply, why = exchange.unusable
+        if why is None:
+            return ProtocolViolation(f"turntable on {self.port}: unreadable reply {reply[:40]!r} to {line!r} "
+                                     f"({tries} tries); check the baud rate and framing ({settings})")
+        return ProtocolViolation(f"turntable on {self.port}: reply {reply[:60]!r} to {line!r} is no valid reply: "
+                                 f"{why} ({tries} tries)")
+
+    def _send(self, exchange: _Exchange) -> None:
+        """Flush stale input and write the command line."""
+        exchange.received = b""
         try:
             self._serial.reset_input_buffer()
-            self._serial.write(payload)
-            return self._serial.read_until(self._terminator, self.table.max_line_bytes + 2)
+            self._serial.write(exchange.payload)
         except serial.SerialTimeoutException:
-            raise DeviceTimeout(f"turntable on {self.port}: could not send {line!r} within {self.timeout_s} s "
-                                "(the port does not take output)") from None
+            raise DeviceTimeout(f"turntable on {self.port}: could not send {exchange.line!r} within "
+                                f"{self.timeout_s} s (the port does not take output)") from None
         except (serial.SerialException, OSError, termios.error) as exc:
-            raise DeviceError(f"turntable on {self.port}: port lost sending {line!r} ({exc}); check the cable, "
-                              "the device (server) and its power") from None
+            raise self._port_lost(exchange, exc) from None
+        exchange.deadline = time.monotonic() + self.timeout_s
+
+    def _receive(self, exchange: _Exchange, wait: bool) -> bytes | None:
+        """This try's reply: a line, or what came before the timeout (b"" on silence); None while the
+        line is incomplete and not yet overdue (`wait` False: only the bytes already there are read)."""
+        room = self.table.max_line_bytes + 2 - len(exchange.received)
+        try:
+            if wait:
+                exchange.received += self._serial.read_until(self._terminator, room)
+                return exchange.received
+            waiting = self._serial.in_waiting
+            if waiting:
+                exchange.received += self._serial.read(min(waiting, room))
+        except (serial.SerialException, OSError, termios.error) as exc:
+            raise self._port_lost(exchange, exc) from None
+        end = exchange.received.find(self._terminator)
+        if end >= 0:  # the line; anything after it is stale (a command's flush would drop it too)
+            exchange.received = exchange.received[:end + len(self._terminator)]
+            return exchange.received
+        if len(exchange.received) >= self.table.max_line_bytes + 2 or time.monotonic() > exchange.deadline:
+            return exchange.received
+        return None
+
+    def _port_lost(self, exchange: _Exchange, exc: Exception) -> DeviceError:
+        return DeviceError(f"turntable on {self.port}: port lost sending {exchange.line!r} ({exc}); check the "
+                           "cable, the device (server) and its power")
 
     def _decode(self, raw: bytes) -> str | None:
         if not raw.endswith(self._terminator):

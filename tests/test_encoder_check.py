@@ -34,7 +34,8 @@ def drive(check, seconds, *, base_axis=1, stuck_axis=None, stuck_at_s=0.0, gyro_
             encoder[stuck_axis] = -RATE * stuck_at_s if stuck_axis == base_axis else 0.0
         check.observe(encoder, g, missing=[])
         if (n + 1) % POLL == 0:
-            check.base_report(t, base)
+            check.end_interval(t)
+            check.base_report(base)
 
 
 @pytest.mark.parametrize("base_axis", [0, 1])
@@ -63,7 +64,8 @@ def test_intervals_with_a_missing_frame_are_left_out():
     check = EncoderGyroCheck(DT)
     drive(check, 0.2)
     check.observe(np.full(3, 1.0), np.zeros(3), missing=["pitch board"])  # a held sample is no evidence
-    check.base_report(0.25, np.zeros(3))
+    check.end_interval(0.25)
+    check.base_report(np.zeros(3))
     drive(check, 0.2)
     assert max(np.abs(np.sum(check._window, axis=0))) < 1e-6
 
@@ -79,5 +81,6 @@ def test_fast_joint_motion_without_a_fault_does_not_trip():
                               + 0.1 * 2 * math.pi * 3 * math.cos(2 * math.pi * 3 * t)])
         check.observe(theta, gyro_rates(theta, theta_dot, np.zeros(3)), missing=[])
         if (n + 1) % POLL == 0:
-            check.base_report(t, np.zeros(3))
+            check.end_interval(t)
+            check.base_report(np.zeros(3))
     assert max(np.abs(np.sum(check._window, axis=0))) < 0.1 * EncoderGyroCheck.DISAGREEMENT_RAD

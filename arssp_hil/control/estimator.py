@@ -61,6 +61,7 @@ class StateEstimator:
         self._inertial = None
         self._prev_g = [0.0, 0.0, 0.0]  # the gyros before the first period: at rest
         self.bias_rad_s = np.zeros(3)
+        self._ended = None  # (∫ (g − b) dt, Σ L(θ) Δθ, periods) of the interval `end_interval` ended
         self._open_interval()
 
     def _open_interval(self) -> None:
@@ -92,11 +93,21 @@ class StateEstimator:
         return StateEstimate(np.array(theta), np.array(self._rate), base_rate_from_gyros(theta, self._rate, g),
                              np.array(self._inertial), np.array(g))
 
-    def base_still(self, still: bool) -> None:
-        """The base stood still (True) or may have moved (False) over the periods since the last
-        call: a still interval corrects the inertial angles and the bias estimate (module doc)."""
-        if still and self._periods and self._inertial is not None:
-            error = [x - y for x, y in zip(self._gyro_sum, self._still_sum)]
-            self._inertial = [x - e for x, e in zip(self._inertial, error)]
-            self.bias_rad_s = self.bias_rad_s + self.bias_gain * np.array(error) / (self._periods * self.dt_s)
+    def end_interval(self) -> None:
+        """The interval the next `base_still` judges ends at this period (where the base's angles
+        were read); the periods after it count into the next interval."""
+        # (an interval ended and never judged is left as it is, as if the base had moved)
+        self._ended = (self._gyro_sum, self._still_sum, self._periods)
         self._open_interval()
+
+    def base_still(self, still: bool) -> None:
+        """The base stood still (True) or may have moved (False) over the interval ended by the last
+        `end_interval` (without one: the periods since the last call): a still interval corrects the
+        inertial angles and the bias estimate (module doc)."""
+        if self._ended is None:
+            self.end_interval()
+        (gyro_sum, still_sum, periods), self._ended = self._ended, None
+        if still and periods and self._inertial is not None:
+            error = [x - y for x, y in zip(gyro_sum, still_sum)]
+            self._inertial = [x - e for x, e in zip(self._inertial, error)]
+            self.bias_rad_s = self.bias_rad_s + self.bias_gain * np.array(error) / (periods * self.dt_s)

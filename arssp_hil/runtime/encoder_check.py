@@ -3,7 +3,7 @@
 Each gyro measures its frame's inertial rate, g = K(θ) ω_b + L(θ) θ' (`kinematics.gyro_matrices`), so
 with the base rate known the gyros give the joint rates, θ' = L⁻¹(g − K ω_b); the gyros alone cannot
 separate θ' from ω_b. The base rate comes from the turntable's reported angles: between two reports
-(`base_report`, every instrument poll) the base turned by Δ, at the mean rate Δ / Δt. Over each such
+(`end_interval` where the angles were read, then `base_report` with them, every instrument poll) the base turned by Δ, at the mean rate Δ / Δt. Over each such
 interval the encoders' displacement is compared with the gyros' joint displacement, and the
 disagreements of the last `WINDOW_INTERVALS` intervals are summed per axis: an encoder that does not
 follow its axis (stuck, slipping, counting wrong) piles up the whole axis motion there and trips
@@ -45,6 +45,7 @@ class EncoderGyroCheck:
         self.dt_s = float(dt_s)
         self._window = deque(maxlen=self.WINDOW_INTERVALS)
         self._start = None  # (t_s, encoder_rad, base_angles_rad) at the interval's first report
+        self._end = None  # (t_s, encoder_rad, gyro joint integral, valid) where the interval ended
         self._gyro_joint_rad = np.zeros(3)  # ∫ L⁻¹ g dt over the interval
         self._encoder_rad = None  # the latest sample's encoder angles
         self._valid = True
@@ -67,27 +68,36 @@ class EncoderGyroCheck:
         self._gyro_joint_rad += 0.5 * (joint + last) * self.dt_s
         self._last_joint = joint
 
-    def base_report(self, t_s: float, base_angles_rad) -> None:
-        """The turntable's reported base angles [roll, pitch, 0] (rad) at bench time `t_s`: closes the
-        interval since the last report and trips if the window's disagreement is too large."""
+    def end_interval(self, t_s: float) -> None:
+        """The turntable's angles were read in this cycle, at bench time `t_s`: the interval the next
+        `base_report` closes ends here, and the samples from now on count into the next one."""
+        encoder = None if self._encoder_rad is None else self._encoder_rad.copy()
+        self._end = (t_s, encoder, self._gyro_joint_rad, self._valid)
+        self._gyro_joint_rad = np.zeros(3)
+        self._valid = True
+
+    def base_report(self, base_angles_rad) -> None:
+        """The turntable's reported base angles [roll, pitch, 0] (rad), read where `end_interval` was
+        last called: closes the interval since the last report and trips if the window's
+        disagreement is too large."""
         base = np.asarray(base_angles_rad, dtype=float)
-        if self._encoder_rad is None:
+        end, self._end = self._end, None
+        if end is None or end[1] is None:
             return
-        if self._start is not None and self._valid:
+        t_s, encoder, gyro_joint_rad, valid = end
+        if self._start is not None and valid:
             t0, enc0, base0 = self._start
             span_s = t_s - t0
             if span_s > 0:
                 rate = (base - base0) / span_s
                 omega_b = euler_base_state(0.5 * (base + base0), rate, _ZERO3).omega_b
-                k, _ = gyro_matrices(self._encoder_rad)
-                sp = math.sin(self._encoder_rad[1])
+                k, _ = gyro_matrices(encoder)
+                sp = math.sin(encoder[1])
                 kw = k @ omega_b * span_s
-                gyro_joint = self._gyro_joint_rad - np.array([kw[0], kw[1], kw[2] + sp * kw[0]])
-                self._window.append((self._encoder_rad - enc0) - gyro_joint)
+                gyro_joint = gyro_joint_rad - np.array([kw[0], kw[1], kw[2] + sp * kw[0]])
+                self._window.append((encoder - enc0) - gyro_joint)
                 self._check(t_s)
-        self._start = (t_s, self._encoder_rad.copy(), base)
-        self._gyro_joint_rad = np.zeros(3)
-        self._valid = True
+        self._start = (t_s, encoder, base)
 
     def _check(self, t_s: float) -> None:
         total = np.abs(np.sum(self._window, axis=0))

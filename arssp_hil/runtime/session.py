@@ -25,6 +25,7 @@ from arssp_hil.runtime.record import LoopStats, VariantRecord
 from arssp_hil.runtime.recorder import CycleRecorder
 from arssp_hil.runtime.still_base import INSTRUMENT_POLL_CYCLES, StillBase
 from arssp_hil.runtime.supervisor import Supervisor
+from arssp_hil.runtime.turntable_poll import TurntablePoll
 
 log = logging.getLogger(__name__)
 
@@ -50,6 +51,7 @@ class VariantSession:
         self.instruments = None
         self.injector = None
         self.ac_recorder = None
+        self.turntable_poll = None
         self.backend = None
         self.recorder = None
         self.loop = None
@@ -93,18 +95,28 @@ class VariantSession:
             self.ac_recorder = AutocollimatorRecorder(inst.autocollimator, Path(self.opts.out_dir) / name)
             self.result.autocollimator_data = name
             self.loop.encoder_check = EncoderGyroCheck(self.loop.dt_s)
-            tt = inst.turntable
             still = StillBase.from_profile(self.opts.profile.data)
 
-            def poll_instruments(loop):
+            def angles_read(loop):  # the still-base and cross-check intervals end in this cycle
+                loop.encoder_check.end_interval(loop.t_s)
+                loop.estimator.end_interval()
+
+            def turntable_report(loop, report):
+                loop.supervisor.check_interlock(report.t_s, report.interlock_closed)
+                base = (*report.angles_rad, 0.0)
+                loop.encoder_check.base_report(base)
+                loop.estimator.base_still(still.report(base, any(report.moving)))
+
+            # one query a cycle, never waiting for its reply in realtime (docs/control.md "The turntable poll")
+            self.turntable_poll = TurntablePoll(inst.turntable, self.INSTRUMENT_POLL_CYCLES,
+                                                self.opts.pacing == "lockstep", angles_read, turntable_report)
+            self.loop.hooks.append(self.turntable_poll.before_sync)
+            self.loop.after_io.append(self.turntable_poll.after_io)
+
+            def record_autocollimator(loop):
                 if loop.cycle % self.INSTRUMENT_POLL_CYCLES == 0:
                     self.ac_recorder.poll(loop.t_s)
-                    loop.supervisor.check_interlock(loop.t_s, tt.interlock_state() == "closed")
-                    base = (tt.read_position("roll"), tt.read_position("pitch"), 0.0)
-                    loop.encoder_check.base_report(loop.t_s, base)
-                    moving = any(tt.read_status(axis)["moving"] for axis in ("roll", "pitch"))
-                    loop.estimator.base_still(still.report(base, moving))
-            self.loop.hooks.append(poll_instruments)
+            self.loop.hooks.append(record_autocollimator)
             twin = self.backend.autocollimator_twin
             if twin is not None and self.opts.pacing == "lockstep":
                 # each line counts in the cycle whose plant step wrote it, not when the reader saw it
