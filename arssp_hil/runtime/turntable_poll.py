@@ -10,9 +10,10 @@ table answers from the state the cycle left whatever the host load, as the autoc
 catch-up does; blocking is harmless there, lockstep has no deadlines.
 
 The still-base interval ends where the angles were read: `on_angles_read` is called in the cycle
-whose state the last angle query reads (its reply may come later), then `on_report` with the
-completed poll. The status queries come after the angle queries, so a motion that starts just after
-an angle was read still shows as `moving`.
+in which the last angle's reply is taken — in lockstep the cycle whose state it reports; in realtime
+the latest the device can have read it (a device answers on receipt, so between the query's write
+and this cycle) — then `on_report` with the completed poll. The status queries come after the angle
+queries, so a motion that starts between an angle's read and the interval's end shows as `moving`.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ class TurntableReport(NamedTuple):
     """One completed poll: everything from the same poll."""
 
     angles_rad: tuple[float, float]  # roll, pitch, as reported
-    read_cycles: tuple[int, int]     # the cycles whose state each angle reports (its query's cycle)
+    read_cycles: tuple[int, int]     # the cycles each angle's reply was taken in (module doc)
     moving: tuple[bool, bool]        # each axis's status bit `moving`
     interlock_closed: bool
     t_s: float                       # bench time at which the interlock was read
@@ -45,14 +46,14 @@ class TurntablePoll:
         self.on_angles_read = on_angles_read  # callable(loop): the interval ends in this cycle
         self.on_report = on_report  # callable(loop, TurntableReport)
         self._index = None  # the query of the poll in progress (its place in QUERIES); None between polls
-        self._sent_cycle = None  # the cycle the query in flight was written in; None: none in flight
+        self._in_flight = False  # a query written, its reply not yet taken
         self._values = []
         self._cycles = []
         self.polls = 0  # completed
 
     def after_io(self, loop) -> None:
         """Write the poll's next query, if none is in flight and a poll is in progress or due."""
-        if self._sent_cycle is not None:
+        if self._in_flight:
             return
         if self._index is None:
             if loop.cycle % self.every_cycles:  # a realtime poll late past its slot waits for the next
@@ -60,20 +61,20 @@ class TurntablePoll:
             self._index, self._values, self._cycles = 0, [], []
         what, axis = QUERIES[self._index]
         self.driver.send_query(what, axis)
-        self._sent_cycle = loop.cycle
+        self._in_flight = True
 
     def before_sync(self, loop) -> None:
         """Take the reply to the query in flight if it is there (lockstep: wait for it)."""
-        if self._sent_cycle is None:
+        if not self._in_flight:
             return
-        if self._index == LAST_ANGLE and loop.cycle == self._sent_cycle:
-            self.on_angles_read(loop)
         value = self.driver.take_query(wait=self.wait)
         if value is None:
             return
         self._values.append(value)
-        self._cycles.append(self._sent_cycle)
-        self._sent_cycle = None
+        self._cycles.append(loop.cycle)
+        self._in_flight = False
+        if self._index == LAST_ANGLE:
+            self.on_angles_read(loop)
         self._index += 1
         if self._index == len(QUERIES):
             self._index = None

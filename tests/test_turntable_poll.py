@@ -1,0 +1,253 @@
+"""The turntable poll split over control cycles (docs/control.md "The turntable poll"): the driver's
+split-phase queries, and a run whose cycles each write at most one query and go on while a reply is
+held back — on a real line each transaction is 1–3 ms, and a realtime cycle must not wait for one."""
+
+import os
+import select
+import threading
+import time
+import tty
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from arssp_hil.control import StateEstimator
+from arssp_hil.drivers.serial_turntable import TurntableDriver
+from arssp_hil.errors import DeviceTimeout, ProtocolViolation
+from arssp_hil.runtime.encoder_check import EncoderGyroCheck
+from arssp_hil.runtime.loop import ControlLoop
+from arssp_hil.sim.serial_turntable import TurntableTwin
+from arssp_hil.units import deg_to_rad
+from conftest import run_cli as run
+
+SPIN_S = 10.0  # the most a test polls a reply that must come (a stall, not a timing assertion)
+
+
+class _GatedDevice:
+    """A pty whose far end answers each line with the next reply once `release()` lets it (None:
+    stay silent); `lines` counts the lines it read."""
+
+    def __init__(self, replies, held=False):
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        self.path = os.ttyname(self.slave)
+        self.queue, self.lines = list(replies), 0
+        self.go = threading.Event()
+        if not held:
+            self.go.set()
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+        self.thread.start()
+
+    def release(self):
+        self.go.set()
+
+    def _serve(self):
+        buffer = b""
+        while not self.stop.is_set() and self.queue:
+            if not select.select([self.master], [], [], 0.02)[0]:
+                continue
+            buffer += os.read(self.master, 256)
+            while b"\n" in buffer and self.queue:
+                _, buffer = buffer.split(b"\n", 1)
+                self.lines += 1
+                while not self.go.wait(0.02):
+                    if self.stop.is_set():
+                        return
+                reply = self.queue.pop(0)
+                if reply is not None:
+                    os.write(self.master, reply)
+
+    def close(self):
+        self.stop.set()
+        self.thread.join()
+        os.close(self.master)
+        os.close(self.slave)
+
+
+def _take(driver):
+    """Poll `take_query` without waiting until it gives the reply (or raises)."""
+    end = time.monotonic() + SPIN_S
+    while time.monotonic() < end:
+        value = driver.take_query()
+        if value is not None:
+            return value
+        time.sleep(0.001)
+    raise AssertionError("no reply and no error")
+
+
+def test_a_query_returns_at_once_and_its_reply_is_taken_when_it_has_come():
+    device = _GatedDevice([b"12.5\n"], held=True)
+    try:
+        with TurntableDriver(device.path, timeout_s=5.0, retries=0) as driver:
+            driver.send_query("position", "pitch")
+            end = time.monotonic() + SPIN_S
+            while device.lines == 0 and time.monotonic() < end:   # the device has the query
+                time.sleep(0.001)
+            assert device.lines == 1
+            assert all(driver.take_query() is None for _ in range(20))   # held back: pending, no wait
+            device.release()
+            assert _take(driver) == pytest.approx(deg_to_rad(12.5))
+            assert driver.counters["commands"] == 1 and driver.counters["resends"] == 0
+    finally:
+        device.close()
+
+
+@pytest.mark.parametrize("replies, query, error, match, counted", [
+    ([None, None], ("interlock",), DeviceTimeout, r"no reply to 'ILK\?'.*2 tries", {"timeouts": 2, "resends": 1}),
+    ([b"\xfe\xff\x13garbage\n", b"99.0\n"], ("position", "roll"), ProtocolViolation,
+     r"reply '99.0' to 'POS\? 1'", {"garbage_replies": 1, "bad_replies": 1, "resends": 1}),
+], ids=["silence", "garbage-then-impossible"])
+def test_a_query_fails_as_a_command_does_after_its_resends(replies, query, error, match, counted):
+    device = _GatedDevice(replies)
+    try:
+        with TurntableDriver(device.path, timeout_s=0.05, retries=1) as driver:
+            driver.send_query(*query)
+            with pytest.raises(error, match=rf"{device.path}: {match}"):
+                _take(driver)
+            assert {key: driver.counters[key] for key in counted} == counted
+    finally:
+        device.close()
+
+
+def test_a_command_sent_while_a_query_is_in_flight_leaves_the_query_its_own_reply():
+    """The protocols' blocking commands run between cycles; the command's flush of stale input must
+    not throw away the poll's reply, nor must either take the other's."""
+    with TurntableTwin(seed=1) as twin, TurntableDriver(twin.slave_path, timeout_s=0.5, retries=0) as driver:
+        driver.interlock("close")
+        driver.send_query("status", "roll")
+        assert driver.interlock_state() == "closed"
+        assert driver.take_query() == driver.read_status("roll")
+        driver.send_query("interlock")
+        assert driver.take_query(wait=True) == "closed"
+
+
+def test_the_encoder_check_closes_the_interval_where_the_angles_were_read():
+    """Samples after `end_interval` (the cycles until the poll's reply is in) belong to the next
+    interval: a report taken late compares the same encoders and gyros as one taken at once."""
+    results = []
+    for late in (0, 4):
+        check = EncoderGyroCheck(1e-3)
+        theta = np.zeros(3)
+        for n in range(200):
+            theta[1] += 1e-3 if n % 50 < 45 else 0.9e-3  # a slipping encoder now and then
+            check.observe(theta, np.array([0.0, 1.0, 0.0]), [])
+            if n % 50 == 0:
+                check.end_interval(n * 1e-3)
+            if n % 50 == late:
+                check.base_report(np.zeros(3))
+        results.append(np.array(check._window))
+    assert len(results[0]) == 3 and np.abs(results[0]).max() > 1e-4
+    assert np.array_equal(results[0], results[1])
+
+
+def test_the_estimator_judges_the_interval_where_the_angles_were_read():
+    """A still verdict corrects the periods up to `end_interval`, not the ones after it (the base may
+    have started to turn while the poll's last replies were on their way)."""
+    biases = []
+    for late in (0, 3):
+        est = StateEstimator(1e-3)
+        for k in range(60):
+            turning = k > 50  # the base turns from right after the angles were read
+            est.step(np.zeros(3), np.array([0.0, 1e-2 if turning else 1e-4, 0.0]))
+            if k == 50:
+                est.end_interval()
+            if k == 50 + late:
+                est.base_still(True)
+        biases.append(est.bias_rad_s[1])
+    assert biases[0] == biases[1] == pytest.approx(0.3 * 1e-4, rel=1e-9)  # bias_gain × the still bias
+
+
+POINTING = ["pointing-accuracy", "--bare", "--set", "protocols.pointing-accuracy.axes=[pitch]",
+            "--set", "protocols.pointing-accuracy.beta_deg=[-1]",
+            "--set", "protocols.pointing-accuracy.settle_s=0.2", "--set", "protocols.pointing-accuracy.window_s=0.2"]
+@pytest.fixture
+def lines_per_cycle(monkeypatch):
+    """(the cycle the loop is in — None between cycles —, Counter: cycle → turntable lines written in it)."""
+    cycle, sent = {"now": None}, Counter()
+    step, send = ControlLoop.step, TurntableDriver._send
+
+    def counted_step(loop, refs):
+        cycle["now"] = loop.cycle
+        try:
+            step(loop, refs)
+        finally:
+            cycle["now"] = None
+
+    def counted_send(driver, exchange):
+        if cycle["now"] is not None:
+            sent[cycle["now"]] += 1
+        send(driver, exchange)
+
+    monkeypatch.setattr(ControlLoop, "step", counted_step)
+    monkeypatch.setattr(TurntableDriver, "_send", counted_send)
+    return cycle, sent
+
+
+# the table at rest (SINE mode, no sine): a reply held back 20 ms would otherwise end its interval
+# 20 ms after the angle was read (the latest it can have been, docs/control.md), 2 mrad at 6°/s
+TRACKING = ["tracking", "--bare", "--set", "protocols.tracking.axes=[pitch]", "--set", "protocols.tracking.segment_s=1.0",
+            "--set", "protocols.tracking.turntable_excitation.amplitude_deg=0"]
+HELD_CYCLES = 20
+
+
+def test_a_realtime_run_writes_one_query_a_cycle_and_cycles_on_while_a_reply_is_held(tmp_path, monkeypatch,
+                                                                                      lines_per_cycle):
+    """The twin holds back its reply to one poll's pitch angle until the loop has tried to take it in
+    HELD_CYCLES cycles (tracking: no blocking command of the protocol's own between cycles, which
+    would wait for that reply first): the run goes on cycling meanwhile (a blocking poll would hang
+    in that cycle and time out), no cycle writes more than one turntable line, and the poll completes."""
+    cycle, sent = lines_per_cycle
+    taken = []  # (cycle, reply there?) of every attempt in a cycle to take a poll's reply
+    hold = {"line": None, "pending": 0, "release": threading.Event(), "done": threading.Event()}
+    take, on_line = TurntableDriver.take_query, TurntableTwin._on_line
+
+    def logged_take(driver, wait=False):
+        value = take(driver, wait)
+        if cycle["now"] is not None:
+            taken.append((cycle["now"], value is not None))
+            if hold["line"] is not None and value is None:
+                hold["pending"] += 1  # (only the held query is in flight from the hold on)
+                if hold["pending"] >= HELD_CYCLES:
+                    hold["release"].set()
+        return value
+
+    def holding(twin, raw):  # the reply is the angle at receipt, as a device's is; only its write waits
+        if not (raw.startswith(b"POS? 2") and hold["line"] is None and cycle["now"] is not None):
+            return on_line(twin, raw)
+        hold["line"], write = raw, twin._pty.write
+
+        def held_write(data):
+            hold["release"].wait(30.0)
+            hold["done"].set()
+            write(data)
+        twin._pty.write = held_write
+        try:
+            on_line(twin, raw)
+        finally:
+            del twin._pty.write
+
+    monkeypatch.setattr(TurntableDriver, "take_query", logged_take)
+    monkeypatch.setattr(TurntableTwin, "_on_line", holding)
+    _, record = run(tmp_path, "rt", *TRACKING, "--pacing", "realtime")
+    assert record["exit_code"] == 0, record.get("error")
+    assert hold["done"].is_set()
+    assert max(sent.values()) == 1 and sum(sent.values()) >= 5 * 10   # polls ran, one line a cycle at most
+    pending = longest = 0
+    for _, there in taken:
+        pending = 0 if there else pending + 1
+        longest = max(longest, pending)
+    assert longest >= HELD_CYCLES  # cycles ran on, one after another, with the reply pending
+    assert len({c for c, _ in taken}) == len(taken)  # one take a cycle
+    counters = record["variants"][0]["serial_counters"]["turntable"]
+    assert counters["timeouts"] == 0 and counters["resends"] == 0
+
+
+def test_a_lockstep_run_polls_one_query_a_cycle_too(tmp_path, lines_per_cycle):
+    """Lockstep waits for each reply before the next SYNC (deterministic), but still one line a cycle."""
+    _, sent = lines_per_cycle
+    _, record = run(tmp_path, "ls", *POINTING)
+    assert record["exit_code"] == 0
+    polls = record["variants"][0]["loop"]["cycles"] // 50
+    assert max(sent.values()) == 1 and sum(sent.values()) >= 5 * (polls - 1)
