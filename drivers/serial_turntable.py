@@ -66,7 +66,9 @@ class _Exchange:
 
 
 class TurntableDriver:
-    QUERIES = ("interlock", "position", "status")  # what `send_query` asks
+    # what `send_query` asks: the command it sends, and the method that turns the reply into its value
+    QUERIES = {"interlock": ("read_interlock", "_interlock_word"), "position": ("read_position", "_angle"),
+               "status": ("read_status", "_status_bits")}
 
     def __init__(self, port: str, baudrate: int = 115200, timeout_s: float = 0.5, retries: int = 2,
                  framing: str | tuple | None = None, table: TurntableTable | None = None):
@@ -168,16 +170,14 @@ class TurntableDriver:
     def send_query(self, what: str, axis: str | None = None) -> None:
         """Write one query — `"interlock"`, or an axis's `"position"` or `"status"` — and return without
         waiting; `take_query` gives its reply as `interlock_state`, `read_position` or `read_status` would."""
-        name, convert = {"interlock": ("read_interlock", self._interlock_word),
-                         "position": ("read_position", self._angle),
-                         "status": ("read_status", self._status_bits)}[what]
+        name, convert = self.QUERIES[what]
         fields = {} if what == "interlock" else {"axis": self._axis(axis)}
         with self._lock:
             if self._in_flight is not None:
                 raise RuntimeError(f"turntable on {self.port}: a query is in flight "
                                    f"({self._in_flight.line!r}); take its reply first")
             exchange = self._start(name, fields)
-            exchange.convert = convert
+            exchange.convert = getattr(self, convert)
             self._in_flight = exchange
 
     def take_query(self, wait: bool = False):
