@@ -83,23 +83,28 @@ def test_a_taken_channel_is_read_in_the_callers_thread_and_hands_back_what_it_le
     assert [data for data, _ in got] == [b"\x00", b"\x01", b"\x02", b"\x03"]
 
 
-def test_a_taken_synchronous_channel_dispatches_inside_the_senders_send(pair):
-    """The in-process rig: in the cyclic phase too, each frame reaches the callbacks before the
-    sender's `send` returns, in the sender's thread — the loop's own, for the frames the twins send
-    in answer to its SYNC — and nothing is left for `read`."""
-    a, b = pair
-    a.open(), b.open()
-    if not b.synchronous:
-        pytest.skip("a bus with receive threads queues for read: the test above")
-    got = []
-    b.subscribe(0x181, lambda m: got.append((bytes(m.data), threading.current_thread())))
-    b.take()
-    a.send(_frame(0x181, b"\x00"))
-    assert got == [(b"\x00", threading.current_thread())] and b.read(0) is None
-    sender = threading.Thread(target=a.send, args=(_frame(0x181, b"\x01"),))
-    sender.start()
-    sender.join()
-    assert got[1] == (b"\x01", sender)
+def test_a_taken_rig_channel_dispatches_inside_the_senders_send():
+    """The in-process rig bus (synchronous): in the cyclic phase too, each frame reaches the callbacks
+    before the sender's `send` returns, in the sender's thread — the loop's own, for the frames the
+    twins send in answer to its SYNC — and nothing is left for `read`. (Buses with receive threads
+    queue for `read` instead: the test above.)"""
+    a = CanChannel("a", "arssp_rig", "dispatch-test", 1_000_000)
+    b = CanChannel("b", "arssp_rig", "dispatch-test", 1_000_000)
+    try:
+        a.open(), b.open()
+        assert b.synchronous
+        got = []
+        b.subscribe(0x181, lambda m: got.append((bytes(m.data), threading.current_thread())))
+        b.take()
+        a.send(_frame(0x181, b"\x00"))
+        assert got == [(b"\x00", threading.current_thread())] and b.read(0) is None
+        sender = threading.Thread(target=a.send, args=(_frame(0x181, b"\x01"),))
+        sender.start()
+        sender.join()
+        assert got[1] == (b"\x01", sender)
+    finally:
+        a.close()
+        b.close()
 
 
 def test_a_failing_callback_is_counted_and_does_not_starve_the_others(pair):
