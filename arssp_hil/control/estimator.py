@@ -17,8 +17,8 @@
 Still-base correction (`base_still`): whoever knows when the base stood still — the session, at
 each instrument poll, from the turntable's moving flags and reported angles (`runtime/still_base.py`:
 no axis moving at either end, each angle within `devices.turntable.still_tolerance_arcsec`) — says
-so for the interval since its last report. With the base still each frame turns in inertial space by exactly what its encoders say,
-L(θ) Δθ (the gyro equation with ω_b = 0), so the integral's error over that interval is known:
+so for the interval since its last report (`end_interval`: where the angles were read). With the
+base still each frame turns in inertial space by exactly what its encoders say, L(θ) Δθ (the gyro equation with ω_b = 0), so the integral's error over that interval is known:
 it is taken out of the inertial angles at once, and a fraction `bias_gain` of it, divided by the
 interval, goes into the bias estimate. The correction uses the turntable only as "it did not move",
 never its absolute angle (±15″ rotation accuracy, far outside the pointing budget): with no still
