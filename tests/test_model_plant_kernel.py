@@ -14,6 +14,7 @@ import sys
 import textwrap
 import zlib
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -206,6 +207,37 @@ def test_runs_resynchronised_every_step_through_stick_slip_and_changing_prescrip
     assert transitions > 20
 
 
+class _Turning:
+    """A base turning at a fixed rate ω_b (only `sample(t).omega_b` is read)."""
+
+    def __init__(self, omega_b):
+        self.state = SimpleNamespace(omega_b=omega_b)
+
+    def sample(self, t_s):
+        return self.state
+
+
+def test_compiled_nominal_dynamics_and_gyros_match_python(sim):
+    """The decoupler's compiled h and M rows (GimbalDynamics(jit=True)) and the compiled gyros of
+    a kernel Plant equal the Python reference bit for bit, at random states; with a Python int
+    among the inputs too (the compiled functions convert it, they do not fail or recompile)."""
+    from arssp_hil.model.dynamics import GimbalDynamics
+    from arssp_hil.model.kinematics import gyro_rates
+
+    inertia = sim.inertia_kg_m2
+    py, jit = GimbalDynamics(*inertia), GimbalDynamics(*inertia, jit=True)
+    plant = Plant(sim, Still(), jit=True)
+    rng = np.random.default_rng(16)
+    for _ in range(200):
+        q, qd, wb, wbd = (tuple(rng.normal(0, s, 3).tolist()) for s in (0.3, 0.5, 0.2, 3.0))
+        assert jit.bias_and_mass_rows(q, qd, wb, wbd) == py.bias_and_mass_rows(q, qd, wb, wbd)
+        plant.theta, plant.theta_dot = np.array(q), np.array(qd)
+        plant.base_motion = _Turning(wb)
+        assert plant.gyro_rates().tolist() == gyro_rates(q, qd, wb).tolist()
+    assert jit.bias_and_mass_rows((0, 0.1, 0), qd, wb, (1, 0, 0)) == \
+        py.bias_and_mass_rows((0, 0.1, 0), qd, wb, (1, 0, 0))
+
+
 @pytest.mark.slow
 def test_paper_sim_bare_whole_run_matches(tmp_path, monkeypatch):
     """Smoke check: the whole paper-sim (one variant) with and without the kernel."""
@@ -238,8 +270,12 @@ def test_jit_off_never_imports_numba():
         from arssp_hil.model.plant import ensure_compiled
         from arssp_hil.profile import load_profile
         assert ensure_compiled(print) is None
-        plant = Plant(PlantParams.from_profile(load_profile("sim").data), Still())
+        from arssp_hil.control import build_control_law
+        data = load_profile("sim").data
+        plant = Plant(PlantParams.from_profile(data), Still())
         plant.step([1.0, 0.0, 0.0])
+        plant.gyro_rates()
+        build_control_law(data, "smc-cmac", True)   # the decoupler's nominal dynamics: Python too
         print(plant._kernel is None, "numba" in sys.modules)
     """, ARSSP_HIL_JIT="0")
     assert out.split() == ["True", "False"]

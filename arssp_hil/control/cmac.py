@@ -117,6 +117,15 @@ class CMAC:
         g = self.eta * (target - self._u_n)
         alpha, beta = self.alpha, self.beta
         mean = self._u_n / self.c
+        if idx is self._prev and not self.hashed:
+            # the same cells as last period, none twice: each cell's update reads only its own
+            # weight and last change, so one pass gives the two-pass rule's numbers exactly
+            for i, sh in zip(idx, shares):
+                d = g * sh + alpha * last[i] + beta * (mean - w[i])
+                w[i] += d
+                last[i] = 0.0 + d
+                count[i] += 1
+            return
         deltas = [g * sh + alpha * last[i] + beta * (mean - w[i]) for i, sh in zip(idx, shares)]
         for i in self._prev:
             last[i] = 0.0

@@ -65,9 +65,10 @@ class CrossFeedbackDecoupler:
 
     def step(self, theta, theta_dot, omega_b) -> np.ndarray:
         """The decoupling voltages (3,) for this period's measurements, V."""
-        q = _floats(theta)
-        qd = _floats(theta_dot)
-        wb = _floats(omega_b)
+        return np.array(self.voltages(_floats(theta), _floats(theta_dot), _floats(omega_b)))
+
+    def voltages(self, q, qd, wb) -> tuple:
+        """`step` on sequences of three Python floats (θ, θ', ω_b), the voltages as a tuple."""
         qdd, wbd = self._qdd, self._wbd
         if self._prev_rate is not None:
             a, inv_dt = self._a, 1.0 / self.dt_s
@@ -83,8 +84,8 @@ class CrossFeedbackDecoupler:
                h[2] + m20 * qdd[0] + m21 * qdd[1])
         self._coupling = tau
         k, emf = self._volt_per_Nm, self._emf
-        return np.array([k[0] * tau[0] + emf[0] * qd[0], k[1] * tau[1] + emf[1] * qd[1],
-                         k[2] * tau[2] + emf[2] * qd[2]])
+        return (k[0] * tau[0] + emf[0] * qd[0], k[1] * tau[1] + emf[1] * qd[1],
+                k[2] * tau[2] + emf[2] * qd[2])
 
 
 def _floats(x):

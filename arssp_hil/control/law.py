@@ -27,6 +27,7 @@ from arssp_hil.errors import UsageError
 from arssp_hil.model.dynamics import GimbalDynamics
 from arssp_hil.model.friction import StribeckParams
 from arssp_hil.model.motor import MotorParams
+from arssp_hil.model.plant import jit_enabled
 
 MEASURES = ("axis", "inertial")
 
@@ -57,34 +58,37 @@ class ControlLaw:
     def step(self, refs, est) -> np.ndarray:
         """Voltages (3,) for refs (3, 3) rows [θ, θ', θ''] per axis and a `StateEstimate`."""
         r = refs.tolist() if isinstance(refs, np.ndarray) else refs
+        theta, theta_dot = est.theta.tolist(), est.theta_dot.tolist()
         if self._inertial:
             angle, rate = est.inertial_angle_rad.tolist(), est.inertial_rate_rad_s.tolist()
         else:
-            angle, rate = est.theta.tolist(), est.theta_dot.tolist()
+            angle, rate = theta, theta_dot
         u = [0.0, 0.0, 0.0]
         ctrl, active = self.controllers, self._active
-        for i in active:
-            ri = r[i]
-            u[i] = ctrl[i].step(AxisRef(ri[0], ri[1], ri[2]), AxisMeas(angle[i], rate[i]))
+        for i in active:  # tuple.__new__: the named tuples built without their Python __new__
+            u[i] = ctrl[i].step(_new(AxisRef, r[i]), _new(AxisMeas, (angle[i], rate[i])))
         if self.decoupler is not None:
-            ud = self.decoupler.step(est.theta, est.theta_dot, est.omega_b).tolist()
+            ud = self.decoupler.voltages(theta, theta_dot, est.omega_b.tolist())
             for i in active:
                 u[i] += ud[i]
         if self.friction is not None:
-            joint_rate = est.theta_dot.tolist()
             fric = self.friction
             for i in active:
-                u[i] += fric[i].step(joint_rate[i])
+                u[i] += fric[i].step(theta_dot[i])
         lim = self.voltage_limits_V
         for i in active:
             u[i] = min(lim[i], max(-lim[i], u[i]))
         return np.array(u)
 
 
-def gimbal_dynamics_from_profile(data: dict) -> GimbalDynamics:
+_new = tuple.__new__
+
+
+def gimbal_dynamics_from_profile(data: dict, jit: bool = False) -> GimbalDynamics:
     """The nominal rigid-body model from the controller model's `inertia_kg_m2`."""
     inertia = controller_model(data)["inertia_kg_m2"]
-    return GimbalDynamics(roll=inertia["roll"], pitch=inertia["pitch"], azimuth=inertia["azimuth"])
+    return GimbalDynamics(roll=inertia["roll"], pitch=inertia["pitch"], azimuth=inertia["azimuth"],
+                          jit=jit)
 
 
 def build_control_law(data: dict, controller_name: str, decoupling: bool,
@@ -118,6 +122,7 @@ def build_control_law(data: dict, controller_name: str, decoupling: bool,
                     for axis, motor in zip(AXES, motors)]
     decoupler = None
     if decoupling:
-        decoupler = CrossFeedbackDecoupler(gimbal_dynamics_from_profile(data), motors, dt_s,
+        nominal_dynamics = gimbal_dynamics_from_profile(data, jit=jit_enabled())  # compiled: #10
+        decoupler = CrossFeedbackDecoupler(nominal_dynamics, motors, dt_s,
                                            dec_cfg["derivative_filter_hz"], dec_cfg["back_emf"])
     return ControlLaw(controllers, limits, friction, decoupler, controlled, measure)

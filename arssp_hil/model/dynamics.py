@@ -22,9 +22,12 @@ from arssp_hil.model.kinematics import (_ZERO3, _as3, _chain, _cross, _rot_x, _r
 
 
 class GimbalDynamics:
-    """Inverse/forward dynamics of the roll–pitch–azimuth gimbal; inertias in kg·m²."""
+    """Inverse/forward dynamics of the roll–pitch–azimuth gimbal; inertias in kg·m².
 
-    def __init__(self, roll, pitch, azimuth):
+    `jit=True`: `bias_and_mass_rows` runs compiled (plant_kernel.bias_and_mass_rows, the same
+    arithmetic, tested equal); everything else, and the default, is this module's Python."""
+
+    def __init__(self, roll, pitch, azimuth, jit: bool = False):
         self.j_r = tuple(float(v) for v in roll)
         self.j_p = tuple(float(v) for v in pitch)
         self.j_y = tuple(float(v) for v in azimuth)
@@ -32,6 +35,14 @@ class GimbalDynamics:
             if len(j) != 3 or min(j) <= 0.0:
                 raise UsageError(f"GimbalDynamics {name} inertia: expected three positive "
                                  f"moments (Jx, Jy, Jz) in kg·m², got {j}")
+        self._compiled = None
+        if jit:
+            from arssp_hil.model.plant import load_kernel   # numba only when asked for
+
+            load_kernel()
+            from arssp_hil.model.plant_kernel import bias_and_mass_rows
+
+            self._compiled = bias_and_mass_rows
 
     def __repr__(self):
         return f"GimbalDynamics(roll={self.j_r}, pitch={self.j_p}, azimuth={self.j_y})"
@@ -75,6 +86,9 @@ class GimbalDynamics:
         """(h, M rows) as float tuples from float 3-tuples, one trig evaluation: what the decoupler
         needs each period, without numpy's per-call overhead (the same numbers as `bias` and
         `mass_matrix`)."""
+        if self._compiled is not None:
+            return self._compiled(self.j_r, self.j_p, self.j_y, *theta, *theta_dot, *omega_b,
+                                  *omega_b_dot)
         trig = _trig(theta)
         return self._torques(trig, theta_dot, _ZERO3, omega_b, omega_b_dot), self._mass_rows(trig)
 

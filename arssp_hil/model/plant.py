@@ -53,6 +53,7 @@ from arssp_hil.model.motor import MotorParams, axis_torque_Nm, current_rate_A_s,
 
 _RK4_ELECTRICAL_LIMIT = 2.5   # max R h / L, inside RK4's real-axis stability bound 2.785
 _kernel_step = None           # plant_kernel.step once loaded and compiled in this process
+_kernel_gyro = None           # plant_kernel.gyro_rates, loaded with it
 
 
 def jit_enabled():
@@ -70,18 +71,17 @@ def ensure_compiled(progress_callback=None):
     if not jit_enabled():
         return None
     start = time.perf_counter()
-    _load_kernel(progress_callback)
+    load_kernel(progress_callback)
     return time.perf_counter() - start
 
 
-def _load_kernel(progress_callback=None):
-    """plant_kernel.step, compiled (or loaded) and run once on dummy arrays of the Plant's types."""
-    global _kernel_step
+def load_kernel(progress_callback=None):
+    """plant_kernel.step, compiled (or loaded) and run once on dummy arrays of the Plant's types;
+    the kernel's other functions with it."""
+    global _kernel_step, _kernel_gyro
     if _kernel_step is not None:
         return _kernel_step
     from numba.core import event
-
-    from arssp_hil.model import plant_kernel
 
     compiling = []
 
@@ -96,10 +96,12 @@ def _load_kernel(progress_callback=None):
 
     start = time.perf_counter()
     with event.install_listener("numba:compile", _Announce()):
+        from arssp_hil.model import plant_kernel   # compiles its eagerly typed functions (or loads them)
+
         plant_kernel.warm_up()
     if compiling and progress_callback is not None:
         progress_callback(f"plant kernel compiled in {time.perf_counter() - start:.1f} s")
-    _kernel_step = plant_kernel.step
+    _kernel_step, _kernel_gyro = plant_kernel.step, plant_kernel.gyro_rates
     return _kernel_step
 
 
@@ -199,7 +201,7 @@ class Plant:
         self._sign = [0.0, 0.0, 0.0]     # sign of the sliding friction in the last substep
         self._cam0 = self._camera_from_inertial()
         self._boresight, self._boresight_step = (0.0, 0.0), -1
-        self._kernel = _load_kernel() if (jit_enabled() if jit is None else jit) else None
+        self._kernel = load_kernel() if (jit_enabled() if jit is None else jit) else None
         if self._kernel is not None:
             from arssp_hil.model.plant_kernel import pack_params, stage_times
 
@@ -237,7 +239,10 @@ class Plant:
 
     def gyro_rates(self):
         """The three gyros [ω_r[1], ω_p[0], ω_y[2]] (rad/s), exact."""
-        return gyro_rates(self.theta, self.theta_dot, self.base_state().omega_b)
+        omega_b = self.base_state().omega_b
+        if self._kernel is None:
+            return gyro_rates(self.theta, self.theta_dot, omega_b)
+        return np.array(_kernel_gyro(*self.theta.tolist(), *self.theta_dot.tolist(), *_as3(omega_b)))
 
     def encoder_angles(self):
         """The three encoder angles θ (rad), exact."""

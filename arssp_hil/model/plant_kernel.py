@@ -15,7 +15,7 @@ Parameters travel as one float64 vector (`pack_params`): inertias, then per axis
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 _MOTOR = 9          # P[_MOTOR + 6 j :]: k_t, k_e, n, R_ohm, L_H, b_m of axis j
 _FRICTION = 27      # P[_FRICTION + 5 j :]: F_c, F_m, v_s, k_v, alpha of axis j
@@ -358,6 +358,32 @@ def step(P, n, t_start, t_end, h_sub, base, p_on, presc, u, theta, theta_dot, cu
         else:
             out[6 + j] = (uu[j] - P[m + 1] * P[m + 2] * v[j]) / P[m + 3]
     return out
+
+
+# -- the model's per-period evaluations outside the step (the decoupler's nominal model, the gyros):
+# scalars in, so each has one signature, compiled when this module is imported (or loaded from the
+# cache), and a Python int converts instead of compiling again
+_V3 = types.UniTuple(types.float64, 3)
+_F = types.float64
+
+
+@njit((_V3, _V3, _V3) + (_F,) * 12, cache=True)
+def bias_and_mass_rows(jr, jp, jy, q0, q1, q2, v0, v1, v2, w0, w1, w2, d0, d1, d2):
+    """dynamics.GimbalDynamics.bias_and_mass_rows: (h, M rows) for θ, θ', ω_b, ω_b'."""
+    trig = (math.cos(q0), math.sin(q0), math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2))
+    return (_torques(jr, jp, jy, trig, (v0, v1, v2), _ZERO3, (w0, w1, w2), (d0, d1, d2)),
+            _mass_rows(jr, jp, jy, trig))
+
+
+@njit((_F,) * 9, cache=True)
+def gyro_rates(q0, q1, q2, v0, v1, v2, w0, w1, w2):
+    """kinematics.gyro_rates: the gyros (ω_r[1], ω_p[0], ω_y[2]) for θ, θ', ω_b."""
+    a = _rot_y(math.cos(q0), math.sin(q0), (w0, w1, w2))
+    w_r = (a[0], a[1] + v0, a[2])
+    b = _rot_x(math.cos(q1), math.sin(q1), w_r)
+    w_p = (b[0] + v1, b[1], b[2])
+    c = _rot_z(math.cos(q2), math.sin(q2), w_p)
+    return (w_r[1], w_p[0], c[2] + v2)
 
 
 def warm_up():
