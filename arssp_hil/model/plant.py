@@ -274,7 +274,7 @@ class Plant:
             b = bm.sample(t_start)
             self._still, self._still_row = bm, np.array([[*_as3(b.omega_b), *_as3(b.omega_b_dot)]])
             base = self._still_row
-        elif getattr(bm, "held_within_step", False):   # the same at every stage time of this step
+        elif getattr(bm, "constant_within_step", False):   # the same at every stage time of this step
             b = bm.sample(t_start)
             base = np.array([[*_as3(b.omega_b), *_as3(b.omega_b_dot)]])
         else:

@@ -2,7 +2,8 @@
 
 The plant stands on the turntable twin (its base motion is the table top's), the autocollimator twin
 looks at the plant's boresight, and every plant step advances both twins by one control period
-(`SteppedPlant`), so all of them keep the bench's virtual time. With `can=True` the `CanRig` (three
+(`SteppedPlant`: the turntable before the plant's step, the autocollimator after it), so all of them
+keep the bench's virtual time. With `can=True` the `CanRig` (three
 virtual amplifiers, three sensor boards) drives the plant, one step per actuators SYNC.
 
 Used by the in-process backends (`runtime/backend.py`: the bare model and the virtual bench) and by
@@ -24,29 +25,48 @@ from .serial_turntable import TurntableTwin
 
 
 class TwinBase:
-    """The turntable twin's table-top motion as a plant base motion (`sample(t) -> BaseState`): the
-    twin moves between plant steps, so its state is held over each step (`held_within_step`)."""
+    """The turntable twin's table-top motion as a plant base motion (`sample(t) -> BaseState`).
 
-    held_within_step = True
+    The twin advances over a period before the plant steps through it (`SteppedPlant`), so the plant
+    samples the table top's continuous motion at its stage times: plant time t in the plant's step
+    [k·dt, (k+1)·dt] (the plant's own expressions, k the twin's advances since this base was made,
+    less one) is that fraction of the twin's last advance. `constant_within_step`: the table did
+    not move over it, so one sample serves every stage time.
+    """
 
-    def __init__(self, twin: TurntableTwin):
+    def __init__(self, twin: TurntableTwin, dt_s: float):
         self.twin = twin
+        self._dt_s = dt_s
+        self._origin = twin.advances
+
+    @property
+    def constant_within_step(self) -> bool:
+        return self.twin.advances == self._origin or not self.twin.moved()
 
     def sample(self, t_s):
-        return self.twin.base_state()
+        steps = self.twin.advances - self._origin
+        t_end = steps * self._dt_s
+        if steps == 0 or t_s >= t_end or not self.twin.moved():
+            return self.twin.base_state()
+        t_start = (steps - 1) * self._dt_s
+        return self.twin.base_state_within(max(0.0, (t_s - t_start) / (t_end - t_start)))
 
 
 class SteppedPlant:
-    """A plant whose every step also advances the serial twins by one control period."""
+    """A plant whose every step also advances the serial twins by one control period: the turntable
+    first (the plant stands on it: its motion over the period is known before the plant integrates
+    through it), then the plant, then the rest (the autocollimator looks at the plant's end state)."""
 
-    def __init__(self, plant, twins, dt_s):
+    def __init__(self, plant, turntable, others, dt_s):
         self._plant = plant
-        self._twins = twins
+        self._turntable = turntable
+        self._others = others
         self._dt_s = dt_s
 
     def step(self, u_V):
+        self._turntable.advance(self._dt_s)
         self._plant.step(u_V)
-        for twin in self._twins:
+        for twin in self._others:
             twin.advance(self._dt_s)
 
     def __getattr__(self, name):
@@ -87,10 +107,11 @@ class VirtualBench:
             raise
 
     def _plant(self) -> Plant:
-        return Plant(PlantParams.from_profile(self.data), TwinBase(self.turntable), prescribed=self._prescribed)
+        params = PlantParams.from_profile(self.data)
+        return Plant(params, TwinBase(self.turntable, params.dt_s), prescribed=self._prescribed)
 
     def _stepped(self) -> SteppedPlant:
-        return SteppedPlant(self.plant, [self.turntable, self.autocollimator], self.data["sample_time_s"])
+        return SteppedPlant(self.plant, self.turntable, [self.autocollimator], self.data["sample_time_s"])
 
     def restart(self) -> SteppedPlant:
         """A new plant at rest (the rig calls this on NMT reset communication); the one to step."""

@@ -1,7 +1,10 @@
 """Virtual two-axis turntable on a pty, speaking drivers/turntable_commands.yaml (SPEC §4).
 
 The service thread answers every command line at once; motion happens only in `advance(dt_s)`,
-called by the rig once per control cycle, so the table moves in the bench's virtual time. Position
+called by the rig once per control cycle (before the plant's step over the same period), so the table
+moves in the bench's virtual time; `base_state_within(fraction)` gives the table top at any moment
+of that period (the motion is continuous: the rate linear within each substep, the angle its
+integral). Position
 and rate reads report the encoder; `base_state()` gives the true motion of the table top (encoder plus
 the rotation-accuracy error) as the plant's base motion: outer axis = roll, inner axis = pitch, base
 angles [roll, pitch, 0] in the gimbal's Y–X–Z sequence. Motion state is shared under one lock.
@@ -73,6 +76,7 @@ class TurntableTwin:
         self._lock = threading.Lock()
         self._base_state = None   # the table top's BaseState, until the next advance or command
         self.t_s = 0.0
+        self.advances = 0         # advance() calls so far
         self.interlock_open = self.table.power_up_interlock == self.table.interlock_words["open"]
         self.lines_answered = 0
         self.errors_sent = 0
@@ -98,6 +102,7 @@ class TurntableTwin:
             for axis in self._axes.values():
                 axis.advance(self.t_s, dt_s)
             self.t_s += dt_s
+            self.advances += 1
             self._base_state = None
             if self.dither_rad:
                 self._next_dither()
@@ -114,6 +119,19 @@ class TurntableTwin:
             if self._base_state is None:
                 self._base_state = euler_base_state(*self._motion())
             return self._base_state
+
+    def moved(self) -> bool:
+        """Whether the table moved at any moment of the last advance (else its state held throughout)."""
+        with self._lock:
+            return any(axis.moved() for axis in self._axes.values())
+
+    def base_state_within(self, fraction: float):
+        """The table top's `BaseState` at `fraction` (0…1) of the last advance (each axis's rate
+        linear within its substeps, the angle its integral); 1 is `base_state()`."""
+        if fraction >= 1.0:
+            return self.base_state()
+        with self._lock:
+            return euler_base_state(*self._motion(fraction))
 
     def open_interlock(self) -> None:
         """The safety interlock opens (a door, an e-stop): every axis brakes to OFF (fault injection)."""
@@ -157,8 +175,8 @@ class TurntableTwin:
     def _reported_rad(self, number: int) -> float:
         return self._axes[number].angle_rad + self._dither[number]
 
-    def _motion(self):
-        roll, pitch = (self._axes[self.table.axis_numbers[name]].true_motion() for name in ("roll", "pitch"))
+    def _motion(self, fraction: float = 1.0):
+        roll, pitch = (self._axes[self.table.axis_numbers[name]].true_motion(fraction) for name in ("roll", "pitch"))
         return (np.array([roll[0], pitch[0], 0.0]), np.array([roll[1], pitch[1], 0.0]),
                 np.array([roll[2], pitch[2], 0.0]))
 
