@@ -112,13 +112,36 @@ def test_state_estimator_recovers_rates_and_base_rate_and_integrates_the_gyros()
     assert out.theta_dot == pytest.approx(rate, rel=1e-3)
     assert out.omega_b == pytest.approx(omega_b + 1e-3, abs=2e-4)    # the bias passes through
     # small angles: each frame turned by its joint plus the base about its axis (Y, X, Z), and drifted
-    # by the bias; 3000 periods by the trapezoid rule, the first from the gyros at rest before it
-    assert out.inertial_angle_rad == pytest.approx((rate + omega_b[[1, 0, 2]] + bias) * 2999.5 * dt, abs=1e-9)
+    # by the bias; 3000 periods by the trapezoid rule, the first from the gyros at rest before it; the
+    # origin extrapolated as for a bench starting at rest, (4 θ₁ − θ₂) / 3 = −rate · dt / 3 (this
+    # synthetic joint turns at its full rate from the first reading on)
+    expected = (rate + omega_b[[1, 0, 2]] + bias) * 2999.5 * dt - rate * dt / 3.0
+    assert out.inertial_angle_rad == pytest.approx(expected, abs=1e-9)
     est.reset()
     first = est.step(np.ones(3), np.full(3, 0.5))
     assert np.array_equal(first.theta_dot, np.zeros(3))
     # the first period counts: the bench started at rest at these encoder angles one period ago
     assert first.inertial_angle_rad == pytest.approx(np.ones(3) + 0.5 * 0.5 * dt, abs=1e-15)
+
+
+def test_a_joint_moving_from_the_first_period_is_not_counted_twice():
+    """The bench starts at rest and the first reading comes one period later: a joint accelerating
+    from rest at once (the base turning under a frame) has moved by then. The inertial angle's origin
+    is the joints' angle at t = 0 extrapolated from the first two readings, so from the second period
+    on the estimate is the frame's inertial angle (here a still base: the joint's angle), not that
+    plus the first period's motion once more (the encoders', then the gyro's)."""
+    dt, alpha = 1e-3, 2.0
+    est = StateEstimator(dt)
+    for k in range(1, 50):
+        t = k * dt
+        theta = np.array([0.0, 0.5 * alpha * t * t, 0.0])
+        out = est.step(theta, gyro_rates(theta, np.array([0.0, alpha * t, 0.0]), np.zeros(3)))
+        if k >= 2:
+            assert out.inertial_angle_rad == pytest.approx(theta, abs=1e-15), k
+    # nothing moving in the first period: the first reading is the origin, as before
+    est.reset()
+    est.step(np.full(3, 0.1), np.zeros(3))
+    assert np.array_equal(est.step(np.full(3, 0.1), np.zeros(3)).inertial_angle_rad, np.full(3, 0.1))
 
 
 def test_the_inertial_integral_follows_a_moving_frame_between_samples():

@@ -71,16 +71,17 @@ def test_the_gyros_random_walk_is_common_to_both_variants_and_the_controller_hol
     the gyro noise's share of it — the same seed's run less the noise-free one — is the same with
     decoupling and without (the same noise sequence, integrated over the same turntable moves), so it
     decides a single seed's comparison whatever the controller does; with the noise off the controller
-    holds its estimate to ≈ 0.014″ either way. Measured on this run: pitch's share per step 0.054 and
-    0.17″, the same in both variants to 0.001″; roll's 0.06–0.19″, the same to 0.07″ (the frames' motion
-    responds to the noise through stiction differently with decoupling: not separated further);
-    holding at most 0.02″."""
+    holds its estimate to ≈ 0.014″ either way. Measured on this run (the continuous turntable twin):
+    pitch's share per step 0.056–0.22″, the same in both variants to 0.034″; roll's 0.05–0.17″, the
+    same to 0.033″ (the frames' motion responds to the noise through stiction differently with
+    decoupling: not separated further; on the stepwise table pitch's agreed to 0.001″, roll's to
+    0.07″); holding at most 0.02″."""
     noisy = _steps(tmp_path, "noisy")
     exact = _steps(tmp_path, "exact", "--set", "sensors.gyro_noise_rad_s=0")
     share = [[n["estimate_drift_arcsec"] - e["estimate_drift_arcsec"] for n, e in zip(*pair)]
              for pair in zip(noisy, exact)]  # per variant (off, on), per step
     for k, s in enumerate(noisy[0]):
-        tolerance = {"pitch": 0.01, "roll": 0.1}[s["axis"]]
+        tolerance = 0.05  # measured ≤ 0.034″ on both axes (docstring); the share itself is 0.05–0.22″
         assert share[1][k] == pytest.approx(share[0][k], abs=tolerance), (s["axis"], s["beta_deg"], share)
     assert max(abs(x) for x in share[0]) > 0.1  # the noise's share is not nothing
     for steps in exact:

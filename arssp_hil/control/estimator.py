@@ -6,13 +6,16 @@
 - the gyro bias b, estimated while the base is still (below); every use of the gyros is g − b.
 - ω_b: the base rate recovered from the gyros, K⁻¹(g − b − L θ') (`kinematics.base_rate_from_gyros`).
 - inertial angles of the three frames about their own axes, for pointing: the gyro rates integrated
-  by the trapezoid rule, every period including the first, from the encoder angles of the first
-  period taken as those one period before it and the gyros at rest then (the bench starts at rest,
-  the base taken as level): a base that starts turning in the first period counts from t = 0, as
-  the boresight does. Trapezoid, not the rectangle rule: between two moments at rest they agree
-  for a stepwise base (the turntable twin's), but the rectangle rule is off by dt/2 · Δω for a
-  gimbal frame still settling when the base comes to rest — 0.1–0.2″ per pointing step,
-  uncorrected, and different with and without decoupling (measured, docs/control.md).
+  by the trapezoid rule, every period including the first, from the gyros at rest before it and
+  the encoder angles at t = 0 (the base taken as level): a base that starts turning in the first
+  period counts from t = 0, as the boresight does. The encoders at t = 0 are not read; the bench
+  starts at rest, so near t = 0 each joint moves as θ₀ + ½ α t², and the first two readings give
+  θ₀ = (4 θ₁ − θ₂) / 3 (θ₁ when nothing moved; exact for a constant acceleration from rest): the
+  origin is taken as θ₁ in the first period and corrected by (θ₁ − θ₂) / 3 in the second. Taking
+  θ₁ itself counted the first period's joint motion twice, once in the encoders and once in the
+  gyros (0.2″ on pitch when the first move starts at once, docs/control.md). Trapezoid, not the
+  rectangle rule: the rectangle rule is off by dt/2 · Δω for a gimbal frame still settling when
+  the base comes to rest — 0.1–0.2″ per pointing step (measured, docs/control.md).
 
 Still-base correction (`base_still`): whoever knows when the base stood still — the session, at
 each instrument poll, from the turntable's moving flags and reported angles (`runtime/still_base.py`:
@@ -60,6 +63,7 @@ class StateEstimator:
         self._prev_theta = None
         self._rate = [0.0, 0.0, 0.0]
         self._inertial = None
+        self._second = False            # the next period is the second: the origin's correction
         self._prev_g = [0.0, 0.0, 0.0]  # the gyros before the first period: at rest
         self.bias_rad_s = np.zeros(3)
         self._ended = None  # (∫ (g − b) dt, Σ L(θ) Δθ, periods) of the interval `end_interval` ended
@@ -80,6 +84,9 @@ class StateEstimator:
         self._prev_g = g
         if self._prev_theta is not None:
             delta = [now - before for now, before in zip(theta, self._prev_theta)]
+            if self._second:  # the origin θ₀ = (4 θ₁ − θ₂) / 3, not θ₁ (module doc)
+                self._inertial = [x - d / 3.0 for x, d in zip(self._inertial, delta)]
+                self._second = False
             a, dt = self._a, self.dt_s
             self._rate = [r + a * (d / dt - r) for r, d in zip(self._rate, delta)]
             # L(θ) Δθ (kinematics.gyro_matrices): the frames' inertial turn were the base still
@@ -88,8 +95,8 @@ class StateEstimator:
             self._gyro_sum = [x + y for x, y in zip(self._gyro_sum, turn)]
             self._periods += 1
         self._prev_theta = theta
-        if self._inertial is None:  # the bench starts at rest: the encoders one period ago
-            self._inertial = theta
+        if self._inertial is None:  # the bench starts at rest: θ₁ for now, corrected next period
+            self._inertial, self._second = theta, True
         self._inertial = [x + y for x, y in zip(self._inertial, turn)]
         return StateEstimate(np.array(theta), np.array(self._rate), base_rate_from_gyros(theta, self._rate, g),
                              np.array(self._inertial), np.array(g))
