@@ -70,7 +70,7 @@ def test_isolation_on_the_bare_model(bare_run):
     assert "Isolation — smc-cmac, decoupling on" in (out / "report.md").read_text()
 
 
-def test_isolation_compare_in_process_and_the_record_round_trips(tmp_path, bare_run):
+def test_isolation_compare_in_process_and_the_record_round_trips(tmp_path):
     out, record = run(tmp_path, "cmp", "isolation", "--decoupling", "compare", *SHORT,
                       "--set", "protocols.isolation.axes=[roll]")
     assert record["backend"] == "virtual" and record["exit_code"] == 0
@@ -85,8 +85,16 @@ def test_isolation_compare_in_process_and_the_record_round_trips(tmp_path, bare_
     assert from_json(to_json(typed)) == typed
     assert (out / "plots" / "isolation_roll.png").is_file() and not (out / "plots" / "isolation_pitch.png").exists()
     assert any(n.startswith("roll_isolation_2hz_db: decoupling off") for n in record["notes"])
-    for full, bare in zip(on["isolation"], _points(bare_run[1]["variants"][0], "roll"), strict=True):
-        assert full["isolation_db"] == pytest.approx(bare["isolation_db"], abs=1.0)  # the bare model is the same bench
+    # the bare model is the same bench: the same run on it measures the same (within 1e-6, as
+    # tests/test_bare_vs_stack.py states; measured identical). Not against the module's bare run of
+    # both axes: there roll's sines follow pitch's, and at -58…-82 dB the residual (0.06–0.9″) is at
+    # the gyro noise's level, so the later noise stream moves it by ±4 dB (measured 0.5 Hz: −77.8 dB
+    # after pitch, −82.0 dB alone, on the continuous turntable twin)
+    _, bare = run(tmp_path, "bare-roll", "isolation", "--bare", "--decoupling", "on", *SHORT,
+                  "--set", "protocols.isolation.axes=[roll]")
+    for full, alone in zip(on["isolation"], bare["variants"][0]["isolation"], strict=True):
+        assert full["isolation_db"] == pytest.approx(alone["isolation_db"], rel=1e-6)
+        assert full["residual_amplitude_rad"] == pytest.approx(alone["residual_amplitude_rad"], rel=1e-6)
 
 
 def test_band_limits_fail_the_run(tmp_path):

@@ -75,9 +75,15 @@ def test_pointing_accuracy_compare_through_the_stack(tmp_path):
         assert np.max(np.abs(c["base_pitch_rad"])) > np.radians(2.9)
     off, on = ({m["name"]: m["value"] for m in v["measurements"]} for v in record["variants"])
     print({name: (off[name], on[name]) for name in off})
-    # while the base turns, decoupling cancels the drag and base-rate coupling: lower dynamic residual
-    for axis in ("pitch", "roll"):
-        assert on[f"{axis}_pointing_dynamic_rms_arcsec"] < off[f"{axis}_pointing_dynamic_rms_arcsec"]
+    # while the base turns at 20°/s the platform holds the boresight to a few arcseconds (measured
+    # 1.4–2.6″ RMS, peaks 3.8–10.9″, both variants) — the turntable twin moves continuously, so the
+    # estimate tracks the truth through a move; on the old stepwise twin it swung ±36″ (rate · dt/2)
+    # with every move (6–10″ RMS). No "decoupling lowers it": on the continuous table it raises it
+    # (1.7 → 2.6″ pitch, 1.4 → 2.6″ roll here; docs/control.md), the old on < off was the swing's.
+    for variant in (off, on):
+        for axis in ("pitch", "roll"):
+            assert variant[f"{axis}_pointing_dynamic_rms_arcsec"] < 4.0
+            assert variant[f"{axis}_pointing_dynamic_peak_arcsec"] < 15.0
     assert (out / "report.html").is_file() and (out / "junit.xml").is_file()
 
 

@@ -38,17 +38,22 @@ class TwinBase:
         self.twin = twin
         self._dt_s = dt_s
         self._origin = twin.advances
+        self._step = (0, 0.0, 0.0, False)   # the step the twin's last advance covers: k + 1, start, end, moved
+
+    def _last_step(self):
+        steps = self.twin.advances - self._origin
+        if steps != self._step[0]:
+            self._step = (steps, (steps - 1) * self._dt_s, steps * self._dt_s, steps > 0 and self.twin.moved())
+        return self._step
 
     @property
     def constant_within_step(self) -> bool:
-        return self.twin.advances == self._origin or not self.twin.moved()
+        return not self._last_step()[3]
 
     def sample(self, t_s):
-        steps = self.twin.advances - self._origin
-        t_end = steps * self._dt_s
-        if steps == 0 or t_s >= t_end or not self.twin.moved():
+        _, t_start, t_end, moved = self._last_step()
+        if not moved or t_s >= t_end:
             return self.twin.base_state()
-        t_start = (steps - 1) * self._dt_s
         return self.twin.base_state_within(max(0.0, (t_s - t_start) / (t_end - t_start)))
 
 

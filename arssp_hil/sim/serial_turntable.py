@@ -131,7 +131,8 @@ class TurntableTwin:
         if fraction >= 1.0:
             return self.base_state()
         with self._lock:
-            return euler_base_state(*self._motion(fraction))
+            roll, pitch = (self._axes[self.table.axis_numbers[name]].true_motion(fraction) for name in ("roll", "pitch"))
+        return euler_base_state((roll[0], pitch[0], 0.0), (roll[1], pitch[1], 0.0), (roll[2], pitch[2], 0.0))
 
     def open_interlock(self) -> None:
         """The safety interlock opens (a door, an e-stop): every axis brakes to OFF (fault injection)."""
@@ -175,8 +176,8 @@ class TurntableTwin:
     def _reported_rad(self, number: int) -> float:
         return self._axes[number].angle_rad + self._dither[number]
 
-    def _motion(self, fraction: float = 1.0):
-        roll, pitch = (self._axes[self.table.axis_numbers[name]].true_motion(fraction) for name in ("roll", "pitch"))
+    def _motion(self):
+        roll, pitch = (self._axes[self.table.axis_numbers[name]].true_motion() for name in ("roll", "pitch"))
         return (np.array([roll[0], pitch[0], 0.0]), np.array([roll[1], pitch[1], 0.0]),
                 np.array([roll[2], pitch[2], 0.0]))
 
