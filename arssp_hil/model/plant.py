@@ -30,8 +30,9 @@ base frame at zero base angles), about inertial X and Y.
 Compiled kernel: by default `step` runs `plant_kernel.step`, a numba translation of the Python
 step below, bit-identical to it; the Python code stays the reference. `ARSSP_HIL_JIT=0` (or
 `Plant(..., jit=False)`) runs the Python step and never imports numba. The base motion and the
-prescribed callables stay Python: they are evaluated at the step's stage times (a `Still` base
-once) and handed to the kernel as arrays, so `prescribed` may change between steps as before.
+prescribed callables stay Python: they are evaluated at the step's stage times (a `Still` base,
+or one that says it is `constant_within_step` this step, once) and handed to the kernel as arrays,
+so `prescribed` may change between steps as before.
 The first use in a process loads the kernel from numba's disk cache, or compiles it (seconds;
 `ensure_compiled` reports that).
 """
