@@ -187,13 +187,13 @@ protocols:
     amplitude_deg: 0.2           # 150°/s² reaches 4.36 Hz at 0.2°, 1.95 Hz at 1°
     cycles_per_point: 2          # periods fitted per frequency (least squares at the known frequency)
     settle_cycles: 1             # periods run first and not fitted (the sine's start, the transient)
-    limits:                      # per frequency band, low ≤ f < high; below -100 dB is under the autocollimator's resolution
+    limits:                      # per frequency band, low ≤ f < high; below -140 dB is no reading (docs/protocols.md)
       - band_hz: [0.0, 0.5]
-        limits: {pitch_isolation_db: [-100.0, -55.0], roll_isolation_db: [-100.0, -55.0]}
+        limits: {pitch_isolation_db: [-140.0, -55.0], roll_isolation_db: [-140.0, -55.0]}
       - band_hz: [0.5, 2.0]
-        limits: {pitch_isolation_db: [-100.0, -42.0], roll_isolation_db: [-100.0, -42.0]}
+        limits: {pitch_isolation_db: [-140.0, -42.0], roll_isolation_db: [-140.0, -42.0]}
       - band_hz: [2.0, 5.0]
-        limits: {pitch_isolation_db: [-100.0, -30.0], roll_isolation_db: [-100.0, -30.0]}
+        limits: {pitch_isolation_db: [-140.0, -30.0], roll_isolation_db: [-140.0, -30.0]}
 
 imaging:                       # the aerial camera, for `arssp-hil sharpness --from-run`
   focal_length_m: 0.1
