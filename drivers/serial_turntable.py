@@ -11,14 +11,16 @@ device server gone) is a `DeviceError`. Demands are checked against the table's 
 are sent (`DemandOutOfRange`, naming the limit). SI at this API, degrees on the wire. Axes are named
 `roll` (outer, wire axis 1) and `pitch` (inner, wire axis 2). Every error names the port.
 
-Split phase, for the control loop's per-cycle poll (docs/control.md "The turntable poll"): `send_query`
-writes one query (interlock, an axis's angle or status) and returns at once; `take_query` takes its
-reply when it is there — without waiting (None while it has not come) or, with `wait=True`, blocking
-like a command. The same timeout, resends and errors as a command: a reply that has not come within
+Split phase, for the control loop (docs/control.md "The turntable poll"; `runtime/turntable_queue.py`
+is its one user in a run): `send_query` writes one query (interlock, an axis's angle or status),
+`send_setting` one line of a setting (`setting_lines`: the lines a setting writes, its demands
+checked as the blocking method checks them), and each returns at once; `take_reply` takes the reply
+when it is there — without waiting (None while it has not come) or, with `wait=True`, blocking like a
+command. The same timeout, resends and errors as a command: a reply that has not come within
 `timeout_s` of its send is resent, and after the last try is a `DeviceTimeout`; the last unusable one
-a `ProtocolViolation`. One query is in flight at a time. A blocking command sent while one is in
-flight first waits for that reply and keeps it (or its error) for `take_query`, so no reply is read by
-the wrong caller.
+a `ProtocolViolation`, an error reply `CommandRefused`. One line is in flight at a time. A blocking
+command sent while one is in flight first waits for that reply and keeps it (or its error) for
+`take_reply`, so no reply is read by the wrong caller.
 """
 
 import logging
@@ -62,13 +64,16 @@ class _Exchange:
         self.received = b""
         self.deadline = 0.0  # time.monotonic() by which this try's reply is due (split phase)
         self.convert = None  # the query's reply values -> its SI value (split phase)
-        self.outcome = None  # (value, error) once a blocking command finished it for `take_query`
+        self.outcome = None  # (value, error) once a blocking command finished it for `take_reply`
 
 
 class TurntableDriver:
     # what `send_query` asks: the command it sends, and the method that turns the reply into its value
     QUERIES = {"interlock": ("read_interlock", "_interlock_word"), "position": ("read_position", "_angle"),
                "status": ("read_status", "_status_bits")}
+    # the settings `setting_lines` gives split phase (for `runtime/turntable_queue.py`): blocking, the
+    # method of the same name
+    SETTINGS = ("set_mode", "move_to", "set_rate", "set_sine", "interlock", "stop")
 
     def __init__(self, port: str, baudrate: int = 115200, timeout_s: float = 0.5, retries: int = 2,
                  framing: str | tuple | None = None, table: TurntableTable | None = None):
@@ -83,7 +88,7 @@ class TurntableDriver:
         self._serial = open_port("turntable", port, baudrate, timeout_s, self.framing)
         self._terminator = self.table.terminator.encode(self.table.encoding)
         self._lock = threading.Lock()
-        self._in_flight = None  # the split-phase query whose reply `take_query` has not taken
+        self._in_flight = None  # the split-phase line whose reply `take_reply` has not taken
         self.counters = {"commands": 0, "resends": 0, "timeouts": 0, "garbage_replies": 0, "bad_replies": 0,
                          "refused": 0}
         lim = self.table.limits
@@ -104,37 +109,22 @@ class TurntableDriver:
         return {**self._transact("identify"), "port": self.port}
 
     def set_mode(self, axis: str, mode: str) -> None:
-        mode = mode.upper()
-        if mode not in self.table.modes:
-            raise UsageError(f"turntable: mode {mode!r} is not one of {', '.join(self.table.modes)}")
-        self._transact("set_mode", axis=self._axis(axis), mode=mode)
+        self._write(self._set_mode_lines(axis, mode))
 
     def mode(self, axis: str) -> str:
         return self._transact("get_mode", axis=self._axis(axis))["mode"]
 
     def move_to(self, axis: str, angle_rad: float, rate_rad_s: float | None = None) -> None:
         """Position demand (POS mode); with `rate_rad_s`, set the slew rate first."""
-        number = self._axis(axis)
-        self._check(f"{axis} position demand", abs(angle_rad), self.angle_limit_rad, rad_to_deg, "°")
-        if rate_rad_s is not None:
-            self._check_rate(f"{axis} slew rate", rate_rad_s)
-            self._transact("slew_rate", axis=number, rate_deg_s=rad_to_deg(rate_rad_s))
-        self._transact("position", axis=number, angle_deg=rad_to_deg(angle_rad))
+        self._write(self._move_to_lines(axis, angle_rad, rate_rad_s))
 
     def set_rate(self, axis: str, rate_rad_s: float) -> None:
         """Rate demand (RATE mode)."""
-        self._check_rate(f"{axis} rate demand", rate_rad_s)
-        self._transact("rate", axis=self._axis(axis), rate_deg_s=rad_to_deg(rate_rad_s))
+        self._write(self._set_rate_lines(axis, rate_rad_s))
 
     def set_sine(self, axis: str, amplitude_rad: float, frequency_hz: float) -> None:
         """Sine about the axis's present angle (SINE mode)."""
-        omega = 2.0 * math.pi * frequency_hz
-        self._check(f"{axis} sine amplitude", abs(amplitude_rad), self.angle_limit_rad, rad_to_deg, "°")
-        self._check(f"{axis} sine peak rate", abs(amplitude_rad) * omega, self.max_rate_rad_s, rad_to_deg, "°/s")
-        self._check(f"{axis} sine peak acceleration", abs(amplitude_rad) * omega**2, self.accel_limit_rad_s2,
-                    rad_to_deg, "°/s²")
-        self._transact("sine", axis=self._axis(axis), amplitude_deg=rad_to_deg(amplitude_rad),
-                       frequency_hz=frequency_hz)
+        self._write(self._set_sine_lines(axis, amplitude_rad, frequency_hz))
 
     def read_position(self, axis: str) -> float:
         """Encoder angle, rad."""
@@ -157,9 +147,7 @@ class TurntableDriver:
 
     def interlock(self, action: str) -> None:
         """`"open"` (no motion allowed; every axis brakes to OFF) or `"close"`."""
-        if action not in ("open", "close"):
-            raise UsageError(f"turntable: interlock action {action!r} is not 'open' or 'close'")
-        self._transact("interlock", state=self.table.interlock_words[action])
+        self._write(self._interlock_lines(action))
 
     def interlock_state(self) -> str:
         """`"open"` or `"closed"`: closed only on exactly CLOSED, open only on exactly OPEN (anything else
@@ -169,24 +157,31 @@ class TurntableDriver:
     # --- split phase (module doc) ---------------------------------------------------------------
     def send_query(self, what: str, axis: str | None = None) -> None:
         """Write one query — `"interlock"`, or an axis's `"position"` or `"status"` — and return without
-        waiting; `take_query` gives its reply as `interlock_state`, `read_position` or `read_status` would."""
+        waiting; `take_reply` gives its reply as `interlock_state`, `read_position` or `read_status` would."""
         name, convert = self.QUERIES[what]
         fields = {} if what == "interlock" else {"axis": self._axis(axis)}
-        with self._lock:
-            if self._in_flight is not None:
-                raise RuntimeError(f"turntable on {self.port}: a query is in flight "
-                                   f"({self._in_flight.line!r}); take its reply first")
-            exchange = self._start(name, fields)
-            exchange.convert = getattr(self, convert)
-            self._in_flight = exchange
+        self._send_split(name, fields, getattr(self, convert))
 
-    def take_query(self, wait: bool = False):
-        """The reply to the query in flight as its value, or None while it has not come (`wait=False`);
+    def setting_lines(self, what: str, *args) -> list[tuple[str, dict]]:
+        """The lines (command name, fields) the setting `what` — one of SETTINGS — writes for `args`,
+        its demands checked here as the blocking method checks them (`DemandOutOfRange`, `UsageError`)."""
+        if what not in self.SETTINGS:
+            raise UsageError(f"turntable: {what!r} is not a setting ({', '.join(self.SETTINGS)})")
+        return getattr(self, f"_{what}_lines")(*args)
+
+    def send_setting(self, line: tuple[str, dict]) -> None:
+        """Write one line of `setting_lines` and return without waiting; `take_reply` gives {} once the
+        table has acknowledged it (`OK`), or raises as the blocking setting would."""
+        name, fields = line
+        self._send_split(name, fields, dict)
+
+    def take_reply(self, wait: bool = False):
+        """The reply to the line in flight as its value, or None while it has not come (`wait=False`);
         `wait=True` blocks for it as a command does. A reply overdue is resent, as an unusable one is."""
         with self._lock:
             exchange = self._in_flight
             if exchange is None:
-                raise RuntimeError(f"turntable on {self.port}: no query in flight")
+                raise RuntimeError(f"turntable on {self.port}: nothing in flight")
             if exchange.outcome is None:
                 try:
                     values = self._settle(exchange, wait)
@@ -202,9 +197,55 @@ class TurntableDriver:
             raise error
         return value
 
+    def _send_split(self, name: str, fields: dict, convert) -> None:
+        with self._lock:
+            if self._in_flight is not None:
+                raise RuntimeError(f"turntable on {self.port}: a line is in flight "
+                                   f"({self._in_flight.line!r}); take its reply first")
+            exchange = self._start(name, fields)
+            exchange.convert = convert
+            self._in_flight = exchange
+
+    # --- the settings' lines, checked (blocking and split phase alike) ---------------------------
+    def _set_mode_lines(self, axis: str, mode: str) -> list[tuple[str, dict]]:
+        mode = mode.upper()
+        if mode not in self.table.modes:
+            raise UsageError(f"turntable: mode {mode!r} is not one of {', '.join(self.table.modes)}")
+        return [("set_mode", {"axis": self._axis(axis), "mode": mode})]
+
+    def _move_to_lines(self, axis: str, angle_rad: float, rate_rad_s: float | None = None) -> list[tuple[str, dict]]:
+        number = self._axis(axis)
+        self._check(f"{axis} position demand", abs(angle_rad), self.angle_limit_rad, rad_to_deg, "°")
+        lines = []
+        if rate_rad_s is not None:
+            self._check_rate(f"{axis} slew rate", rate_rad_s)
+            lines.append(("slew_rate", {"axis": number, "rate_deg_s": rad_to_deg(rate_rad_s)}))
+        return [*lines, ("position", {"axis": number, "angle_deg": rad_to_deg(angle_rad)})]
+
+    def _set_rate_lines(self, axis: str, rate_rad_s: float) -> list[tuple[str, dict]]:
+        self._check_rate(f"{axis} rate demand", rate_rad_s)
+        return [("rate", {"axis": self._axis(axis), "rate_deg_s": rad_to_deg(rate_rad_s)})]
+
+    def _set_sine_lines(self, axis: str, amplitude_rad: float, frequency_hz: float) -> list[tuple[str, dict]]:
+        omega = 2.0 * math.pi * frequency_hz
+        self._check(f"{axis} sine amplitude", abs(amplitude_rad), self.angle_limit_rad, rad_to_deg, "°")
+        self._check(f"{axis} sine peak rate", abs(amplitude_rad) * omega, self.max_rate_rad_s, rad_to_deg, "°/s")
+        self._check(f"{axis} sine peak acceleration", abs(amplitude_rad) * omega**2, self.accel_limit_rad_s2,
+                    rad_to_deg, "°/s²")
+        return [("sine", {"axis": self._axis(axis), "amplitude_deg": rad_to_deg(amplitude_rad),
+                          "frequency_hz": frequency_hz})]
+
+    def _interlock_lines(self, action: str) -> list[tuple[str, dict]]:
+        if action not in ("open", "close"):
+            raise UsageError(f"turntable: interlock action {action!r} is not 'open' or 'close'")
+        return [("interlock", {"state": self.table.interlock_words[action]})]
+
+    def _stop_lines(self) -> list[tuple[str, dict]]:
+        return [("stop", {})]
+
     def stop(self) -> None:
         """Every axis to OFF: brake to rest at the acceleration limit and hold."""
-        self._transact("stop")
+        self._write(self._stop_lines())
 
     def status(self) -> dict:
         """A plain dict for status tables: port, interlock, and per axis mode, angle, rate, flags."""
@@ -252,6 +293,11 @@ class TurntableDriver:
         words = self.table.interlock_words
         return {words["open"]: "open", words["closed"]: "closed"}[reply["state"]]
 
+    def _write(self, lines: list[tuple[str, dict]]) -> None:
+        """A setting's lines, one blocking transaction each."""
+        for name, fields in lines:
+            self._transact(name, **fields)
+
     def _transact(self, name: str, **fields) -> dict:
         """Send one command and return its reply's values (TurntableTable.read_reply), with resends."""
         with self._lock:
@@ -260,7 +306,7 @@ class TurntableDriver:
 
     def _finish_in_flight(self) -> None:
         """A query in flight gets its reply (or its error) before a command goes out, kept for
-        `take_query`: the command's flush of stale input must not throw it away."""
+        `take_reply`: the command's flush of stale input must not throw it away."""
         exchange = self._in_flight
         if exchange is None or exchange.outcome is not None:
             return

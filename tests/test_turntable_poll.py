@@ -1,6 +1,8 @@
-"""The turntable poll split over control cycles (docs/control.md "The turntable poll"): the driver's
-split-phase queries, and a run whose cycles each write at most one query and go on while a reply is
-held back — on a real line each transaction is 1–3 ms, and a realtime cycle must not wait for one."""
+"""The turntable's line split over control cycles (docs/control.md "The turntable poll"): the driver's
+split-phase queries and settings, the run's one `TurntableQueue` that the poll and the protocols
+share, and runs whose cycles each write at most one line and go on while a reply is held back — on a
+real line each transaction is 1–3 ms, and a realtime cycle must not wait for one, nor a protocol
+between cycles."""
 
 import os
 import select
@@ -13,10 +15,13 @@ import numpy as np
 import pytest
 
 from arssp_hil.control import StateEstimator
-from arssp_hil.drivers.serial_turntable import TurntableDriver
+from arssp_hil.drivers.serial_turntable import DemandOutOfRange, TurntableDriver
 from arssp_hil.errors import DeviceTimeout, ProtocolViolation
+from arssp_hil.protocols import isolation
 from arssp_hil.runtime.encoder_check import EncoderGyroCheck
 from arssp_hil.runtime.loop import ControlLoop
+from arssp_hil.runtime.session import VariantSession
+from arssp_hil.runtime.turntable_queue import TurntableQueue
 from arssp_hil.sim.serial_turntable import TurntableTwin
 from arssp_hil.units import deg_to_rad
 from conftest import run_cli as run
@@ -32,7 +37,7 @@ class _GatedDevice:
         self.master, self.slave = os.openpty()
         tty.setraw(self.slave)
         self.path = os.ttyname(self.slave)
-        self.queue, self.lines = list(replies), 0
+        self.queue, self.lines, self.received = list(replies), 0, []
         self.go = threading.Event()
         if not held:
             self.go.set()
@@ -50,8 +55,9 @@ class _GatedDevice:
                 continue
             buffer += os.read(self.master, 256)
             while b"\n" in buffer and self.queue:
-                _, buffer = buffer.split(b"\n", 1)
+                line, buffer = buffer.split(b"\n", 1)
                 self.lines += 1
+                self.received.append(line.strip().decode())
                 while not self.go.wait(0.02):
                     if self.stop.is_set():
                         return
@@ -67,10 +73,10 @@ class _GatedDevice:
 
 
 def _take(driver):
-    """Poll `take_query` without waiting until it gives the reply (or raises)."""
+    """Poll `take_reply` without waiting until it gives the reply (or raises)."""
     end = time.monotonic() + SPIN_S
     while time.monotonic() < end:
-        value = driver.take_query()
+        value = driver.take_reply()
         if value is not None:
             return value
         time.sleep(0.001)
@@ -86,7 +92,7 @@ def test_a_query_returns_at_once_and_its_reply_is_taken_when_it_has_come():
             while device.lines == 0 and time.monotonic() < end:   # the device has the query
                 time.sleep(0.001)
             assert device.lines == 1
-            assert all(driver.take_query() is None for _ in range(20))   # held back: pending, no wait
+            assert all(driver.take_reply() is None for _ in range(20))   # held back: pending, no wait
             device.release()
             assert _take(driver) == pytest.approx(deg_to_rad(12.5))
             assert driver.counters["commands"] == 1 and driver.counters["resends"] == 0
@@ -118,9 +124,68 @@ def test_a_command_sent_while_a_query_is_in_flight_leaves_the_query_its_own_repl
         driver.interlock("close")
         driver.send_query("status", "roll")
         assert driver.interlock_state() == "closed"
-        assert driver.take_query() == driver.read_status("roll")
+        assert driver.take_reply() == driver.read_status("roll")
         driver.send_query("interlock")
-        assert driver.take_query(wait=True) == "closed"
+        assert driver.take_reply(wait=True) == "closed"
+
+
+class _Loop:
+    """What the queue's hooks read of the loop."""
+    dt_s = 1e-3
+
+    def __init__(self):
+        self.cycle = 0
+
+
+def _until_done(queue, loop, reply):
+    """Run the queue's take hook (realtime: no wait) until `reply` is done."""
+    end = time.monotonic() + SPIN_S
+    while not reply.done and time.monotonic() < end:
+        queue.before_sync(loop)
+        time.sleep(0.001)
+    assert reply.done
+
+
+def test_the_queue_writes_its_requests_in_order_one_line_at_a_time_and_never_waits_in_realtime():
+    """A query, a move (two lines: slew rate, then position) and a status read, queued together: one
+    line written per `after_io`, none while a line is in flight, and a reply held back leaves the
+    line in flight — `before_sync` returns at once, nothing else goes out."""
+    device = _GatedDevice([b"12.5\n", b"OK\n", b"OK\n", b"2\n"], held=True)  # STAT? 2: in position
+    try:
+        with TurntableDriver(device.path, timeout_s=5.0, retries=0) as driver:
+            queue, loop = TurntableQueue(driver, wait=False), _Loop()
+            start = queue.query("position", "pitch")
+            moved = queue.setting("move_to", "pitch", deg_to_rad(1.0), deg_to_rad(10.0))
+            status = queue.query("status", "pitch")
+            assert driver.counters["commands"] == 0 and not queue.idle  # asked: nothing written yet
+            queue.after_io(loop)
+            queue.after_io(loop)
+            assert driver.counters["commands"] == 1
+            for loop.cycle in range(1, 20):  # the reply held back: no cycle waits, nothing more is written
+                queue.before_sync(loop)
+                queue.after_io(loop)
+            assert not start.done and driver.counters["commands"] == 1
+            device.release()
+            _until_done(queue, loop, start)
+            assert start.value == pytest.approx(deg_to_rad(12.5)) and start.cycle == 19
+            end = time.monotonic() + SPIN_S
+            while not status.done and time.monotonic() < end:  # the cycles go on: a line each, then its reply
+                loop.cycle += 1
+                queue.before_sync(loop)
+                queue.after_io(loop)
+                time.sleep(0.001)
+            assert moved.value == {} and status.value["in_position"] and queue.idle
+            assert device.received == ["POS? 2", "VLIM 2,10.000000", "POS 2,1.000000", "STAT? 2"]
+    finally:
+        device.close()
+
+
+def test_a_setting_is_checked_when_it_is_queued():
+    with TurntableTwin(seed=1) as twin, TurntableDriver(twin.slave_path, timeout_s=0.5, retries=0) as driver:
+        queue = TurntableQueue(driver, wait=True)
+        with pytest.raises(DemandOutOfRange, match="pitch position demand 50°"):
+            queue.setting("move_to", "pitch", deg_to_rad(50.0), deg_to_rad(10.0))
+        assert queue.idle and driver.counters["commands"] == 0
 
 
 def test_the_encoder_check_closes_the_interval_where_the_angles_were_read():
@@ -201,7 +266,7 @@ def test_a_realtime_run_writes_one_query_a_cycle_and_cycles_on_while_a_reply_is_
     cycle, sent = lines_per_cycle
     taken = []  # (cycle, reply there?) of every attempt in a cycle to take a poll's reply
     hold = {"line": None, "pending": 0, "release": threading.Event(), "done": threading.Event()}
-    take, on_line = TurntableDriver.take_query, TurntableTwin._on_line
+    take, on_line = TurntableDriver.take_reply, TurntableTwin._on_line
 
     def logged_take(driver, wait=False):
         value = take(driver, wait)
@@ -228,7 +293,7 @@ def test_a_realtime_run_writes_one_query_a_cycle_and_cycles_on_while_a_reply_is_
         finally:
             del twin._pty.write
 
-    monkeypatch.setattr(TurntableDriver, "take_query", logged_take)
+    monkeypatch.setattr(TurntableDriver, "take_reply", logged_take)
     monkeypatch.setattr(TurntableTwin, "_on_line", holding)
     _, record = run(tmp_path, "rt", *TRACKING, "--pacing", "realtime")
     assert record["exit_code"] == 0, record.get("error")
@@ -251,3 +316,87 @@ def test_a_lockstep_run_polls_one_query_a_cycle_too(tmp_path, lines_per_cycle):
     assert record["exit_code"] == 0
     polls = record["variants"][0]["loop"]["cycles"] // 50
     assert max(sent.values()) == 1 and sum(sent.values()) >= 5 * (polls - 1)
+
+
+REALTIME_RUNS = {
+    "pointing": POINTING,
+    "isolation": ["isolation", "--bare", "--set", "protocols.isolation.axes=[pitch]",
+                  "--set", "protocols.isolation.frequencies_hz=[2.0]"],
+    "tracking": TRACKING,
+}
+
+
+@pytest.mark.parametrize("protocol", REALTIME_RUNS)
+def test_a_realtime_run_never_blocks_on_the_turntable_and_keeps_one_line_in_flight(tmp_path, monkeypatch,
+                                                                                   lines_per_cycle, protocol):
+    """From the first SYNC until the session closes, no blocking turntable transaction at all — not
+    inside a cycle (isolation's base angle), not between cycles (a move's start angle, its in-position
+    status, its commands): each would hold the next SYNC for 1–3 ms on a real line. Every line goes
+    through the run's one queue, the poll's and the protocol's alike: at most one in flight, at most
+    one written a cycle, and the protocol still completes."""
+    cycle, sent = lines_per_cycle
+    state = {"running": False, "in_flight": 0, "most": 0, "blocking": []}
+    step, close = ControlLoop.step, VariantSession._close
+    transact, send_split, take = TurntableDriver._transact, TurntableDriver._send_split, TurntableDriver.take_reply
+
+    def stepping(loop, refs):
+        state["running"] = True
+        step(loop, refs)
+
+    def closing(session, cause):
+        state["running"] = False
+        close(session, cause)
+
+    def blocking(driver, name, **fields):
+        if state["running"]:
+            state["blocking"].append((cycle["now"], name))
+        return transact(driver, name, **fields)
+
+    def sending(driver, name, fields, convert):
+        send_split(driver, name, fields, convert)
+        state["in_flight"] += 1
+        state["most"] = max(state["most"], state["in_flight"])
+
+    def taking(driver, wait=False):
+        value = take(driver, wait)
+        state["in_flight"] -= value is not None
+        return value
+
+    monkeypatch.setattr(ControlLoop, "step", stepping)
+    monkeypatch.setattr(VariantSession, "_close", closing)
+    monkeypatch.setattr(TurntableDriver, "_transact", blocking)
+    monkeypatch.setattr(TurntableDriver, "_send_split", sending)
+    monkeypatch.setattr(TurntableDriver, "take_reply", taking)
+    _, record = run(tmp_path, protocol, *REALTIME_RUNS[protocol], "--pacing", "realtime")
+    assert record["exit_code"] == 0, record.get("error")
+    assert state["blocking"] == []
+    assert state["most"] == 1 and max(sent.values()) == 1
+    assert record["variants"][0]["serial_counters"]["turntable"]["timeouts"] == 0
+
+
+def test_isolations_base_angle_is_timed_by_the_cycle_whose_state_it_reports(tmp_path, monkeypatch):
+    """Lockstep: each base sample of the fitted periods is what the table reported in the period of
+    its time — the twin's own time when it answered that `POS?` — and none is missing or late."""
+    answered = {}  # twin time (rounded to the cycle) -> the pitch angle reported then
+    traces = []
+    on_line, trace_init = TurntableTwin._on_line, isolation._Trace.__init__
+
+    def answering(twin, raw):
+        if raw.startswith(b"POS? 2"):
+            answered[round(twin.t_s / 1e-3)] = twin.encoder_angles_rad()["pitch"]
+        return on_line(twin, raw)
+
+    def tracing(trace, *args):
+        trace_init(trace, *args)
+        traces.append(trace)
+
+    monkeypatch.setattr(TurntableTwin, "_on_line", answering)
+    monkeypatch.setattr(isolation._Trace, "__init__", tracing)
+    _, record = run(tmp_path, "iso", *REALTIME_RUNS["isolation"])
+    assert record["exit_code"] == 0
+    (trace,) = traces
+    t_s, angle_rad = trace.base()
+    cycles = np.round(t_s / 1e-3).astype(int)
+    assert len(t_s) >= 0.9 * 2 * 500 / isolation.BASE_POLL_CYCLES  # two 0.5 s periods, a read every 10 cycles
+    assert np.allclose(angle_rad, [answered[c] for c in cycles], rtol=0, atol=deg_to_rad(1e-6))
+    assert np.ptp(angle_rad) > deg_to_rad(0.39)  # the sine's ±0.2°, sampled over its periods

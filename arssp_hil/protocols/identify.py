@@ -112,7 +112,7 @@ def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
     refs = tuple(plan.reference(j) for j in range(3))
     result.segments = [s.as_dict() for s in plan.segments]
     with VariantSession(opts, variant, result, stop, instruments=True, law=law) as session:
-        _hold_turntable(session.instruments)
+        _hold_turntable(session.turntable)
         progress.start(f"{variant.label}: identify", plan.n_cycles)
         for seg in plan.segments:  # each segment on disk (CSV and record) as it completes
             session.loop.run(int(round(seg.t1_s / dt_s)) - session.loop.cycle, refs, on_cycle=_status(progress))
@@ -123,14 +123,14 @@ def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
     _identify(opts, result, cfg, dt_s, prior, clip, law.aborted)
 
 
-def _hold_turntable(instruments) -> None:
-    """The turntable holds its position (interlock closed, position mode, no move commanded)."""
-    if instruments is None:
+def _hold_turntable(tt) -> None:
+    """The turntable holds its position (interlock closed, position mode, no move commanded), asked
+    through the session's `TurntableQueue` (None: no instruments)."""
+    if tt is None:
         return
-    tt = instruments.turntable
-    tt.interlock("close")
+    tt.setting("interlock", "close")
     for axis in ("roll", "pitch"):
-        tt.set_mode(axis, "POS")
+        tt.setting("set_mode", axis, "POS")
 
 
 def _status(progress):

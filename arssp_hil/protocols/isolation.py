@@ -11,7 +11,8 @@ Amplitude estimation (`metrics.sine_amplitude`): after `settle_cycles` whole per
 start-up and the platform's transient), `cycles_per_point` whole periods are fitted by least squares
 with sine and cosine at the known frequency plus an offset and a linear drift; the amplitude is
 √(a² + b²). The residual is the autocollimator's valid readings (25 Hz), timed by their place in its
-stream (`_Trace`); the base is the turntable's reported angle, read every `BASE_POLL_CYCLES` cycles.
+stream (`_Trace`); the base is the turntable's reported angle, read every `BASE_POLL_CYCLES` cycles
+(split phase, timed by the cycle its reply was taken in: `_Trace`).
 
 Between frequencies the axis returns to 0 in POS mode. A frequency the turntable cannot drive at
 the amplitude (peak angle, rate or acceleration beyond its limits in drivers/turntable_commands.yaml)
@@ -91,10 +92,10 @@ def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
     cfg = opts.profile.data["protocols"]["isolation"]
     points = result.isolation = []
     with VariantSession(opts, variant, result, stop, measure="inertial", instruments=True) as session:
-        loop, tt, ac = session.loop, session.instruments.turntable, session.instruments.autocollimator
-        tt.interlock("close")
+        loop, tt, ac = session.loop, session.turntable, session.instruments.autocollimator
+        tt.setting("interlock", "close")
         for axis in ("roll", "pitch"):
-            tt.set_mode(axis, "POS")
+            tt.setting("set_mode", axis, "POS")
         ac.start_continuous()
         loop.run(int(round(START_SETTLE_S / loop.dt_s)), REFS)
         progress.start(f"{variant.label}: isolation", len(cfg["axes"]) * len(cfg["frequencies_hz"]),
@@ -114,12 +115,13 @@ def _measure_point(loop, tt, ac, axis, frequency_hz, cfg) -> IsolationPoint:
     """One frequency on one axis: the sine, its settle periods, the fitted periods, back to 0."""
     amplitude_rad = deg_to_rad(cfg["amplitude_deg"])
     period_cycles = 1.0 / frequency_hz / loop.dt_s
-    tt.set_mode(axis, "SINE")
-    tt.set_sine(axis, amplitude_rad, frequency_hz)
+    tt.setting("set_mode", axis, "SINE")
+    tt.setting("set_sine", axis, amplitude_rad, frequency_hz)
     loop.run(int(round(cfg["settle_cycles"] * period_cycles)), REFS)
     trace = _Trace(ac, tt, axis)
     loop.run(int(round(cfg["cycles_per_point"] * period_cycles)), REFS, on_cycle=trace.on_cycle)
-    tt.set_mode(axis, "POS")
+    trace.close()
+    tt.setting("set_mode", axis, "POS")
     move_axis(loop, tt, axis, 0.0, deg_to_rad(RETURN_RATE_DEG_S), loop.dt_s)
     base = metrics.sine_amplitude(*trace.base(), frequency_hz)
     residual = metrics.sine_amplitude(*trace.residual(), frequency_hz)
@@ -131,6 +133,14 @@ def _measure_point(loop, tt, ac, axis, frequency_hz, cfg) -> IsolationPoint:
 class _Trace:
     """The fitted periods' samples: the autocollimator's readings and the turntable's angle every
     BASE_POLL_CYCLES cycles, each in bench time.
+
+    The angle is asked split phase through the session's `TurntableQueue` (`tt`; no realtime cycle
+    waits for the line), one read at a time (a slot whose last read is still on its way is skipped),
+    and timed by the cycle its reply was taken in: in lockstep the cycle whose state it reports, as
+    the still-base interval's end is (docs/control.md "The turntable poll"); in realtime the latest
+    the device can have read it, late by at most the reply's transfer and a cycle — a lag the same
+    for every sample shifts only the fitted phase, never the amplitude. A reply taken after the
+    fitted periods (`close`) is not theirs and is left out.
 
     A reading's time is its place in the instrument's stream — line n of the window at n / rate_hz —
     anchored where the earliest-read line says (no line is read before it is written): on an
@@ -145,15 +155,25 @@ class _Trace:
         self.first = self.counter = ac.counter
         self.seen = []  # (counter, bench time of the cycle that read it, value rad) of the valid readings
         self.base_t, self.base_rad = [], []
+        self._asked = None  # the Reply of the angle read in progress
+        self._open = True
 
     def on_cycle(self, loop) -> None:
         if self.ac.counter != self.counter:
             samples = self.ac.samples_since(self.counter)
             self.counter = samples[-1].counter
             self.seen += [(s.counter, loop.t_s, (s.x_rad, s.y_rad)[self.k]) for s in samples if s.valid]
-        if loop.cycle % BASE_POLL_CYCLES == 0:
-            self.base_t.append(loop.t_s)
-            self.base_rad.append(self.tt.read_position(self.axis))
+        if loop.cycle % BASE_POLL_CYCLES == 0 and (self._asked is None or self._asked.done):
+            self._asked = self.tt.query("position", self.axis, self._angle_read)
+
+    def _angle_read(self, loop, reply) -> None:
+        if self._open:
+            self.base_t.append(reply.cycle * loop.dt_s)
+            self.base_rad.append(reply.value)
+
+    def close(self) -> None:
+        """The fitted periods are over: later replies are not theirs."""
+        self._open = False
 
     def base(self):
         return np.array(self.base_t), np.array(self.base_rad)

@@ -70,12 +70,11 @@ def record_facts(opts, record: RunRecord) -> None:
 
 def _run_steps(session, cfg, dt_s, progress, variant, steps):
     """Run every β step, appending each to `steps` (the variant's record) and checkpointing it."""
-    loop, instruments = session.loop, session.instruments
-    tt, ac = instruments.turntable, instruments.autocollimator
-    tt.interlock("close")
+    loop, tt, ac = session.loop, session.turntable, session.instruments.autocollimator
+    tt.setting("interlock", "close")
     rate = deg_to_rad(cfg["move_rate_deg_s"])
     for axis in ("roll", "pitch"):
-        tt.set_mode(axis, "POS")
+        tt.setting("set_mode", axis, "POS")
     ac.start_continuous()
     total = len(cfg["axes"]) * len(cfg["beta_deg"])
     progress.start(f"{variant.label}: pointing-accuracy", total, unit="β steps")
@@ -94,16 +93,22 @@ def _run_steps(session, cfg, dt_s, progress, variant, steps):
 
 
 def move_axis(loop, tt, axis, target_rad, rate_rad_s, dt_s):
-    """Command the turntable axis to target and run the loop until it reports in position."""
-    distance = abs(target_rad - tt.read_position(axis))
-    tt.move_to(axis, target_rad, rate_rad_s)
-    budget = int((distance / rate_rad_s + 2.0) / dt_s)
-    for n in range(0, budget, POLL_CYCLES):
-        loop.run(POLL_CYCLES, REFS)
-        if tt.read_status(axis)["in_position"]:
-            return
-    raise DeviceTimeout(f"turntable {axis} axis not in position at {rad_to_deg(target_rad):.3f}° "
-                        f"after {budget * dt_s:.1f} s of bench time")
+    """Command the turntable axis to target and run the loop until it reports in position, every
+    POLL_CYCLES cycles asked through the session's `TurntableQueue` (`tt`): the start angle, the
+    move and each status read split phase, so no realtime cycle waits for the line."""
+    start = tt.query("position", axis)
+    tt.setting("move_to", axis, target_rad, rate_rad_s)
+    status, since = None, 0
+    while not (status is not None and status.done and status.value["in_position"]):
+        loop.run(1, REFS)
+        since += 1
+        if start.done:
+            budget = int((abs(target_rad - start.value) / rate_rad_s + 2.0) / dt_s)
+            if loop.cycle - start.cycle > budget:
+                raise DeviceTimeout(f"turntable {axis} axis not in position at {rad_to_deg(target_rad):.3f}° "
+                                    f"after {budget * dt_s:.1f} s of bench time")
+        if since >= POLL_CYCLES and (status is None or status.done):  # one status read asked at a time
+            status, since = tt.query("status", axis), 0
 
 
 def _measure_step(loop, ac, axis, beta_deg, cfg, dt_s):

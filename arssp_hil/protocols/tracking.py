@@ -41,7 +41,7 @@ def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
     n_cycles = int(round(3 * cfg["segment_s"] / dt_s))
     done = result.segments = []
     with VariantSession(opts, variant, result, stop, instruments=True) as session:
-        _excite(session.instruments.turntable, cfg["turntable_excitation"])
+        _excite(session.turntable, cfg["turntable_excitation"])
         progress.start(f"{variant.label}: tracking", n_cycles)
         for kind, t0, t1 in segments:  # each segment on disk (CSV and record) as it completes
             session.loop.run(int(round(t1 / dt_s)) - session.loop.cycle, refs,
@@ -53,12 +53,13 @@ def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
 
 
 def _excite(tt, excitation):
-    tt.interlock("close")
+    """Queued on the session's `TurntableQueue`: written in the first cycles, one a cycle."""
+    tt.setting("interlock", "close")
     amplitude = deg_to_rad(excitation["amplitude_deg"])
     for axis in ("roll", "pitch"):
-        tt.set_mode(axis, "SINE")
+        tt.setting("set_mode", axis, "SINE")
         if amplitude > 0:
-            tt.set_sine(axis, amplitude, excitation["frequency_hz"])
+            tt.setting("set_sine", axis, amplitude, excitation["frequency_hz"])
 
 
 def _status(progress, axes):

@@ -1,11 +1,12 @@
 """One variant's bench session: backend, control law, estimator, supervisor, recorder and loop.
 
 `VariantSession` is a context manager. It opens the backend (`runtime/backend.py`; with the
-turntable and autocollimator drivers when the protocol asks for `instruments`), and on the way out —
-normal end, safety trip, device fault or Ctrl-C alike — quick-stops the amplifiers, stops the
-turntable (interlock open) and the autocollimator, closes the backend and the recorders (every
-recorded cycle reaches disk), and stores the loop statistics, end states and counters in the
-variant's `VariantRecord`.
+turntable and autocollimator drivers when the protocol asks for `instruments` — a protocol then
+speaks to the turntable through `turntable`, the run's `TurntableQueue`, never the driver's
+blocking calls), and on the way out — normal end, safety trip, device fault or Ctrl-C alike —
+quick-stops the amplifiers, stops the turntable (interlock open) and the autocollimator, closes the
+backend and the recorders (every recorded cycle reaches disk), and stores the loop statistics, end
+states and counters in the variant's `VariantRecord`.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from arssp_hil.runtime.recorder import CycleRecorder
 from arssp_hil.runtime.still_base import INSTRUMENT_POLL_CYCLES, StillBase
 from arssp_hil.runtime.supervisor import Supervisor
 from arssp_hil.runtime.turntable_poll import TurntablePoll
+from arssp_hil.runtime.turntable_queue import TurntableQueue
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +53,7 @@ class VariantSession:
         self.instruments = None
         self.injector = None
         self.ac_recorder = None
+        self.turntable = None  # the TurntableQueue: a protocol's turntable requests during the session
         self.turntable_poll = None
         self.backend = None
         self.recorder = None
@@ -107,11 +110,13 @@ class VariantSession:
                 loop.encoder_check.base_report(base)
                 loop.estimator.base_still(still.report(base, any(report.moving)))
 
-            # one query a cycle, never waiting for its reply in realtime (docs/control.md "The turntable poll")
-            self.turntable_poll = TurntablePoll(inst.turntable, self.INSTRUMENT_POLL_CYCLES,
-                                                self.opts.pacing == "lockstep", angles_read, turntable_report)
-            self.loop.hooks.append(self.turntable_poll.before_sync)
-            self.loop.after_io.append(self.turntable_poll.after_io)
+            # every turntable line of the run: one a cycle, no reply waited for in realtime, the poll's
+            # and the protocol's alike (docs/control.md "The turntable poll")
+            self.turntable = TurntableQueue(inst.turntable, wait=self.opts.pacing == "lockstep")
+            self.turntable_poll = TurntablePoll(self.turntable, self.INSTRUMENT_POLL_CYCLES, angles_read,
+                                                turntable_report)
+            self.loop.hooks.append(self.turntable.before_sync)
+            self.loop.after_io += [self.turntable_poll.after_io, self.turntable.after_io]
 
             def record_autocollimator(loop):
                 if loop.cycle % self.INSTRUMENT_POLL_CYCLES == 0:

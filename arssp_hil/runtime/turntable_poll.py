@@ -1,13 +1,12 @@
 """The turntable's instrument poll, spread over control cycles (docs/control.md "The turntable poll").
 
 Every `every_cycles` cycles a poll reads both axes' angles, then both axes' status, then the interlock:
-five queries, at most one written in any cycle. Each is written once the cycle's frames are in
-(`after_io`: the table has stepped with the plant), and its reply taken before a later cycle's SYNC
-(`before_sync`); the next query goes out only after it. In realtime a reply is taken whenever it has
-arrived — no cycle waits for the line (≈ 1–3 ms a transaction at 115200 baud) — and one that is late
-just holds the poll back. In lockstep (`wait`) each reply is waited for before the next SYNC, so the
-table answers from the state the cycle left whatever the host load, as the autocollimator's
-catch-up does; blocking is harmless there, lockstep has no deadlines.
+five queries through the session's `TurntableQueue` (`turntable_queue.py`), the run's one user of
+the turntable's line, which writes at most one line a cycle once the cycle's frames are in (the
+table has stepped with the plant) and takes each reply before a later cycle's SYNC — in realtime
+whenever it has arrived, in lockstep before the next SYNC. The five are queued together in
+`after_io`, before the queue's own hook writes the first; a poll not complete by its next slot (the
+line slow, or a protocol's requests ahead of it) skips that slot.
 
 The still-base interval ends where the angles were read: `on_angles_read` is called in the cycle
 in which the last angle's reply is taken — in lockstep the cycle whose state it reports; in realtime
@@ -37,52 +36,33 @@ class TurntableReport(NamedTuple):
 
 
 class TurntablePoll:
-    """The poll's state machine: `after_io` and `before_sync` are the loop's hooks."""
+    """The poll: `after_io` is the loop's hook (before the queue's)."""
 
-    def __init__(self, driver, every_cycles: int, wait: bool, on_angles_read, on_report):
-        self.driver = driver
+    def __init__(self, queue, every_cycles: int, on_angles_read, on_report):
+        self.queue = queue  # the session's TurntableQueue
         self.every_cycles = int(every_cycles)
-        self.wait = bool(wait)
         self.on_angles_read = on_angles_read  # callable(loop): the interval ends in this cycle
         self.on_report = on_report  # callable(loop, TurntableReport)
-        self._index = None  # the query of the poll in progress (its place in QUERIES); None between polls
-        self._in_flight = False  # a query written, its reply not yet taken
-        self._values = []
-        self._cycles = []
+        self._replies = None  # the poll in progress: its queries' Replies, in QUERIES order
         self.polls = 0  # completed
 
     def after_io(self, loop) -> None:
-        """Write the poll's next query, if none is in flight and a poll is in progress or due."""
-        if self._in_flight:
+        """Queue a poll's five queries when one is due and the last has completed."""
+        if self._replies is not None or loop.cycle % self.every_cycles:
             return
-        if self._index is None:
-            if loop.cycle % self.every_cycles:  # a realtime poll late past its slot waits for the next
-                return
-            self._index, self._values, self._cycles = 0, [], []
-        what, axis = QUERIES[self._index]
-        self.driver.send_query(what, axis)
-        self._in_flight = True
+        self._replies = [self.queue.query(what, axis, self._taken) for what, axis in QUERIES]
 
-    def before_sync(self, loop) -> None:
-        """Take the reply to the query in flight if it is there (lockstep: wait for it)."""
-        if not self._in_flight:
-            return
-        value = self.driver.take_query(wait=self.wait)
-        if value is None:
-            return
-        self._values.append(value)
-        self._cycles.append(loop.cycle)
-        self._in_flight = False
-        if self._index == LAST_ANGLE:
+    def _taken(self, loop, reply) -> None:
+        if reply is self._replies[LAST_ANGLE]:
             self.on_angles_read(loop)
-        self._index += 1
-        if self._index == len(QUERIES):
-            self._index = None
+        if reply is self._replies[-1]:
+            replies, self._replies = self._replies, None
             self.polls += 1
-            self.on_report(loop, self._report(loop))
+            self.on_report(loop, self._report(loop, replies))
 
-    def _report(self, loop) -> TurntableReport:
-        roll, pitch, roll_status, pitch_status, interlock = self._values
-        return TurntableReport((roll, pitch), (self._cycles[0], self._cycles[1]),
-                               (roll_status["moving"], pitch_status["moving"]), interlock == "closed",
-                               self._cycles[4] * loop.dt_s)
+    @staticmethod
+    def _report(loop, replies) -> TurntableReport:
+        roll, pitch, roll_status, pitch_status, interlock = replies
+        return TurntableReport((roll.value, pitch.value), (roll.cycle, pitch.cycle),
+                               (roll_status.value["moving"], pitch_status.value["moving"]),
+                               interlock.value == "closed", interlock.cycle * loop.dt_s)
