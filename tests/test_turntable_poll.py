@@ -400,3 +400,28 @@ def test_isolations_base_angle_is_timed_by_the_cycle_whose_state_it_reports(tmp_
     assert len(t_s) >= 0.9 * 2 * 500 / isolation.BASE_POLL_CYCLES  # two 0.5 s periods, a read every 10 cycles
     assert np.allclose(angle_rad, [answered[c] for c in cycles], rtol=0, atol=deg_to_rad(1e-6))
     assert np.ptp(angle_rad) > deg_to_rad(0.39)  # the sine's ±0.2°, sampled over its periods
+
+
+# measured on the in-process bench (lockstep, seed 0, decoupling on) with the protocols' blocking reads
+# and commands (c44b745^): a request now goes out in the cycle after it is asked, one line a cycle
+BLOCKING_ISOLATION = {0.5: (0.0034915080650982076, -56.1832), 2.0: (0.0035004896501395696, -45.5183)}
+BLOCKING_POINTING = {("pitch", -3.0): 0.111, ("pitch", 3.0): 0.628, ("roll", -3.0): -0.318, ("roll", 3.0): -0.759}
+STEP_TOLERANCE_ARCSEC = 0.2  # each step's gyro random walk over its moves (≈ 0.07″ a step), which a
+# shift of the moves by a few cycles against the 50-cycle still-base intervals draws anew
+
+
+def test_isolation_and_pointing_in_process_are_the_same_as_with_blocking_reads(tmp_path):
+    _, iso = run(tmp_path, "iso", "isolation", "--decoupling", "on", "--set", "protocols.isolation.axes=[pitch]",
+                 "--set", "protocols.isolation.frequencies_hz=[0.5, 2.0]")
+    assert iso["exit_code"] == 0 and iso["backend"] == "virtual"
+    for point in iso["variants"][0]["isolation"]:
+        base, isolation_db = BLOCKING_ISOLATION[point["frequency_hz"]]
+        assert point["base_amplitude_rad"] == pytest.approx(base, rel=1e-4)
+        assert point["isolation_db"] == pytest.approx(isolation_db, abs=0.1)
+    _, pt = run(tmp_path, "pt", "pointing-accuracy", "--decoupling", "on",
+                "--set", "protocols.pointing-accuracy.beta_deg=[-3, 3]")
+    assert pt["exit_code"] == 0
+    steps = {(s["axis"], s["beta_deg"]): s["error_arcsec"] for s in pt["variants"][0]["steps"]}
+    assert steps.keys() == BLOCKING_POINTING.keys()
+    for key, error in BLOCKING_POINTING.items():
+        assert steps[key] == pytest.approx(error, abs=STEP_TOLERANCE_ARCSEC), key
