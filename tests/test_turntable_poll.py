@@ -425,3 +425,16 @@ def test_isolation_and_pointing_in_process_are_the_same_as_with_blocking_reads(t
     assert steps.keys() == BLOCKING_POINTING.keys()
     for key, error in BLOCKING_POINTING.items():
         assert steps[key] == pytest.approx(error, abs=STEP_TOLERANCE_ARCSEC), key
+
+
+def test_a_move_that_never_reports_in_position_ends_the_run_after_its_budget(tmp_path, monkeypatch, capsys):
+    """The move's budget — its distance at its rate, from the start angle's reply, plus 2 s — counted in
+    cycles: a table that never reports in position stops the run (exit 3), naming axis and target."""
+    status_bits = TurntableDriver._status_bits
+    monkeypatch.setattr(TurntableDriver, "_status_bits",
+                        lambda driver, reply: {**status_bits(driver, reply), "in_position": False})
+    _, record = run(tmp_path, "stuck", *POINTING)
+    assert record["exit_code"] == 3
+    assert "stopped: turntable pitch axis not in position at -1.000°" in capsys.readouterr().err
+    rate_deg_s = 20.0  # the sim profile's move_rate_deg_s
+    assert record["variants"][0]["loop"]["cycles"] == pytest.approx((1.0 / rate_deg_s + 2.0) / 1e-3, abs=20)
