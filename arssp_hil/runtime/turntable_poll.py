@@ -19,7 +19,6 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-AXES = ("roll", "pitch")
 QUERIES = (("position", "roll"), ("position", "pitch"), ("status", "roll"), ("status", "pitch"),
            ("interlock", None))
 LAST_ANGLE = 1  # the index in QUERIES of the last angle query
