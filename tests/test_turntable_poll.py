@@ -23,7 +23,7 @@ from arssp_hil.runtime.loop import ControlLoop
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.runtime.turntable_queue import TurntableQueue
 from arssp_hil.sim.serial_turntable import TurntableTwin
-from arssp_hil.units import deg_to_rad
+from arssp_hil.units import arcsec_to_rad, deg_to_rad
 from conftest import run_cli as run
 
 SPIN_S = 10.0  # the most a test polls a reply that must come (a stall, not a timing assertion)
@@ -402,10 +402,15 @@ def test_isolations_base_angle_is_timed_by_the_cycle_whose_state_it_reports(tmp_
     assert np.ptp(angle_rad) > deg_to_rad(0.39)  # the sine's ±0.2°, sampled over its periods
 
 
-# measured on the in-process bench (lockstep, seed 0, decoupling on) with the protocols' blocking reads
-# and commands (c44b745^): a request now goes out in the cycle after it is asked, one line a cycle
-BLOCKING_ISOLATION = {0.5: (0.0034915080650982076, -56.1832), 2.0: (0.0035004896501395696, -45.5183)}
-BLOCKING_POINTING = {("pitch", -3.0): 0.111, ("pitch", 3.0): 0.628, ("roll", -3.0): -0.318, ("roll", 3.0): -0.759}
+# measured on the in-process bench (lockstep, seed 0, decoupling on, the continuous turntable twin)
+# with the protocols' blocking reads and commands (c3f4e2d): a request now goes out in the cycle
+# after it is asked, one line a cycle
+BLOCKING_ISOLATION = {0.5: (0.0034923481382018516, 2.8830696582925115e-07),
+                      2.0: (0.003510520438528257, 4.720190457573814e-06)}
+RESIDUAL_TOLERANCE_RAD = arcsec_to_rad(0.1)  # the residual (0.06″ at 0.5 Hz, 1″ at 2 Hz) is near
+# the noise floor at 0.5 Hz, where a shift of a few cycles redraws the noise: measured 0.07″ and
+# 0.05″ apart (-81.7 → -75.0 dB, -57.4 → -57.8 dB); a dB tolerance means nothing at the floor
+BLOCKING_POINTING = {("pitch", -3.0): 0.051, ("pitch", 3.0): 0.430, ("roll", -3.0): -0.325, ("roll", 3.0): -0.615}
 STEP_TOLERANCE_ARCSEC = 0.2  # each step's gyro random walk over its moves (≈ 0.07″ a step), which a
 # shift of the moves by a few cycles against the 50-cycle still-base intervals draws anew
 
@@ -415,9 +420,9 @@ def test_isolation_and_pointing_in_process_are_the_same_as_with_blocking_reads(t
                  "--set", "protocols.isolation.frequencies_hz=[0.5, 2.0]")
     assert iso["exit_code"] == 0 and iso["backend"] == "virtual"
     for point in iso["variants"][0]["isolation"]:
-        base, isolation_db = BLOCKING_ISOLATION[point["frequency_hz"]]
+        base, residual = BLOCKING_ISOLATION[point["frequency_hz"]]
         assert point["base_amplitude_rad"] == pytest.approx(base, rel=1e-4)
-        assert point["isolation_db"] == pytest.approx(isolation_db, abs=0.1)
+        assert point["residual_amplitude_rad"] == pytest.approx(residual, abs=RESIDUAL_TOLERANCE_RAD)
     _, pt = run(tmp_path, "pt", "pointing-accuracy", "--decoupling", "on",
                 "--set", "protocols.pointing-accuracy.beta_deg=[-3, 3]")
     assert pt["exit_code"] == 0
