@@ -56,6 +56,31 @@ def test_a_receiver_gets_each_frame_in_the_senders_thread_and_may_answer_at_once
         assert device.recv(0).arbitration_id == 0x602
 
 
+@pytest.mark.parametrize("sent", [
+    can.Message(arbitration_id=0x181, data=b"\x01\x02", is_extended_id=False, timestamp=5.0),
+    can.Message(arbitration_id=0x1ABCDEF0, data=bytearray(8), is_extended_id=True, dlc=8),
+    can.Message(arbitration_id=0x601, is_remote_frame=True, dlc=4, is_extended_id=False),
+    can.Message(arbitration_id=0, is_error_frame=True, data=b"\x04"),
+    can.Message(arbitration_id=0x7E0, data=bytes(range(12)), is_fd=True, bitrate_switch=True,
+                error_state_indicator=True, is_extended_id=False),
+], ids=["data", "extended", "remote", "error", "fd"])
+def test_a_delivered_frame_is_python_cans_copy_with_the_receivers_channel_and_time(channel, sent):
+    """What the receiving end gets equals copy.copy of the sent frame with its channel, is_rx and
+    timestamp set (python-can's own copy); the sender's frame is left as it was."""
+    import copy
+
+    before = copy.copy(sent)
+    with RigBus(channel) as a, RigBus(channel) as b:
+        a.send(sent)
+        got = b.recv(0)
+    expected = copy.copy(sent)
+    expected.channel, expected.is_rx, expected.timestamp = channel, True, got.timestamp
+    slots = [s for s in can.Message.__slots__ if s != "__weakref__"]
+    assert {s: getattr(got, s) for s in slots} == {s: getattr(expected, s) for s in slots}
+    assert type(got.data) is bytearray
+    assert {s: getattr(sent, s) for s in slots} == {s: getattr(before, s) for s in slots}
+
+
 def test_filters_and_shutdown_behave_as_for_any_bus(channel):
     a = RigBus(channel)
     b = RigBus(channel, can_filters=[{"can_id": 0x181, "can_mask": 0x7FF}])

@@ -59,8 +59,7 @@ class RigBus(can.BusABC):
                 peer._take(msg, stamp)
 
     def _take(self, msg: can.Message, stamp: float) -> None:
-        frame = msg.__copy__()  # what copy.copy calls, without its dispatch
-        frame.timestamp, frame.channel, frame.is_rx = stamp, self.channel_id, True
+        frame = _received(msg, stamp, self.channel_id)
         receiver = self._receiver
         if receiver is not None:
             if self._matches_filters(frame):
@@ -99,3 +98,21 @@ class RigBus(can.BusABC):
         """The rig channels open in this process (each can take another bus)."""
         with _channels_lock:
             return [{"interface": "arssp_rig", "channel": name} for name in _channels]
+
+
+_new_message = can.Message.__new__
+
+
+def _received(msg: can.Message, stamp: float, channel: str) -> can.Message:
+    """The copy of `msg` a receiving bus hands on, as received on `channel` at `stamp`: the fields
+    `Message.__copy__` copies (the data bytearray shared, as there), set directly — without the
+    keyword `__init__`, a third of the cost, 11 frames a cycle."""
+    frame = _new_message(can.Message)
+    frame.timestamp, frame.channel, frame.is_rx = stamp, channel, True
+    frame.arbitration_id, frame.is_extended_id, frame.dlc = msg.arbitration_id, msg.is_extended_id, msg.dlc
+    frame.is_remote_frame, frame.is_error_frame, frame.is_fd = msg.is_remote_frame, msg.is_error_frame, msg.is_fd
+    data = msg.data
+    frame.data = data if type(data) is bytearray else bytearray(data)  # as Message.__init__ makes it
+    frame.bitrate_switch = msg.bitrate_switch
+    frame.error_state_indicator = msg.error_state_indicator
+    return frame
