@@ -76,28 +76,35 @@ class StateEstimator:
 
     def step(self, encoder_rad, gyro_rad_s) -> StateEstimate:
         """The estimate for this period's encoder angles (3,) and gyro rates (3,), rad and rad/s.
-        (Per component in Python floats: numpy's per-call overhead dominates on 3-vectors.)"""
+        (Per component in Python floats, written out: numpy's per-call overhead dominates on
+        3-vectors, and so would a comprehension's.)"""
         theta = np.asarray(encoder_rad, dtype=float).tolist()
-        g = [x - b for x, b in zip(np.asarray(gyro_rad_s, dtype=float).tolist(), self.bias_rad_s.tolist())]
-        half_dt = 0.5 * self.dt_s
-        turn = [half_dt * (now + before) for now, before in zip(g, self._prev_g)]  # trapezoid (module doc)
+        g0, g1, g2 = np.asarray(gyro_rad_s, dtype=float).tolist()
+        b0, b1, b2 = self.bias_rad_s.tolist()
+        g = [g0 - b0, g1 - b1, g2 - b2]
+        half_dt, p = 0.5 * self.dt_s, self._prev_g
+        turn = (half_dt * (g[0] + p[0]), half_dt * (g[1] + p[1]), half_dt * (g[2] + p[2]))  # trapezoid
         self._prev_g = g
-        if self._prev_theta is not None:
-            delta = [now - before for now, before in zip(theta, self._prev_theta)]
+        prev = self._prev_theta
+        if prev is not None:
+            d0, d1, d2 = theta[0] - prev[0], theta[1] - prev[1], theta[2] - prev[2]
             if self._second:  # the origin θ₀ = (4 θ₁ − θ₂) / 3, not θ₁ (module doc)
-                self._inertial = [x - d / 3.0 for x, d in zip(self._inertial, delta)]
+                x = self._inertial
+                self._inertial = [x[0] - d0 / 3.0, x[1] - d1 / 3.0, x[2] - d2 / 3.0]
                 self._second = False
-            a, dt = self._a, self.dt_s
-            self._rate = [r + a * (d / dt - r) for r, d in zip(self._rate, delta)]
+            a, dt, r = self._a, self.dt_s, self._rate
+            self._rate = [r[0] + a * (d0 / dt - r[0]), r[1] + a * (d1 / dt - r[1]), r[2] + a * (d2 / dt - r[2])]
             # L(θ) Δθ (kinematics.gyro_matrices): the frames' inertial turn were the base still
-            still = (delta[0], delta[1], delta[2] - math.sin(theta[1]) * delta[0])
-            self._still_sum = [x + y for x, y in zip(self._still_sum, still)]
-            self._gyro_sum = [x + y for x, y in zip(self._gyro_sum, turn)]
+            s_ = self._still_sum
+            self._still_sum = [s_[0] + d0, s_[1] + d1, s_[2] + (d2 - math.sin(theta[1]) * d0)]
+            y = self._gyro_sum
+            self._gyro_sum = [y[0] + turn[0], y[1] + turn[1], y[2] + turn[2]]
             self._periods += 1
         self._prev_theta = theta
         if self._inertial is None:  # the bench starts at rest: θ₁ for now, corrected next period
             self._inertial, self._second = theta, True
-        self._inertial = [x + y for x, y in zip(self._inertial, turn)]
+        x = self._inertial
+        self._inertial = [x[0] + turn[0], x[1] + turn[1], x[2] + turn[2]]
         return StateEstimate(np.array(theta), np.array(self._rate), base_rate_from_gyros(theta, self._rate, g),
                              np.array(self._inertial), np.array(g))
 
