@@ -99,6 +99,26 @@ def test_inertial_measure_controls_the_frames_inertial_angle(sim):
         build_control_law(sim, "pid", decoupling=False, measure="camera")
 
 
+def test_the_decoupler_matches_the_controlled_variable(sim):
+    """Pointing (measure="inertial") gets the inertial decoupler, tracking the paper's joint-space one;
+    a law handed the other kind is refused, naming what it needs. On a base accelerating about pitch
+    the two differ by the torque that would carry the pitch frame along with it."""
+    joint = build_control_law(sim, "smc", decoupling=True)
+    inertial = build_control_law(sim, "smc", decoupling=True, measure="inertial")
+    assert (joint.decoupler.inertial, inertial.decoupler.inertial) == (False, True)
+    with pytest.raises(UsageError, match=r"measure 'inertial': needs the decoupler built with "
+                                         r"inertial=True"):
+        type(joint)(joint.controllers, joint.voltage_limits_V, None, joint.decoupler,
+                    measure="inertial")
+    with pytest.raises(UsageError, match="inertial=False"):
+        type(joint)(joint.controllers, joint.voltage_limits_V, None, inertial.decoupler)
+    for law in (joint, inertial):
+        for k in range(2):        # ω_b' from two periods: the base accelerating about pitch (X)
+            law.decoupler.step(np.zeros(3), np.zeros(3), np.array([1e-3 * k, 0.0, 0.0]))
+    assert joint.decoupler.coupling_Nm[1] > 1e-4
+    assert inertial.decoupler.coupling_Nm[1] == pytest.approx(0.0, abs=1e-15)
+
+
 def test_state_estimator_recovers_rates_and_base_rate_and_integrates_the_gyros():
     dt = 1e-3
     est = StateEstimator(dt, rate_filter_hz=150.0)

@@ -218,9 +218,10 @@ class _Turning:
 
 
 def test_compiled_nominal_dynamics_and_gyros_match_python(sim):
-    """The decoupler's compiled h and M rows (GimbalDynamics(jit=True)) and the compiled gyros of
-    a kernel Plant equal the Python reference bit for bit, at random states; with a Python int
-    among the inputs too (the compiled functions convert it, they do not fail or recompile)."""
+    """The decoupler's compiled h and M rows, and with them the frames' carried accelerations
+    (GimbalDynamics(jit=True)), and the compiled gyros of a kernel Plant equal the Python reference
+    bit for bit, at random states; with a Python int among the inputs too (the compiled functions
+    convert it, they do not fail or recompile)."""
     from arssp_hil.model.dynamics import GimbalDynamics
     from arssp_hil.model.kinematics import gyro_rates
 
@@ -229,13 +230,17 @@ def test_compiled_nominal_dynamics_and_gyros_match_python(sim):
     plant = Plant(sim, Still(), jit=True)
     rng = np.random.default_rng(16)
     for _ in range(200):
-        q, qd, wb, wbd = (tuple(rng.normal(0, s, 3).tolist()) for s in (0.3, 0.5, 0.2, 3.0))
+        q, qd, qdd, wb, wbd = (tuple(rng.normal(0, s, 3).tolist()) for s in (0.3, 0.5, 4.0, 0.2, 3.0))
         assert jit.bias_and_mass_rows(q, qd, wb, wbd) == py.bias_and_mass_rows(q, qd, wb, wbd)
+        assert jit.bias_mass_rows_carried(q, qd, qdd, wb, wbd) == \
+            py.bias_mass_rows_carried(q, qd, qdd, wb, wbd)
         plant.theta, plant.theta_dot = np.array(q), np.array(qd)
         plant.base_motion = _Turning(wb)
         assert plant.gyro_rates().tolist() == gyro_rates(q, qd, wb).tolist()
     assert jit.bias_and_mass_rows((0, 0.1, 0), qd, wb, (1, 0, 0)) == \
         py.bias_and_mass_rows((0, 0.1, 0), qd, wb, (1, 0, 0))
+    assert jit.bias_mass_rows_carried((0, 0.1, 0), qd, (2, 0, 0), wb, (1, 0, 0)) == \
+        py.bias_mass_rows_carried((0, 0.1, 0), qd, (2, 0, 0), wb, (1, 0, 0))
 
 
 @pytest.mark.slow

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import lagrangian
+from attitude import rates_by_differences
 from arssp_hil.control import CrossFeedbackDecoupler
 from arssp_hil.errors import UsageError
 from arssp_hil.model.dynamics import GimbalDynamics
@@ -30,9 +31,9 @@ MOTION = lagrangian.uniform_acceleration([0.3, -0.25, 0.6], [0.4, -0.3, 0.5], AC
 STEPS = 300                                     # 0.3 s: the 50 Hz filters have long settled
 
 
-def _run(dec, steps=STEPS, as_lists=False):
+def _run(dec, steps=STEPS, as_lists=False, motion=MOTION):
     for k in range(steps):
-        theta, rate, wb = MOTION(k * DT)
+        theta, rate, wb = motion(k * DT)
         if as_lists:
             theta, rate, wb = theta.tolist(), tuple(rate), list(wb)
         u = dec.step(theta, rate, wb)
@@ -99,3 +100,48 @@ def test_anything_but_three_motors_is_refused(motors):
         CrossFeedbackDecoupler(DYN, motors, DT, 50.0)
     assert str(err.value) == ("CrossFeedbackDecoupler motors: expected three MotorParams "
                               "(roll, pitch, azimuth)")
+
+
+def _inertial_accelerations(motion, t, h=1e-4):
+    """φ'' (3,): each frame's gyro rate, read off differentiated attitudes (tests/attitude.py, not
+    the kinematics module), differentiated along `motion`, rad/s²."""
+    def gyros(tt):
+        w_r, w_p, w_y = rates_by_differences(*motion(tt))
+        return np.array([w_r[1], w_p[0], w_y[2]])
+    return (gyros(t + h) - gyros(t - h)) / (2 * h)
+
+
+@pytest.mark.parametrize("back_emf", [True, False])
+def test_the_inertial_decoupler_leaves_each_axis_its_frames_inertial_acceleration(back_emf):
+    """measure="inertial": τ_c,i = T_i − M_ii φ_i'', so the motor's torque less τ_c is M_ii φ_i'' —
+    each axis sees its frame's inertial acceleration through its own inertia alone, the base and the
+    other joints supplied for (T from the Lagrangian, φ'' from attitudes)."""
+    dec = CrossFeedbackDecoupler(DYN, MOTORS, DT, 50.0, back_emf=back_emf, inertial=True)
+    u, t = _run(dec)
+    m = lagrangian.mass_matrix(DYN, MOTION(t)[0])
+    phi_dd = _inertial_accelerations(MOTION, t)
+    truth = lagrangian.torques(DYN, MOTION, t) - np.diag(m) * phi_dd
+    carried = phi_dd - ACCEL
+    assert np.all(np.abs(np.diag(m) * carried) > 1e-3)    # N·m, ≫ the tolerance: it matters on each axis
+    np.testing.assert_allclose(dec.coupling_Nm, truth, rtol=1e-5, atol=2e-7)
+    rate = MOTION(t)[1] if back_emf else np.zeros(3)        # back-EMF on the joint rate θ'
+    np.testing.assert_allclose(_motor_torque(u, rate), truth, rtol=1e-5, atol=2e-7)
+
+
+@pytest.mark.parametrize("axis, base_axis", [(0, 1), (1, 0), (2, 2)], ids=["roll", "pitch", "azimuth"])
+def test_a_frame_carried_by_its_bases_acceleration_about_its_axis_needs_no_inertial_torque(axis,
+                                                                                         base_axis):
+    """Joints locked at zero, the base accelerating about the frame's axis (roll: base Y, pitch: X,
+    azimuth: Z): the frame already turns with the base as a pointing loop wants it held, so the
+    inertial decoupler adds nothing on that axis, where the paper's joint-space one supplies the
+    torque that would carry it along, M_ii ω_b'."""
+    wbd = np.zeros(3)
+    wbd[base_axis] = 2.5
+    motion = lagrangian.uniform_acceleration(np.zeros(3), np.zeros(3), np.zeros(3), 0.1 * wbd, wbd)
+    inertial = CrossFeedbackDecoupler(DYN, MOTORS, DT, 50.0, inertial=True)
+    joint = CrossFeedbackDecoupler(DYN, MOTORS, DT, 50.0)
+    _run(inertial, motion=motion)
+    _run(joint, motion=motion)
+    m_ii = DYN.mass_matrix(np.zeros(3))[axis, axis]
+    assert inertial.coupling_Nm[axis] == pytest.approx(0.0, abs=1e-12)
+    assert joint.coupling_Nm[axis] == pytest.approx(m_ii * 2.5, rel=1e-9)

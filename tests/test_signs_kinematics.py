@@ -75,3 +75,24 @@ def test_lists_give_the_same_as_arrays():
             assert a.tolist() == b.tolist()
         np.testing.assert_allclose(base_rate_from_gyros(list(theta), list(theta_dot), list(g)),
                                    omega_b, atol=1e-12)
+
+
+def _gyros_by_differences(theta, theta_dot, omega_b):
+    w_r, w_p, w_y = rates_by_differences(theta, theta_dot, omega_b)
+    return np.array([w_r[1], w_p[0], w_y[2]])
+
+
+def test_carried_accelerations_are_the_gyros_derivative_less_the_joints():
+    """φ'' − θ'' (the inertial decoupler's c): each gyro's rate, read off differentiated attitudes,
+    differentiated again along a motion with constant θ'' and ω_b', less its joint's θ''."""
+    rng = np.random.default_rng(5)
+    h = 1e-4
+    for theta, theta_dot, omega_b in _states(20, seed=13):
+        accel, omega_b_dot = rng.normal(0, 3, 3), rng.normal(0, 3, 3)
+        gyros = [_gyros_by_differences(theta + theta_dot * t + 0.5 * accel * t * t,
+                                       theta_dot + accel * t, omega_b + omega_b_dot * t)
+                 for t in (h, -h)]
+        want = (gyros[0] - gyros[1]) / (2 * h) - accel
+        got = kinematics.carried_accelerations(theta, theta_dot, accel, omega_b, omega_b_dot)
+        assert np.all(np.abs(got) > 1e-3)               # every axis carries something here
+        np.testing.assert_allclose(got, want, atol=2e-5)

@@ -11,6 +11,15 @@ decoupler adds the voltage that supplies it, u_i = R_i/(n_i k_t,i) · τ_c,i, pl
 k_e,i n_i θ'_i when `back_emf` (the motor then acts as a pure torque source to the controllers; build
 their nominal models without back-EMF, see `AxisNominal.without_back_emf`). The first period after
 `reset()` has no history: its derivatives are zero.
+
+`inertial=True` is the decoupler for controllers that hold each frame's inertial angle φ_i
+(pointing, `ControlLaw(measure="inertial")`). φ_i'' = θ_i'' + c_i, c_i the frame's carried
+acceleration (its inertial acceleration about its own axis less its joint's: the base's and the outer
+joints' share, `kinematics._carried`, from θ, θ', the filtered θ'' and ω_b, ω_b'), so
+T_i = M_ii φ_i'' + [h_i + Σ_{j≠i} M_ij θ''_j − M_ii c_i] and the decoupler supplies the bracket: what
+axis i needs for its frame to stand still in inertial space while the base and the other joints move
+as they do (a frame carried by its base's acceleration about its own axis needs nothing). Back-EMF
+stays on the joint rate θ' (the motor's physics). docs/control.md "The inertial decoupler".
 """
 
 from __future__ import annotations
@@ -24,10 +33,11 @@ from arssp_hil.model.motor import MotorParams
 
 
 class CrossFeedbackDecoupler:
-    """u_V = R/(n k_t) (h + M_offdiag θ'') [+ k_e n θ'], per axis; works on floats for speed."""
+    """u_V = R/(n k_t) (h + M_offdiag θ'' [− diag(M) c if inertial]) [+ k_e n θ'], per axis;
+    works on floats for speed."""
 
     def __init__(self, nominal: GimbalDynamics, motors, dt_s: float,
-                 derivative_filter_hz: float, back_emf: bool = True):
+                 derivative_filter_hz: float, back_emf: bool = True, inertial: bool = False):
         motors = list(motors)
         if len(motors) != 3 or not all(isinstance(m, MotorParams) for m in motors):
             raise UsageError("CrossFeedbackDecoupler motors: expected three MotorParams "
@@ -35,6 +45,7 @@ class CrossFeedbackDecoupler:
         self.nominal = nominal
         self.dt_s = float(dt_s)
         self.back_emf = bool(back_emf)
+        self.inertial = bool(inertial)
         self._a = lowpass_gain(self.dt_s, derivative_filter_hz)
         self._volt_per_Nm = tuple(m.R_ohm / (m.n * m.k_t) for m in motors)
         self._emf = tuple((m.k_e * m.n if self.back_emf else 0.0) for m in motors)
@@ -77,11 +88,18 @@ class CrossFeedbackDecoupler:
                 qdd[i] += a * ((qd[i] - pq[i]) * inv_dt - qdd[i])
                 wbd[i] += a * ((wb[i] - pw[i]) * inv_dt - wbd[i])
         self._prev_rate, self._prev_wb = qd, wb
-        h, ((_, m01, m02), (m10, _, m12), (m20, m21, _)) = self.nominal.bias_and_mass_rows(
-            q, qd, wb, wbd)
-        tau = (h[0] + m01 * qdd[1] + m02 * qdd[2],
-               h[1] + m10 * qdd[0] + m12 * qdd[2],
-               h[2] + m20 * qdd[0] + m21 * qdd[1])
+        if self.inertial:
+            h, ((m00, m01, m02), (m10, m11, m12), (m20, m21, m22)), c = \
+                self.nominal.bias_mass_rows_carried(q, qd, qdd, wb, wbd)
+            tau = (h[0] + m01 * qdd[1] + m02 * qdd[2] - m00 * c[0],
+                   h[1] + m10 * qdd[0] + m12 * qdd[2] - m11 * c[1],
+                   h[2] + m20 * qdd[0] + m21 * qdd[1] - m22 * c[2])
+        else:
+            h, ((_, m01, m02), (m10, _, m12), (m20, m21, _)) = self.nominal.bias_and_mass_rows(
+                q, qd, wb, wbd)
+            tau = (h[0] + m01 * qdd[1] + m02 * qdd[2],
+                   h[1] + m10 * qdd[0] + m12 * qdd[2],
+                   h[2] + m20 * qdd[0] + m21 * qdd[1])
         self._coupling = tau
         k, emf = self._volt_per_Nm, self._emf
         return (k[0] * tau[0] + emf[0] * qd[0], k[1] * tau[1] + emf[1] * qd[1],

@@ -6,7 +6,9 @@ for each controlled axis; an axis that is not controlled (a prescribed axis in p
 though the decoupler still runs every period so its derivative filters stay continuous.
 The controlled variable (`measure`) is the axis angle θ (`"axis"`: paper-sim, tracking) or the
 frame's inertial angle (`"inertial"`: pointing), taken from the `StateEstimate`; the decoupler always
-uses θ, θ', ω_b and the friction compensator the measured axis rate θ'.
+reads θ, θ', ω_b and the friction compensator the measured axis rate θ'. The decoupler matches the
+measure: the paper's joint-space one for `"axis"`, the inertial one (`CrossFeedbackDecoupler(...,
+inertial=True)`) for `"inertial"`; a law given the other is refused.
 When the decoupler cancels back-EMF (`controllers.decoupler.back_emf`), the SMC's nominal model is
 built without back-EMF, so the two do not both cancel it.
 Everything the 1 kHz step needs is looked up at construction; the step loops over plain floats.
@@ -45,6 +47,9 @@ class ControlLaw:
         self.decoupler = decoupler
         self.controlled = tuple(bool(c) for c in controlled)
         self.measure = measure
+        if decoupler is not None and decoupler.inertial != (measure == "inertial"):
+            raise UsageError(f"ControlLaw measure {measure!r}: needs the decoupler built with "
+                             f"inertial={measure == 'inertial'}")
         self._active = tuple(i for i in range(3) if self.controlled[i])
         self._inertial = measure == "inertial"
 
@@ -124,5 +129,6 @@ def build_control_law(data: dict, controller_name: str, decoupling: bool,
     if decoupling:
         nominal_dynamics = gimbal_dynamics_from_profile(data, jit=jit_enabled())  # compiled: #10
         decoupler = CrossFeedbackDecoupler(nominal_dynamics, motors, dt_s,
-                                           dec_cfg["derivative_filter_hz"], dec_cfg["back_emf"])
+                                           dec_cfg["derivative_filter_hz"], dec_cfg["back_emf"],
+                                           inertial=measure == "inertial")
     return ControlLaw(controllers, limits, friction, decoupler, controlled, measure)

@@ -17,15 +17,16 @@ Written on Python floats (tuples) rather than numpy for speed: the decoupler cal
 import numpy as np
 
 from arssp_hil.errors import UsageError
-from arssp_hil.model.kinematics import (_ZERO3, _as3, _chain, _cross, _rot_x, _rot_x_t, _rot_z,
-                                        _rot_z_t, _trig)
+from arssp_hil.model.kinematics import (_ZERO3, _as3, _carried, _chain, _cross, _rot_x, _rot_x_t,
+                                        _rot_z, _rot_z_t, _trig)
 
 
 class GimbalDynamics:
     """Inverse/forward dynamics of the roll–pitch–azimuth gimbal; inertias in kg·m².
 
-    `jit=True`: `bias_and_mass_rows` runs compiled (plant_kernel.bias_and_mass_rows, the same
-    arithmetic, tested equal); everything else, and the default, is this module's Python."""
+    `jit=True`: `bias_and_mass_rows` and `bias_mass_rows_carried` run compiled (plant_kernel's
+    namesakes, the same arithmetic, tested equal); everything else, and the default, is this
+    module's Python."""
 
     def __init__(self, roll, pitch, azimuth, jit: bool = False):
         self.j_r = tuple(float(v) for v in roll)
@@ -35,14 +36,14 @@ class GimbalDynamics:
             if len(j) != 3 or min(j) <= 0.0:
                 raise UsageError(f"GimbalDynamics {name} inertia: expected three positive "
                                  f"moments (Jx, Jy, Jz) in kg·m², got {j}")
-        self._compiled = None
+        self._compiled = self._compiled_carried = None
         if jit:
             from arssp_hil.model.plant import load_kernel   # numba only when asked for
 
             load_kernel()
-            from arssp_hil.model.plant_kernel import bias_and_mass_rows
+            from arssp_hil.model.plant_kernel import bias_and_mass_rows, bias_mass_rows_carried
 
-            self._compiled = bias_and_mass_rows
+            self._compiled, self._compiled_carried = bias_and_mass_rows, bias_mass_rows_carried
 
     def __repr__(self):
         return f"GimbalDynamics(roll={self.j_r}, pitch={self.j_p}, azimuth={self.j_y})"
@@ -91,6 +92,16 @@ class GimbalDynamics:
                                   *omega_b_dot)
         trig = _trig(theta)
         return self._torques(trig, theta_dot, _ZERO3, omega_b, omega_b_dot), self._mass_rows(trig)
+
+    def bias_mass_rows_carried(self, theta, theta_dot, theta_ddot, omega_b, omega_b_dot):
+        """`bias_and_mass_rows` and the frames' carried accelerations (kinematics `_carried`) as
+        float tuples: what the inertial-measure decoupler needs each period."""
+        if self._compiled_carried is not None:
+            return self._compiled_carried(self.j_r, self.j_p, self.j_y, *theta, *theta_dot,
+                                          *theta_ddot, *omega_b, *omega_b_dot)
+        trig = _trig(theta)
+        return (self._torques(trig, theta_dot, _ZERO3, omega_b, omega_b_dot),
+                self._mass_rows(trig), _carried(trig, theta_dot, theta_ddot, omega_b, omega_b_dot))
 
     # -- public numpy API ----------------------------------------------------------------------
     def inverse(self, theta, theta_dot, theta_ddot, omega_b, omega_b_dot):

@@ -88,6 +88,26 @@ def _chain(trig, qd, qdd, wb, wbd):
     return w_r, w_p, w_y, wd_r, wd_p, wd_y
 
 
+def _carried(trig, qd, qdd, wb, wbd):
+    """Each frame's inertial acceleration about its own axis less its own joint's acceleration —
+    what the base and the outer joints give it: (wd_r[1] − θr'', wd_p[0] − θp'', wd_y[2] − θy'')
+    of `_chain`, written out (no frame's own θ'' enters its share, so none is added and taken off).
+    Roll: the base's about Y; pitch: the roll frame's about X; azimuth: the pitch frame's about Z."""
+    cr, sr, cp, sp = trig[0], trig[1], trig[2], trig[3]
+    a = _rot_y(cr, sr, wb)
+    ad = _rot_y(cr, sr, wbd)
+    wd_r = (ad[0] - a[2] * qd[0], ad[1] + qdd[0], ad[2] + a[0] * qd[0])
+    b1 = cp * (a[1] + qd[0]) + sp * a[2]          # the pitch frame's rate about its Y, C_rp ω_r
+    return (ad[1], wd_r[0], -sp * wd_r[1] + cp * wd_r[2] - b1 * qd[1])
+
+
+def carried_accelerations(theta, theta_dot, theta_ddot, omega_b, omega_b_dot):
+    """φ'' − θ'' (rad/s²): each frame's inertial acceleration about its own axis (its gyro's rate's
+    derivative) less its joint's, for the joints' motion and the base's (`_carried`)."""
+    return np.array(_carried(_trig(_as3(theta)), _as3(theta_dot), _as3(theta_ddot),
+                             _as3(omega_b), _as3(omega_b_dot)))
+
+
 def c_br(theta_r):
     """Base → roll frame, a turn by θr about the base Y axis."""
     c, s = math.cos(theta_r), math.sin(theta_r)

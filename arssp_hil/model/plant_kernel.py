@@ -375,6 +375,26 @@ def bias_and_mass_rows(jr, jp, jy, q0, q1, q2, v0, v1, v2, w0, w1, w2, d0, d1, d
             _mass_rows(jr, jp, jy, trig))
 
 
+@njit(cache=True)
+def _carried(trig, qd, qdd, wb, wbd):
+    cr, sr, cp, sp = trig[0], trig[1], trig[2], trig[3]
+    a = _rot_y(cr, sr, wb)
+    ad = _rot_y(cr, sr, wbd)
+    wd_r = (ad[0] - a[2] * qd[0], ad[1] + qdd[0], ad[2] + a[0] * qd[0])
+    b1 = cp * (a[1] + qd[0]) + sp * a[2]
+    return (ad[1], wd_r[0], -sp * wd_r[1] + cp * wd_r[2] - b1 * qd[1])
+
+
+@njit((_V3, _V3, _V3) + (_F,) * 15, cache=True)
+def bias_mass_rows_carried(jr, jp, jy, q0, q1, q2, v0, v1, v2, a0, a1, a2, w0, w1, w2, d0, d1, d2):
+    """dynamics.GimbalDynamics.bias_mass_rows_carried: (h, M rows, carried accelerations) for
+    θ, θ', θ'', ω_b, ω_b'."""
+    trig = (math.cos(q0), math.sin(q0), math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2))
+    qd, wb, wbd = (v0, v1, v2), (w0, w1, w2), (d0, d1, d2)
+    return (_torques(jr, jp, jy, trig, qd, _ZERO3, wb, wbd), _mass_rows(jr, jp, jy, trig),
+            _carried(trig, qd, (a0, a1, a2), wb, wbd))
+
+
 @njit((_F,) * 9, cache=True)
 def gyro_rates(q0, q1, q2, v0, v1, v2, w0, w1, w2):
     """kinematics.gyro_rates: the gyros (ω_r[1], ω_p[0], ω_y[2]) for θ, θ', ω_b."""
