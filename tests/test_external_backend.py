@@ -86,10 +86,12 @@ ISOLATION_VM = ["isolation", "--set", "protocols.isolation.axes=[pitch]", "--set
 
 def test_isolation_on_external_devices_agrees_with_the_in_process_bench(devices, tmp_path):
     """Only the drivers see the devices: the base amplitude from the turntable's reported angle, the
-    residual from the autocollimator's lines, stamped with the cycle that read them."""
+    residual from the autocollimator's lines, stamped with the cycle that read them. Decoupling off:
+    with pointing's inertial decoupler the residual at 2–4 Hz is down to −81…−87 dB (0.03–0.06″), the
+    sensors' noise, whose streams the two benches do not share; off it is −48…−58 dB."""
     bench, sets = devices
-    _, ext = run(tmp_path, "external", *ISOLATION_VM, *sets)
-    _, own = run(tmp_path, "in-process", *ISOLATION_VM)
+    _, ext = run(tmp_path, "external", *ISOLATION_VM, "--decoupling", "off", *sets)
+    _, own = run(tmp_path, "in-process", *ISOLATION_VM, "--decoupling", "off")
     assert ext["backend"] == "external" and own["backend"] == "virtual" and ext["exit_code"] == own["exit_code"] == 0
     pe, po = ext["variants"][0]["isolation"], own["variants"][0]["isolation"]
     assert [(p["axis"], p["frequency_hz"]) for p in pe] == [("pitch", 2.0), ("pitch", 4.0)]

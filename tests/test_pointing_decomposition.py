@@ -71,18 +71,20 @@ def test_the_gyros_random_walk_is_common_to_both_variants_and_the_controller_hol
     the gyro noise's share of it — the same seed's run less the noise-free one — is the same with
     decoupling and without (the same noise sequence, integrated over the same turntable moves), so it
     decides a single seed's comparison whatever the controller does; with the noise off the controller
-    holds its estimate to ≈ 0.014″ either way. Measured on this run (the continuous turntable twin):
-    pitch's share per step 0.056–0.22″, the same in both variants to 0.034″; roll's 0.05–0.17″, the
-    same to 0.033″ (the frames' motion responds to the noise through stiction differently with
-    decoupling: not separated further; on the stepwise table pitch's agreed to 0.001″, roll's to
-    0.07″); holding at most 0.02″."""
+    holds its estimate to hundredths of an arcsecond. Measured on this run (the continuous turntable
+    twin, the inertial decoupler): pitch's share per step 0.055–0.22″, the same in both variants to
+    0.002″; roll's 0.07–0.18″, the same to 0.014″ (with the joint-space decoupler 0.034″ and 0.033″;
+    on the stepwise table 0.001″ and 0.07″); holding, noise off, at most 0.016″ without decoupling
+    and 0.035″ with it (with the back-EMF cancelled on the joint rate the SMC's nominal model has no
+    back-EMF damping, and the frame settles in stiction further off; the joint-space decoupler held
+    0.02″)."""
     noisy = _steps(tmp_path, "noisy")
     exact = _steps(tmp_path, "exact", "--set", "sensors.gyro_noise_rad_s=0")
     share = [[n["estimate_drift_arcsec"] - e["estimate_drift_arcsec"] for n, e in zip(*pair)]
              for pair in zip(noisy, exact)]  # per variant (off, on), per step
     for k, s in enumerate(noisy[0]):
-        tolerance = 0.05  # measured ≤ 0.034″ on both axes (docstring); the share itself is 0.05–0.22″
+        tolerance = 0.03  # measured ≤ 0.014″ on both axes (docstring); the share itself is 0.055–0.22″
         assert share[1][k] == pytest.approx(share[0][k], abs=tolerance), (s["axis"], s["beta_deg"], share)
     assert max(abs(x) for x in share[0]) > 0.1  # the noise's share is not nothing
-    for steps in exact:
-        assert all(abs(s["holding_arcsec"]) < 0.03 for s in steps), steps
+    for steps, bound in zip(exact, (0.025, 0.05)):   # off, on: measured ≤ 0.016″ and ≤ 0.035″
+        assert all(abs(s["holding_arcsec"]) < bound for s in steps), steps

@@ -61,7 +61,8 @@ def test_isolation_on_the_bare_model(bare_run):
             assert p["isolation_db"] == pytest.approx(20 * math.log10(p["residual_amplitude_rad"]
                                                                       / p["base_amplitude_rad"]))
             assert p["isolation_db"] < -30.0
-        assert high["residual_amplitude_rad"] > low["residual_amplitude_rad"]  # isolation falls with frequency
+        # (not "isolation falls with frequency" here: decoupled, both residuals are the sensors' noise,
+        # 0.06–0.09″ — measured pitch 0.5 Hz 4.4e-7 rad, 2 Hz 3.0e-7 rad; the compare test checks it off)
     names = {m["name"] for m in variant["measurements"]}
     assert names == {f"{a}_isolation_{f}hz_db" for a in ("pitch", "roll") for f in ("0.5", "2")} | {
         "pitch_isolation_worst_db", "roll_isolation_worst_db"}
@@ -79,6 +80,9 @@ def test_isolation_compare_in_process_and_the_record_round_trips(tmp_path):
     for variant in (off, on):
         assert [p["axis"] for p in variant["isolation"]] == ["roll", "roll"]
         assert all(p["isolation_db"] < -30.0 for p in variant["isolation"])
+    low, high = off["isolation"]                  # undecoupled, isolation falls with frequency
+    assert high["residual_amplitude_rad"] > low["residual_amplitude_rad"]
+    assert on["isolation"][1]["isolation_db"] < off["isolation"][1]["isolation_db"] - 10.0  # 2 Hz: decoupling gains
     typed = read_record(out)
     point = typed.variants[1].isolation[0]
     assert isinstance(point, IsolationPoint) and point.frequency_hz == 0.5

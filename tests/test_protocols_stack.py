@@ -76,14 +76,17 @@ def test_pointing_accuracy_compare_through_the_stack(tmp_path):
     off, on = ({m["name"]: m["value"] for m in v["measurements"]} for v in record["variants"])
     print({name: (off[name], on[name]) for name in off})
     # while the base turns at 20°/s the platform holds the boresight to a few arcseconds (measured
-    # 1.4–2.6″ RMS, peaks 3.8–10.9″, both variants) — the turntable twin moves continuously, so the
+    # 0.3–1.7″ RMS, peaks 0.8–4.3″, both variants) — the turntable twin moves continuously, so the
     # estimate tracks the truth through a move; on the old stepwise twin it swung ±36″ (rate · dt/2)
-    # with every move (6–10″ RMS). No "decoupling lowers it": on the continuous table it raises it
-    # (1.7 → 2.6″ pitch, 1.4 → 2.6″ roll here; docs/control.md), the old on < off was the swing's.
+    # with every move (6–10″ RMS). Pointing's decoupler is the inertial one, so decoupling lowers it
+    # (1.68 → 0.30″ pitch, 1.45 → 0.48″ roll here; peaks 4.3 → 0.8″, 3.8 → 1.0″); the paper's
+    # joint-space decoupler raised it (1.7 → 2.6″, 1.4 → 2.6″; docs/control.md "The inertial decoupler").
     for variant in (off, on):
         for axis in ("pitch", "roll"):
             assert variant[f"{axis}_pointing_dynamic_rms_arcsec"] < 4.0
             assert variant[f"{axis}_pointing_dynamic_peak_arcsec"] < 15.0
+    for axis in ("pitch", "roll"):
+        assert on[f"{axis}_pointing_dynamic_rms_arcsec"] < 0.5 * off[f"{axis}_pointing_dynamic_rms_arcsec"]
     assert (out / "report.html").is_file() and (out / "junit.xml").is_file()
 
 
