@@ -7,7 +7,8 @@ acceleration (M_ii c_i). Pinned as measured, friction and gyro noise off: decoup
 residual while the base turns, and with the carried accelerations taken as 0 (the paper's decoupler
 again, a counter-experiment, not the code) it raises it. And what decoupling still does to the
 noise-free settled error, with the plant's friction on, is its back-EMF share's: without it the
-inertial decoupler's torque is below the RPDO's millivolt and the run is the one without decoupling."""
+inertial decoupler's torque is below the RPDO's millivolt and the run is the one without decoupling;
+and it is the 1 kHz control period's: at 0.5 ms the decoupled drift is the undecoupled one."""
 
 import pytest
 
@@ -67,3 +68,16 @@ def test_with_friction_what_decoupling_does_to_pointing_is_its_back_emf_share(tm
     for name, value in off.items():
         if name.endswith("_arcsec") and name.startswith(("pitch", "roll")):
             assert on[name] == pytest.approx(value, abs=1e-3), name         # measured: equal
+
+
+@pytest.mark.slow
+def test_the_decoupled_drift_over_the_moves_is_the_control_periods(tmp_path):
+    """At a 0.5 ms control period the drift decoupling adds at 1 kHz (+0.031″ pitch, +0.034″ roll,
+    the test above) is gone: the frame's motion between the 1 kHz samples, which the gyros' trapezoid
+    integral does not see (docs/control.md "The inertial decoupler"). (The still tolerance must be
+    below the angle the slowest rate covers in the shorter poll; 0.4″ changes nothing at 1 kHz.)"""
+    off, on = _off_on(tmp_path, "half-period", *FRICTION_BENCH, "--set", "sample_time_s=0.0005",
+                      "--set", "devices.turntable.still_tolerance_arcsec=0.4")
+    for axis in ("pitch", "roll"):
+        drift = f"{axis}_estimate_drift_rms_arcsec"
+        assert on[drift] < off[drift] + 0.008, (axis, off[drift], on[drift])  # 0.013 → 0.011″, 0.009 → 0.012″
