@@ -402,15 +402,15 @@ def test_isolations_base_angle_is_timed_by_the_cycle_whose_state_it_reports(tmp_
     assert np.ptp(angle_rad) > deg_to_rad(0.39)  # the sine's ±0.2°, sampled over its periods
 
 
-# measured on the in-process bench (lockstep, seed 0, decoupling on, the continuous turntable twin)
-# with the protocols' blocking reads and commands (c3f4e2d): a request now goes out in the cycle
-# after it is asked, one line a cycle
-BLOCKING_ISOLATION = {0.5: (0.0034923481382018516, 2.8830696582925115e-07),
-                      2.0: (0.003510520438528257, 4.720190457573814e-06)}
-RESIDUAL_TOLERANCE_RAD = arcsec_to_rad(0.1)  # the residual (0.06″ at 0.5 Hz, 1″ at 2 Hz) is near
-# the noise floor at 0.5 Hz, where a shift of a few cycles redraws the noise: measured 0.07″ and
-# 0.05″ apart (-81.7 → -75.0 dB, -57.4 → -57.8 dB); a dB tolerance means nothing at the floor
-BLOCKING_POINTING = {("pitch", -3.0): 0.051, ("pitch", 3.0): 0.430, ("roll", -3.0): -0.325, ("roll", 3.0): -0.615}
+# measured on the in-process bench (lockstep, seed 0, decoupling on: the continuous turntable twin and
+# the inertial decoupler) with the protocols' blocking reads and commands (cd11c21, the branch before
+# the queue): a request now goes out in the cycle after it is asked, one line a cycle
+BLOCKING_ISOLATION = {0.5: (0.0034923481382018516, 3.02581896325619e-07),
+                      2.0: (0.003510520438528257, 5.543419898488775e-07)}
+RESIDUAL_TOLERANCE_RAD = arcsec_to_rad(0.1)  # the residual (0.06–0.1″) is at the noise floor, where a
+# shift of a few cycles redraws the noise: measured 0.064″ and 0.019″ apart (-81.2 → -75.2 dB,
+# -76.0 → -77.6 dB); a dB tolerance means nothing at the floor
+BLOCKING_POINTING = {("pitch", -3.0): 0.053, ("pitch", 3.0): 0.447, ("roll", -3.0): -0.368, ("roll", 3.0): -0.527}
 STEP_TOLERANCE_ARCSEC = 0.2  # each step's gyro random walk over its moves (≈ 0.07″ a step), which a
 # shift of the moves by a few cycles against the 50-cycle still-base intervals draws anew
 
