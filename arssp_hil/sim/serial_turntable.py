@@ -75,6 +75,7 @@ class TurntableTwin:
         }
         self._lock = threading.Lock()
         self._base_state = None   # the table top's BaseState, until the next advance or command
+        self._advanced_to = None  # each axis's (angle, rate, acceleration) after the last advance
         self.t_s = 0.0
         self.advances = 0         # advance() calls so far
         self.interlock_open = self.table.power_up_interlock == self.table.interlock_words["open"]
@@ -103,7 +104,9 @@ class TurntableTwin:
                 axis.advance(self.t_s, dt_s)
             self.t_s += dt_s
             self.advances += 1
-            self._base_state = None
+            state = [(a.angle_rad, a.rate_rad_s, a.accel_now_rad_s2) for a in self._axes.values()]
+            if state != self._advanced_to:  # else the table top's BaseState is the one it had
+                self._base_state, self._advanced_to = None, state
             if self.dither_rad:
                 self._next_dither()
 
