@@ -120,7 +120,10 @@ def test_tracking_external_agrees_with_in_process(served, tmp_path):
 
 
 def test_isolation_external_agrees_with_in_process(served, tmp_path):
-    ext, own, _, _ = both(served, tmp_path, ISOLATION)
+    """Decoupling off, as in tests/test_external_backend.py: with pointing's inertial decoupler the
+    residual at 2–4 Hz is down to the sensors' noise (−81…−87 dB, 0.03–0.06″), whose samples the two
+    benches do not share (the lines reach the bench in different cycles); off it is −48…−58 dB."""
+    ext, own, _, _ = both(served, tmp_path, [*ISOLATION, "--decoupling", "off"])
     pe, po = ext["variants"][0]["isolation"], own["variants"][0]["isolation"]
     assert [(p["axis"], p["frequency_hz"]) for p in pe] == [("pitch", 2.0), ("pitch", 4.0)]
     for a, b in zip(pe, po, strict=True):
