@@ -31,6 +31,8 @@ from arssp_hil.errors import UsageError
 from arssp_hil.model.dynamics import GimbalDynamics
 from arssp_hil.model.motor import MotorParams
 
+_NONE_CARRIED = (0.0, 0.0, 0.0)
+
 
 class CrossFeedbackDecoupler:
     """u_V = R/(n k_t) (h + M_offdiag θ'' [− diag(M) c if inertial]) [+ k_e n θ'], per axis;
@@ -89,17 +91,13 @@ class CrossFeedbackDecoupler:
                 wbd[i] += a * ((wb[i] - pw[i]) * inv_dt - wbd[i])
         self._prev_rate, self._prev_wb = qd, wb
         if self.inertial:
-            h, ((m00, m01, m02), (m10, m11, m12), (m20, m21, m22)), c = \
-                self.nominal.bias_mass_rows_carried(q, qd, qdd, wb, wbd)
-            tau = (h[0] + m01 * qdd[1] + m02 * qdd[2] - m00 * c[0],
-                   h[1] + m10 * qdd[0] + m12 * qdd[2] - m11 * c[1],
-                   h[2] + m20 * qdd[0] + m21 * qdd[1] - m22 * c[2])
-        else:
-            h, ((_, m01, m02), (m10, _, m12), (m20, m21, _)) = self.nominal.bias_and_mass_rows(
-                q, qd, wb, wbd)
-            tau = (h[0] + m01 * qdd[1] + m02 * qdd[2],
-                   h[1] + m10 * qdd[0] + m12 * qdd[2],
-                   h[2] + m20 * qdd[0] + m21 * qdd[1])
+            h, m, c = self.nominal.bias_mass_rows_carried(q, qd, qdd, wb, wbd)
+        else:  # the paper's: no carried accelerations (x − M_ii·0.0 is x, bit for bit)
+            (h, m), c = self.nominal.bias_and_mass_rows(q, qd, wb, wbd), _NONE_CARRIED
+        (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
+        tau = (h[0] + m01 * qdd[1] + m02 * qdd[2] - m00 * c[0],
+               h[1] + m10 * qdd[0] + m12 * qdd[2] - m11 * c[1],
+               h[2] + m20 * qdd[0] + m21 * qdd[1] - m22 * c[2])
         self._coupling = tau
         k, emf = self._volt_per_Nm, self._emf
         return (k[0] * tau[0] + emf[0] * qd[0], k[1] * tau[1] + emf[1] * qd[1],
