@@ -23,6 +23,7 @@ import yaml
 from arssp_hil import AXES
 from arssp_hil.control.axis import CONTROLLER_NAMES
 from arssp_hil.control.knowledge import MODEL_ERROR_KEYS
+from arssp_hil.control.estimator import GYRO_OUTPUTS
 from arssp_hil.drivers.serial_port import port_problem
 from arssp_hil.errors import ProfileError
 from arssp_hil.protocols import catalog
@@ -279,6 +280,7 @@ SCHEMA = {
         "friction_compensation": {"enabled": Bool(), "smooth_rate_rad_s": Num(positive=True)},
     },
     "sensors": {"gyro_noise_rad_s": Num(low=0), "gyro_bias_rad_s": Num(), "encoder_noise_rad": Num(low=0),
+                "gyro_output": Opt(Str(GYRO_OUTPUTS)),
                 "turntable_dither_arcsec": Opt(Num(low=0, high=15.0))},
     "devices": {
         "can": {"actuators": _CAN_CHANNEL, "sensors": _CAN_CHANNEL},

@@ -74,6 +74,10 @@ controllers:
 
 sensors:
   gyro_noise_rad_s: 2.0e-5       # white noise σ per 1 kHz sample (fibre-optic gyro class)
+  # What GyroRate holds: `mean`, the mean rate over the SYNC period (an integrating board: its
+  # angle increment since the last SYNC / the period, the fibre-optic gyro's native output), or
+  # `sample`, the rate at the SYNC. The estimator integrates accordingly (docs/control.md).
+  gyro_output: mean
   gyro_bias_rad_s: 0.0
   encoder_noise_rad: 0.0         # the encoder is exact to its resolution (DBC scale)
   # The turntable twin's hold jitter: at rest a real table's encoder reads ±1 count about its angle;

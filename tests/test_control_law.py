@@ -121,7 +121,7 @@ def test_the_decoupler_matches_the_controlled_variable(sim):
 
 def test_state_estimator_recovers_rates_and_base_rate_and_integrates_the_gyros():
     dt = 1e-3
-    est = StateEstimator(dt, rate_filter_hz=150.0)
+    est = StateEstimator(dt, gyro_output="sample", rate_filter_hz=150.0)
     rate = np.array([0.02, 0.0, 0.0])               # roll turns, about the base Y axis
     omega_b = np.array([0.0, 0.01, 0.0])            # so does the base
     bias = np.array([1e-3, 1e-3, 1e-3])             # never corrected: the base never stands still
@@ -151,7 +151,7 @@ def test_a_joint_moving_from_the_first_period_is_not_counted_twice():
     on the estimate is the frame's inertial angle (here a still base: the joint's angle), not that
     plus the first period's motion once more (the encoders', then the gyro's)."""
     dt, alpha = 1e-3, 2.0
-    est = StateEstimator(dt)
+    est = StateEstimator(dt, gyro_output="sample")
     for k in range(1, 50):
         t = k * dt
         theta = np.array([0.0, 0.5 * alpha * t * t, 0.0])
@@ -168,7 +168,7 @@ def test_the_inertial_integral_follows_a_moving_frame_between_samples():
     """Trapezoid rule: a frame turning (here on a still base) is tracked to O(dt²) at every sample,
     not dt/2 · θ' behind or ahead as by the rectangle rule (0.1–0.2″ left in each pointing step)."""
     dt = 1e-3
-    est = StateEstimator(dt)
+    est = StateEstimator(dt, gyro_output="sample")
     worst = 0.0
     for k in range(1, 400):
         t = k * dt
@@ -179,12 +179,36 @@ def test_the_inertial_integral_follows_a_moving_frame_between_samples():
     assert worst < 2e-7   # dt²/12 · ω'' · t ≈ 7e-8; the rectangle rule: up to dt/2 · 0.0126 rad/s = 6.3e-6
 
 
+def test_mean_rates_are_integrated_to_the_frames_turn_exactly():
+    """A board reporting each period's mean rate (`gyro_output: mean`): the estimate is the frame's
+    inertial angle at every sample from the second on, to rounding, whatever the motion within the periods — here a
+    joint that turns and then stops dead within a period (the sampled rates' trapezoid is off there);
+    and a board kind the estimator has no rule for is refused."""
+    dt = 1e-3
+    est = StateEstimator(dt, gyro_output="mean")
+    sampled = StateEstimator(dt, gyro_output="sample")
+    angle = lambda t: 1e-3 * max(0.0, min(t, 0.1008) - 0.05)   # 206″/s from 0.05 s, dead stop at 0.1008 s
+    rate = lambda t: 1e-3 if 0.05 < t < 0.1008 else 0.0
+    worst = worst_sampled = 0.0
+    for k in range(1, 200):
+        theta = np.array([0.0, angle(k * dt), 0.0])
+        mean = np.array([0.0, (angle(k * dt) - angle((k - 1) * dt)) / dt, 0.0])
+        error = est.step(theta, mean).inertial_angle_rad[1] - theta[1]
+        error_sampled = sampled.step(theta, np.array([0.0, rate(k * dt), 0.0])).inertial_angle_rad[1] - theta[1]
+        if k >= 2:   # the origin is the second period's (test above)
+            worst, worst_sampled = max(worst, abs(error)), max(worst_sampled, abs(error_sampled))
+    assert worst < 1e-15
+    assert worst_sampled > 2e-7       # (0.8 − 0.5) of a period at the rate it stopped from: 3e-7 rad
+    with pytest.raises(ValueError, match="gyro_output 'filtered'"):
+        StateEstimator(dt, gyro_output="filtered")
+
+
 @pytest.mark.parametrize("bias_step", [1e-3, -2e-5])
 def test_a_still_base_cancels_a_gyro_bias_and_its_drift(bias_step):
     """With the base reported still every 50 periods the frames' inertial angles follow the encoders,
     whatever the bias; the bias estimate converges to the bias (then the gyro alone drifts no more)."""
     dt = 1e-3
-    est = StateEstimator(dt)
+    est = StateEstimator(dt, gyro_output="sample")
     rng = np.random.default_rng(1)
     wobble = np.array([0.0, 2e-5, 0.0])          # the pitch axis holds, 4″ of wobble, on a still base
     bias = np.array([0.0, bias_step, 0.0])

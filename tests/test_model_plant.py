@@ -254,3 +254,27 @@ def test_plant_is_deterministic(sim):
     a, b = run(), run()
     assert np.array_equal(a.theta, b.theta) and np.array_equal(a.theta_dot, b.theta_dot)
     assert a.t_s == 1.0 and np.any(a.theta != 0.0)
+
+
+@pytest.mark.parametrize("jit", [False, True])
+def test_the_mean_gyro_sees_a_joint_that_sticks_within_a_step(sim, jit):
+    """An integrating gyro board reports ∫ g dt / dt (`gyro_mean_rates`): summed, it is the frame's
+    inertial turn exactly, through the step in which its joint sticks and the frame starts to turn
+    with the base; the end-of-step samples' trapezoid misses the motion inside that step."""
+    base = Sines([0.0, 0.02, 0.0], [0.0, 0.5, 0.0])     # the base turns about X, the pitch axis
+    plant = Plant(sim, base, theta_dot0_rad_s=[0.0, -0.03, 0.0], jit=jit)
+    mean_turn = trapezoid = 0.0
+    last = float(plant.gyro_rates()[1])
+    stuck_at = None
+    for k in range(400):
+        plant.step(np.zeros(3))
+        mean_turn += float(plant.gyro_mean_rates()[1]) * sim.dt_s
+        now = float(plant.gyro_rates()[1])
+        trapezoid += 0.5 * (last + now) * sim.dt_s
+        last = now
+        if stuck_at is None and plant.theta_dot[1] == 0.0:
+            stuck_at = k
+    assert stuck_at is not None and 0 < stuck_at < 399      # the joint stuck during the run
+    truth = float(base.sample(plant.t_s).angles_rad[1]) + float(plant.theta[1])   # about X, from 0
+    assert mean_turn == pytest.approx(truth, abs=1e-12)
+    assert abs(trapezoid - truth) > 1e-8, trapezoid - truth

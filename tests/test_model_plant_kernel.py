@@ -85,6 +85,7 @@ def _copy_state(src, dst):
 def _assert_same(py, jit):
     for name in ("theta", "theta_dot", "current_A"):
         np.testing.assert_array_equal(getattr(jit, name), getattr(py, name), err_msg=name)
+    np.testing.assert_array_equal(jit.gyro_mean_rates(), py.gyro_mean_rates(), err_msg="gyro means")
     assert list(jit._sign) == list(py._sign)
     assert jit.t_s == py.t_s
 

@@ -212,7 +212,7 @@ def test_the_estimator_judges_the_interval_where_the_angles_were_read():
     have started to turn while the poll's last replies were on their way)."""
     biases = []
     for late in (0, 3):
-        est = StateEstimator(1e-3)
+        est = StateEstimator(1e-3, gyro_output="mean")
         for k in range(60):
             turning = k > 50  # the base turns from right after the angles were read
             est.step(np.zeros(3), np.array([0.0, 1e-2 if turning else 1e-4, 0.0]))

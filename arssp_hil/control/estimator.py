@@ -5,17 +5,23 @@
   (zero on the first period after `reset()`).
 - the gyro bias b, estimated while the base is still (below); every use of the gyros is g − b.
 - ω_b: the base rate recovered from the gyros, K⁻¹(g − b − L θ') (`kinematics.base_rate_from_gyros`).
-- inertial angles of the three frames about their own axes, for pointing: the gyro rates integrated
-  by the trapezoid rule, every period including the first, from the gyros at rest before it and
-  the encoder angles at t = 0 (the base taken as level): a base that starts turning in the first
-  period counts from t = 0, as the boresight does. The encoders at t = 0 are not read; the bench
+- inertial angles of the three frames about their own axes, for pointing: the gyros integrated
+  every period including the first, from the encoder angles at t = 0 (the base taken as level): a
+  base that starts turning in the first period counts from t = 0, as the boresight does. The rule
+  is the board's (`gyro_output`, drivers/README.md "Sensor board"): a board that reports each
+  period's mean rate (`mean`) gives the period's turn as mean × dt, exactly, whatever the frame did
+  within the period; a board that samples the rate at the SYNC (`sample`) is integrated by the
+  trapezoid rule from the gyros at rest before the first period, which misses motion between two
+  samples — a joint that sticks mid-period while the base still turns (docs/control.md, issue #16
+  part 3). The encoders at t = 0 are not read; the bench
   starts at rest, so near t = 0 each joint moves as θ₀ + ½ α t², and the first two readings give
   θ₀ = (4 θ₁ − θ₂) / 3 (θ₁ when nothing moved; exact for a constant acceleration from rest): the
   origin is taken as θ₁ in the first period and corrected by (θ₁ − θ₂) / 3 in the second. Taking
   θ₁ itself counted the first period's joint motion twice, once in the encoders and once in the
-  gyros (0.2″ on pitch when the first move starts at once, docs/control.md). Trapezoid, not the
-  rectangle rule: the rectangle rule is off by dt/2 · Δω for a gimbal frame still settling when
-  the base comes to rest — 0.1–0.2″ per pointing step (measured, docs/control.md).
+  gyros (0.2″ on pitch when the first move starts at once, docs/control.md). For sampled rates,
+  the trapezoid, not the rectangle rule: the rectangle rule on samples is off by dt/2 · Δω for a
+  gimbal frame still settling when the base comes to rest — 0.1–0.2″ per pointing step (measured,
+  docs/control.md).
 
 Still-base correction (`base_still`): whoever knows when the base stood still — the session, at
 each instrument poll, from the turntable's moving flags and reported angles (`runtime/still_base.py`:
@@ -39,6 +45,16 @@ from arssp_hil.control.pid import lowpass_gain
 from arssp_hil.model.kinematics import base_rate_from_gyros
 
 
+# What a gyro board's rate is (profile `sensors.gyro_output`, drivers/README.md "Sensor board"): the
+# mean over the period since the last SYNC (an integrating board) or the rate at the SYNC.
+GYRO_OUTPUTS = ("mean", "sample")
+
+
+def gyro_output(sensors: dict) -> str:
+    """The profile `sensors` section's `gyro_output`; `mean` when not given."""
+    return sensors.get("gyro_output", "mean")
+
+
 class StateEstimate(NamedTuple):
     """One period's estimate; all (3,) arrays in axis order roll, pitch, azimuth."""
 
@@ -50,10 +66,15 @@ class StateEstimate(NamedTuple):
 
 
 class StateEstimator:
-    """Encoders + gyros → `StateEstimate`, once per control period; `base_still` between periods."""
+    """Encoders + gyros → `StateEstimate`, once per control period; `base_still` between periods.
+    `gyro_output`: what the boards' rates are, `mean` over the period or `sample` at the SYNC."""
 
-    def __init__(self, dt_s: float, rate_filter_hz: float = 150.0, bias_gain: float = 0.3):
+    def __init__(self, dt_s: float, *, gyro_output: str, rate_filter_hz: float = 150.0,
+                 bias_gain: float = 0.3):
+        if gyro_output not in GYRO_OUTPUTS:
+            raise ValueError(f"StateEstimator gyro_output {gyro_output!r}: expected one of {GYRO_OUTPUTS}")
         self.dt_s = float(dt_s)
+        self._mean_rates = gyro_output == "mean"
         self._a = lowpass_gain(self.dt_s, rate_filter_hz)
         self.bias_gain = float(bias_gain)
         self.reset()
@@ -64,7 +85,7 @@ class StateEstimator:
         self._rate = [0.0, 0.0, 0.0]
         self._inertial = None
         self._second = False            # the next period is the second: the origin's correction
-        self._prev_g = [0.0, 0.0, 0.0]  # the gyros before the first period: at rest
+        self._prev_g = [0.0, 0.0, 0.0]  # sampled rates: the gyros before the first period, at rest
         self.bias_rad_s = np.zeros(3)
         self._ended = None  # (∫ (g − b) dt, Σ L(θ) Δθ, periods) of the interval `end_interval` ended
         self._open_interval()
@@ -82,9 +103,13 @@ class StateEstimator:
         g0, g1, g2 = np.asarray(gyro_rad_s, dtype=float).tolist()
         b0, b1, b2 = self.bias_rad_s.tolist()
         g = [g0 - b0, g1 - b1, g2 - b2]
-        half_dt, p = 0.5 * self.dt_s, self._prev_g
-        turn = (half_dt * (g[0] + p[0]), half_dt * (g[1] + p[1]), half_dt * (g[2] + p[2]))  # trapezoid
-        self._prev_g = g
+        if self._mean_rates:   # each period's mean rate: its turn exactly
+            dt = self.dt_s
+            turn = (dt * g[0], dt * g[1], dt * g[2])
+        else:                  # rates at the SYNCs: the trapezoid
+            half_dt, p = 0.5 * self.dt_s, self._prev_g
+            turn = (half_dt * (g[0] + p[0]), half_dt * (g[1] + p[1]), half_dt * (g[2] + p[2]))
+            self._prev_g = g
         prev = self._prev_theta
         if prev is not None:
             d0, d1, d2 = theta[0] - prev[0], theta[1] - prev[1], theta[2] - prev[2]

@@ -27,6 +27,11 @@ Boresight: the camera looks along the azimuth frame's +Z axis (nadir). Pitch (ab
 `boresight_error_rad` is the camera frame's rotation since t = 0 in inertial coordinates (the
 base frame at zero base angles), about inertial X and Y.
 
+Gyros: `gyro_rates` are the three rates at the end of the step (a point sample);
+`gyro_mean_rates` their mean over the step, ∫ g dt / dt, integrated beside the state with the same
+RK4 stages (what an integrating gyro board reports, docs/model.md "Sensor boards"): it sees every
+motion within the period, a joint that sticks mid-period included.
+
 Compiled kernel: by default `step` runs `plant_kernel.step`, a numba translation of the Python
 step below, bit-identical to it; the Python code stays the reference. `ARSSP_HIL_JIT=0` (or
 `Plant(..., jit=False)`) runs the Python step and never imports numba. The base motion and the
@@ -202,6 +207,7 @@ class Plant:
         self._sign = [0.0, 0.0, 0.0]     # sign of the sliding friction in the last substep
         self._cam0 = self._camera_from_inertial()
         self._boresight, self._boresight_step = (0.0, 0.0), -1
+        self._gyro_mean = None           # ∫ g dt / dt over the last step; None before the first
         self._kernel = load_kernel() if (jit_enabled() if jit is None else jit) else None
         if self._kernel is not None:
             from arssp_hil.model.plant_kernel import pack_params, stage_times
@@ -224,11 +230,13 @@ class Plant:
         n, h = self.params.substeps, self._h
         t_start, t_end = self._steps * self.params.dt_s, (self._steps + 1) * self.params.dt_s
         self._cache.clear()
+        turn = [0.0, 0.0, 0.0]           # ∫ g dt over the step
         for k in range(n):
             t0, t1 = t_start + k * h, (t_start + (k + 1) * h if k + 1 < n else t_end)
             fixed = self._friction_modes(t0, q, v, i)
-            q, v, i = self._rk4(t0, t1, q, v, i, fixed)
+            q, v, i, turn = self._rk4(t0, t1, q, v, i, turn, fixed)
             self._apply_prescribed(t1, q, v)
+        self._gyro_mean = [x / self.params.dt_s for x in turn]
         self._steps += 1
         self.t_s = t_end
         self.theta, self.theta_dot = np.array(q), np.array(v)
@@ -244,6 +252,13 @@ class Plant:
         if self._kernel is None:
             return gyro_rates(self.theta, self.theta_dot, omega_b)
         return np.array(_kernel_gyro(*self.theta.tolist(), *self.theta_dot.tolist(), *_as3(omega_b)))
+
+    def gyro_mean_rates(self):
+        """The three gyros' mean over the last step, ∫ g dt / dt (rad/s); before the first step
+        the rates themselves."""
+        if self._gyro_mean is None:
+            return self.gyro_rates()
+        return np.array(self._gyro_mean)
 
     def encoder_angles(self):
         """The three encoder angles θ (rad), exact."""
@@ -307,6 +322,7 @@ class Plant:
         self._steps = steps + 1
         self.t_s = t_end
         self.theta, self.theta_dot, self.current_A = out[0:3], out[3:6], out[6:9]
+        self._gyro_mean = (out[9:12] / dt).tolist()
 
     def _camera_from_inertial(self):
         """C_by(θ) C_by(base angles), inertial → camera, 9 floats row by row."""
@@ -388,7 +404,8 @@ class Plant:
             fixed[j] = 0.0
         return fixed
 
-    def _rk4(self, t0, t1, q, v, i, fixed_p):
+    def _rk4(self, t0, t1, q, v, i, turn, fixed_p):
+        """One RK4 substep of (θ, θ', i) and of `turn`, the gyros' integral ∫ g dt."""
         h = t1 - t0
         tm = t0 + 0.5 * h
 
@@ -399,7 +416,7 @@ class Plant:
                 self._apply_prescribed(t, qs, vs)
                 fixed = {**fixed_p, **self._sample(t)[2]}
             a, di, _, _ = self._accels(t, qs, vs, is_, fixed)
-            return vs, a, di
+            return vs, a, di, gyro_rates(qs, vs, self._sample(t)[0]).tolist()
 
         def add(x, dx, c):
             return [x[0] + c * dx[0], x[1] + c * dx[1], x[2] + c * dx[2]]
@@ -409,7 +426,7 @@ class Plant:
         k3 = f(tm, add(q, k2[0], 0.5 * h), add(v, k2[1], 0.5 * h), add(i, k2[2], 0.5 * h))
         k4 = f(t1, add(q, k3[0], h), add(v, k3[1], h), add(i, k3[2], h))
         out = []
-        for x, n in ((q, 0), (v, 1), (i, 2)):
+        for x, n in ((q, 0), (v, 1), (i, 2), (turn, 3)):
             out.append([x[j] + h / 6.0 * (k1[n][j] + 2.0 * k2[n][j] + 2.0 * k3[n][j] + k4[n][j])
                         for j in range(3)])
         return out

@@ -302,13 +302,24 @@ def _add(x, dx, c):
 
 
 @njit(cache=True)
+def _gyros(q, v, wb):
+    """kinematics.gyro_rates: (ω_r[1], ω_p[0], ω_y[2]) for θ, θ', ω_b."""
+    a = _rot_y(math.cos(q[0]), math.sin(q[0]), wb)
+    w_r = (a[0], a[1] + v[0], a[2])
+    b = _rot_x(math.cos(q[1]), math.sin(q[1]), w_r)
+    w_p = (b[0] + v[1], b[1], b[2])
+    c = _rot_z(math.cos(q[2]), math.sin(q[2]), w_p)
+    return (w_r[1], w_p[0], c[2] + v[2])
+
+
+@njit(cache=True)
 def _stage(P, base, presc, r, p_on, any_p, q, v, i, u, on, acc, sign):
-    """One RK4 evaluation at stage row r: (θ', θ'', i')."""
+    """One RK4 evaluation at stage row r: (θ', θ'', i', the gyros)."""
     if any_p:
         q, v, acc = _prescribe(presc, r, p_on, q, v, acc)
     wb, wbd = _row(base, r)
     a, di, _, _ = _accels(P, wb, wbd, q, v, i, u, on, acc, sign)
-    return v, a, di
+    return v, a, di, _gyros(q, v, wb)
 
 
 @njit(cache=True)
@@ -321,8 +332,8 @@ def _rk4_sum(x, h, k1, k2, k3, k4):
 
 @njit(cache=True)
 def step(P, n, t_start, t_end, h_sub, base, p_on, presc, u, theta, theta_dot, current, sign):
-    """Advance one control period: returns [θ, θ', i_out] (9,); updates `sign` (the sliding
-    friction's sign per axis) in place. base: (2n+1, 6) [ω_b, ω_b'] at the stage times, or (1, 6)
+    """Advance one control period: returns [θ, θ', i_out, ∫ g dt over the period] (12,); updates
+    `sign` (the sliding friction's sign per axis) in place. base: (2n+1, 6) [ω_b, ω_b'] at the stage times, or (1, 6)
     when constant; presc: (2n+1, 3, 3) [θ, θ', θ''] of the axes with p_on[j] at the stage times."""
     p_on = (p_on[0], p_on[1], p_on[2])
     any_p = p_on[0] or p_on[1] or p_on[2]
@@ -330,6 +341,7 @@ def step(P, n, t_start, t_end, h_sub, base, p_on, presc, u, theta, theta_dot, cu
     v = (theta_dot[0], theta_dot[1], theta_dot[2])
     i = (current[0], current[1], current[2])
     uu = (u[0], u[1], u[2])
+    turn = _ZERO3
     for k in range(n):
         r0 = 2 * k
         _, _, acc = _prescribe(presc, r0, p_on, q, v, _ZERO3)
@@ -347,12 +359,13 @@ def step(P, n, t_start, t_end, h_sub, base, p_on, presc, u, theta, theta_dot, cu
         q = _rk4_sum(q, h, k1[0], k2[0], k3[0], k4[0])
         v = _rk4_sum(v, h, k1[1], k2[1], k3[1], k4[1])
         i = _rk4_sum(i, h, k1[2], k2[2], k3[2], k4[2])
+        turn = _rk4_sum(turn, h, k1[3], k2[3], k3[3], k4[3])
         if any_p:
             q, v, _ = _prescribe(presc, r0 + 2, p_on, q, v, _ZERO3)
-    out = np.empty(9)
+    out = np.empty(12)
     for j in range(3):
         m = _MOTOR + 6 * j
-        out[j], out[3 + j] = q[j], v[j]
+        out[j], out[3 + j], out[9 + j] = q[j], v[j], turn[j]
         if P[m + 4] > 0.0:
             out[6 + j] = i[j]
         else:
@@ -398,12 +411,7 @@ def bias_mass_rows_carried(jr, jp, jy, q0, q1, q2, v0, v1, v2, a0, a1, a2, w0, w
 @njit((_F,) * 9, cache=True)
 def gyro_rates(q0, q1, q2, v0, v1, v2, w0, w1, w2):
     """kinematics.gyro_rates: the gyros (ω_r[1], ω_p[0], ω_y[2]) for θ, θ', ω_b."""
-    a = _rot_y(math.cos(q0), math.sin(q0), (w0, w1, w2))
-    w_r = (a[0], a[1] + v0, a[2])
-    b = _rot_x(math.cos(q1), math.sin(q1), w_r)
-    w_p = (b[0] + v1, b[1], b[2])
-    c = _rot_z(math.cos(q2), math.sin(q2), w_p)
-    return (w_r[1], w_p[0], c[2] + v2)
+    return _gyros((q0, q1, q2), (v0, v1, v2), (w0, w1, w2))
 
 
 def warm_up():

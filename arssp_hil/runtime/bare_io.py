@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from arssp_hil import AXES
-from arssp_hil.sim.can_sensor_board import boards_for
+from arssp_hil.sim.can_sensor_board import boards_for, gyro_truth
 
 BOARD_FAULTS = ("stuck-encoder",)  # the board faults the bare model takes (no frames: no mute, no counter)
 
@@ -51,6 +51,7 @@ class BareIO:
         self.cycle = 0
         self._u_V = np.zeros(3)
         self.boards = boards_for(data, seed)
+        self._sensors = data.get("sensors", {})
 
     def sync(self) -> int:
         self.plant.step(self._u_V)
@@ -58,7 +59,7 @@ class BareIO:
         return self.cycle
 
     def collect(self, cycle: int) -> CycleSample:
-        angles, rates = self.plant.encoder_angles(), self.plant.gyro_rates()
+        angles, rates = self.plant.encoder_angles(), gyro_truth(self.plant, self._sensors)
         enc, gyro = np.zeros(3), np.zeros(3)
         for j, axis in enumerate(AXES):
             board = self.boards[axis]

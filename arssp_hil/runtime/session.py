@@ -15,6 +15,7 @@ import logging
 from pathlib import Path
 
 from arssp_hil.control import StateEstimator, build_control_law
+from arssp_hil.control.estimator import gyro_output
 from arssp_hil.errors import BenchError, DeviceTimeout
 from arssp_hil.runtime.backend import open_backend
 from arssp_hil.runtime.encoder_check import EncoderGyroCheck
@@ -74,7 +75,8 @@ class VariantSession:
             supervisor = Supervisor(data)
             self.stop.attach(supervisor)
             pacer = make_pacer(self.opts.pacing, dt_s, self.opts.rt_priority, self.opts.cpu)
-            self.loop = ControlLoop(self.backend.io, law, StateEstimator(dt_s), supervisor, self.recorder,
+            estimator = StateEstimator(dt_s, gyro_output=gyro_output(data.get("sensors", {})))
+            self.loop = ControlLoop(self.backend.io, law, estimator, supervisor, self.recorder,
                                     pacer, dt_s, truth=self.backend.truth, prescribed=self.prescribed)
             self._add_hooks()
             pacer.start()

@@ -47,7 +47,7 @@ from arssp_hil.model.motor import MotorParams
 from .can_amplifier import EMCY_CODES, VirtualAmplifier
 from .can_faults import LinkFaults, Window
 from .can_network import VirtualTimeNetwork
-from .can_sensor_board import VirtualSensorBoard, boards_for
+from .can_sensor_board import VirtualSensorBoard, boards_for, gyro_truth
 
 log = logging.getLogger(__name__)
 
@@ -59,7 +59,7 @@ _KEEP_SAMPLES = 64
 
 class CanRig:
     """Virtual CAN devices for profile `data` around `plant` (`step(u_V)`, `t_s`, `theta`,
-    `theta_dot`, `prescribed`, `current_A`, `encoder_angles()`, `gyro_rates()`: a `Plant` or a
+    `theta_dot`, `prescribed`, `current_A`, `encoder_angles()`, `gyro_rates()`, `gyro_mean_rates()`: a `Plant` or a
     wrapper forwarding those); `seed` seeds the boards' noise."""
 
     PLANT_WAIT_S = 30.0  # a board gives up on a cycle whose actuators SYNC never came (a starved
@@ -69,6 +69,7 @@ class CanRig:
         if clock not in ("sync", "wall"):
             raise ValueError(f"CanRig clock {clock!r}: expected 'sync' or 'wall'")
         self.data, self.plant, self.seed, self.clock = data, plant, seed, clock
+        self._sensors = data.get("sensors", {})
         self.dt_s = float(data["sample_time_s"])
         self.cycle = 0
         self._sensor_cycle = 0
@@ -224,7 +225,7 @@ class CanRig:
                 self._prescribing.discard(j)
         plant.step(u_V)
         current_A = plant.current_A.tolist()
-        sample = (plant.theta.tolist(), plant.gyro_rates().tolist())  # (rad, rad/s) floats by axis
+        sample = (plant.theta.tolist(), gyro_truth(plant, self._sensors).tolist())  # (rad, rad/s) by axis
         with self._cond:
             self.cycle += 1
             self._samples[self.cycle] = sample

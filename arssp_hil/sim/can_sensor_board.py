@@ -1,6 +1,7 @@
 """Virtual gyro/encoder board: one `sensor_boards.dbc` frame per SYNC from a plant sample.
 
-Noise model (profile `sensors`): gyro = true rate + `gyro_bias_rad_s` + N(0, `gyro_noise_rad_s`),
+Noise model (profile `sensors`): gyro = true rate (`gyro_truth`: its mean over the period or its
+value at the SYNC, `gyro_output`) + `gyro_bias_rad_s` + N(0, `gyro_noise_rad_s`),
 encoder = true angle + N(0, `encoder_noise_rad`), then the DBC quantization (round to the signal's
 scale) and clamping to the signal range with the saturation bit set. The noise stream is a numpy
 generator seeded from (seed, board id), so a run is repeatable whatever the thread timing.
@@ -19,6 +20,7 @@ import numpy as np
 
 from arssp_hil import AXES, __version__
 from arssp_hil.drivers.can_frame_codec import FrameCodec
+from arssp_hil.control.estimator import gyro_output
 from arssp_hil.drivers.can_sensor_boards import load_board_messages
 
 FAULT_KINDS = ("mute", "counter-jump", "gyro-fault", "encoder-fault", "stuck-encoder")
@@ -125,6 +127,12 @@ class VirtualSensorBoard:
         """Raw signal values → (rad, rad/s), by cantools' own conversion (what the driver decodes)."""
         angle, rate = self._conversions
         return float(angle.raw_to_scaled(angle_raw, False)), float(rate.raw_to_scaled(rate_raw, False))
+
+
+def gyro_truth(plant, sensors: dict):
+    """What the boards' gyros measure of `plant` (rad/s by axis) for profile `sensors`: the rates'
+    mean over the last step (`gyro_output: mean`) or the rates at its end (`sample`)."""
+    return plant.gyro_mean_rates() if gyro_output(sensors) == "mean" else plant.gyro_rates()
 
 
 def boards_for(data: dict, seed: int) -> dict[str, "VirtualSensorBoard"]:
