@@ -50,6 +50,8 @@ class StillPlant:
     def gyro_rates(self):
         return np.zeros(3)
 
+    gyro_mean_rates = gyro_rates
+
 
 @pytest.fixture
 def bench(can_profile, rig):
@@ -458,7 +460,7 @@ def test_csp_axes_follow_their_trajectories_to_a_microradian_and_the_plant_agree
             bare.prescribed[j] = HermiteSegment(bare.t_s, dt, bare.theta[j], bare.theta_dot[j], *end)
         bare.step(u)
         np.testing.assert_allclose(sample.encoder_rad, bare.encoder_angles(), atol=0.5e-8, rtol=0)
-        np.testing.assert_allclose(sample.gyro_rad_s, bare.gyro_rates(), atol=0.5e-6, rtol=0)
+        np.testing.assert_allclose(sample.gyro_rad_s, bare.gyro_mean_rates(), atol=0.5e-6, rtol=0)
         u = np.round(sent[k][0] * 1000.0) / 1000.0
 
 

@@ -54,7 +54,7 @@ def test_the_virtual_stack_matches_the_bare_plant_step_for_step(quiet):
         bare.step(u)                       # SYNC k+1 applies the voltage sent after cycle k
         assert sample.missing == () and sample.flags == ()
         np.testing.assert_allclose(sample.encoder_rad, bare.encoder_angles(), atol=0.5e-8, rtol=0)
-        np.testing.assert_allclose(sample.gyro_rad_s, bare.gyro_rates(), atol=0.5e-6, rtol=0)
+        np.testing.assert_allclose(sample.gyro_rad_s, bare.gyro_mean_rates(), atol=0.5e-6, rtol=0)
         np.testing.assert_allclose(sample.current_A, bare.current_A, atol=0.5e-3, rtol=0)
         u = np.round(_voltages(k) * 1000.0) / 1000.0    # RPDO carries millivolts
     assert counters["missed_cycles"] == counters["violations"] == counters["stale_frames"] == 0

@@ -61,10 +61,23 @@ def test_cantools_decodes_the_board_frames_to_the_plant_state_within_resolution(
             if msg.arbitration_id in (0x101, 0x102, 0x103):
                 frames[msg.arbitration_id] = db.decode_message(msg.arbitration_id, msg.data)
     assert [frames[0x101 + i]["Counter"] for i in range(3)] == [1, 1, 1]  # the first SYNC's frames
-    truth_angle, truth_rate = plant.encoder_angles(), plant.gyro_rates()
+    truth_angle, truth_rate = plant.encoder_angles(), plant.gyro_mean_rates()   # gyro_output: mean
     np.testing.assert_allclose(sample.encoder_rad, truth_angle, atol=0.5e-8)
     np.testing.assert_allclose(sample.gyro_rad_s, truth_rate, atol=0.5e-6)
     assert sample.flags == () and sample.missing == ()
+
+
+@pytest.mark.parametrize("output", ["mean", "sample"])
+def test_the_board_reports_the_periods_mean_rate_or_the_rate_at_the_sync(can_profile, plant, output):
+    """`sensors.gyro_output`: the mean over the period since the last SYNC, or the rate at the SYNC
+    (drivers/README.md "Sensor board"); the frames accelerate, so the two differ."""
+    _quiet(can_profile)["sensors"]["gyro_output"] = output
+    with CanRig(can_profile, plant), BenchCan(can_profile) as bench:
+        bench.start()
+        samples = run(bench, 5, u_V=(3.0, -3.0, 1.0))
+    mean, at_sync = plant.gyro_mean_rates(), plant.gyro_rates()
+    assert np.abs(mean - at_sync).min() > 1e-4
+    np.testing.assert_allclose(samples[-1].gyro_rad_s, mean if output == "mean" else at_sync, atol=0.5e-6)
 
 
 def test_wrong_length_and_unknown_ids_are_counted_violations_and_the_cycle_still_completes(

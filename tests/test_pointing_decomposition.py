@@ -72,19 +72,19 @@ def test_the_gyros_random_walk_is_common_to_both_variants_and_the_controller_hol
     decoupling and without (the same noise sequence, integrated over the same turntable moves), so it
     decides a single seed's comparison whatever the controller does; with the noise off the controller
     holds its estimate to hundredths of an arcsecond. Measured on this run (the continuous turntable
-    twin, the inertial decoupler): pitch's share per step 0.055–0.22″, the same in both variants to
-    0.002″; roll's 0.07–0.18″, the same to 0.014″ (with the joint-space decoupler 0.034″ and 0.033″;
-    on the stepwise table 0.001″ and 0.07″); holding, noise off, at most 0.016″ without decoupling
-    and 0.035″ with it (with the back-EMF cancelled on the joint rate the SMC's nominal model has no
-    back-EMF damping, and the frame settles in stiction further off; the joint-space decoupler held
-    0.02″)."""
+    twin, the inertial decoupler, gyro boards reporting each period's mean rate): pitch's share per
+    step 0.05–0.20″, the same in both variants to 0.005″; roll's 0.04–0.05″, to 0.003″ (with boards
+    sampling the rate at the SYNC: 0.002″ and 0.014″); holding, noise off, at most 0.002″ without
+    decoupling and 0.053″ with it (decoupled, the frame stops with the base, its joint sticks at
+    the offset the move's last period leaves, and below the breakaway the SMC cannot move it:
+    docs/control.md "The gyro board's mean rate")."""
     noisy = _steps(tmp_path, "noisy")
     exact = _steps(tmp_path, "exact", "--set", "sensors.gyro_noise_rad_s=0")
     share = [[n["estimate_drift_arcsec"] - e["estimate_drift_arcsec"] for n, e in zip(*pair)]
              for pair in zip(noisy, exact)]  # per variant (off, on), per step
     for k, s in enumerate(noisy[0]):
-        tolerance = 0.03  # measured ≤ 0.014″ on both axes (docstring); the share itself is 0.055–0.22″
+        tolerance = 0.015  # measured ≤ 0.005″ on both axes (docstring); the share itself is 0.04–0.20″
         assert share[1][k] == pytest.approx(share[0][k], abs=tolerance), (s["axis"], s["beta_deg"], share)
     assert max(abs(x) for x in share[0]) > 0.1  # the noise's share is not nothing
-    for steps, bound in zip(exact, (0.025, 0.05)):   # off, on: measured ≤ 0.016″ and ≤ 0.035″
+    for steps, bound in zip(exact, (0.01, 0.08)):   # off, on: measured ≤ 0.002″ and ≤ 0.053″
         assert all(abs(s["holding_arcsec"]) < bound for s in steps), steps
