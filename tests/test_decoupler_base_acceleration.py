@@ -8,7 +8,8 @@ residual while the base turns, and with the carried accelerations taken as 0 (th
 again, a counter-experiment, not the code) it raises it. And what decoupling still does to the
 noise-free settled error, with the plant's friction on, is its back-EMF share's: without it the
 inertial decoupler's torque is below the RPDO's millivolt and the run is the one without decoupling;
-and it is the 1 kHz control period's: at 0.5 ms the decoupled drift is the undecoupled one."""
+the estimate's drift it added was the gyro boards' sampling at the SYNC (gone with boards that report
+the period's mean rate); what is left is the decoupled frame's stop in stiction."""
 
 import pytest
 
@@ -52,17 +53,30 @@ def test_the_inertial_decoupler_lowers_the_dynamic_residual_and_the_joint_space_
         assert joint_space[axis][1] > 1.3 * off, (axis, joint_space)   # measured: 2.44″, 2.91″ (as before #16 part 3)
 
 
+def _measures(run, axis):
+    keys = ("estimate_drift", "holding", "pointing", "pointing_dynamic")
+    return {k: run[f"{axis}_{k}_rms_arcsec"] for k in keys}
+
+
 @pytest.mark.slow
-def test_with_friction_what_decoupling_does_to_pointing_is_its_back_emf_share(tmp_path):
-    """The settled error part 3 asks about (docs/control.md "The inertial decoupler"): with the
-    plant's friction on and the noise off, decoupling raises the estimate's drift over the moves
-    while it cuts the residual during them; with the back-EMF share off (the SMC's nominal model
-    then keeps its back-EMF) every pointing measurement is the run without decoupling."""
-    off, on = _off_on(tmp_path, "as-built", *FRICTION_BENCH)
+def test_the_drift_decoupling_added_was_the_sampled_gyros(tmp_path):
+    """The settled error part 3 asks about (docs/control.md "The gyro board's mean rate"): with the
+    plant's friction on and the noise off, a board that samples the rate at the SYNC makes
+    decoupling raise the estimate's drift over the moves — the decoupled frame's joint sticks within
+    the move's last period while the base still turns, a motion between two samples the trapezoid
+    misses; a board that reports the period's mean rate (the built-in profiles') sees it, and the
+    drift is the same with decoupling as without while decoupling still cuts the residual during
+    the moves. And with the back-EMF share off (the SMC's nominal model then keeps its back-EMF) every
+    pointing measurement is the run without decoupling."""
+    off, on = _off_on(tmp_path, "mean", *FRICTION_BENCH)
     for axis in ("pitch", "roll"):
-        drift, dynamic = f"{axis}_estimate_drift_rms_arcsec", f"{axis}_pointing_dynamic_rms_arcsec"
-        assert on[drift] > 1.5 * off[drift], (axis, off[drift], on[drift])  # 0.029 → 0.060″, 0.010 → 0.044″
-        assert on[dynamic] < 0.2 * off[dynamic], (axis, off[dynamic], on[dynamic])  # 1.34 → 0.15″, 1.07 → 0.08″
+        a, b = _measures(off, axis), _measures(on, axis)
+        assert b["estimate_drift"] < a["estimate_drift"] + 0.006, (axis, a, b)   # 0.010 → 0.013″, 0.006 → 0.006″
+        assert b["pointing_dynamic"] < 0.2 * a["pointing_dynamic"], (axis, a, b)  # 1.34 → 0.10″, 1.06 → 0.09″
+    off, on = _off_on(tmp_path, "sample", *FRICTION_BENCH, "--set", "sensors.gyro_output=sample")
+    for axis in ("pitch", "roll"):
+        a, b = _measures(off, axis), _measures(on, axis)
+        assert b["estimate_drift"] > 1.5 * a["estimate_drift"], (axis, a, b)      # 0.019 → 0.045″, 0.010 → 0.045″
     off, on = _off_on(tmp_path, "without-back-emf", *FRICTION_BENCH,
                       "--set", "controllers.decoupler.back_emf=false")
     for name, value in off.items():
@@ -71,13 +85,18 @@ def test_with_friction_what_decoupling_does_to_pointing_is_its_back_emf_share(tm
 
 
 @pytest.mark.slow
-def test_the_decoupled_drift_over_the_moves_is_the_control_periods(tmp_path):
-    """At a 0.5 ms control period the drift decoupling adds at 1 kHz (+0.031″ pitch, +0.034″ roll,
-    the test above) is gone: the frame's motion between the 1 kHz samples, which the gyros' trapezoid
-    integral does not see (docs/control.md "The inertial decoupler"). (The still tolerance must be
-    below the angle the slowest rate covers in the shorter poll; 0.4″ changes nothing at 1 kHz.)"""
-    off, on = _off_on(tmp_path, "half-period", *FRICTION_BENCH, "--set", "sample_time_s=0.0005",
-                      "--set", "devices.turntable.still_tolerance_arcsec=0.4")
+def test_what_decoupling_leaves_on_the_quiet_sim_bench_is_stiction(tmp_path):
+    """What still keeps decoupling from lowering sim's noise-free settled error: the decoupled frame
+    stops with the base, and its joint sticks at the offset the move's last period leaves (a few
+    hundredths of an arcsecond), where the SMC's torque is far below the breakaway — the holding
+    error rises; without decoupling the frame arrives late, still sliding, and slides in. With the
+    plant's friction off decoupling lowers the settled error on both axes."""
+    off, on = _off_on(tmp_path, "friction", *FRICTION_BENCH)
     for axis in ("pitch", "roll"):
-        drift = f"{axis}_estimate_drift_rms_arcsec"
-        assert on[drift] < off[drift] + 0.008, (axis, off[drift], on[drift])  # 0.013 → 0.011″, 0.009 → 0.012″
+        a, b = _measures(off, axis), _measures(on, axis)
+        assert b["holding"] > 3.0 * a["holding"], (axis, a, b)       # 0.003 → 0.012″, 0.002 → 0.024″
+    off, on = _off_on(tmp_path, "frictionless", *FRICTION_BENCH, "--set", "plant.friction_enabled=false")
+    for axis in ("pitch", "roll"):
+        a, b = _measures(off, axis), _measures(on, axis)
+        assert b["pointing"] < a["pointing"], (axis, a, b)           # 0.0116 → 0.0099″, 0.0082 → 0.0065″
+        assert b["holding"] <= a["holding"] + 0.001, (axis, a, b)     # 0.0026 → 0.0022″, 0.0026 → 0.0004″

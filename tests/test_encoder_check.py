@@ -40,14 +40,14 @@ def drive(check, seconds, *, base_axis=1, stuck_axis=None, stuck_at_s=0.0, gyro_
 
 @pytest.mark.parametrize("base_axis", [0, 1])
 def test_encoders_that_follow_their_axes_never_trip(base_axis):
-    check = EncoderGyroCheck(DT)
+    check = EncoderGyroCheck(DT, gyro_output="sample")
     drive(check, 5.0, base_axis=base_axis)
     assert max(np.abs(np.sum(check._window, axis=0))) < 1e-6
 
 
 @pytest.mark.parametrize("base_axis, name", [(0, "roll"), (1, "pitch")])
 def test_a_stuck_encoder_trips_within_a_fraction_of_a_second(base_axis, name):
-    check = EncoderGyroCheck(DT)
+    check = EncoderGyroCheck(DT, gyro_output="sample")
     drive(check, 1.0, base_axis=base_axis)
     with pytest.raises(SafetyTrip, match=f"{name} axis: encoder disagrees") as trip:
         drive(check, 1.0, base_axis=base_axis, stuck_axis=base_axis, stuck_at_s=0.0)
@@ -55,13 +55,13 @@ def test_a_stuck_encoder_trips_within_a_fraction_of_a_second(base_axis, name):
 
 
 def test_a_gyro_bias_the_faults_inject_does_not_trip():
-    check = EncoderGyroCheck(DT)
+    check = EncoderGyroCheck(DT, gyro_output="sample")
     drive(check, 10.0, gyro_bias=(1e-3, 1e-3, 1e-3))  # gyro-bias-step's default on every axis at once
     assert max(np.abs(np.sum(check._window, axis=0))) == pytest.approx(0.5e-3, rel=0.05)
 
 
 def test_intervals_with_a_missing_frame_are_left_out():
-    check = EncoderGyroCheck(DT)
+    check = EncoderGyroCheck(DT, gyro_output="sample")
     drive(check, 0.2)
     check.observe(np.full(3, 1.0), np.zeros(3), missing=["pitch board"])  # a held sample is no evidence
     check.end_interval(0.25)
@@ -70,15 +70,20 @@ def test_intervals_with_a_missing_frame_are_left_out():
     assert max(np.abs(np.sum(check._window, axis=0))) < 1e-6
 
 
-def test_fast_joint_motion_without_a_fault_does_not_trip():
+@pytest.mark.parametrize("output", ["sample", "mean"])
+def test_fast_joint_motion_without_a_fault_does_not_trip(output):
     """identify's azimuth multisine swings the joint between ±3.3 rad/s at up to 128 rad/s²: the gyro
-    integral (trapezoid) keeps up with the encoder (the rectangle rule lagged 3 mrad: a false trip)."""
-    check = EncoderGyroCheck(DT)
+    integral keeps up with the encoder — sampled rates by the trapezoid (the rectangle rule on them
+    lagged 3 mrad: a false trip), the period's mean rates (`gyro_output: mean`) summed."""
+    check = EncoderGyroCheck(DT, gyro_output=output)
+    angle = lambda t: 0.2 * math.sin(2 * math.pi * 8 * t) + 0.1 * math.sin(2 * math.pi * 3 * t)
     for n in range(2000):
         t = (n + 1) * DT
-        theta = np.array([0.0, 0.0, 0.2 * math.sin(2 * math.pi * 8 * t) + 0.1 * math.sin(2 * math.pi * 3 * t)])
+        theta = np.array([0.0, 0.0, angle(t)])
         theta_dot = np.array([0.0, 0.0, 0.2 * 2 * math.pi * 8 * math.cos(2 * math.pi * 8 * t)
                               + 0.1 * 2 * math.pi * 3 * math.cos(2 * math.pi * 3 * t)])
+        if output == "mean":   # a still base: the azimuth gyro's mean is the joint's turn / dt
+            theta_dot = np.array([0.0, 0.0, (angle(t) - angle(t - DT)) / DT])
         check.observe(theta, gyro_rates(theta, theta_dot, np.zeros(3)), missing=[])
         if (n + 1) % POLL == 0:
             check.end_interval(t)

@@ -13,7 +13,10 @@ def test_paper_sim_full_stack_agrees_with_bare_model(tmp_path):
     """Same timing (u of cycle k applied at SYNC k+1 in both), and the bare model reads its sensors
     through the rig's own board model (noise stream, DBC quantization) and rounds voltages to the
     RPDO's mV: the controlled pitch axis is identical cycle for cycle; the prescribed roll and
-    azimuth differ only by the CSP targets' µrad rounding on the stack."""
+    azimuth differ only by the CSP targets' µrad rounding on the stack. (Pitch's gyro is its mean
+    over the period, summed from 16 stage rates that feel the prescribed axes through the coupling:
+    in a sample that rounds to the DBC's 1e-6 rad/s at a half step, last-bit differences there may
+    flip it — measured once in 2000 samples.)"""
     args = ["paper-sim", "--controller", "smc-cmac", "--decoupling", "on"]
     stack_dir, stack = run(tmp_path, "stack", *args)
     bare_dir, bare = run(tmp_path, "bare", *args, "--bare")
@@ -22,7 +25,8 @@ def test_paper_sim_full_stack_agrees_with_bare_model(tmp_path):
     b = read_cycles(bare_dir / bare["variants"][0]["data"])
     assert len(a["t_s"]) == len(b["t_s"]) == 2000
     assert np.array_equal(a["theta_pitch_rad"], b["theta_pitch_rad"])
-    assert np.array_equal(a["gyro_pitch_rad_s"], b["gyro_pitch_rad_s"])
+    flips = np.abs(a["gyro_pitch_rad_s"] - b["gyro_pitch_rad_s"])
+    assert flips.max() <= 1.000001e-6 and np.count_nonzero(flips) <= 5, np.count_nonzero(flips)
     for axis in ("roll", "azimuth"):
         assert np.max(np.abs(a[f"theta_{axis}_rad"] - b[f"theta_{axis}_rad"])) <= 1e-6
     for m_stack, m_bare in zip(stack["measurements"], bare["measurements"]):

@@ -193,7 +193,7 @@ def test_the_encoder_check_closes_the_interval_where_the_angles_were_read():
     interval: a report taken late compares the same encoders and gyros as one taken at once."""
     results = []
     for late in (0, 4):
-        check = EncoderGyroCheck(1e-3)
+        check = EncoderGyroCheck(1e-3, gyro_output="mean")
         theta = np.zeros(3)
         for n in range(200):
             theta[1] += 1e-3 if n % 50 < 45 else 0.9e-3  # a slipping encoder now and then

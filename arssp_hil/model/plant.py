@@ -29,7 +29,7 @@ base frame at zero base angles), about inertial X and Y.
 
 Gyros: `gyro_rates` are the three rates at the end of the step (a point sample);
 `gyro_mean_rates` their mean over the step, ∫ g dt / dt, integrated beside the state with the same
-RK4 stages (what an integrating gyro board reports, docs/model.md "Sensor boards"): it sees every
+RK4 stages (what an integrating gyro board reports: drivers/README.md "Sensor board"): it sees every
 motion within the period, a joint that sticks mid-period included.
 
 Compiled kernel: by default `step` runs `plant_kernel.step`, a numba translation of the Python

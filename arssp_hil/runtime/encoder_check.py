@@ -27,6 +27,7 @@ from collections import deque
 import numpy as np
 
 from arssp_hil import AXES
+from arssp_hil.control.estimator import GYRO_OUTPUTS
 from arssp_hil.errors import SafetyTrip
 from arssp_hil.model.base_motion import euler_base_state
 from arssp_hil.model.kinematics import gyro_matrices
@@ -36,20 +37,24 @@ _ZERO3 = np.zeros(3)
 
 
 class EncoderGyroCheck:
-    """Sums, per axis, how far the encoders and the gyros (less the base rate) disagree."""
+    """Sums, per axis, how far the encoders and the gyros (less the base rate) disagree; the gyros
+    integrated by the boards' `gyro_output` rule, as the estimator does."""
 
     DISAGREEMENT_RAD = 2.0e-3
     WINDOW_INTERVALS = 10  # at the session's 50 ms poll: the last 0.5 s
 
-    def __init__(self, dt_s: float):
+    def __init__(self, dt_s: float, *, gyro_output: str):
+        if gyro_output not in GYRO_OUTPUTS:
+            raise ValueError(f"EncoderGyroCheck gyro_output {gyro_output!r}: expected one of {GYRO_OUTPUTS}")
         self.dt_s = float(dt_s)
+        self._mean_rates = gyro_output == "mean"
         self._window = deque(maxlen=self.WINDOW_INTERVALS)
         self._start = None  # (t_s, encoder_rad, base_angles_rad) at the interval's first report
         self._end = None  # (t_s, encoder_rad, gyro joint integral, valid) where the interval ended
         self._gyro_joint_rad = np.zeros(3)  # ∫ L⁻¹ g dt over the interval
         self._encoder_rad = None  # the latest sample's encoder angles
         self._valid = True
-        self._last_joint = None  # the previous sample's gyro joint rates, for the trapezoid
+        self._last_joint = None  # sampled rates: the previous sample's gyro joint rates, for the trapezoid
 
     def observe(self, encoder_rad, gyro_rad_s, missing) -> None:
         """One cycle's sample (every cycle, after the supervisor's sample check)."""
@@ -61,9 +66,12 @@ class EncoderGyroCheck:
         self._encoder_rad = np.array(encoder_rad, dtype=float)
         sp = math.sin(self._encoder_rad[1])
         joint = np.array([g[0], g[1], g[2] + sp * g[0]])
-        # trapezoid between this sample and the last: each sample is the rate at its period's end, so
-        # the rectangle rule lags half a period — (v_end − v_start)·dt/2 per window, 3 mrad at the
-        # 3 rad/s swings of identify's azimuth multisine, a false trip
+        if self._mean_rates:   # the period's mean rate: its turn
+            self._gyro_joint_rad += joint * self.dt_s
+            return
+        # rates at the SYNCs: the trapezoid between this sample and the last — the rectangle rule on
+        # samples lags half a period, (v_end − v_start)·dt/2 per window, 3 mrad at the 3 rad/s swings
+        # of identify's azimuth multisine, a false trip
         last = joint if self._last_joint is None else self._last_joint
         self._gyro_joint_rad += 0.5 * (joint + last) * self.dt_s
         self._last_joint = joint

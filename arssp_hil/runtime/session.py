@@ -99,7 +99,8 @@ class VariantSession:
             name = f"data/{self.variant.slug}-autocollimator.csv"
             self.ac_recorder = AutocollimatorRecorder(inst.autocollimator, Path(self.opts.out_dir) / name)
             self.result.autocollimator_data = name
-            self.loop.encoder_check = EncoderGyroCheck(self.loop.dt_s)
+            self.loop.encoder_check = EncoderGyroCheck(
+                self.loop.dt_s, gyro_output=gyro_output(self.opts.profile.data.get("sensors", {})))
             still = StillBase.from_profile(self.opts.profile.data)
 
             def angles_read(loop):  # the still-base and cross-check intervals end in this cycle
