@@ -207,7 +207,7 @@ class Plant:
         self._sign = [0.0, 0.0, 0.0]     # sign of the sliding friction in the last substep
         self._cam0 = self._camera_from_inertial()
         self._boresight, self._boresight_step = (0.0, 0.0), -1
-        self._gyro_mean = None           # ∫ g dt / dt over the last step; None before the first
+        self._gyro_turn = None           # ∫ g dt over the last step (3,); None before the first
         self._kernel = load_kernel() if (jit_enabled() if jit is None else jit) else None
         if self._kernel is not None:
             from arssp_hil.model.plant_kernel import pack_params, stage_times
@@ -236,7 +236,7 @@ class Plant:
             fixed = self._friction_modes(t0, q, v, i)
             q, v, i, turn = self._rk4(t0, t1, q, v, i, turn, fixed)
             self._apply_prescribed(t1, q, v)
-        self._gyro_mean = [x / self.params.dt_s for x in turn]
+        self._gyro_turn = np.array(turn)
         self._steps += 1
         self.t_s = t_end
         self.theta, self.theta_dot = np.array(q), np.array(v)
@@ -256,9 +256,9 @@ class Plant:
     def gyro_mean_rates(self):
         """The three gyros' mean over the last step, ∫ g dt / dt (rad/s); before the first step
         the rates themselves."""
-        if self._gyro_mean is None:
+        if self._gyro_turn is None:
             return self.gyro_rates()
-        return np.array(self._gyro_mean)
+        return self._gyro_turn / self.params.dt_s
 
     def encoder_angles(self):
         """The three encoder angles θ (rad), exact."""
@@ -322,7 +322,7 @@ class Plant:
         self._steps = steps + 1
         self.t_s = t_end
         self.theta, self.theta_dot, self.current_A = out[0:3], out[3:6], out[6:9]
-        self._gyro_mean = (out[9:12] / dt).tolist()
+        self._gyro_turn = out[9:12]
 
     def _camera_from_inertial(self):
         """C_by(θ) C_by(base angles), inertial → camera, 9 floats row by row."""

@@ -208,13 +208,23 @@ def _axis_load(P, j, u, v, i, sign):
 
 
 @njit(cache=True)
+def _trig(q):
+    return (math.cos(q[0]), math.sin(q[0]), math.cos(q[1]), math.sin(q[1]),
+            math.cos(q[2]), math.sin(q[2]))
+
+
+@njit(cache=True)
 def _accels(P, wb, wbd, q, v, i, u, on, acc, sign):
     """(θ'', i', rhs, M) with the axes in `on` constrained to `acc`; friction where not constrained."""
+    return _accels_at(P, wb, wbd, _trig(q), v, i, u, on, acc, sign)
+
+
+@njit(cache=True)
+def _accels_at(P, wb, wbd, trig, v, i, u, on, acc, sign):
+    """`_accels` with θ's cosines and sines given."""
     r0, d0 = _axis_load(P, 0, u[0], v[0], i[0], 0.0 if on[0] else sign[0])
     r1, d1 = _axis_load(P, 1, u[1], v[1], i[1], 0.0 if on[1] else sign[1])
     r2, d2 = _axis_load(P, 2, u[2], v[2], i[2], 0.0 if on[2] else sign[2])
-    trig = (math.cos(q[0]), math.sin(q[0]), math.cos(q[1]), math.sin(q[1]),
-            math.cos(q[2]), math.sin(q[2]))
     jr, jp, jy = (P[0], P[1], P[2]), (P[3], P[4], P[5]), (P[6], P[7], P[8])
     hb = _torques(jr, jp, jy, trig, v, _ZERO3, wb, wbd)
     rhs = (r0 - hb[0], r1 - hb[1], r2 - hb[2])
@@ -302,13 +312,13 @@ def _add(x, dx, c):
 
 
 @njit(cache=True)
-def _gyros(q, v, wb):
-    """kinematics.gyro_rates: (ω_r[1], ω_p[0], ω_y[2]) for θ, θ', ω_b."""
-    a = _rot_y(math.cos(q[0]), math.sin(q[0]), wb)
+def _gyros(trig, v, wb):
+    """kinematics.gyro_rates: (ω_r[1], ω_p[0], ω_y[2]) for θ (its cosines and sines), θ', ω_b."""
+    a = _rot_y(trig[0], trig[1], wb)
     w_r = (a[0], a[1] + v[0], a[2])
-    b = _rot_x(math.cos(q[1]), math.sin(q[1]), w_r)
+    b = _rot_x(trig[2], trig[3], w_r)
     w_p = (b[0] + v[1], b[1], b[2])
-    c = _rot_z(math.cos(q[2]), math.sin(q[2]), w_p)
+    c = _rot_z(trig[4], trig[5], w_p)
     return (w_r[1], w_p[0], c[2] + v[2])
 
 
@@ -318,8 +328,9 @@ def _stage(P, base, presc, r, p_on, any_p, q, v, i, u, on, acc, sign):
     if any_p:
         q, v, acc = _prescribe(presc, r, p_on, q, v, acc)
     wb, wbd = _row(base, r)
-    a, di, _, _ = _accels(P, wb, wbd, q, v, i, u, on, acc, sign)
-    return v, a, di, _gyros(q, v, wb)
+    trig = _trig(q)
+    a, di, _, _ = _accels_at(P, wb, wbd, trig, v, i, u, on, acc, sign)
+    return v, a, di, _gyros(trig, v, wb)
 
 
 @njit(cache=True)
@@ -411,7 +422,7 @@ def bias_mass_rows_carried(jr, jp, jy, q0, q1, q2, v0, v1, v2, a0, a1, a2, w0, w
 @njit((_F,) * 9, cache=True)
 def gyro_rates(q0, q1, q2, v0, v1, v2, w0, w1, w2):
     """kinematics.gyro_rates: the gyros (ω_r[1], ω_p[0], ω_y[2]) for θ, θ', ω_b."""
-    return _gyros((q0, q1, q2), (v0, v1, v2), (w0, w1, w2))
+    return _gyros(_trig((q0, q1, q2)), (v0, v1, v2), (w0, w1, w2))
 
 
 def warm_up():
