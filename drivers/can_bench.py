@@ -180,10 +180,9 @@ class BenchCan:
     def _new_slot(self, cycle: int) -> None:
         self._slot_counter = sync_counter(cycle) if cycle else 0
         self._have = [False] * 6  # TPDO roll, pitch, azimuth, board roll, pitch, azimuth
-        self._encoder = np.full(3, np.nan)
-        self._gyro = np.full(3, np.nan)
-        self._current = np.full(3, np.nan)
-        self._statusword = np.zeros(3, dtype=np.int64)
+        nan = math.nan  # Python lists while the frames come in; `collect` makes the sample's arrays
+        self._encoder, self._gyro, self._current = [nan, nan, nan], [nan, nan, nan], [nan, nan, nan]
+        self._statusword = [0, 0, 0]
         self._flags: list[str] = []
 
     def _send(self, channel: CanChannel, msg: can.Message) -> None:
@@ -198,8 +197,9 @@ class BenchCan:
     def sync(self) -> int:
         """Start the next cycle: SYNC on both channels (and the bench heartbeat when due). The first
         takes the buses into the caller's thread (the cyclic phase), and so does one after any SDO."""
-        for channel in self._channels():
-            channel.take()
+        if not (self.actuators.taken and self.sensors.taken):
+            for channel in self._channels():
+                channel.take()
         self.cycle += 1
         self._new_slot(self.cycle)
         counter = bytes([sync_counter(self.cycle)])
@@ -232,13 +232,18 @@ class BenchCan:
             return
         self._encoder[i] = sample.angle_rad
         self._gyro[i] = sample.rate_rad_s
+        if (sample.counter_jump or sample.gyro_saturated or sample.encoder_saturated
+                or not (sample.gyro_ok and sample.encoder_ok)):
+            self._flag(sample)
+        self._have[3 + i] = True
+
+    def _flag(self, sample: BoardSample) -> None:
         for flag, bad in (("counter-jump", sample.counter_jump), ("gyro-fault", not sample.gyro_ok),
                           ("encoder-fault", not sample.encoder_ok),
                           ("gyro-saturated", sample.gyro_saturated),
                           ("encoder-saturated", sample.encoder_saturated)):
             if bad:
                 self._flags.append(f"board:{sample.axis}:{flag}")
-        self._have[3 + i] = True
 
     def collect(self, cycle: int, timeout_s: float | None = None) -> CycleSample:
         """Read the buses (in the caller's thread) until all of `cycle`'s frames are in or
@@ -257,8 +262,8 @@ class BenchCan:
         for channel, _ in self._reads:
             while channel.read(0) is not None:
                 pass
-        sample = CycleSample(cycle, self._encoder.copy(), self._gyro.copy(), self._current.copy(),
-                             self._statusword.copy(),
+        sample = CycleSample(cycle, np.array(self._encoder), np.array(self._gyro), np.array(self._current),
+                             np.array(self._statusword, dtype=np.int64),
                              () if False not in have else
                              tuple(f"{'amplifier' if k < 3 else 'board'}:{AXES[k % 3]}"
                                    for k in range(6) if not have[k]),

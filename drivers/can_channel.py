@@ -44,18 +44,30 @@ FrameCallback = Callable[[can.Message], None]
 class CandumpWriter(can.CanutilsLogWriter):
     """python-can's candump writer with one line format for the common frame: a classic data frame
     on a named channel, in time order, written by a single f-string (python-can's composes each
-    line in several steps: 3.4 → 2.1 µs a frame, 11 frames a cycle). Every other frame — error,
+    line in several steps: 3.4 → 2.1 µs a frame, 11 frames a cycle), its " channel ID#" part
+    composed once per channel and ID. Every other frame — error,
     remote, FD, a numbered or missing channel, a timestamp going back — goes to python-can's own
     code; the bytes are the same either way (tests/test_can_channel.py)."""
 
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._heads: dict[tuple, str] = {}  # (channel, ID, extended) -> " channel ID#" of a plain frame
+
     def on_message_received(self, msg: can.Message) -> None:
-        t, last, channel = msg.timestamp, self.last_timestamp, msg.channel
-        if (last is None or t is None or t < last or msg.is_error_frame or msg.is_remote_frame or msg.is_fd
-                or not isinstance(channel, str) or channel.isdigit()):
+        t, last = msg.timestamp, self.last_timestamp
+        if last is None or t is None or t < last or msg.is_error_frame or msg.is_remote_frame or msg.is_fd:
             super().on_message_received(msg)
             return
-        can_id = f"{msg.arbitration_id:08X}" if msg.is_extended_id else f"{msg.arbitration_id:03X}"
-        self.file.write(f"({t:f}) {channel} {can_id}#{msg.data.hex().upper()}{' R' if msg.is_rx else ' T'}\n")
+        key = (msg.channel, msg.arbitration_id, msg.is_extended_id)
+        head = self._heads.get(key)
+        if head is None:
+            channel = msg.channel
+            if not isinstance(channel, str) or channel.isdigit():
+                super().on_message_received(msg)
+                return
+            can_id = f"{msg.arbitration_id:08X}" if msg.is_extended_id else f"{msg.arbitration_id:03X}"
+            head = self._heads[key] = f" {channel} {can_id}#"
+        self.file.write(f"({t:f}){head}{msg.data.hex().upper()}{' R' if msg.is_rx else ' T'}\n")
 
 
 LOG_FORMATS = {"candump": (".log", CandumpWriter), "blf": (".blf", can.BLFWriter),
@@ -168,6 +180,7 @@ class CanChannel:
         self._send_lock = threading.RLock()  # a synchronous bus may send again from inside a send
         self._dispatcher = _Dispatcher(self)
         self.taken = False  # the caller's thread reads the bus (cyclic phase)
+        self.synchronous = False  # the open bus delivers each frame inside the sender's `send`
         self.rx_frames = self.tx_frames = self.tx_overruns = 0
         self.error_frames = self.callback_errors = 0
         self.last_callback_error: Exception | None = None
@@ -175,11 +188,6 @@ class CanChannel:
 
     def __repr__(self) -> str:
         return f"CanChannel({self.name!r}, {self.interface}:{self.channel})"
-
-    @property
-    def synchronous(self) -> bool:
-        """The bus delivers each frame inside the sender's `send` (the in-process rig's bus)."""
-        return bool(getattr(self.bus, "SYNCHRONOUS", False))
 
     def open(self) -> "CanChannel":
         """Create the bus and start serving it (acyclic phase)."""
@@ -191,6 +199,7 @@ class CanChannel:
         except (can.CanError, OSError, ValueError, ImportError) as exc:
             raise CanBusError(f"CAN channel {self.name} ({self.interface}:{self.channel}): "
                               f"cannot open: {exc}") from exc
+        self.synchronous = bool(getattr(self.bus, "SYNCHRONOUS", False))  # the in-process rig's bus
         self._serve()
         return self
 
@@ -289,7 +298,8 @@ class CanChannel:
                 self._record_sent(msg)
 
     def _record_sent(self, msg: can.Message) -> None:
-        msg.timestamp = time.time()
+        if self.recorder.clock is None:  # else the recorder stamps it
+            msg.timestamp = time.time()
         self.recorder.record(msg)
 
     def check(self) -> None:
@@ -309,6 +319,7 @@ class CanChannel:
                 self.bus.deliver_to(None)
             self.bus.shutdown()
             self.bus = None
+            self.synchronous = False
 
 
 class CanopenNetwork(canopen.Network):

@@ -210,7 +210,9 @@ def test_the_candump_log_is_byte_for_byte_python_cans_own(tmp_path):
               frame(arbitration_id=0x18FF00AB, is_extended_id=True), frame(timestamp=1.0),
               frame(timestamp=None), frame(channel=None), frame(channel=0), frame(channel="1"),
               frame(is_remote_frame=True, data=b"", dlc=2), frame(is_error_frame=True),
-              frame(is_fd=True, bitrate_switch=True, data=bytes(range(12))), frame(timestamp=4.0, data=bytes(8))]
+              frame(is_fd=True, bitrate_switch=True, data=bytes(range(12))), frame(timestamp=4.0, data=bytes(8)),
+              frame(channel="arssp-sensors", timestamp=4.5), frame(channel="1"), frame(is_extended_id=True),
+              frame(timestamp=5.0, is_rx=False, data=b"\xff" * 8)]  # the heads each writer composes once
     for cls, name in ((CandumpWriter, "ours.log"), (can.CanutilsLogWriter, "python-can.log")):
         writer = cls(tmp_path / name, channel="vcan9")
         for msg in frames:

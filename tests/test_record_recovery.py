@@ -1,13 +1,16 @@
-"""Reading a run back (issue #13): only files inside RUN_DIR, torn last rows, CSV errors by line."""
+"""Reading a run back (issue #13): only files inside RUN_DIR, torn last rows, CSV errors by line; the
+cycle CSV is the csv module's own bytes."""
 
 from __future__ import annotations
 
+import csv
 import json
 
+import numpy as np
 import pytest
 
 from arssp_hil.cli import main
-from arssp_hil.runtime.recorder import CYCLE_COLUMNS, read_cycles
+from arssp_hil.runtime.recorder import CYCLE_COLUMNS, CycleRecorder, read_cycles
 
 BARE_RUN = ["run", "paper-sim", "--bare", "--quiet", "--controller", "pid", "--decoupling", "on"]
 
@@ -76,3 +79,21 @@ def test_report_names_the_line_of_a_bad_cycle_row(bare_run, tmp_path, capsys):
     capsys.readouterr()
     assert main(["report", str(run_dir)]) == 2
     assert "line 11:" in capsys.readouterr().err
+
+
+def test_the_cycle_csv_is_byte_for_byte_what_csv_writer_writes(tmp_path):
+    """The recorder joins each row of numbers itself; the file is the csv module's own bytes, across
+    flushes, for every kind of number a row holds (signed zeros, nan, ±inf, extremes, ints, numpy
+    scalars), and reads back."""
+    values = [0.0, -0.0, float("nan"), float("inf"), -float("inf"), 1e22, 5e-324, -1.7976931348623157e308,
+              0.1 + 0.2, 1 / 3, 7, -3, np.float64(2.5e-7), np.int64(4)]
+    rows = [[values[(k + j) % len(values)] for j in range(len(CYCLE_COLUMNS))] for k in range(7)]
+    with CycleRecorder(tmp_path / "ours.csv", flush_every=3) as recorder:
+        for row in rows:
+            recorder.write(row)
+    with (tmp_path / "csv.csv").open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(CYCLE_COLUMNS)
+        writer.writerows(rows)
+    assert (tmp_path / "ours.csv").read_bytes() == (tmp_path / "csv.csv").read_bytes()
+    assert recorder.rows == 7 and read_cycles(tmp_path / "ours.csv")["t_s"].shape == (7,)

@@ -149,3 +149,21 @@ def test_the_compiled_plant_and_the_python_reference_agree_on_the_moving_table()
             runs.append(np.array(history))
     assert np.array_equal(runs[0], runs[1])
     assert np.max(np.abs(runs[0][:, 3:5])) > 1e-3     # the frames were dragged by the moving table
+
+
+@pytest.mark.parametrize("angle_deg", [0.0, -0.0, 1e-9, -12.5, 44.999999, 45.0 - 1e-11, 46.0])
+@pytest.mark.parametrize("rate_rad_s", [0.0, -0.0, 1e-9])
+def test_an_idle_axis_keeps_the_exact_state_the_full_substep_gives(angle_deg, rate_rad_s):
+    """The idle shortcut (OFF, at rest, clear of the limits) leaves angle, rate and acceleration
+    bit for bit (sign of zero included) as the motion law's own substep does, and near or past a
+    limit or while moving the law itself runs."""
+    def state(axis):
+        return tuple((v, math.copysign(1.0, v)) for v in (axis.angle_rad, axis.rate_rad_s, axis.accel_now_rad_s2))
+
+    fast, full = _axis(), _axis()
+    for axis in (fast, full):
+        axis.angle_rad, axis.rate_rad_s = deg_to_rad(angle_deg) if angle_deg else angle_deg, rate_rad_s
+    for k in range(3):
+        fast._substep(k * DT, DT)
+        full._integrate(k * DT, DT)
+        assert state(fast) == state(full)

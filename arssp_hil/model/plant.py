@@ -293,12 +293,10 @@ class Plant:
         if self.prescribed:
             times = times or self._stage_times(t_start, t_end, self._h, n).tolist()
             p_on = np.zeros(3, dtype=np.bool_)
-            rows = [[_ZERO3, _ZERO3, _ZERO3] for _ in times]   # one array from lists: no per-cell copy
+            presc = np.zeros((len(times), 3, 3))
             for j, fn in self.prescribed.items():
                 p_on[j] = True
-                for row, t in zip(rows, times):
-                    row[j] = fn(t)
-            presc = np.array(rows, dtype=np.float64)
+                presc[:, j, :] = [fn(t) for t in times]   # one assignment an axis: no per-cell copy
         else:
             p_on, presc = self._no_prescription
         out = self._kernel(self._packed, n, t_start, t_end, self._h, base, p_on, presc,

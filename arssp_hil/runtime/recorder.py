@@ -1,10 +1,13 @@
 """Streaming cycle recorder: one CSV row per control cycle, flushed to disk as the run goes.
 
-Rows are buffered for at most `flush_every` cycles (100 ms at 1 kHz) and written with an explicit
-flush, so a run that dies leaves everything but the last partial buffer on disk, and a run stopped by
-the supervisor or a signal leaves every cycle (`close()` is always called on the way out). A write
-the disk refuses is a StorageError naming the file (exit 3); after it the recorder writes nothing
-more and closes quietly, so the session's quick stop and tear-down still run.
+A row is a sequence of numbers, written as the csv module writes it (`str` of each field, commas,
+CRLF) but joined as one string: a number never needs quoting, so the csv module's per-character
+checks are wasted work, 24 fields a cycle (a test checks the bytes against `csv.writer`). Rows are
+buffered for at most `flush_every` cycles (100 ms at 1 kHz) and written with an explicit flush, so
+a run that dies leaves everything but the last partial buffer on disk, and a run stopped by the
+supervisor or a signal leaves every cycle (`close()` is always called on the way out). A write the
+disk refuses is a StorageError naming the file (exit 3); after it the recorder writes nothing more
+and closes quietly, so the session's quick stop and tear-down still run.
 """
 
 from __future__ import annotations
@@ -36,16 +39,16 @@ class CycleRecorder:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._file = self.path.open("w", newline="")
-            self._writer = csv.writer(self._file)
-            self._writer.writerow(CYCLE_COLUMNS)
+            csv.writer(self._file).writerow(CYCLE_COLUMNS)
         except OSError as exc:
             raise storage_error(self.path, exc) from None
-        self._buffer: list[list] = []
+        self._buffer: list[str] = []  # the rows' lines, without their line ends
         self.flush_every = flush_every
         self.rows = 0
 
     def write(self, row) -> None:
-        self._buffer.append(row)
+        """Buffer one row (a sequence of numbers, CYCLE_COLUMNS' order)."""
+        self._buffer.append(",".join(map(str, row)))
         if len(self._buffer) >= self.flush_every:
             self.flush()
 
@@ -53,7 +56,8 @@ class CycleRecorder:
         if self._file.closed or self.error is not None:
             return
         try:
-            self._writer.writerows(self._buffer)
+            if self._buffer:
+                self._file.write("\r\n".join(self._buffer) + "\r\n")  # csv.writer's line end
             self._file.flush()
         except OSError as exc:
             self.error = storage_error(self.path, exc)

@@ -57,10 +57,19 @@ class TwinBase:
         return self.twin.base_state_within(max(0.0, (t_s - t_start) / (t_end - t_start)))
 
 
+def _forwarded(name: str) -> property:
+    """The wrapped plant's attribute `name`, read through a property: the rig reads these every
+    cycle, and a property is cheaper than the failed lookup that reaches `__getattr__`."""
+    return property(lambda self: getattr(self._plant, name))
+
+
 class SteppedPlant:
     """A plant whose every step also advances the serial twins by one control period: the turntable
     first (the plant stands on it: its motion over the period is known before the plant integrates
     through it), then the plant, then the rest (the autocollimator looks at the plant's end state)."""
+
+    t_s, theta, theta_dot, current_A, prescribed, gyro_rates = map(
+        _forwarded, ("t_s", "theta", "theta_dot", "current_A", "prescribed", "gyro_rates"))
 
     def __init__(self, plant, turntable, others, dt_s):
         self._plant = plant

@@ -397,16 +397,22 @@ class VirtualAmplifier:
         if len(data) != self._rpdo.layout.size:
             self.bad_rpdos += 1
             return
-        values = list(zip(self._rpdo.objects, self._rpdo.layout.unpack(data)))
-        self._staged_targets.update((i, v) for (i, _), v in values if i in _TARGETS)
-        self._pending_rpdo = [(i, v) for (i, _), v in values if i not in _TARGETS]
+        staged, pending = self._staged_targets, []
+        for (index, _), value in zip(self._rpdo.objects, self._rpdo.layout.unpack(data)):
+            if index in _TARGETS:
+                staged[index] = value
+            else:
+                pending.append((index, value))
+        self._pending_rpdo = pending
         self._rpdo_received = True
 
     def _apply_rpdo(self) -> bool:
         """At SYNC: apply the RPDO received since the last one (controlword first); was there one?"""
         received, self._rpdo_received = self._rpdo_received, False
         pending, self._pending_rpdo = self._pending_rpdo, None
-        for index, value in sorted(pending or (), key=lambda item: item[0] != 0x6040):
+        if not pending:  # none, or only targets (CSP: staged on receipt)
+            return received
+        for index, value in sorted(pending, key=lambda item: item[0] != 0x6040):
             try:
                 self._set_object(index, value)
             except SdoAbortedError:  # e.g. an invalid mode of operation mapped into the RPDO

@@ -57,6 +57,8 @@ class LinkFaults:
     def release(self, cycle: int) -> None:
         """Send every delayed frame due by `cycle`, and once no delay window is open all that are
         still queued, before this cycle's own frames: a CAN link is FIFO, nothing overtakes."""
+        if not self._queue:
+            return
         catch_up = not any(w.kind == "delay" and w.open_at(cycle) for w in self.windows)
         while self._queue and (catch_up or self._queue[0][0] <= cycle):
             _, send, frame, window = self._queue.popleft()
@@ -65,6 +67,10 @@ class LinkFaults:
 
     def transmit(self, cycle: int, send, frame) -> None:
         """Send `frame` for rig cycle `cycle` through the link's open windows."""
+        if not self.windows:  # no fault on this link (the common case: every cycle, every frame)
+            self._burst_left = 0
+            send(frame)
+            return
         active = [w for w in self.windows if w.open_at(cycle)]
         if not active:
             self._burst_left = 0

@@ -262,8 +262,8 @@ class CanRig:
         with self._cond:
             if self.clock == "wall":  # the boards sample the plant's state now (after its first tick)
                 k = max(self.cycle, 1)
-            if not self._cond.wait_for(lambda: k in self._samples or not self.channels,
-                                       timeout=self.PLANT_WAIT_S):
+            if k not in self._samples and not self._cond.wait_for(
+                    lambda: k in self._samples or not self.channels, timeout=self.PLANT_WAIT_S):
                 log.warning("sensor boards: no plant sample for cycle %d within %s s", k,
                             self.PLANT_WAIT_S)
             sample = self._samples.get(k)

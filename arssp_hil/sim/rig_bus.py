@@ -23,7 +23,7 @@ from collections import deque
 
 import can
 
-_channels: dict[str, list["RigBus"]] = {}
+_channels: dict[str, tuple["RigBus", ...]] = {}  # replaced, never changed in place: `send` iterates it
 _channels_lock = threading.Lock()
 
 
@@ -40,10 +40,9 @@ class RigBus(can.BusABC):
         self._queue: deque[can.Message] = deque()
         self._ready = threading.Condition()
         self._receiver = None
-        with _channels_lock:
-            self._peers = _channels.setdefault(self.channel_id, [])
-            self._peers.append(self)
         super().__init__(channel=channel, can_filters=can_filters, **kwargs)
+        with _channels_lock:
+            _channels[self.channel_id] = (*_channels.get(self.channel_id, ()), self)
 
     def deliver_to(self, receiver) -> None:
         """Hand every frame for this bus to `receiver(msg)` in the sender's thread; None: queue
@@ -54,7 +53,7 @@ class RigBus(can.BusABC):
         if self._is_shutdown:
             raise can.CanOperationError(f"{self.channel_info}: the bus is shut down")
         stamp = time.time()
-        for peer in list(self._peers):
+        for peer in _channels.get(self.channel_id, ()):
             if peer is not self or self.receive_own_messages:
                 peer._take(msg, stamp)
 
@@ -62,7 +61,7 @@ class RigBus(can.BusABC):
         frame = _received(msg, stamp, self.channel_id)
         receiver = self._receiver
         if receiver is not None:
-            if self._matches_filters(frame):
+            if self._filters is None or self._matches_filters(frame):  # None: no filters set
                 receiver(frame)
             return
         with self._ready:
@@ -85,9 +84,10 @@ class RigBus(can.BusABC):
         if self._is_shutdown:
             return
         with _channels_lock:
-            if self in self._peers:
-                self._peers.remove(self)
-            if not self._peers:
+            peers = tuple(peer for peer in _channels.get(self.channel_id, ()) if peer is not self)
+            if peers:
+                _channels[self.channel_id] = peers
+            else:
                 _channels.pop(self.channel_id, None)
         super().shutdown()
         with self._ready:

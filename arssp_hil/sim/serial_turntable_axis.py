@@ -136,6 +136,16 @@ class TurntableAxis:
         return 0.0
 
     def _substep(self, t_s: float, h: float) -> None:
+        angle = self.angle_rad
+        if (self.mode == "OFF" and self.rate_rad_s == 0.0 and abs(angle) < self.angle_limit_rad
+                and abs(math.copysign(self.angle_limit_rad, angle) - angle) > LANDING_TOLERANCE_RAD):
+            # off and at rest clear of the limits: `_integrate` keeps it so, these exact values
+            self.angle_rad, self.rate_rad_s, self.accel_now_rad_s2 = angle + 0.0, 0.0, 0.0
+            return
+        self._integrate(t_s, h)
+
+    def _integrate(self, t_s: float, h: float) -> None:
+        """One substep of the motion law (module doc)."""
         desired = max(-self.max_rate_rad_s, min(self.max_rate_rad_s, self._desired_rate(t_s, h)))
         upper = self.angle_limit_rad - self.angle_rad
         lower = self.angle_rad + self.angle_limit_rad
