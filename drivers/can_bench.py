@@ -156,6 +156,9 @@ class BenchCan:
                  else [(self.actuators, (0, 3)), (self.sensors, (3, 6))])
         # a synchronous bus has dispatched its frames inside the cycle's sends: nothing to read
         self._reads = [(channel, part) for channel, part in reads if not channel.synchronous]
+        self._syncs = [(channel, can.Message(arbitration_id=SYNC_COB_ID, data=b"\x00", is_extended_id=False))
+                       for channel in self._channels()]  # one SYNC frame per channel, its counter set each cycle
+        self._heartbeat = can.Message(arbitration_id=0x700 + self.BENCH_NODE_ID, data=b"\x05", is_extended_id=False)
         return self
 
     def start(self) -> None:
@@ -202,15 +205,12 @@ class BenchCan:
                 channel.take()
         self.cycle += 1
         self._new_slot(self.cycle)
-        counter = bytes([sync_counter(self.cycle)])
-        self._send(self.actuators, can.Message(arbitration_id=SYNC_COB_ID, data=counter,
-                                               is_extended_id=False))
-        if self.sensors is not self.actuators:
-            self._send(self.sensors, can.Message(arbitration_id=SYNC_COB_ID, data=counter,
-                                                 is_extended_id=False))
+        counter = sync_counter(self.cycle)
+        for channel, msg in self._syncs:
+            msg.data = bytearray((counter,))  # a new one: the receivers' copies share the last one's
+            self._send(channel, msg)
         if self.cycle % self._heartbeat_cycles == 0:
-            self._send(self.actuators, can.Message(arbitration_id=0x700 + self.BENCH_NODE_ID,
-                                                   data=b"\x05", is_extended_id=False))
+            self._send(self.actuators, self._heartbeat)
         return self.cycle
 
     def _on_tpdo(self, i: int, msg: can.Message) -> None:

@@ -45,13 +45,15 @@ class CandumpWriter(can.CanutilsLogWriter):
     """python-can's candump writer with one line format for the common frame: a classic data frame
     on a named channel, in time order, written by a single f-string (python-can's composes each
     line in several steps: 3.4 → 2.1 µs a frame, 11 frames a cycle), its " channel ID#" part
-    composed once per channel and ID. Every other frame — error,
-    remote, FD, a numbered or missing channel, a timestamp going back — goes to python-can's own
-    code; the bytes are the same either way (tests/test_can_channel.py)."""
+    composed once per channel and ID and its "(seconds)" once per timestamp (in lockstep a cycle's
+    frames share one). Every other frame — error, remote, FD, a numbered or missing channel, a
+    timestamp going back — goes to python-can's own code; the bytes are the same either way
+    (tests/test_can_channel.py)."""
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self._heads: dict[tuple, str] = {}  # (channel, ID, extended) -> " channel ID#" of a plain frame
+        self._stamp = (None, "")  # the last timestamp and its "(seconds)"
 
     def on_message_received(self, msg: can.Message) -> None:
         t, last = msg.timestamp, self.last_timestamp
@@ -67,7 +69,11 @@ class CandumpWriter(can.CanutilsLogWriter):
                 return
             can_id = f"{msg.arbitration_id:08X}" if msg.is_extended_id else f"{msg.arbitration_id:03X}"
             head = self._heads[key] = f" {channel} {can_id}#"
-        self.file.write(f"({t:f}){head}{msg.data.hex().upper()}{' R' if msg.is_rx else ' T'}\n")
+        stamp, text = self._stamp
+        if t != stamp or not t:  # 0.0 and -0.0 are equal but print differently
+            text = f"({t:f})"
+            self._stamp = (t, text)
+        self.file.write(f"{text}{head}{msg.data.hex().upper()}{' R' if msg.is_rx else ' T'}\n")
 
 
 LOG_FORMATS = {"candump": (".log", CandumpWriter), "blf": (".blf", can.BLFWriter),

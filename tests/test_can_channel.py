@@ -213,13 +213,16 @@ def test_the_candump_log_is_byte_for_byte_python_cans_own(tmp_path):
               frame(is_fd=True, bitrate_switch=True, data=bytes(range(12))), frame(timestamp=4.0, data=bytes(8)),
               frame(channel="arssp-sensors", timestamp=4.5), frame(channel="1"), frame(is_extended_id=True),
               frame(timestamp=5.0, is_rx=False, data=b"\xff" * 8)]  # the heads each writer composes once
-    for cls, name in ((CandumpWriter, "ours.log"), (can.CanutilsLogWriter, "python-can.log")):
-        writer = cls(tmp_path / name, channel="vcan9")
-        for msg in frames:
-            writer.on_message_received(msg)
-        writer.stop()
-    ours, theirs = ((tmp_path / n).read_bytes() for n in ("ours.log", "python-can.log"))
-    assert ours == theirs and ours.count(b"\n") == len(frames)
+    from_zero = [frame(timestamp=0.0), frame(timestamp=0.0), frame(timestamp=-0.0), frame(timestamp=0.0),
+                 frame(timestamp=1e-3), frame(timestamp=1e-3, is_rx=False)]  # signed zeros print apart
+    for frames in (frames, from_zero):
+        for cls, name in ((CandumpWriter, "ours.log"), (can.CanutilsLogWriter, "python-can.log")):
+            writer = cls(tmp_path / name, channel="vcan9")
+            for msg in frames:
+                writer.on_message_received(msg)
+            writer.stop()
+        ours, theirs = ((tmp_path / n).read_bytes() for n in ("ours.log", "python-can.log"))
+        assert ours == theirs and ours.count(b"\n") == len(frames)
 
 
 def test_echo_round_trip_keeps_every_frame_and_its_order(pair):

@@ -12,6 +12,7 @@ from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.model.base_motion import Still
 from arssp_hil.model.plant import Plant, PlantParams
 from arssp_hil.sim.can_rig import CanRig
+from arssp_hil.sim.can_sensor_board import VirtualSensorBoard, boards_for
 
 pytestmark = pytest.mark.usefixtures("no_can_threads_left")
 
@@ -128,6 +129,21 @@ def test_board_noise_is_repeatable_with_a_seed_and_has_the_profile_sigma(can_pro
     assert not np.array_equal(gyro_a, gyro_c)
     residual = gyro_a - gyro_c
     assert 1e-5 < residual.std() / np.sqrt(2) < 4e-5
+
+
+def test_a_boards_noise_is_its_seeded_streams_draws_one_by_one_across_its_blocks(can_profile):
+    """The board draws its noise a block at a time; what it measures is what one draw each (gyro,
+    then encoder) from the stream seeded (seed, board id) gives, across block boundaries."""
+    can_profile["sensors"] = {"gyro_noise_rad_s": 2e-5, "gyro_bias_rad_s": 1e-5, "encoder_noise_rad": 3e-6}
+    board = boards_for(can_profile, seed=7)["pitch"]
+    stream = np.random.default_rng([7, board.board_id])
+    for k in range(2 * VirtualSensorBoard.NOISE_BLOCK + 3):
+        angle_rad, rate_rad_s = 1e-3 * k, -2e-4 * k
+        rate = rate_rad_s + 1e-5 + 2e-5 * stream.standard_normal()
+        angle = angle_rad + 3e-6 * stream.standard_normal()
+        (angle_raw, angle_sat), (rate_raw, rate_sat) = (board._quantize(angle, board._angle),
+                                                       board._quantize(rate, board._rate))
+        assert board.measure(angle_rad, rate_rad_s) == (angle_raw, rate_raw, angle_sat, rate_sat)
 
 
 def test_each_board_answers_the_identity_request_from_the_dbc(rig_bench):

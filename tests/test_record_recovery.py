@@ -82,12 +82,16 @@ def test_report_names_the_line_of_a_bad_cycle_row(bare_run, tmp_path, capsys):
 
 
 def test_the_cycle_csv_is_byte_for_byte_what_csv_writer_writes(tmp_path):
-    """The recorder joins each row of numbers itself; the file is the csv module's own bytes, across
-    flushes, for every kind of number a row holds (signed zeros, nan, ±inf, extremes, ints, numpy
-    scalars), and reads back."""
+    """The recorder joins each row of numbers itself, reusing the text of a field equal to the one
+    above; the file is the csv module's own bytes, across flushes, for every kind of number a row
+    holds (signed zeros, nan, ±inf, extremes, ints, numpy scalars, a value repeated as another type
+    or sign), and reads back."""
     values = [0.0, -0.0, float("nan"), float("inf"), -float("inf"), 1e22, 5e-324, -1.7976931348623157e308,
               0.1 + 0.2, 1 / 3, 7, -3, np.float64(2.5e-7), np.int64(4)]
     rows = [[values[(k + j) % len(values)] for j in range(len(CYCLE_COLUMNS))] for k in range(7)]
+    rows += [rows[-1], list(rows[-1]), [-x if type(x) is float else x for x in rows[-1]],  # the row above again,
+             [int(x) if type(x) is float and x.is_integer() else x for x in rows[-1]]]     # signs, types
+    rows += [[float(x) if type(x) is int else x for x in rows[-1]], [k * 1e-3 for k in range(len(CYCLE_COLUMNS))]]
     with CycleRecorder(tmp_path / "ours.csv", flush_every=3) as recorder:
         for row in rows:
             recorder.write(row)
@@ -96,4 +100,4 @@ def test_the_cycle_csv_is_byte_for_byte_what_csv_writer_writes(tmp_path):
         writer.writerow(CYCLE_COLUMNS)
         writer.writerows(rows)
     assert (tmp_path / "ours.csv").read_bytes() == (tmp_path / "csv.csv").read_bytes()
-    assert recorder.rows == 7 and read_cycles(tmp_path / "ours.csv")["t_s"].shape == (7,)
+    assert recorder.rows == len(rows) and read_cycles(tmp_path / "ours.csv")["t_s"].shape == (len(rows),)

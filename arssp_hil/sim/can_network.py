@@ -34,13 +34,12 @@ class VirtualTimeNetwork(CanopenNetwork):
         self.dt_s = dt_s
         self.tasks: list[_CycleTask] = []
         self._lock = lock  # held while the nodes handle a frame (the wall-clock rig's ticker holds it too)
+        if lock is not None:  # else canopen's own notify, with no layer between: every twin frame
+            self.notify = self._notify_locked
 
-    def notify(self, can_id: int, data, timestamp: float) -> None:
-        if self._lock is None:
+    def _notify_locked(self, can_id: int, data, timestamp: float) -> None:
+        with self._lock:
             super().notify(can_id, data, timestamp)
-        else:
-            with self._lock:
-                super().notify(can_id, data, timestamp)
 
     def send_periodic(self, can_id: int, data, period: float, remote: bool = False) -> _CycleTask:
         task = _CycleTask(self, can_id, data, max(1, round(period / self.dt_s)))

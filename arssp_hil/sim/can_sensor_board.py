@@ -3,7 +3,8 @@
 Noise model (profile `sensors`): gyro = true rate + `gyro_bias_rad_s` + N(0, `gyro_noise_rad_s`),
 encoder = true angle + N(0, `encoder_noise_rad`), then the DBC quantization (round to the signal's
 scale) and clamping to the signal range with the saturation bit set. The noise stream is a numpy
-generator seeded from (seed, board id), so a run is repeatable whatever the thread timing.
+generator seeded from (seed, board id), so a run is repeatable whatever the thread timing; its
+normal draws are taken `NOISE_BLOCK` at a time (numpy gives the same numbers as one call each).
 
 Fault hooks: `stuck-encoder` (the angle field repeats the last value sent), `extra_gyro_bias_rad_s`
 (a bias step) and `burst_sigma_rad_s` (extra gyro noise, from its own generator so the regular noise
@@ -28,12 +29,14 @@ class VirtualSensorBoard:
     """Board `board_id` for `axis`, encoding the cantools `message` of its frame ID (by its `FrameCodec`)."""
 
     TWIN_SERIAL_BASE = 0x7F000000
+    NOISE_BLOCK = 1024  # normal draws of the noise stream taken at a time
 
     def __init__(self, board_id: int, axis: str, message, sensors: dict, seed: int = 0):
         self.board_id, self.axis, self.message = board_id, axis, message
         self._codec = FrameCodec(message)
         self._frame = can.Message(arbitration_id=message.frame_id, is_extended_id=False)
         self._rng = np.random.default_rng([int(seed), int(board_id)])
+        self._normals = iter(())  # the stream's draws not yet used
         self.gyro_noise_rad_s = float(sensors.get("gyro_noise_rad_s", 0.0))
         self.gyro_bias_rad_s = float(sensors.get("gyro_bias_rad_s", 0.0))
         self.encoder_noise_rad = float(sensors.get("encoder_noise_rad", 0.0))
@@ -108,18 +111,26 @@ class VirtualSensorBoard:
         (`runtime/bare_io.py`) reads its sensors through this too."""
         rate = rate_rad_s + self.gyro_bias_rad_s + self.extra_gyro_bias_rad_s
         if self.gyro_noise_rad_s:
-            rate += self.gyro_noise_rad_s * self._rng.standard_normal()
+            rate += self.gyro_noise_rad_s * self._normal()
         if self.burst_sigma_rad_s:
             rate += self.burst_sigma_rad_s * self._burst_rng.standard_normal()
         angle = angle_rad
         if self.encoder_noise_rad:
-            angle += self.encoder_noise_rad * self._rng.standard_normal()
+            angle += self.encoder_noise_rad * self._normal()
         angle, angle_sat = self._quantize(angle, self._angle)
         if self.stuck and self._last_angle_raw is not None:
             angle = self._last_angle_raw
         self._last_angle_raw = angle
         rate, rate_sat = self._quantize(rate, self._rate)
         return angle, rate, angle_sat, rate_sat
+
+    def _normal(self) -> float:
+        """The noise stream's next standard normal draw."""
+        draw = next(self._normals, None)
+        if draw is None:
+            self._normals = iter(self._rng.standard_normal(self.NOISE_BLOCK).tolist())
+            draw = next(self._normals)
+        return draw
 
     def to_si(self, angle_raw: int, rate_raw: int) -> tuple[float, float]:
         """Raw signal values → (rad, rad/s), by cantools' own conversion (what the driver decodes)."""
