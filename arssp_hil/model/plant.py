@@ -200,6 +200,7 @@ class Plant:
         self._u = (0.0, 0.0, 0.0)
         self.current_A = np.array(self._currents_out(v, [0.0, 0.0, 0.0]))
         self._sign = [0.0, 0.0, 0.0]     # sign of the sliding friction in the last substep
+        self._base_turn = (None, None)  # (base angles, C_by(base angles)): kept while the base holds still
         self._cam0 = self._camera_from_inertial()
         self._boresight, self._boresight_step = (0.0, 0.0), -1
         self._kernel = load_kernel() if (jit_enabled() if jit is None else jit) else None
@@ -210,6 +211,7 @@ class Plant:
             self._sign = np.zeros(3)
             self._packed = pack_params(params)
             self._still = self._still_row = None
+            self._row_of = None  # the BaseState `_base_row` holds (a turntable at rest keeps its one)
             self._no_prescription = (np.zeros(3, dtype=np.bool_), np.zeros((1, 3, 3)))
 
     # -- public ------------------------------------------------------------------------------
@@ -282,7 +284,9 @@ class Plant:
             base = self._still_row
         elif getattr(bm, "constant_within_step", False):   # the same at every stage time of this step
             b = bm.sample(t_start)
-            base = np.array([[*_as3(b.omega_b), *_as3(b.omega_b_dot)]])
+            if b is not self._row_of:
+                self._row_of, self._base_row = b, np.array([[*_as3(b.omega_b), *_as3(b.omega_b_dot)]])
+            base = self._base_row
         else:
             times = self._stage_times(t_start, t_end, self._h, n).tolist()
             base = np.empty((len(times), 6))
@@ -308,7 +312,12 @@ class Plant:
 
     def _camera_from_inertial(self):
         """C_by(θ) C_by(base angles), inertial → camera, 9 floats row by row."""
-        return _camera_rows(self.theta, self.base_state().angles_rad)
+        angles, turn = self._base_turn
+        base_angles = self.base_state().angles_rad
+        if base_angles is not angles:
+            turn = _turn_ypz(_IDENTITY9, _as3(base_angles))
+            self._base_turn = (base_angles, turn)
+        return _turn_ypz(turn, _as3(self.theta))
 
     def _apply_prescribed(self, t, q, v):
         for j, fn in self.prescribed.items():
@@ -430,11 +439,6 @@ def _turn_ypz(m, angles):
 
 
 _IDENTITY9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-
-
-def _camera_rows(theta, base_angles):
-    """C_by(θ) C_by(base): inertial → camera, 9 floats row by row."""
-    return _turn_ypz(_turn_ypz(_IDENTITY9, _as3(base_angles)), _as3(theta))
 
 
 def _constrained_solve(mm, rhs, fixed):
