@@ -110,7 +110,8 @@ class SensorBoardDriver:
         self.on_sample = on_sample
         self._messages = load_board_messages(board_ids)
         self._codecs = {frame_id: FrameCodec(message) for frame_id, (_, message) in self._messages.items()}
-        self._axis_index = {axis: i for i, axis in enumerate(AXES)}
+        self._frames = {frame_id: (axis, AXES.index(axis), message.length, self._codecs[frame_id])
+                        for frame_id, (axis, message) in self._messages.items()}  # looked up once a frame
         self._last_counter: dict[str, int | None] = {axis: None for axis in AXES}
         self.frames = self.violation_count = self.counter_jumps = 0
         self.violations: collections.deque[ProtocolViolation] = collections.deque(maxlen=100)
@@ -161,12 +162,12 @@ class SensorBoardDriver:
             self._violation(f"unknown frame ID 0x{msg.arbitration_id:X} ({msg.dlc} bytes)")
 
     def _on_frame(self, msg: can.Message) -> None:
-        axis, message = self._messages[msg.arbitration_id]
-        if len(msg.data) != message.length:
+        axis, index, length, codec = self._frames[msg.arbitration_id]
+        if len(msg.data) != length:
             self._violation(f"board frame 0x{msg.arbitration_id:X} ({axis}): {len(msg.data)} bytes, "
-                            f"expected {message.length}")
+                            f"expected {length}")
             return
-        values = self._codecs[msg.arbitration_id].decode(msg.data)
+        values = codec.decode(msg.data)
         counter = int(values["Counter"])
         last = self._last_counter[axis]
         jump = last is not None and counter != next_counter(last)
@@ -175,7 +176,7 @@ class SensorBoardDriver:
             self.counter_jumps += 1
             log.warning("board %s: counter jumped %d -> %d", axis, last, counter)
         self.frames += 1
-        self.on_sample(self._axis_index[axis], BoardSample(
+        self.on_sample(index, BoardSample(
             axis, counter, float(values["EncoderAngle"]), float(values["GyroRate"]),
             bool(values["GyroOk"]), bool(values["EncoderOk"]), bool(values["GyroSaturated"]),
             bool(values["EncoderSaturated"]), jump))

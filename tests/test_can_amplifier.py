@@ -415,6 +415,16 @@ def test_a_hermite_segment_joins_position_and_rate_with_a_linear_acceleration():
         assert (seg(t + h)[1] - seg(t - h)[1]) / (2 * h) == pytest.approx(seg(t)[2], rel=1e-5)
 
 
+def test_a_hermite_segments_samples_are_its_own_values_bit_for_bit():
+    """`samples(times)` (the plant's one call a step) gives exactly the floats calling it gives."""
+    rng = np.random.default_rng(5)
+    for _ in range(500):
+        t0 = float(rng.uniform(0.0, 30.0))
+        seg = HermiteSegment(t0, 0.001, *(float(x) for x in rng.uniform(-3.0, 3.0, 4)))
+        times = [t0 + 0.001 * float(f) for f in (0.0, *rng.uniform(0.0, 1.0, 7), 1.0)]
+        assert seg.samples(times) == [seg(t) for t in times]
+
+
 def _bump(amplitude_rad, frequency_hz):
     """A(1 − cos ωt)²: starts at rest with zero acceleration; (θ, θ') at t."""
     w = 2 * math.pi * frequency_hz

@@ -31,8 +31,9 @@ Compiled kernel: by default `step` runs `plant_kernel.step`, a numba translation
 step below, bit-identical to it; the Python code stays the reference. `ARSSP_HIL_JIT=0` (or
 `Plant(..., jit=False)`) runs the Python step and never imports numba. The base motion and the
 prescribed callables stay Python: they are evaluated at the step's stage times (a `Still` base,
-or one that says it is `constant_within_step` this step, once) and handed to the kernel as arrays,
-so `prescribed` may change between steps as before.
+or one that says it is `constant_within_step` this step, once; a prescribed callable with a
+`samples(times)` method, the rig's `HermiteSegment`, gives all of them in one call) and handed to
+the kernel as arrays, so `prescribed` may change between steps as before.
 The first use in a process loads the kernel from numba's disk cache, or compiles it (seconds;
 `ensure_compiled` reports that).
 """
@@ -300,7 +301,8 @@ class Plant:
             presc = np.zeros((len(times), 3, 3))
             for j, fn in self.prescribed.items():
                 p_on[j] = True
-                presc[:, j, :] = [fn(t) for t in times]   # one assignment an axis: no per-cell copy
+                samples = getattr(fn, "samples", None)   # all stage times in one call (HermiteSegment)
+                presc[:, j, :] = samples(times) if samples else [fn(t) for t in times]   # one assignment an axis
         else:
             p_on, presc = self._no_prescription
         out = self._kernel(self._packed, n, t_start, t_end, self._h, base, p_on, presc,

@@ -90,7 +90,7 @@ class TurntableTwin:
         self._noise = np.random.default_rng([int(seed), 0x6A])
         self.dither_rad = float(dither_rad)
         self._dither_rng = np.random.default_rng([int(seed), 0x7D])
-        self._dither_counts, self._dither_next = np.zeros((0, len(self._axes))), 0
+        self._dither_counts, self._dither_next = [], 0  # a block of draws as lists of ints
         self._dither = dict.fromkeys(self._axes, 0.0)  # this period's hold jitter per axis, rad
         self._pty = PtyDevice("turntable", baudrate, framing or self.table.framing,
                               self.table.max_line_bytes, self._on_line)
@@ -170,7 +170,7 @@ class TurntableTwin:
     def _next_dither(self) -> None:
         """This period's hold jitter: −1, 0 or +1 count per axis (module doc)."""
         if self._dither_next == len(self._dither_counts):
-            self._dither_counts = self._dither_rng.integers(-1, 2, size=(self.DITHER_BLOCK, len(self._axes)))
+            self._dither_counts = self._dither_rng.integers(-1, 2, size=(self.DITHER_BLOCK, len(self._axes))).tolist()
             self._dither_next = 0
         counts = self._dither_counts[self._dither_next]
         self._dither_next += 1
