@@ -16,7 +16,7 @@ class FrameCodec:
 
     def __init__(self, message):
         self.frame_id, self.length = message.frame_id, message.length
-        fields, self._raw_ranges = [], {}
+        fields, packing = [], []
         for signal in message.signals:
             if signal.byte_order != "little_endian" or signal.is_float or signal.multiplexer_ids:
                 raise ValueError(f"FrameCodec: signal {message.name}.{signal.name} is not a plain "
@@ -26,17 +26,16 @@ class FrameCodec:
             scale, offset = signal.scale, signal.offset
             scaled = not (scale == 1 and offset == 0 and isinstance(scale, int) and isinstance(offset, int))
             fields.append((signal.name, signal.start, mask, sign_bit, scale, offset, scaled))
-            self._raw_ranges[signal.name] = (-sign_bit, sign_bit - 1) if sign_bit else (0, mask)
-        self._fields = tuple(fields)
+            packing.append((signal.name, signal.start, mask, *((-sign_bit, sign_bit - 1) if sign_bit else (0, mask))))
+        self._fields, self._packing = tuple(fields), tuple(packing)  # unpacking; packing, with raw ranges
 
     def encode_raw(self, raw) -> bytes:
         """The frame's bytes for `raw` (signal name → raw integer within its signal's bits), as
         cantools' `encode(raw, scaling=False)` gives them; a value its bits cannot hold is a
         ValueError naming the signal (never wrapped into another value)."""
         word = 0
-        for name, start, mask, _, _, _, _ in self._fields:
+        for name, start, mask, low, high in self._packing:
             value = raw[name]
-            low, high = self._raw_ranges[name]
             if not low <= value <= high:
                 raise ValueError(f"FrameCodec: {name} = {value} does not fit its {mask.bit_length()} bits "
                                  f"[{low}, {high}]")

@@ -34,6 +34,9 @@ class Supervisor:
         self._stuck_cycles = [0, 0, 0]
         self._stuck_ref_rad = [0.0, 0.0, 0.0]
         self._driven_V = (self.STUCK_VOLTAGE_FRACTION * self.u_max_V).tolist()
+        # the per-cycle checks compare Python floats (numpy scalars cost more than the comparisons)
+        self._low, self._high = self.low_rad.tolist(), self.high_rad.tolist()
+        self._u_limit_V = (self.u_max_V * (1 + 1e-9)).tolist()
 
     def request_stop(self, reason: str) -> None:
         """Ask the loop to stop at the next check (safe to call from a signal handler)."""
@@ -49,15 +52,17 @@ class Supervisor:
                                  f"t = {t_s:.3f} s: {', '.join(missing)}")
             return
         self.missing_run = 0
-        for i, axis in enumerate(AXES):
-            if not self.low_rad[i] <= encoder_rad[i] <= self.high_rad[i]:
+        for i, angle in enumerate(np.asarray(encoder_rad).tolist()):
+            if not self._low[i] <= angle <= self._high[i]:
+                axis = AXES[i]
                 raise SafetyTrip(
                     f"{axis} axis at {rad_to_deg(encoder_rad[i]):.2f}° is outside its limits "
                     f"[{rad_to_deg(self.low_rad[i]):.1f}°, {rad_to_deg(self.high_rad[i]):.1f}°] at t = {t_s:.3f} s")
 
     def check_command(self, t_s: float, u_V) -> None:
-        for i, axis in enumerate(AXES):
-            if not math.isfinite(u_V[i]) or abs(u_V[i]) > self.u_max_V[i] * (1 + 1e-9):
+        for i, u in enumerate(np.asarray(u_V).tolist()):
+            if not math.isfinite(u) or abs(u) > self._u_limit_V[i]:
+                axis = AXES[i]
                 raise SafetyTrip(f"{axis} voltage command {u_V[i]:.3f} V exceeds its limit "
                                  f"±{self.u_max_V[i]:.1f} V at t = {t_s:.3f} s")
 
