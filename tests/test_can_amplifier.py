@@ -416,13 +416,13 @@ def test_a_hermite_segment_joins_position_and_rate_with_a_linear_acceleration():
 
 
 def test_a_hermite_segments_samples_are_its_own_values_bit_for_bit():
-    """`samples(times)` (the plant's one call a step) gives exactly the floats calling it gives."""
+    """`samples(times)` (the plant's one call a step) gives exactly the floats calling it gives, flat."""
     rng = np.random.default_rng(5)
     for _ in range(500):
         t0 = float(rng.uniform(0.0, 30.0))
         seg = HermiteSegment(t0, 0.001, *(float(x) for x in rng.uniform(-3.0, 3.0, 4)))
         times = [t0 + 0.001 * float(f) for f in (0.0, *rng.uniform(0.0, 1.0, 7), 1.0)]
-        assert seg.samples(times) == [seg(t) for t in times]
+        assert seg.samples(times) == [x for t in times for x in seg(t)]
 
 
 def _bump(amplitude_rad, frequency_hz):

@@ -301,8 +301,11 @@ class Plant:
             presc = np.zeros((len(times), 3, 3))
             for j, fn in self.prescribed.items():
                 p_on[j] = True
-                samples = getattr(fn, "samples", None)   # all stage times in one call (HermiteSegment)
-                presc[:, j, :] = samples(times) if samples else [fn(t) for t in times]   # one assignment an axis
+                samples = getattr(fn, "samples", None)   # all stage times in one call, flat (HermiteSegment)
+                if samples is not None:
+                    presc[:, j, :].flat = samples(times)
+                else:
+                    presc[:, j, :] = [fn(t) for t in times]   # one assignment an axis: no per-cell copy
         else:
             p_on, presc = self._no_prescription
         out = self._kernel(self._packed, n, t_start, t_end, self._h, base, p_on, presc,

@@ -135,14 +135,14 @@ class HermiteSegment:
                 (2.0 * c2 + 6.0 * c3 * s) / (T * T))
 
     def samples(self, times):
-        """[self(t) for t in times], the same floats, in one call (the plant asks for its 9 RK4
-        stage times each step)."""
+        """[*self(t) for t in times]: the same floats, flat (θ, θ', θ'' of each time in turn), in
+        one call (the plant asks for its 9 RK4 stage times each step)."""
         t0, T, c2, c3, p0 = self.t0_s, self.period_s, self._c2, self._c3, self.p0_rad
         v0T, c2x2, c3x3, c3x6, TT = self.v0_rad_s * T, 2.0 * c2, 3.0 * c3, 6.0 * c3, T * T
         out = []
         for t in times:
             s = (t - t0) / T
-            out.append((p0 + s * (v0T + s * (c2 + s * c3)), (v0T + s * (c2x2 + c3x3 * s)) / T, (c2x2 + c3x6 * s) / TT))
+            out += (p0 + s * (v0T + s * (c2 + s * c3)), (v0T + s * (c2x2 + c3x3 * s)) / T, (c2x2 + c3x6 * s) / TT)
         return out
 
 

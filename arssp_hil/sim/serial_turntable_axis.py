@@ -46,6 +46,7 @@ class TurntableAxis:
         self.rate_demand_rad_s = 0.0
         self.sine = (0.0, 0.0, 0.0, 0.0)  # center_rad, amplitude_rad, omega_rad_s, t0_s
         self._knots = [(0.0, 0.0)]   # (angle, rate) at the substep boundaries of the last advance
+        self._moved = False          # a knot's rate was not 0
         self._knot_h = 0.0
 
     def set_mode(self, mode: str, t_s: float) -> None:
@@ -70,13 +71,16 @@ class TurntableAxis:
         steps = max(1, math.ceil(dt_s / MAX_SUBSTEP_S - 1e-9))
         h = dt_s / steps
         self._knots, self._knot_h = [(self.angle_rad, self.rate_rad_s)], h
+        moved = self.rate_rad_s != 0.0
         for k in range(steps):
             self._substep(t_s + k * h, h)
             self._knots.append((self.angle_rad, self.rate_rad_s))
+            moved = moved or self.rate_rad_s != 0.0
+        self._moved = moved
 
     def moved(self) -> bool:
-        """Whether the axis moved at any moment of the last advance."""
-        return any(rate != 0.0 for _, rate in self._knots)
+        """Whether the axis moved at any moment of the last advance (a knot's rate was not 0)."""
+        return self._moved
 
     def motion_at(self, fraction: float) -> tuple[float, float, float]:
         """(angle, rate, acceleration) of the encoder at `fraction` (0…1) of the last advance: the rate
