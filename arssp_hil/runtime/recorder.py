@@ -4,12 +4,12 @@ A row is a sequence of numbers, written as the csv module writes it (`str` of ea
 CRLF) but joined as one string: a number never needs quoting, so the csv module's per-character
 checks are wasted work, 24 fields a cycle; and a field equal to the one above it reuses its text
 (a float's text is the dearest part of a row, and 40 % of a paper-sim CSV's digits repeat the row
-above). A test checks the bytes against `csv.writer`. Rows are
-buffered for at most `flush_every` cycles (100 ms at 1 kHz) and written with an explicit flush, so
-a run that dies leaves everything but the last partial buffer on disk, and a run stopped by the
-supervisor or a signal leaves every cycle (`close()` is always called on the way out). A write the
-disk refuses is a StorageError naming the file (exit 3); after it the recorder writes nothing more
-and closes quietly, so the session's quick stop and tear-down still run.
+above). A test checks the bytes against `csv.writer`. Rows are buffered for at most `flush_every`
+cycles (100 ms at 1 kHz) and written with an explicit flush, so a run that dies leaves everything
+but the last partial buffer on disk, and a run stopped by the supervisor or a signal leaves every
+cycle (`close()` is always called on the way out). A write the disk refuses is a StorageError
+naming the file (exit 3); after it the recorder writes nothing more and closes quietly, so the
+session's quick stop and tear-down still run.
 """
 
 from __future__ import annotations
