@@ -36,8 +36,9 @@ Compiled kernel: by default `step` runs `plant_kernel.step`, a numba translation
 step below, bit-identical to it; the Python code stays the reference. `ARSSP_HIL_JIT=0` (or
 `Plant(..., jit=False)`) runs the Python step and never imports numba. The base motion and the
 prescribed callables stay Python: they are evaluated at the step's stage times (a `Still` base,
-or one that says it is `constant_within_step` this step, once) and handed to the kernel as arrays,
-so `prescribed` may change between steps as before.
+or one that says it is `constant_within_step` this step, once; a prescribed callable with a
+`samples(times)` method, the rig's `HermiteSegment`, gives all of them in one call) and handed to
+the kernel as arrays, so `prescribed` may change between steps as before.
 The first use in a process loads the kernel from numba's disk cache, or compiles it (seconds;
 `ensure_compiled` reports that).
 """
@@ -205,6 +206,7 @@ class Plant:
         self._u = (0.0, 0.0, 0.0)
         self.current_A = np.array(self._currents_out(v, [0.0, 0.0, 0.0]))
         self._sign = [0.0, 0.0, 0.0]     # sign of the sliding friction in the last substep
+        self._base_turn = (None, None)  # (base angles, C_by(base angles)): kept while the base holds still
         self._cam0 = self._camera_from_inertial()
         self._boresight, self._boresight_step = (0.0, 0.0), -1
         self._gyro_turn = None           # ∫ g dt over the last step (3,); None before the first
@@ -216,6 +218,7 @@ class Plant:
             self._sign = np.zeros(3)
             self._packed = pack_params(params)
             self._still = self._still_row = None
+            self._row_of = None  # the BaseState `_base_row` holds (a turntable at rest keeps its one)
             self._no_prescription = (np.zeros(3, dtype=np.bool_), np.zeros((1, 3, 3)))
 
     # -- public ------------------------------------------------------------------------------
@@ -297,7 +300,9 @@ class Plant:
             base = self._still_row
         elif getattr(bm, "constant_within_step", False):   # the same at every stage time of this step
             b = bm.sample(t_start)
-            base = np.array([[*_as3(b.omega_b), *_as3(b.omega_b_dot)]])
+            if b is not self._row_of:
+                self._row_of, self._base_row = b, np.array([[*_as3(b.omega_b), *_as3(b.omega_b_dot)]])
+            base = self._base_row
         else:
             times = self._stage_times(t_start, t_end, self._h, n).tolist()
             base = np.empty((len(times), 6))
@@ -308,12 +313,14 @@ class Plant:
         if self.prescribed:
             times = times or self._stage_times(t_start, t_end, self._h, n).tolist()
             p_on = np.zeros(3, dtype=np.bool_)
-            rows = [[_ZERO3, _ZERO3, _ZERO3] for _ in times]   # one array from lists: no per-cell copy
+            presc = np.zeros((len(times), 3, 3))
             for j, fn in self.prescribed.items():
                 p_on[j] = True
-                for row, t in zip(rows, times):
-                    row[j] = fn(t)
-            presc = np.array(rows, dtype=np.float64)
+                samples = getattr(fn, "samples", None)   # all stage times in one call, flat (HermiteSegment)
+                if samples is not None:
+                    presc[:, j, :].flat = samples(times)
+                else:
+                    presc[:, j, :] = [fn(t) for t in times]   # one assignment an axis: no per-cell copy
         else:
             p_on, presc = self._no_prescription
         out = self._kernel(self._packed, n, t_start, t_end, self._h, base, p_on, presc,
@@ -326,7 +333,12 @@ class Plant:
 
     def _camera_from_inertial(self):
         """C_by(θ) C_by(base angles), inertial → camera, 9 floats row by row."""
-        return _camera_rows(self.theta, self.base_state().angles_rad)
+        angles, turn = self._base_turn
+        base_angles = self.base_state().angles_rad
+        if base_angles is not angles:
+            turn = _turn_ypz(_IDENTITY9, _as3(base_angles))
+            self._base_turn = (base_angles, turn)
+        return _turn_ypz(turn, _as3(self.theta))
 
     def _apply_prescribed(self, t, q, v):
         for j, fn in self.prescribed.items():
@@ -449,11 +461,6 @@ def _turn_ypz(m, angles):
 
 
 _IDENTITY9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-
-
-def _camera_rows(theta, base_angles):
-    """C_by(θ) C_by(base): inertial → camera, 9 floats row by row."""
-    return _turn_ypz(_turn_ypz(_IDENTITY9, _as3(base_angles)), _as3(theta))
 
 
 def _constrained_solve(mm, rhs, fixed):

@@ -134,6 +134,17 @@ class HermiteSegment:
                 (v0T + s * (2.0 * c2 + 3.0 * c3 * s)) / T,
                 (2.0 * c2 + 6.0 * c3 * s) / (T * T))
 
+    def samples(self, times):
+        """[*self(t) for t in times]: the same floats, flat (θ, θ', θ'' of each time in turn), in
+        one call (the plant asks for its 9 RK4 stage times each step)."""
+        t0, T, c2, c3, p0 = self.t0_s, self.period_s, self._c2, self._c3, self.p0_rad
+        v0T, c2x2, c3x3, c3x6, TT = self.v0_rad_s * T, 2.0 * c2, 3.0 * c3, 6.0 * c3, T * T
+        out = []
+        for t in times:
+            s = (t - t0) / T
+            out += (p0 + s * (v0T + s * (c2 + s * c3)), (v0T + s * (c2x2 + c3x3 * s)) / T, (c2x2 + c3x6 * s) / TT)
+        return out
+
 
 class _Pdo(NamedTuple):
     """A PDO as in force: raw COB-ID (bit 31 = invalid), mapped (index, subindex)s, their struct."""
@@ -397,16 +408,22 @@ class VirtualAmplifier:
         if len(data) != self._rpdo.layout.size:
             self.bad_rpdos += 1
             return
-        values = list(zip(self._rpdo.objects, self._rpdo.layout.unpack(data)))
-        self._staged_targets.update((i, v) for (i, _), v in values if i in _TARGETS)
-        self._pending_rpdo = [(i, v) for (i, _), v in values if i not in _TARGETS]
+        staged, pending = self._staged_targets, []
+        for (index, _), value in zip(self._rpdo.objects, self._rpdo.layout.unpack(data)):
+            if index in _TARGETS:
+                staged[index] = value
+            else:
+                pending.append((index, value))
+        self._pending_rpdo = pending
         self._rpdo_received = True
 
     def _apply_rpdo(self) -> bool:
         """At SYNC: apply the RPDO received since the last one (controlword first); was there one?"""
         received, self._rpdo_received = self._rpdo_received, False
         pending, self._pending_rpdo = self._pending_rpdo, None
-        for index, value in sorted(pending or (), key=lambda item: item[0] != 0x6040):
+        if not pending:  # none, or only targets (CSP: staged on receipt)
+            return received
+        for index, value in sorted(pending, key=lambda item: item[0] != 0x6040):
             try:
                 self._set_object(index, value)
             except SdoAbortedError:  # e.g. an invalid mode of operation mapped into the RPDO
