@@ -68,8 +68,8 @@ class SteppedPlant:
     first (the plant stands on it: its motion over the period is known before the plant integrates
     through it), then the plant, then the rest (the autocollimator looks at the plant's end state)."""
 
-    t_s, theta, theta_dot, current_A, prescribed, gyro_rates = map(
-        _forwarded, ("t_s", "theta", "theta_dot", "current_A", "prescribed", "gyro_rates"))
+    t_s, theta, theta_dot, current_A, prescribed, gyro_rates, gyro_mean_rates = map(
+        _forwarded, ("t_s", "theta", "theta_dot", "current_A", "prescribed", "gyro_rates", "gyro_mean_rates"))
 
     def __init__(self, plant, turntable, others, dt_s):
         self._plant = plant

@@ -20,8 +20,8 @@ import can
 import numpy as np
 
 from arssp_hil import AXES, __version__
-from arssp_hil.drivers.can_frame_codec import FrameCodec
 from arssp_hil.control.estimator import gyro_output
+from arssp_hil.drivers.can_frame_codec import FrameCodec
 from arssp_hil.drivers.can_sensor_boards import load_board_messages
 
 FAULT_KINDS = ("mute", "counter-jump", "gyro-fault", "encoder-fault", "stuck-encoder")
