@@ -55,6 +55,14 @@ def gyro_output(sensors: dict) -> str:
     return sensors.get("gyro_output", "mean")
 
 
+def mean_rates(gyro_output: str, owner: str) -> bool:
+    """Whether the boards' rates are period means (else samples at the SYNC); anything else is
+    refused, naming `owner`."""
+    if gyro_output not in GYRO_OUTPUTS:
+        raise ValueError(f"{owner} gyro_output {gyro_output!r}: expected one of {GYRO_OUTPUTS}")
+    return gyro_output == "mean"
+
+
 class StateEstimate(NamedTuple):
     """One period's estimate; all (3,) arrays in axis order roll, pitch, azimuth."""
 
@@ -71,10 +79,8 @@ class StateEstimator:
 
     def __init__(self, dt_s: float, *, gyro_output: str, rate_filter_hz: float = 150.0,
                  bias_gain: float = 0.3):
-        if gyro_output not in GYRO_OUTPUTS:
-            raise ValueError(f"StateEstimator gyro_output {gyro_output!r}: expected one of {GYRO_OUTPUTS}")
+        self._mean_rates = mean_rates(gyro_output, "StateEstimator")
         self.dt_s = float(dt_s)
-        self._mean_rates = gyro_output == "mean"
         self._a = lowpass_gain(self.dt_s, rate_filter_hz)
         self.bias_gain = float(bias_gain)
         self.reset()

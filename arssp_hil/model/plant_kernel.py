@@ -394,7 +394,7 @@ _F = types.float64
 @njit((_V3, _V3, _V3) + (_F,) * 12, cache=True)
 def bias_and_mass_rows(jr, jp, jy, q0, q1, q2, v0, v1, v2, w0, w1, w2, d0, d1, d2):
     """dynamics.GimbalDynamics.bias_and_mass_rows: (h, M rows) for θ, θ', ω_b, ω_b'."""
-    trig = (math.cos(q0), math.sin(q0), math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2))
+    trig = _trig((q0, q1, q2))
     return (_torques(jr, jp, jy, trig, (v0, v1, v2), _ZERO3, (w0, w1, w2), (d0, d1, d2)),
             _mass_rows(jr, jp, jy, trig))
 
@@ -413,7 +413,7 @@ def _carried(trig, qd, qdd, wb, wbd):
 def bias_mass_rows_carried(jr, jp, jy, q0, q1, q2, v0, v1, v2, a0, a1, a2, w0, w1, w2, d0, d1, d2):
     """dynamics.GimbalDynamics.bias_mass_rows_carried: (h, M rows, carried accelerations) for
     θ, θ', θ'', ω_b, ω_b'."""
-    trig = (math.cos(q0), math.sin(q0), math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2))
+    trig = _trig((q0, q1, q2))
     qd, wb, wbd = (v0, v1, v2), (w0, w1, w2), (d0, d1, d2)
     return (_torques(jr, jp, jy, trig, qd, _ZERO3, wb, wbd), _mass_rows(jr, jp, jy, trig),
             _carried(trig, qd, (a0, a1, a2), wb, wbd))

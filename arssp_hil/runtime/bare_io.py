@@ -51,7 +51,7 @@ class BareIO:
         self.cycle = 0
         self._u_V = np.zeros(3)
         self.boards = boards_for(data, seed)
-        self._sensors = data.get("sensors", {})
+        self._gyro_truth = gyro_truth(data.get("sensors", {}))   # the plant method the gyros read
 
     def sync(self) -> int:
         self.plant.step(self._u_V)
@@ -59,7 +59,7 @@ class BareIO:
         return self.cycle
 
     def collect(self, cycle: int) -> CycleSample:
-        angles, rates = self.plant.encoder_angles(), gyro_truth(self.plant, self._sensors)
+        angles, rates = self.plant.encoder_angles(), getattr(self.plant, self._gyro_truth)()
         enc, gyro = np.zeros(3), np.zeros(3)
         for j, axis in enumerate(AXES):
             board = self.boards[axis]

@@ -27,7 +27,7 @@ from collections import deque
 import numpy as np
 
 from arssp_hil import AXES
-from arssp_hil.control.estimator import GYRO_OUTPUTS
+from arssp_hil.control.estimator import mean_rates
 from arssp_hil.errors import SafetyTrip
 from arssp_hil.model.base_motion import euler_base_state
 from arssp_hil.model.kinematics import gyro_matrices
@@ -44,10 +44,8 @@ class EncoderGyroCheck:
     WINDOW_INTERVALS = 10  # at the session's 50 ms poll: the last 0.5 s
 
     def __init__(self, dt_s: float, *, gyro_output: str):
-        if gyro_output not in GYRO_OUTPUTS:
-            raise ValueError(f"EncoderGyroCheck gyro_output {gyro_output!r}: expected one of {GYRO_OUTPUTS}")
+        self._mean_rates = mean_rates(gyro_output, "EncoderGyroCheck")
         self.dt_s = float(dt_s)
-        self._mean_rates = gyro_output == "mean"
         self._window = deque(maxlen=self.WINDOW_INTERVALS)
         self._start = None  # (t_s, encoder_rad, base_angles_rad) at the interval's first report
         self._end = None  # (t_s, encoder_rad, gyro joint integral, valid) where the interval ended

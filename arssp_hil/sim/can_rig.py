@@ -69,7 +69,7 @@ class CanRig:
         if clock not in ("sync", "wall"):
             raise ValueError(f"CanRig clock {clock!r}: expected 'sync' or 'wall'")
         self.data, self.plant, self.seed, self.clock = data, plant, seed, clock
-        self._sensor_profile = data.get("sensors", {})
+        self._gyro_truth = gyro_truth(data.get("sensors", {}))   # the plant method the gyros read
         self.dt_s = float(data["sample_time_s"])
         self.cycle = 0
         self._sensor_cycle = 0
@@ -225,7 +225,7 @@ class CanRig:
                 self._prescribing.discard(j)
         plant.step(u_V)
         current_A = plant.current_A.tolist()
-        sample = (plant.theta.tolist(), gyro_truth(plant, self._sensor_profile).tolist())  # (rad, rad/s) by axis
+        sample = (plant.theta.tolist(), getattr(plant, self._gyro_truth)().tolist())  # (rad, rad/s) by axis
         with self._cond:
             self.cycle += 1
             self._samples[self.cycle] = sample

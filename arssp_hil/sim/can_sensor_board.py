@@ -20,7 +20,7 @@ import can
 import numpy as np
 
 from arssp_hil import AXES, __version__
-from arssp_hil.control.estimator import gyro_output
+from arssp_hil.control.estimator import gyro_output, mean_rates
 from arssp_hil.drivers.can_frame_codec import FrameCodec
 from arssp_hil.drivers.can_sensor_boards import load_board_messages
 
@@ -140,10 +140,11 @@ class VirtualSensorBoard:
         return float(angle.raw_to_scaled(angle_raw, False)), float(rate.raw_to_scaled(rate_raw, False))
 
 
-def gyro_truth(plant, sensors: dict):
-    """What the boards' gyros measure of `plant` (rad/s by axis) for profile `sensors`: the rates'
-    mean over the last step (`gyro_output: mean`) or the rates at its end (`sample`)."""
-    return plant.gyro_mean_rates() if gyro_output(sensors) == "mean" else plant.gyro_rates()
+def gyro_truth(sensors: dict) -> str:
+    """The plant method whose rates the boards' gyros measure for profile `sensors`: the rates' mean
+    over the last step (`gyro_output: mean`) or the rates at its end (`sample`); read once, called
+    every cycle as `getattr(plant, name)()`."""
+    return "gyro_mean_rates" if mean_rates(gyro_output(sensors), "sensors") else "gyro_rates"
 
 
 def boards_for(data: dict, seed: int) -> dict[str, "VirtualSensorBoard"]:
