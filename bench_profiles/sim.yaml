@@ -70,7 +70,16 @@ controllers:
     cmac: {levels: 500, generalization: 5, memory: 2048, input_range_deg: [-10.0, 10.0],
            eta: 0.1, momentum: 0.04, learning: ca-os, q: 1.34, beta: 0.02}
   decoupler: {derivative_filter_hz: 50.0, back_emf: true}
-  friction_compensation: {enabled: true, smooth_rate_rad_s: 0.002}
+  friction_compensation:
+    enabled: true
+    smooth_rate_rad_s: 0.002
+    # At rest the compensation gives nothing and the SMC too little to free a joint a few
+    # hundredths of an arcsecond off: once the reference has held, the joint has been still (|θ'|
+    # below rest_rate_rad_s, two encoder counts a period) and the error outside ±error_arcsec on one
+    # side for wait_s, a torque toward the reference ramps up by ramp_per_s × the model's breakaway
+    # torque per second, and drops to 0 once the joint moves (docs/control.md "Breakaway
+    # compensation"). The wait leaves alone a joint that sticks for a moment under a moving base.
+    breakaway: {enabled: true, error_arcsec: 0.003, ramp_per_s: 5.0, rest_rate_rad_s: 2.0e-5, wait_s: 0.05}
 
 sensors:
   gyro_noise_rad_s: 2.0e-5       # white noise σ per 1 kHz sample (fibre-optic gyro class)

@@ -9,7 +9,7 @@ again, a counter-experiment, not the code) it raises it. And what decoupling sti
 noise-free settled error, with the plant's friction on, is its back-EMF share's: without it the
 inertial decoupler's torque is below the RPDO's millivolt and the run is the one without decoupling;
 the estimate's drift it added was the gyro boards' sampling at the SYNC (gone with boards that report
-the period's mean rate); what is left is the decoupled frame's stop in stiction."""
+the period's mean rate); the decoupled frame's stop in stiction is what the breakaway ramp frees."""
 
 import pytest
 
@@ -85,17 +85,26 @@ def test_the_drift_decoupling_added_was_the_sampled_gyros(tmp_path):
 
 
 @pytest.mark.slow
-def test_what_decoupling_leaves_on_the_quiet_sim_bench_is_stiction(tmp_path):
-    """What still keeps decoupling from lowering sim's noise-free settled error: the decoupled frame
-    stops with the base, and its joint sticks at the offset the move's last period leaves (a few
-    hundredths of an arcsecond), where the SMC's torque is far below the breakaway — the holding
-    error rises; without decoupling the frame arrives late, still sliding, and slides in. With the
-    plant's friction off decoupling lowers the settled error on both axes."""
-    off, on = _off_on(tmp_path, "friction", *FRICTION_BENCH)
+def test_the_decoupled_frames_stop_in_stiction_is_freed_by_the_breakaway_ramp(tmp_path):
+    """What kept decoupling from lowering sim's noise-free settled error: the decoupled frame stops
+    with the base, and its joint sticks at the offset the move's last period leaves (a few
+    hundredths of an arcsecond), where the SMC's torque is far below the breakaway — without the
+    breakaway ramp the holding error rises; without decoupling the frame arrives late, still
+    sliding, and slides in. With the ramp (the built-in profiles') both variants hold their estimate
+    to the ramp's band and an encoder count (docs/control.md "Breakaway compensation"). With the
+    plant's friction off (and so the ramp, which assumes it) decoupling lowers the settled error on
+    both axes."""
+    off, on = _off_on(tmp_path, "stuck", *FRICTION_BENCH,
+                      "--set", "controllers.friction_compensation.breakaway.enabled=false")
     for axis in ("pitch", "roll"):
         a, b = _measures(off, axis), _measures(on, axis)
-        assert b["holding"] > 3.0 * a["holding"], (axis, a, b)       # 0.003 → 0.012″, 0.002 → 0.024″
-    off, on = _off_on(tmp_path, "frictionless", *FRICTION_BENCH, "--set", "plant.friction_enabled=false")
+        assert b["holding"] > 3.0 * a["holding"], (axis, a, b)       # 0.0030 → 0.0117″, 0.0018 → 0.0243″
+    off, on = _off_on(tmp_path, "freed", *FRICTION_BENCH)
+    for axis in ("pitch", "roll"):
+        a, b = _measures(off, axis), _measures(on, axis)
+        assert max(a["holding"], b["holding"]) < 0.004, (axis, a, b)   # 0.0020 → 0.0024″, 0.0023 → 0.0021″
+    off, on = _off_on(tmp_path, "frictionless", *FRICTION_BENCH, "--set", "plant.friction_enabled=false",
+                      "--set", "controllers.friction_compensation.breakaway.enabled=false")
     for axis in ("pitch", "roll"):
         a, b = _measures(off, axis), _measures(on, axis)
         assert b["pointing"] < a["pointing"], (axis, a, b)           # 0.0116 → 0.0099″, 0.0082 → 0.0065″

@@ -75,9 +75,9 @@ def test_the_gyros_random_walk_is_common_to_both_variants_and_the_controller_hol
     twin, the inertial decoupler, gyro boards reporting each period's mean rate): pitch's share per
     step 0.05–0.20″, the same in both variants to 0.005″; roll's 0.04–0.05″, to 0.003″ (with boards
     sampling the rate at the SYNC: 0.002″ and 0.014″); holding, noise off, at most 0.002″ without
-    decoupling and 0.053″ with it (decoupled, the frame stops with the base, its joint sticks at
-    the offset the move's last period leaves, and below the breakaway the SMC cannot move it:
-    docs/control.md "The gyro board's mean rate")."""
+    decoupling and 0.007″ with it (0.053″ without the breakaway ramp: decoupled, the frame stops
+    with the base, its joint sticks at the offset the move's last period leaves, and below the
+    breakaway the SMC alone cannot move it: docs/control.md "Breakaway compensation")."""
     noisy = _steps(tmp_path, "noisy")
     exact = _steps(tmp_path, "exact", "--set", "sensors.gyro_noise_rad_s=0")
     share = [[n["estimate_drift_arcsec"] - e["estimate_drift_arcsec"] for n, e in zip(*pair)]
@@ -86,5 +86,5 @@ def test_the_gyros_random_walk_is_common_to_both_variants_and_the_controller_hol
         tolerance = 0.015  # measured ≤ 0.005″ on both axes (docstring); the share itself is 0.04–0.20″
         assert share[1][k] == pytest.approx(share[0][k], abs=tolerance), (s["axis"], s["beta_deg"], share)
     assert max(abs(x) for x in share[0]) > 0.1  # the noise's share is not nothing
-    for steps, bound in zip(exact, (0.01, 0.08)):   # off, on: measured ≤ 0.002″ and ≤ 0.053″
+    for steps, bound in zip(exact, (0.01, 0.02)):   # off, on: measured ≤ 0.002″ and ≤ 0.007″
         assert all(abs(s["holding_arcsec"]) < bound for s in steps), steps
