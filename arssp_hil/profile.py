@@ -244,6 +244,13 @@ def _with_overrides(block):
     return {**block, "per_axis": Opt({axis: Opt(params) for axis in AXES})}
 
 
+# controllers.friction_compensation.breakaway (control/breakaway.py); a wait over 10 s is longer than
+# any protocol holds still, so it would turn the ramp off unnoticed: refused as the typo it is
+_BREAKAWAY = {"enabled": Bool(), "error_arcsec": Num(positive=True),
+              "ramp_breakaways_per_s": Num(positive=True), "rest_rate_rad_s": Num(positive=True),
+              "wait_s": Num(low=0, high=10.0)}
+
+
 _LIMITS = AnyMap(Vec(2, ordered=True))
 MAX_DURATION_S = 3600.0  # a protocol's simulated time: an hour is 3.6 M cycles, far beyond any test
 MAX_FRICTION_SCALE = 10.0  # paper-sim's claims: plant friction torques × at most this
@@ -278,10 +285,7 @@ SCHEMA = {
         "smc-cmac": _with_overrides({**_SMC, "cmac": _CMAC}),
         "decoupler": {"derivative_filter_hz": Num(positive=True), "back_emf": Bool()},
         "friction_compensation": {"enabled": Bool(), "smooth_rate_rad_s": Num(positive=True),
-                                  "breakaway": Opt({"enabled": Bool(), "error_arcsec": Num(positive=True),
-                                                    "ramp_per_s": Num(positive=True),
-                                                    "rest_rate_rad_s": Num(positive=True),
-                                                    "wait_s": Num(low=0)})},
+                                  "breakaway": Opt(_BREAKAWAY)},
     },
     "sensors": {"gyro_noise_rad_s": Num(low=0), "gyro_bias_rad_s": Num(), "encoder_noise_rad": Num(low=0),
                 "gyro_output": Opt(Str(GYRO_OUTPUTS)),

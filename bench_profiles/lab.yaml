@@ -34,6 +34,16 @@ model:
     pitch: {F_c_Nm: 0.04, F_m_Nm: 0.06, v_s_rad_s: 0.01, k_v_Nms: 0.01, alpha_rad_s: 1.0e-4}
     azimuth: {F_c_Nm: 0.03, F_m_Nm: 0.05, v_s_rad_s: 0.01, k_v_Nms: 0.01, alpha_rad_s: 1.0e-4}
 
+# The breakaway ramp (docs/control.md "Breakaway compensation") is tuned to sim's sensors: a band of
+# 0.003″ is 1.5 counts of sim's 1e-8 rad encoders. With a real encoder's count (a 23-bit one is
+# 0.15″) an error of one count is always outside that band and the ramp would kick the joint from
+# count to count; and with a model's friction far above the rig's it kicks a free joint. Off here:
+# to use it, set error_arcsec above your encoder's count and the estimate's noise at rest,
+# rest_rate_rad_s to two counts a period, and the model's friction from the sweep.
+controllers:
+  friction_compensation:
+    breakaway: {enabled: false}
+
 devices:
   can:
     actuators: {interface: socketcan, channel: can0, bitrate: 1000000}

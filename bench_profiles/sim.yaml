@@ -76,10 +76,16 @@ controllers:
     # At rest the compensation gives nothing and the SMC too little to free a joint a few
     # hundredths of an arcsecond off: once the reference has held, the joint has been still (|θ'|
     # below rest_rate_rad_s, two encoder counts a period) and the error outside ±error_arcsec on one
-    # side for wait_s, a torque toward the reference ramps up by ramp_per_s × the model's breakaway
-    # torque per second, and drops to 0 once the joint moves (docs/control.md "Breakaway
+    # side for wait_s, a torque toward the reference ramps up by ramp_breakaways_per_s × the model's
+    # breakaway torque per second, and drops to 0 once the joint moves (docs/control.md "Breakaway
     # compensation"). The wait leaves alone a joint that sticks for a moment under a moving base.
-    breakaway: {enabled: true, error_arcsec: 0.003, ramp_per_s: 5.0, rest_rate_rad_s: 2.0e-5, wait_s: 0.05}
+    # Part of friction compensation: off when `enabled` above is false.
+    breakaway:
+      enabled: true
+      error_arcsec: 0.003
+      ramp_breakaways_per_s: 5.0
+      rest_rate_rad_s: 2.0e-5
+      wait_s: 0.05
 
 sensors:
   gyro_noise_rad_s: 2.0e-5       # white noise σ per 1 kHz sample (fibre-optic gyro class)

@@ -22,7 +22,7 @@ BAND = 1e-8
 
 
 def _ramp(wait_s=0.0):
-    return BreakawayRamp(STRIBECK, MOTOR, DT, error_rad=BAND, ramp_per_s=5.0, rest_rate_rad_s=2e-5,
+    return BreakawayRamp(STRIBECK, MOTOR, DT, error_rad=BAND, ramp_breakaways_per_s=5.0, rest_rate_rad_s=2e-5,
                          wait_s=wait_s)
 
 
@@ -32,9 +32,17 @@ def test_at_rest_off_the_reference_the_torque_grows_toward_it_up_to_the_cap():
     per_period = 5.0 * 0.06 * DT                                     # N·m
     assert volts[0] == pytest.approx(-per_period * VOLT_PER_NM)
     assert volts[9] == pytest.approx(-10 * per_period * VOLT_PER_NM)
-    assert volts[-1] == pytest.approx(-BreakawayRamp.CAP * 0.06 * VOLT_PER_NM)   # capped after 0.3 s
+    cap_V = BreakawayRamp.CAP_BREAKAWAYS * 0.06 * VOLT_PER_NM
+    assert volts[-1] == pytest.approx(-cap_V)                        # capped after 0.3 s
     ramp.reset()
     assert ramp.step(-2e-7, 0.0, 0.0, 0.0) == pytest.approx(per_period * VOLT_PER_NM)   # below: pushes up
+
+
+def test_the_wait_is_whole_periods_and_never_shorter_than_asked():
+    for wait_s, periods in ((0.05, 50), (0.0004, 1), (0.0025, 3), (0.0, 0)):
+        ramp = _ramp(wait_s=wait_s)
+        volts = [ramp.step(2e-7, 0.0, 0.0, 0.0) for _ in range(periods + 1)]
+        assert volts[:periods] == [0.0] * periods and volts[-1] < 0.0, (wait_s, volts)
 
 
 def test_a_joint_stuck_for_less_than_the_wait_is_left_alone():
@@ -42,6 +50,9 @@ def test_a_joint_stuck_for_less_than_the_wait_is_left_alone():
     assert [ramp.step(2e-7, 0.0, 0.0, 0.0) for _ in range(50)] == [0.0] * 50
     assert ramp.step(2e-7, 0.0, 0.0, 0.0) == pytest.approx(-5.0 * 0.06 * DT * VOLT_PER_NM)
     ramp.step(2e-7, 0.0, 0.0, 3e-5)                                   # it moved: the wait starts over
+    assert [ramp.step(2e-7, 0.0, 0.0, 0.0) for _ in range(50)] == [0.0] * 50
+    assert ramp.step(2e-7, 0.0, 0.0, 0.0) < 0.0
+    ramp.reset()                                                      # a new run: so it does
     assert [ramp.step(2e-7, 0.0, 0.0, 0.0) for _ in range(50)] == [0.0] * 50
     for _ in range(30):
         ramp.step(2e-7, 0.0, 0.0, 0.0)
@@ -51,7 +62,9 @@ def test_a_joint_stuck_for_less_than_the_wait_is_left_alone():
 
 @pytest.mark.parametrize("why, args, after", [
     ("the joint moves", (2e-7, 0.0, 0.0, 3e-5), 0.0),
+    ("the joint moves at the rest rate", (2e-7, 0.0, 0.0, -2e-5), 0.0),
     ("the error is inside the band", (0.5 * BAND, 0.0, 0.0, 0.0), 0.0),
+    ("the error is on the band's edge", (-BAND, 0.0, 0.0, 0.0), 0.0),
     ("the reference moves", (2e-7, 1e-3, 0.0, 0.0), 0.0),
     ("the reference accelerates", (2e-7, 0.0, 1e-3, 0.0), 0.0),
     ("the error changed sign", (-2e-7, 0.0, 0.0, 0.0), 1.0),   # and starts toward the other side
@@ -66,27 +79,38 @@ def test_the_ramp_drops_to_nothing_when(why, args, after):
     assert ramp.step(2e-7, 0.0, 0.0, 0.0) == pytest.approx(-one_step_V)   # starts over
 
 
-def test_the_law_adds_the_ramp_only_when_the_profile_enables_it():
-    sim = load_profile("sim").data
+def _pitch_ramp_V(data, periods):
+    """The pitch voltage the ramp adds to the law of `data` after `periods` periods 0.04″ off a
+    holding reference, the frame at rest (the law with the ramp less the law without)."""
     est = StateEstimate(np.zeros(3), np.zeros(3), np.zeros(3), np.array([0.0, 2e-7, 0.0]), np.zeros(3))
-    on = build_control_law(sim, "smc-cmac", decoupling=True, measure="inertial")
-    data = copy.deepcopy(sim)
+    on = build_control_law(data, "smc-cmac", decoupling=True, measure="inertial")
+    data = copy.deepcopy(data)
     data["controllers"]["friction_compensation"]["breakaway"]["enabled"] = False
     off = build_control_law(data, "smc-cmac", decoupling=True, measure="inertial")
     refs = np.zeros((3, 3))
+    for _ in range(periods):
+        diff = on.step(refs, est) - off.step(refs, est)
+    assert diff[0] == diff[2] == 0.0           # roll and azimuth on their references
+    return diff[1]
+
+
+def test_the_law_adds_the_ramp_of_the_models_breakaway_only_when_enabled():
+    sim = load_profile("sim").data
     ramp_cfg = sim["controllers"]["friction_compensation"]["breakaway"]
     waited = round(ramp_cfg["wait_s"] / DT)
-    for _ in range(waited + 20):
-        diff = on.step(refs, est) - off.step(refs, est)
-    model_pitch = StribeckParams(**sim["plant"]["friction"]["pitch"])   # no model: the controllers' = plant's
-    assert diff[1] == pytest.approx(-20 * ramp_cfg["ramp_per_s"] * model_pitch.F_m_Nm * DT * VOLT_PER_NM,
-                                    rel=1e-9)
-    assert diff[0] == diff[2] == 0.0
+    breakaway_Nm = sim["plant"]["friction"]["pitch"]["F_m_Nm"]   # no model: the controllers' = plant's
+    per_period_V = ramp_cfg["ramp_breakaways_per_s"] * breakaway_Nm * DT * VOLT_PER_NM
+    assert _pitch_ramp_V(sim, waited) == 0.0                                   # still waiting
+    assert _pitch_ramp_V(sim, waited + 20) == pytest.approx(-20 * per_period_V, rel=1e-9)
+    wrong = load_profile("sim", ["model_error={friction: 2.0}"]).data   # the model's, not the plant's
+    assert _pitch_ramp_V(wrong, waited + 20) == pytest.approx(-40 * per_period_V, rel=1e-9)
+    assert load_profile("lab").data["controllers"]["friction_compensation"]["breakaway"]["enabled"] is False
 
 
 @pytest.mark.parametrize("key, value, needle", [
     ("error_arcsec", "-1", "controllers.friction_compensation.breakaway.error_arcsec"),
-    ("ramp_per_s", "fast", "controllers.friction_compensation.breakaway.ramp_per_s"),
+    ("ramp_breakaways_per_s", "fast", "controllers.friction_compensation.breakaway.ramp_breakaways_per_s"),
+    ("wait_s", "60", "controllers.friction_compensation.breakaway.wait_s: expected a number in [0, 10.0]"),
     ("dither", "1", "controllers.friction_compensation.breakaway.dither: unknown key"),
 ])
 def test_a_bad_breakaway_setting_is_refused_naming_the_key(tmp_path, capsys, key, value, needle):

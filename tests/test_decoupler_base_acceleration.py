@@ -102,8 +102,9 @@ def test_the_decoupled_frames_stop_in_stiction_is_freed_by_the_breakaway_ramp(tm
     off, on = _off_on(tmp_path, "freed", *FRICTION_BENCH)
     for axis in ("pitch", "roll"):
         a, b = _measures(off, axis), _measures(on, axis)
-        assert max(a["holding"], b["holding"]) < 0.004, (axis, a, b)   # 0.0020 → 0.0024″, 0.0023 → 0.0021″
-    off, on = _off_on(tmp_path, "frictionless", *FRICTION_BENCH, "--set", "plant.friction_enabled=false",
+        assert max(a["holding"], b["holding"]) < 0.004, (axis, a, b)  # 0.0020 → 0.0024″, 0.0023 → 0.0021″
+    off, on = _off_on(tmp_path, "frictionless", *FRICTION_BENCH,
+                      "--set", "plant.friction_enabled=false",
                       "--set", "controllers.friction_compensation.breakaway.enabled=false")
     for axis in ("pitch", "roll"):
         a, b = _measures(off, axis), _measures(on, axis)

@@ -15,7 +15,8 @@ from arssp_hil.control.pid import PID
 from arssp_hil.control.smc import SMC
 
 __all__ = [
-    "AxisMeas", "AxisNominal", "AxisRef", "BreakawayRamp", "CMAC", "CONTROLLER_NAMES", "CmacControl", "ControlLaw",
+    "AxisMeas", "AxisNominal", "AxisRef", "BreakawayRamp", "CMAC", "CONTROLLER_NAMES", "CmacControl",
+    "ControlLaw",
     "CrossFeedbackDecoupler", "FrictionCompensator", "LEARNING_VARIANTS", "PID", "SMC",
     "StateEstimate", "StateEstimator", "axis_params", "build_axis_controller", "build_cmac",
     "build_control_law", "gimbal_dynamics_from_profile",

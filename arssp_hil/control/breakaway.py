@@ -3,16 +3,20 @@
 Friction compensation (`friction.py`) follows the measured joint rate, so at rest it gives nothing;
 the SMC inside its boundary layer asks for about η c e/δ0 · J — for a 0.05″ error 1e-4 N·m against
 sim pitch's 0.06 N·m breakaway — and a frame that stops a few hundredths of an arcsecond off its
-reference stays there (docs/control.md "Breakaway compensation"). While the reference holds (its
-rate and acceleration 0), the joint is at rest (|θ'| < `rest_rate_rad_s`) and the controlled error
-is outside ±`error_rad`, this block adds a torque toward the reference that grows by
-`ramp_per_s` · F_m per second (F_m the model's breakaway torque), at most `CAP` · F_m. It drops to 0
-in the period the joint moves, the error changes sign or comes inside ±`error_rad`. So the joint
-breaks free just above its breakaway torque, moves a little, sticks again, and the ramp repeats until
-the error is inside the band.
+reference stays there (docs/control.md "Breakaway compensation"). Once the reference has held (its
+rate and acceleration 0), the joint has been at rest (|θ'| < `rest_rate_rad_s`) and the controlled
+error outside ±`error_rad` on the same side for `wait_s`, this block adds a torque toward the
+reference that grows by `ramp_breakaways_per_s` × F_m per second (F_m the model's breakaway torque),
+at most `CAP_BREAKAWAYS` × F_m. It drops to 0, and the wait starts over, in the period the reference
+moves, the joint moves, or the error changes sign or comes inside ±`error_rad`. So a joint that stays
+stuck breaks free just above its breakaway torque, moves a little, sticks again, and the ramp repeats
+until the error is inside the band; one that sticks for a moment (a velocity reversal under a moving
+base) is left alone. Part of friction compensation: off when it is.
 """
 
 from __future__ import annotations
+
+import math
 
 from arssp_hil.model.friction import StribeckParams
 from arssp_hil.model.motor import MotorParams
@@ -21,17 +25,17 @@ from arssp_hil.model.motor import MotorParams
 class BreakawayRamp:
     """The ramp above; `step` returns its voltage for one period."""
 
-    CAP = 1.5  # the most the ramp adds, in the model's breakaway torques: 1.5 frees a joint whose
-    # true breakaway is up to 50 % above the model's
+    CAP_BREAKAWAYS = 1.5  # the most the ramp adds, in the model's breakaway torques: frees a joint
+    # whose true breakaway is up to 50 % above the model's
 
     def __init__(self, stribeck: StribeckParams, motor: MotorParams, dt_s: float, error_rad: float,
-                 ramp_per_s: float, rest_rate_rad_s: float, wait_s: float):
+                 ramp_breakaways_per_s: float, rest_rate_rad_s: float, wait_s: float):
         self.error_rad = float(error_rad)
         self.rest_rate_rad_s = float(rest_rate_rad_s)
-        self._step_Nm = float(ramp_per_s) * stribeck.F_m_Nm * float(dt_s)
-        self._cap_Nm = self.CAP * stribeck.F_m_Nm
+        self._step_Nm = float(ramp_breakaways_per_s) * stribeck.F_m_Nm * float(dt_s)
+        self._cap_Nm = self.CAP_BREAKAWAYS * stribeck.F_m_Nm
         self._volt_per_Nm = motor.R_ohm / (motor.n * motor.k_t)
-        self._wait_periods = round(float(wait_s) / float(dt_s))
+        self._wait_periods = math.ceil(float(wait_s) / float(dt_s) - 1e-9)  # whole periods, at least wait_s
         self.reset()
 
     def reset(self) -> None:

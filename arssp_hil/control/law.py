@@ -140,7 +140,7 @@ def build_control_law(data: dict, controller_name: str, decoupling: bool,
         ramp_cfg = fc_cfg.get("breakaway") or {}
         if ramp_cfg.get("enabled"):
             breakaway = [BreakawayRamp(params, motor, dt_s, arcsec_to_rad(ramp_cfg["error_arcsec"]),
-                                       ramp_cfg["ramp_per_s"], ramp_cfg["rest_rate_rad_s"],
+                                       ramp_cfg["ramp_breakaways_per_s"], ramp_cfg["rest_rate_rad_s"],
                                        ramp_cfg["wait_s"])
                          for params, motor in zip(stribeck, motors)]
     decoupler = None
