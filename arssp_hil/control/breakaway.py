@@ -34,7 +34,7 @@ class BreakawayRamp:
         self.rest_rate_rad_s = float(rest_rate_rad_s)
         self._step_Nm = float(ramp_breakaways_per_s) * stribeck.F_m_Nm * float(dt_s)
         self._cap_Nm = self.CAP_BREAKAWAYS * stribeck.F_m_Nm
-        self._volt_per_Nm = motor.R_ohm / (motor.n * motor.k_t)
+        self._volt_per_Nm = motor.volts_per_Nm
         self._wait_periods = math.ceil(float(wait_s) / float(dt_s) - 1e-9)  # whole periods, at least wait_s
         self.reset()
 

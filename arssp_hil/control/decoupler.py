@@ -49,7 +49,7 @@ class CrossFeedbackDecoupler:
         self.back_emf = bool(back_emf)
         self.inertial = bool(inertial)
         self._a = lowpass_gain(self.dt_s, derivative_filter_hz)
-        self._volt_per_Nm = tuple(m.R_ohm / (m.n * m.k_t) for m in motors)
+        self._volt_per_Nm = tuple(m.volts_per_Nm for m in motors)
         self._emf = tuple((m.k_e * m.n if self.back_emf else 0.0) for m in motors)
         self.reset()
 

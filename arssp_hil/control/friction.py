@@ -19,7 +19,7 @@ class FrictionCompensator:
     def __init__(self, stribeck: StribeckParams, motor: MotorParams, smooth_rate_rad_s: float):
         self.stribeck = stribeck
         self.smooth_rate_rad_s = float(smooth_rate_rad_s)
-        self._volt_per_Nm = motor.R_ohm / (motor.n * motor.k_t)
+        self._volt_per_Nm = motor.volts_per_Nm
 
     def reset(self) -> None:
         """Stateless: nothing to reset."""

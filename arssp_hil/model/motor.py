@@ -29,6 +29,11 @@ class MotorParams:
         if self.L_H < 0.0 or self.b_m < 0.0:
             raise UsageError(f"MotorParams: L_H and b_m must be >= 0, got {self.L_H}, {self.b_m}")
 
+    @property
+    def volts_per_Nm(self) -> float:
+        """R/(n k_t): the voltage that gives 1 N·m at the axis with the axis at rest (static current)."""
+        return self.R_ohm / (self.n * self.k_t)
+
 
 def static_current_A(p, u_V, rate_rad_s):
     """i = (u − k_e n θ')/R, the current when L = 0 (or in steady state)."""
