@@ -1,0 +1,20 @@
+"""`arssp_hil.text`: control characters shown, never passed on; excerpts bounded."""
+
+from arssp_hil.text import excerpt, visible
+
+
+def test_visible_escapes_controls_and_keeps_printable_text():
+    assert visible("ERR 5,\x1b]0;x\x07\x1b[2J\x01") == "ERR 5,\\x1b]0;x\\x07\\x1b[2J\\x01"
+    assert visible("a\nb\tc\x00") == "a\\nb\\tc\\x00"
+    assert visible("θ = 5° ″") == "θ = 5° ″"
+    assert visible("line\u2028sep") == "line\\u2028sep"
+    assert visible(12) == "12"
+
+
+def test_excerpt_is_bounded_and_says_the_length():
+    assert excerpt("short") == "short"
+    long = "x" * 10_000
+    out = excerpt(long)
+    assert len(out) < 120 and out.endswith("(10000 characters)")
+    assert excerpt("\x1b" * 50, limit=20).startswith("\\x1b")
+    assert len(excerpt("\x1b" * 50, limit=20).split("…")[0]) <= 20
