@@ -79,6 +79,11 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--clock", choices=("wall", "sync"), default="wall",
                        help="wall: the devices keep the monotonic clock like hardware (default); "
                             "sync: they advance one period per SYNC (the bench's lockstep)")
+    serve.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a profile field, e.g. --set devices.can.actuators.interface=udp_multicast")
+    serve.add_argument("--state-file", type=Path, default=None, metavar="PATH",
+                       help="where to publish the channels and pty paths (default: "
+                            "$XDG_RUNTIME_DIR/arssp-hil-serve.json, where `port: auto` looks)")
 
     devices = sub.add_parser("devices", help="devices of a profile")
     dev_sub = devices.add_subparsers(dest="devices_command", required=True, parser_class=_Parser)
@@ -262,7 +267,8 @@ def cmd_faults(args) -> int:
 def cmd_sim(args) -> int:
     from arssp_hil.sim.serve import serve
 
-    return serve(load_profile(args.profile), seed=args.seed, clock=args.clock)
+    return serve(load_profile(args.profile, args.overrides), seed=args.seed, clock=args.clock,
+                 state_path=args.state_file)
 
 
 def cmd_devices(args) -> int:

@@ -176,6 +176,26 @@ class AnyMap:
 
 
 @dataclass(frozen=True)
+class BusKwargs:
+    """python-can bus keywords: a mapping from keyword names to strings, numbers or booleans,
+    except the channel's own fields (interface, channel, bitrate)."""
+
+    OWN = ("interface", "channel", "bitrate")
+
+    def check(self, value, path, problems):
+        if not isinstance(value, dict):
+            problems.append(f"{path}: expected a mapping of python-can bus keywords, got {_show(value)}")
+            return
+        for key, v in value.items():
+            if not isinstance(key, str) or not key.isidentifier():
+                problems.append(f"{path}: {_show(key)} is not a keyword name")
+            elif key in self.OWN:
+                problems.append(f"{path}.{key}: set it on the channel itself, not in bus_kwargs")
+            elif not isinstance(v, (str, int, float, bool)):
+                problems.append(f"{path}.{key}: expected a string, number or true/false, got {_show(v)}")
+
+
+@dataclass(frozen=True)
 class OrPlant:
     """The word `plant` (copy the plant: section) or a mapping following `node`."""
 
@@ -254,7 +274,8 @@ _BREAKAWAY = {"enabled": Bool(), "error_arcsec": Num(positive=True),
 _LIMITS = AnyMap(Vec(2, ordered=True))
 MAX_DURATION_S = 3600.0  # a protocol's simulated time: an hour is 3.6 M cycles, far beyond any test
 MAX_FRICTION_SCALE = 10.0  # paper-sim's claims: plant friction torques × at most this
-_CAN_CHANNEL = {"interface": Str(), "channel": Str(), "bitrate": Num(low=10_000, high=8_000_000, integer=True)}
+_CAN_CHANNEL = {"interface": Str(), "channel": Str(), "bitrate": Num(low=10_000, high=8_000_000, integer=True),
+                "bus_kwargs": Opt(BusKwargs())}  # more python-can bus keywords (udp_multicast port, …)
 _SERIAL = {"port": Port(), "baudrate": Num(positive=True, integer=True), "timeout_s": Num(positive=True),
            "framing": Opt(Str())}
 

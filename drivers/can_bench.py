@@ -50,7 +50,7 @@ from arssp_hil.errors import ProtocolViolation, SafetyTrip, UsageError
 
 from . import can_cia402 as cia402
 from .can_amplifier import NMT_PRE_OPERATIONAL, NMT_START, AmplifierDriver, mode_pdo_bytes
-from .can_channel import CanChannel, CanopenNetwork, CanRecorder
+from .can_channel import CanChannel, CanopenNetwork, CanRecorder, bus_key, profile_channel
 from .can_errors import AmplifierFault, TxBufferFull
 from .can_load import check_bus_load
 from .can_sensor_boards import SYNC_COB_ID, BoardSample, SensorBoardDriver
@@ -135,12 +135,11 @@ class BenchCan:
             self.recorder = CanRecorder(self.log_path, clock=(lambda: self.cycle * self.dt_s)
                                         if self.bench_time_log else None, fmt=self.log_format)
         act, sen = self._can_cfg["actuators"], self._can_cfg["sensors"]
-        shared = (act["interface"], str(act["channel"])) == (sen["interface"], str(sen["channel"]))
-        self.actuators = CanChannel("actuators+sensors" if shared else "actuators", act["interface"],
-                                    act["channel"], int(act["bitrate"]), recorder=self.recorder).open()
-        self.sensors = self.actuators if shared else CanChannel(
-            "sensors", sen["interface"], sen["channel"], int(sen["bitrate"]),
-            recorder=self.recorder).open()
+        shared = bus_key(act) == bus_key(sen)
+        self.actuators = profile_channel("actuators+sensors" if shared else "actuators", act,
+                                         recorder=self.recorder).open()
+        self.sensors = self.actuators if shared else profile_channel(
+            "sensors", sen, recorder=self.recorder).open()
         network = CanopenNetwork(self.actuators)
         self.amplifiers = []
         for i, axis in enumerate(AXES):

@@ -41,6 +41,18 @@ log = logging.getLogger(__name__)
 FrameCallback = Callable[[can.Message], None]
 
 
+def bus_key(cfg: dict) -> tuple:
+    """What makes two profile channels (`devices.can.<role>`) one bus: interface, channel and the
+    python-can bus keywords (`bus_kwargs`, e.g. udp_multicast's port)."""
+    return cfg["interface"], str(cfg["channel"]), tuple(sorted(cfg.get("bus_kwargs", {}).items()))
+
+
+def profile_channel(name: str, cfg: dict, **kwargs) -> "CanChannel":
+    """The `CanChannel` of profile channel `cfg`, its `bus_kwargs` passed on to `can.Bus`."""
+    return CanChannel(name, cfg["interface"], cfg["channel"], int(cfg["bitrate"]), **kwargs,
+                      **cfg.get("bus_kwargs", {}))
+
+
 class CandumpWriter(can.CanutilsLogWriter):
     """python-can's candump writer with one line format for the common frame: a classic data frame
     on a named channel, in time order, written by a single f-string (python-can's composes each

@@ -16,6 +16,7 @@ import cantools
 from arssp_hil.errors import ProfileError
 
 from . import files
+from .can_channel import bus_key
 
 MAX_LOAD = 0.80
 BOARD_FRAME_BASE_ID = 0x100
@@ -68,10 +69,9 @@ def check_bus_load(data: dict, amplifier_pdo_bytes=None) -> dict[str, float]:
     }
     buses: dict[tuple, list[str]] = {}
     for role in per_role:
-        cfg = dev["can"][role]
-        buses.setdefault((cfg["interface"], str(cfg["channel"])), []).append(role)
+        buses.setdefault(bus_key(dev["can"][role]), []).append(role)
     loads, problems = {}, []
-    for (interface, channel), roles in buses.items():
+    for (interface, channel, _), roles in buses.items():
         bitrate = float(dev["can"][roles[0]]["bitrate"])
         bits = frame_bits(1) + sum(per_role[r] for r in roles)  # one SYNC per bus per period
         load = bits / (bitrate * dt_s)

@@ -13,18 +13,19 @@ import os
 import can
 
 from arssp_hil import AXES
+from arssp_hil.drivers.can_channel import bus_key
 from arssp_hil.errors import DeviceError
 from arssp_hil.runtime.instruments import SERIAL_DEVICES, resolve_serial_port
 
 
 def _channels(data: dict) -> dict:
-    """(interface, channel) → (bitrate, the roles and device IDs it carries)."""
+    """`bus_key` (interface, channel, bus keywords) → (bitrate, the roles and device IDs it carries)."""
     dev = data["devices"]
     carries = {"actuators": "amplifier nodes " + ", ".join(f"{dev['amplifiers']['node_ids'][a]} ({a})" for a in AXES),
                "sensors": "sensor boards " + ", ".join(f"{dev['sensor_boards']['board_ids'][a]} ({a})" for a in AXES)}
     out = {}
     for role, cfg in dev["can"].items():
-        key = (cfg["interface"], str(cfg["channel"]))
+        key = bus_key(cfg)
         bitrate, what = out.get(key, (int(cfg["bitrate"]), []))
         out[key] = (bitrate, [*what, f"{role}: {carries[role]}"])
     return out
@@ -33,9 +34,9 @@ def _channels(data: dict) -> dict:
 def missing_can(data: dict) -> list[tuple[str, str]]:
     """(device, why) per CAN channel that cannot be opened, naming what should be on it."""
     problems = []
-    for (interface, channel), (bitrate, what) in _channels(data).items():
+    for (interface, channel, bus_kwargs), (bitrate, what) in _channels(data).items():
         try:
-            bus = can.Bus(interface=interface, channel=channel, bitrate=bitrate)
+            bus = can.Bus(interface=interface, channel=channel, bitrate=bitrate, **dict(bus_kwargs))
         except (can.CanError, OSError, ValueError, ImportError) as exc:
             problems.append((f"CAN channel {interface}:{channel}", f"cannot be opened ({exc}); it should carry "
                              + "; ".join(what)))

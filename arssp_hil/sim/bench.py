@@ -143,7 +143,9 @@ class VirtualBench:
         """The devices' addresses: CAN channels, node and board IDs, pty paths."""
         dev = self.data["devices"]
         return {
-            "can": {role: f"{c['interface']}:{c['channel']}" for role, c in dev["can"].items()},
+            "can": {role: f"{c['interface']}:{c['channel']}" + "".join(
+                f" {k}={v}" for k, v in sorted(c.get("bus_kwargs", {}).items()))
+                for role, c in dev["can"].items()},
             "amplifier_node_ids": dict(dev["amplifiers"]["node_ids"]),
             "sensor_board_ids": dict(dev["sensor_boards"]["board_ids"]),
             "turntable": self.turntable.slave_path,

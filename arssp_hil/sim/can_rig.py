@@ -39,7 +39,7 @@ import threading
 import time
 
 from arssp_hil import AXES
-from arssp_hil.drivers.can_channel import CanChannel
+from arssp_hil.drivers.can_channel import CanChannel, bus_key, profile_channel
 from arssp_hil.drivers.can_sensor_boards import (IDENTITY_ALL_BOARDS, IDENTITY_REQUEST, SYNC_COB_ID,
                                                   identity_message, sensor_board_db)
 from arssp_hil.model.motor import MotorParams
@@ -92,14 +92,12 @@ class CanRig:
         """Open the twins' side of both channels and power the devices on (boot-up messages)."""
         dev = self.data["devices"]
         act, sen = dev["can"]["actuators"], dev["can"]["sensors"]
-        actuators = CanChannel("twin-actuators", act["interface"], act["channel"],
-                               int(act["bitrate"])).open()
+        actuators = profile_channel("twin-actuators", act).open()
         self.channels = [actuators]
-        if (act["interface"], str(act["channel"])) == (sen["interface"], str(sen["channel"])):
+        if bus_key(act) == bus_key(sen):
             sensors = actuators
         else:
-            sensors = CanChannel("twin-sensors", sen["interface"], sen["channel"],
-                                 int(sen["bitrate"])).open()
+            sensors = profile_channel("twin-sensors", sen).open()
             self.channels.append(sensors)
         self._sensors = sensors
         self.network = VirtualTimeNetwork(actuators, self.dt_s, lock=self._cond if self.clock == "wall" else None)

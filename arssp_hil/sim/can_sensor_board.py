@@ -36,7 +36,8 @@ class VirtualSensorBoard:
     def __init__(self, board_id: int, axis: str, message, sensors: dict, seed: int = 0):
         self.board_id, self.axis, self.message = board_id, axis, message
         self._codec = FrameCodec(message)
-        self._frame = can.Message(arbitration_id=message.frame_id, is_extended_id=False)
+        self._frame = can.Message(arbitration_id=message.frame_id, is_extended_id=False,
+                                  data=bytes(message.length))  # DLC = the frame's length
         self._rng = np.random.default_rng([int(seed), int(board_id)])
         self._normals = iter(())  # the stream's draws not yet used
         self.gyro_noise_rad_s = float(sensors.get("gyro_noise_rad_s", 0.0))
