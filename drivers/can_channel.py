@@ -28,6 +28,7 @@ import errno
 import logging
 import threading
 import time
+from collections import deque
 from pathlib import Path
 from typing import Callable
 
@@ -141,6 +142,38 @@ class CanRecorder:
                 self._writer = None
 
 
+class _Echoes:
+    """The frames a bus hands back to its own sender (python-can udp_multicast: every datagram
+    loops back to the sending socket, `receive_own_messages` notwithstanding): each frame sent is
+    dropped once when it comes back. Sound because every CAN ID has one sender; bounded to the
+    last `MAX` frames sent."""
+
+    INTERFACES = ("udp_multicast",)
+    MAX = 4096
+
+    def __init__(self):
+        self._sent: deque = deque(maxlen=self.MAX)
+        self._lock = threading.Lock()
+
+    @staticmethod
+    def _key(msg: can.Message) -> tuple:
+        return msg.arbitration_id, msg.is_extended_id, bytes(msg.data)
+
+    def expect(self, msg: can.Message) -> None:
+        with self._lock:
+            self._sent.append(self._key(msg))
+
+    def take(self, msg: can.Message) -> bool:
+        """Is `msg` the echo of a frame sent here (then it is forgotten)?"""
+        key = self._key(msg)
+        with self._lock:
+            try:
+                self._sent.remove(key)
+            except ValueError:
+                return False
+        return True
+
+
 class _Dispatcher(can.Listener):
     """Routes each received frame to the callbacks registered for its arbitration ID."""
 
@@ -149,6 +182,8 @@ class _Dispatcher(can.Listener):
 
     def on_message_received(self, msg: can.Message) -> None:
         owner = self.owner
+        if owner.echoes is not None and owner.echoes.take(msg):
+            return
         owner.rx_frames += 1
         msg.is_rx = True  # SocketCAN marks frames looped back from local sockets as not rx
         if owner.recorder is not None:
@@ -190,6 +225,7 @@ class CanChannel:
         self.name, self.interface, self.channel, self.bitrate = name, interface, channel, bitrate
         self.recorder = recorder
         self._bus_kwargs = bus_kwargs
+        self.echoes = _Echoes() if interface in _Echoes.INTERFACES else None
         self.bus: can.BusABC | None = None
         self.notifier: can.Notifier | None = None
         self._routes: dict[int, list[FrameCallback]] = {}
@@ -265,7 +301,8 @@ class CanChannel:
 
     def read(self, timeout_s: float) -> can.Message | None:
         """Receive one frame in the caller's thread (cyclic phase: after `take`) within `timeout_s`
-        (0: only one already there) and dispatch it; None if there was none. A bus error raises
+        (0: only one already there) and dispatch it (an echo of this channel's own frame is
+        dropped, `_Echoes`); None if there was none. A bus error raises
         `CanBusError` here."""
         try:
             msg = self.bus.recv(timeout_s)
@@ -298,22 +335,27 @@ class CanChannel:
         with self._send_lock:
             if self.recorder is not None and self.synchronous:  # the answers arrive inside send:
                 self._record_sent(msg)                          # log the cause first
+            if self.echoes is not None:
+                self.echoes.expect(msg)
             try:
                 self.bus.send(msg)
-            except can.CanOperationError as exc:
-                if exc.error_code == errno.ENOBUFS:
-                    self.tx_overruns += 1
-                    raise TxBufferFull(f"CAN channel {self.name} ({self.channel}): transmit queue "
-                                       f"full (ENOBUFS) sending 0x{msg.arbitration_id:X}; raise "
-                                       f"txqueuelen") from exc
-                raise CanBusError(f"CAN channel {self.name}: send 0x{msg.arbitration_id:X} "
-                                  f"failed: {exc}") from exc
             except can.CanError as exc:
-                raise CanBusError(f"CAN channel {self.name}: send 0x{msg.arbitration_id:X} "
-                                  f"failed: {exc}") from exc
+                if self.echoes is not None:
+                    self.echoes.take(msg)
+                self._send_failed(msg, exc)
             self.tx_frames += 1
             if self.recorder is not None and not self.synchronous:
                 self._record_sent(msg)
+
+    def _send_failed(self, msg: can.Message, exc: can.CanError):
+        """ENOBUFS → `TxBufferFull` (counted), any other error → `CanBusError`."""
+        if isinstance(exc, can.CanOperationError) and exc.error_code == errno.ENOBUFS:
+            self.tx_overruns += 1
+            raise TxBufferFull(f"CAN channel {self.name} ({self.channel}): transmit queue "
+                               f"full (ENOBUFS) sending 0x{msg.arbitration_id:X}; raise "
+                               f"txqueuelen") from exc
+        raise CanBusError(f"CAN channel {self.name}: send 0x{msg.arbitration_id:X} "
+                          f"failed: {exc}") from exc
 
     def _record_sent(self, msg: can.Message) -> None:
         if self.recorder.clock is None:  # else the recorder stamps it

@@ -1,6 +1,8 @@
 """`devices.can.<role>.bus_kwargs`: python-can bus keywords per channel, validated, passed to
 `can.Bus`, and part of what makes two channels one bus."""
 
+import time
+
 import can
 import pytest
 
@@ -52,3 +54,26 @@ def test_two_roles_on_one_group_but_different_ports_are_two_buses_for_the_load_c
         check_bus_load(load_profile("sim", sets).data)
     data = load_profile("sim", [*sets, "devices.can.actuators.bus_kwargs={port: 43200}"]).data
     assert max(check_bus_load(data).values()) < 0.8
+
+
+def test_a_udp_multicast_channel_drops_the_echo_of_its_own_frames_only():
+    group, port = unique_group()
+    cfg = {"interface": "udp_multicast", "channel": group, "bitrate": 1_000_000, "bus_kwargs": {"port": port}}
+    channel = profile_channel("sensors", cfg).open()
+    seen = []
+    channel.on_unrouted(lambda msg: seen.append((msg.arbitration_id, bytes(msg.data))))
+    try:
+        channel.take()
+        with can.Bus(interface="udp_multicast", channel=group, port=port) as other:
+            channel.send(can.Message(arbitration_id=0x110, data=b"\x00", is_extended_id=False))
+            other.send(can.Message(arbitration_id=0x101, data=b"\x07", is_extended_id=False))
+            channel.send(can.Message(arbitration_id=0x110, data=b"\x00", is_extended_id=False))
+            end = time.monotonic() + 2.0
+            while len(seen) < 1 and time.monotonic() < end:
+                channel.read(0.1)
+            while channel.read(0.2) is not None:
+                pass
+    finally:
+        channel.close()
+    assert seen == [(0x101, b"\x07")]
+    assert channel.rx_frames == 1 and channel.tx_frames == 2
