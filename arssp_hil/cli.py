@@ -46,7 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--profile", default=None, help="built-in profile name or YAML path (default: sim)")
     run.add_argument("--controller", default=None, help="pid | cmac-pid | smc | smc-cmac")
     run.add_argument("--decoupling", choices=("on", "off", "compare"), default=None)
-    run.add_argument("--pacing", choices=("lockstep", "realtime"), default="lockstep")
+    run.add_argument("--pacing", choices=("lockstep", "realtime"), default=None,
+                     help="default: lockstep for virtual devices and external ones declared SYNC-clocked "
+                          "(devices.clock: sync), realtime for external devices on the wall clock")
     run.add_argument("--rt-priority", type=int, default=None, metavar="N",
                      help="realtime pacing: run the loop under SCHED_FIFO priority N where permitted")
     run.add_argument("--cpu", type=int, default=None, metavar="N", help="realtime pacing: pin the loop to CPU N")
@@ -76,9 +78,10 @@ def build_parser() -> argparse.ArgumentParser:
     serve = sim_sub.add_parser("serve", help="run the virtual devices alone until Ctrl-C")
     serve.add_argument("--profile", default="vcan")
     serve.add_argument("--seed", type=_seed, default=0)
-    serve.add_argument("--clock", choices=("wall", "sync"), default="wall",
-                       help="wall: the devices keep the monotonic clock like hardware (default); "
-                            "sync: they advance one period per SYNC (the bench's lockstep)")
+    serve.add_argument("--clock", choices=("wall", "sync"), default=None,
+                       help="wall: the devices keep the monotonic clock like hardware; "
+                            "sync: they advance one period per SYNC (the bench's lockstep); "
+                            "default: the profile's devices.clock, else wall")
     serve.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                        help="override a profile field, e.g. --set devices.can.actuators.interface=udp_multicast")
     serve.add_argument("--state-file", type=Path, default=None, metavar="PATH",
@@ -128,9 +131,10 @@ def cmd_run(args) -> int:
 
     module = protocol_module(args.protocol)
     _check_run_args(args)
+    profile = load_profile(args.profile, args.overrides)
+    _resolve_pacing(args, profile.data)
     dut = check_label("--dut", args.dut)
     operator = check_label("--operator", args.operator) or login_name()
-    profile = load_profile(args.profile, args.overrides)
     if hasattr(module, "check_profile"):  # a protocol's own refusals, before the run directory exists
         module.check_profile(profile.data)
     faults = schedule_from(profile.data["faults"], args.faults)
@@ -170,13 +174,27 @@ def cmd_run(args) -> int:
     return record.exit_code
 
 
-def _check_run_args(args) -> None:
-    """Refuse --cpu and --rt-priority values the run could not honour (exit 2)."""
-    import os
+def _resolve_pacing(args, data: dict) -> None:
+    """The run's pacing: --pacing, else the devices' clock's (`default_pacing`); --cpu and
+    --rt-priority only with realtime (exit 2); a warning for lockstep against wall-clock devices."""
+    from arssp_hil.runtime.pacing import default_pacing, devices_clock
 
+    if args.pacing is None:
+        args.pacing = default_pacing(data, args.bare)
     for flag, value in (("--cpu", args.cpu), ("--rt-priority", args.rt_priority)):
         if value is not None and args.pacing != "realtime":
             raise UsageError(f"{flag}: applies to --pacing realtime only (this run is {args.pacing})")
+    if args.pacing == "lockstep" and not args.bare and data["backend"] == "external" \
+            and devices_clock(data) == "wall":
+        print("arssp-hil: warning: --pacing lockstep against devices on the wall clock "
+              "(devices.clock: wall): SYNC goes out as fast as frames return, not every "
+              f"{data['sample_time_s'] * 1e3:g} ms", file=sys.stderr)
+
+
+def _check_run_args(args) -> None:
+    """Refuse --cpu values this process may not use and --rt-priority outside SCHED_FIFO (exit 2)."""
+    import os
+
     if args.cpu is not None and hasattr(os, "sched_getaffinity"):
         allowed = sorted(os.sched_getaffinity(0))
         if args.cpu not in allowed:
@@ -267,7 +285,10 @@ def cmd_faults(args) -> int:
 def cmd_sim(args) -> int:
     from arssp_hil.sim.serve import serve
 
-    return serve(load_profile(args.profile, args.overrides), seed=args.seed, clock=args.clock,
+    from arssp_hil.runtime.pacing import devices_clock
+
+    profile = load_profile(args.profile, args.overrides)
+    return serve(profile, seed=args.seed, clock=args.clock or devices_clock(profile.data),
                  state_path=args.state_file)
 
 

@@ -313,6 +313,7 @@ SCHEMA = {
                 "turntable_dither_arcsec": Opt(Num(low=0, high=15.0))},
     "devices": {
         "can": {"actuators": _CAN_CHANNEL, "sensors": _CAN_CHANNEL},
+        "clock": Opt(Str(("wall", "sync"))),  # external devices: wall time (default) or one period per SYNC
         "amplifiers": {
             "node_ids": _per_axis(Num(low=1, high=127, integer=True)),
             "heartbeat_ms": Num(positive=True), "bench_heartbeat_ms": Num(positive=True),

@@ -30,9 +30,12 @@ raises `CanBusError` from `collect`. ENOBUFS while sending SYNC, heartbeat or
 RPDOs is counted (`counters["tx_overruns"]`) and logged, not raised: the lost frame shows up as a
 missing frame or trips the amplifier's RPDO timeout, which the supervisor sees.
 
-The bench's own heartbeat (node `BENCH_NODE_ID`) goes out every `bench_heartbeat_ms` worth of
-cycles: like the twins, the bench counts time in SYNCs. With `bench_time_log` (lockstep) the CAN
-log stamps every frame with the bench's time, cycle × period, not the wall clock.
+The bench's own heartbeat (node `BENCH_NODE_ID`): with `heartbeat_clock="wall"` (devices that keep
+wall time: the rig, `sim serve --clock wall`) a thread sends it every `bench_heartbeat_ms` on the
+monotonic clock from `open()` to `close()`, whatever the loop does (`can_heartbeat.py`); with
+`"sync"` (devices that count SYNCs, like the in-process twins) it goes out every
+`bench_heartbeat_ms` worth of cycles from `sync()`. With `bench_time_log` (in-process lockstep) the
+CAN log stamps every frame with the bench's time, cycle × period, not the wall clock.
 """
 
 import logging
@@ -52,6 +55,7 @@ from . import can_cia402 as cia402
 from .can_amplifier import NMT_PRE_OPERATIONAL, NMT_START, AmplifierDriver, mode_pdo_bytes
 from .can_channel import CanChannel, CanopenNetwork, CanRecorder, bus_key, profile_channel
 from .can_errors import AmplifierFault, TxBufferFull
+from .can_heartbeat import HeartbeatProducer
 from .can_load import check_bus_load
 from .can_sensor_boards import SYNC_COB_ID, BoardSample, SensorBoardDriver
 
@@ -91,7 +95,7 @@ class BenchCan:
     BENCH_NODE_ID = 0x7F
 
     def __init__(self, data: dict, *, log_path=None, log_format: str = "candump", csp_axes=(),
-                 bench_time_log: bool = False):
+                 bench_time_log: bool = False, heartbeat_clock: str = "sync"):
         unknown = sorted(set(csp_axes) - set(AXES))
         if unknown:
             raise UsageError(f"BenchCan csp_axes: unknown axes {unknown}; known: {', '.join(AXES)}")
@@ -114,6 +118,8 @@ class BenchCan:
         self.log_path = log_path
         self.log_format = log_format
         self.bench_time_log = bench_time_log
+        self.heartbeat_clock = heartbeat_clock
+        self.heartbeat: HeartbeatProducer | None = None  # the wall-clock heartbeat's thread
         self.recorder: CanRecorder | None = None
         self.actuators: CanChannel | None = None
         self.sensors: CanChannel | None = None
@@ -158,6 +164,9 @@ class BenchCan:
         self._syncs = [(channel, can.Message(arbitration_id=SYNC_COB_ID, data=b"\x00", is_extended_id=False))
                        for channel in self._channels()]  # one SYNC frame per channel, its counter set each cycle
         self._heartbeat = can.Message(arbitration_id=0x700 + self.BENCH_NODE_ID, data=b"\x05", is_extended_id=False)
+        if self.heartbeat_clock == "wall":
+            self.heartbeat = HeartbeatProducer(self.actuators, self.BENCH_NODE_ID,
+                                               float(self._amp_cfg["bench_heartbeat_ms"]) * 1e-3).start()
         return self
 
     def start(self) -> None:
@@ -208,7 +217,7 @@ class BenchCan:
         for channel, msg in self._syncs:
             msg.data = bytearray((counter,))  # a new one: the receivers' copies share the last one's
             self._send(channel, msg)
-        if self.cycle % self._heartbeat_cycles == 0:
+        if self.heartbeat is None and self.cycle % self._heartbeat_cycles == 0:
             self._send(self.actuators, self._heartbeat)
         return self.cycle
 
@@ -342,6 +351,8 @@ class BenchCan:
 
     def close(self) -> None:
         """Stop the receive threads, shut the buses, close the CAN log. Idempotent."""
+        if self.heartbeat is not None:  # the last frame the bench sends
+            self.heartbeat.stop()
         for channel in self._channels():
             channel.close()
         if self.recorder is not None:

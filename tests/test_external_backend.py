@@ -25,7 +25,8 @@ def devices():
     with VirtualBench(load_profile("sim", channels).data) as bench:
         ports = [f"devices.turntable.port={bench.turntable.slave_path}",
                  f"devices.autocollimator.port={bench.autocollimator.slave_path}"]
-        sets = [item for pair in (("--set", s) for s in ["backend=external", "model=plant", *channels, *ports])
+        sets = [item for pair in (("--set", s) for s in ["backend=external", "devices.clock=sync", "model=plant",
+                                                         *channels, *ports])
                 for item in pair]
         yield bench, sets
 

@@ -1,6 +1,7 @@
 """The HIL path across two processes on a host without vcan: `arssp-hil sim serve` serves the twins
 on python-can udp_multicast (a group and port of this test's own per channel), the bench runs in
-this process on the external backend."""
+this process on the external backend. One profile key, `devices.clock`, says on both sides whether
+the devices keep wall time (the default: realtime pacing) or count SYNCs (lockstep)."""
 
 import json
 import signal
@@ -9,6 +10,7 @@ import sys
 import time
 
 import pytest
+from can.io.canutils import CanutilsLogReader
 
 from conftest import run_cli as run
 from peers.udp import unique_group
@@ -18,7 +20,7 @@ SHORT_PAPER_SIM = ["--set", "protocols.paper-sim.duration_s=0.3",
 
 
 def udp_channels() -> list[str]:
-    """--set overrides putting both channels on udp_multicast groups and ports of their own."""
+    """Profile overrides putting both channels on udp_multicast groups and ports of their own."""
     sets = []
     for role in ("actuators", "sensors"):
         group, port = unique_group()
@@ -27,46 +29,67 @@ def udp_channels() -> list[str]:
     return sets
 
 
-def serve(tmp_path, clock: str, sets: list[str]):
-    """`sim serve --profile vcan` on the udp channels; (process, its state file's contents)."""
-    state = tmp_path / "serve.json"
-    cmd = [sys.executable, "-m", "arssp_hil", "sim", "serve", "--profile", "vcan", "--clock", clock,
-           "--state-file", str(state), *(a for s in sets for a in ("--set", s))]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL)
-    end = time.monotonic() + 120  # the serve process's imports and compiled kernels
-    while not state.exists():
-        assert proc.poll() is None, "sim serve exited"
-        assert time.monotonic() < end, "sim serve did not start"
-        time.sleep(0.05)
-    return proc, json.loads(state.read_text())
-
-
 @pytest.fixture
-def served_sync(tmp_path):
-    sets = udp_channels()
-    proc, state = serve(tmp_path, "sync", sets)
-    ports = [f"devices.turntable.port={state['turntable']}",
-             f"devices.autocollimator.port={state['autocollimator']}"]
+def served(request, tmp_path):
+    """`sim serve --profile vcan` on udp channels with `devices.clock` = the test's parameter;
+    yields (its state file, the bench's --set arguments)."""
+    sets = [*udp_channels(), f"devices.clock={request.param}"]
+    state_file = tmp_path / "serve.json"
+    cmd = [sys.executable, "-m", "arssp_hil", "sim", "serve", "--profile", "vcan", "--state-file",
+           str(state_file), *(a for s in sets for a in ("--set", s))]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL)
     try:
-        yield state, [a for s in [*sets, *ports] for a in ("--set", s)]
+        end = time.monotonic() + 120  # the serve process's imports and compiled kernels
+        while not state_file.exists():
+            assert proc.poll() is None, "sim serve exited"
+            assert time.monotonic() < end, "sim serve did not start"
+            time.sleep(0.05)
+        state = json.loads(state_file.read_text())
+        sets += [f"devices.turntable.port={state['turntable']}",
+                 f"devices.autocollimator.port={state['autocollimator']}"]
+        yield state, [a for s in sets for a in ("--set", s)]
     finally:
         proc.send_signal(signal.SIGINT)
         assert proc.wait(60) == 0
 
 
-@pytest.mark.slow  # about 20 s: sim serve's start-up, then 300 cycles across processes
-def test_external_backend_across_two_processes_over_udp_multicast(served_sync, tmp_path):
-    state, sets = served_sync
-    port = next(s for s in sets if s.startswith("devices.can.actuators.bus_kwargs")).split(": ")[1][:-1]
-    assert state["clock"] == "sync"
-    assert state["can"]["actuators"].startswith("udp_multicast:239.")
-    assert state["can"]["actuators"].endswith(f" port={port}")
-    _, record = run(tmp_path, "udp", "paper-sim", "--profile", "vcan", "--controller", "smc",
-                      "--decoupling", "on", "--pacing", "lockstep", *SHORT_PAPER_SIM, *sets)
+def check_run(record, out):
     assert record["backend"] == "external"
     assert record["exit_code"] in (0, 1), record["faults"]
     (variant,) = record["variants"]
     assert variant["cycles_recorded"] == 300
-    assert variant["can_counters"]["missed_cycles"] == 0
     amplifiers = variant["devices"]["amplifiers"]
     assert [amplifiers[a]["serial"] for a in ("roll", "pitch", "azimuth")] == [0x7F000001, 0x7F000002, 0x7F000003]
+    loop = variant["loop"]
+    assert loop["period_mean_s"] > 0 and loop["period_std_s"] >= 0
+    assert loop["period_max_s"] >= loop["period_mean_s"]
+    stamps = [msg.timestamp for msg in CanutilsLogReader(out / variant["can_log"])]
+    assert min(stamps) > 1e9  # the wall clock (Unix time), not the bench's cycle × period
+    return variant
+
+
+@pytest.mark.slow  # about 20 s: sim serve's start-up, then 300 cycles across processes
+@pytest.mark.parametrize("served", ["sync"], indirect=True)
+def test_sync_clocked_devices_run_lockstep_across_two_processes_over_udp_multicast(served, tmp_path):
+    state, sets = served
+    port = next(s for s in sets if s.startswith("devices.can.actuators.bus_kwargs")).split(": ")[1][:-1]
+    assert state["clock"] == "sync"
+    assert state["can"]["actuators"].startswith("udp_multicast:239.")
+    assert state["can"]["actuators"].endswith(f" port={port}")
+    out, record = run(tmp_path, "udp", "paper-sim", "--profile", "vcan", "--controller", "smc",
+                      "--decoupling", "on", *SHORT_PAPER_SIM, *sets)
+    assert record["pacing"] == "lockstep"
+    variant = check_run(record, out)
+    assert variant["can_counters"]["missed_cycles"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("served", ["wall"], indirect=True)
+def test_wall_clocked_devices_run_realtime_by_default(served, tmp_path):
+    state, sets = served
+    assert state["clock"] == "wall"
+    out, record = run(tmp_path, "udp", "paper-sim", "--profile", "vcan", "--controller", "smc",
+                      "--decoupling", "on", "--set", "devices.sensor_boards.frame_deadline_ms=5",
+                      *SHORT_PAPER_SIM, *sets)
+    assert record["pacing"] == "realtime"
+    check_run(record, out)

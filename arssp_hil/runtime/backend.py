@@ -48,6 +48,7 @@ from arssp_hil.drivers.can_channel import LOG_FORMATS
 from arssp_hil.errors import BenchError, DeviceTimeout, storage_error
 from arssp_hil.runtime.bare_io import BareIO
 from arssp_hil.runtime.instruments import Instruments
+from arssp_hil.runtime.pacing import devices_clock
 from arssp_hil.runtime.presence import require_present
 
 log = logging.getLogger(__name__)
@@ -122,8 +123,10 @@ class Backend:
     def _open_can(self, opts, can_log_path: Path | None, strict: bool, prescribed) -> None:
         csp_axes = tuple(AXES[j] for j in sorted(prescribed or {}))
         lockstep = opts.pacing == "lockstep"
+        external = self.kind == "external"
         self.can = BenchCan(opts.profile.data, log_path=can_log_path, log_format=opts.can_log,
-                            csp_axes=csp_axes, bench_time_log=lockstep).open()
+                            csp_axes=csp_axes, bench_time_log=lockstep and not external,
+                            heartbeat_clock=devices_clock(opts.profile.data) if external else "sync").open()
         self.can_log_name = can_log_path.name if can_log_path is not None else None
         self.can.start()
         self.io = CanIO(self.can, self._lockstep_frame_timeout() if lockstep else None,

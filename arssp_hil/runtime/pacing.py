@@ -1,5 +1,9 @@
 """Cycle pacing: `lockstep` (next SYNC as soon as the cycle is done) or `realtime` (absolute deadlines).
 
+The default (`default_pacing`) follows the devices' clock: in-process devices step per SYNC, so
+lockstep; external devices keep wall time unless the profile declares them SYNC-clocked
+(`devices.clock: sync`, as `sim serve --clock sync` runs them), so realtime.
+
 Realtime keeps the phase: deadlines are t0 + k·dt on the monotonic clock; the pacer sleeps until
 shortly before a deadline, then spins. A cycle that overruns its deadline is counted as a miss and the
 pacer skips to the next future deadline — no catch-up burst after a stall.
@@ -9,12 +13,29 @@ from __future__ import annotations
 
 import gc
 import logging
+import math
 import os
 import time
 
 import numpy as np
 
 log = logging.getLogger(__name__)
+
+CLOCKS = ("wall", "sync")  # devices.clock: the devices keep wall time / advance one period per SYNC
+
+
+def devices_clock(data: dict) -> str:
+    """`wall` or `sync`: the clock the profile's external devices keep (`devices.clock`, default
+    wall — what hardware does)."""
+    return data["devices"].get("clock", "wall")
+
+
+def default_pacing(data: dict, bare: bool = False) -> str:
+    """Lockstep for in-process devices and SYNC-clocked external ones; realtime for external devices
+    on the wall clock."""
+    if bare or data["backend"] != "external" or devices_clock(data) == "sync":
+        return "lockstep"
+    return "realtime"
 
 SPIN_S = 0.0002  # the last 0.2 ms before a deadline are spun, not slept
 JITTER_BIN_S = 1e-6  # jitter histogram resolution; fixed memory however long the run
@@ -31,12 +52,16 @@ class JitterStats:
         self.max_s = 0.0
         self._last = None
         self._sum_period = 0.0
+        self._sum_period_sq = 0.0
+        self._max_period = 0.0
 
     def stamp(self, t_s: float) -> None:
         self.stamps += 1
         if self._last is not None:
             period = t_s - self._last
             self._sum_period += period
+            self._sum_period_sq += period * period
+            self._max_period = max(self._max_period, period)
             jitter = abs(period - self.period_s) if self.period_s else period
             self.max_s = max(self.max_s, jitter)
             self.counts[min(int(jitter / JITTER_BIN_S), JITTER_BINS - 1)] += 1
@@ -49,14 +74,20 @@ class JitterStats:
 
     def as_dict(self, misses: int) -> dict:
         """Realtime: `jitter_*` (|period − nominal|). Lockstep has no nominal period: its jitter is
-        null and `cycle_time_*` says how long a cycle took on the wall clock instead."""
+        null and `cycle_time_*` says how long a cycle took on the wall clock instead. Either way
+        `period_*_s` are the measured SYNC-to-SYNC periods: mean, standard deviation, max."""
         out = {"syncs_paced": self.stamps, "deadline_misses": misses,
-               "jitter_p50_s": None, "jitter_p99_s": None, "jitter_max_s": None, "period_mean_s": None}
+               "jitter_p50_s": None, "jitter_p99_s": None, "jitter_max_s": None, "period_mean_s": None,
+               "period_std_s": None, "period_max_s": None}
         if self.stamps < 2:
             return out
         prefix = "jitter" if self.period_s else "cycle_time"
+        n = self.stamps - 1
+        mean = self._sum_period / n
+        std = math.sqrt(max(0.0, self._sum_period_sq / n - mean * mean))
         return {**out, f"{prefix}_p50_s": self.percentile(50), f"{prefix}_p99_s": self.percentile(99),
-                f"{prefix}_max_s": self.max_s, "period_mean_s": self._sum_period / (self.stamps - 1)}
+                f"{prefix}_max_s": self.max_s, "period_mean_s": mean, "period_std_s": std,
+                "period_max_s": self._max_period}
 
 
 class LockstepPacer:

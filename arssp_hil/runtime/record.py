@@ -100,6 +100,8 @@ class LoopStats:
     syncs_sent: int | None = None
     syncs_paced: int | None = None
     period_mean_s: float | None = None
+    period_std_s: float | None = None  # the measured SYNC-to-SYNC period's standard deviation
+    period_max_s: float | None = None  # and its longest
     cycle_time_p50_s: float | None = None
     cycle_time_p99_s: float | None = None
     cycle_time_max_s: float | None = None

@@ -58,3 +58,21 @@ class DrivePeer:
         if self.proc.poll() is None:
             self.proc.terminate()
             self.proc.wait(timeout=10)
+
+
+def sdo(bus, node: int, index: int, sub: int, raw: bytes | None = None, timeout_s: float = 2.0) -> bytes:
+    """One expedited SDO exchange on `bus` (python-can): read when `raw` is None, else write `raw`
+    (1, 2 or 4 bytes); the server's 8-byte answer (byte 0 = 0x80: an abort)."""
+    import struct
+
+    import can
+
+    cmd = 0x40 if raw is None else 0x23 | (4 - len(raw)) << 2
+    bus.send(can.Message(arbitration_id=0x600 + node, is_extended_id=False,
+                         data=bytes([cmd]) + struct.pack("<HB", index, sub) + (raw or b"").ljust(4, b"\0")))
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        msg = bus.recv(timeout=max(0.0, end - time.monotonic()))
+        if msg is not None and msg.arbitration_id == 0x580 + node:
+            return bytes(msg.data)
+    raise AssertionError(f"no SDO answer from node {node} for 0x{index:04X}:{sub}")

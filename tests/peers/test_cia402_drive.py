@@ -8,7 +8,7 @@ import can
 import pytest
 
 from peers import cia402_drive as cia
-from peers.process import DrivePeer
+from peers.process import DrivePeer, sdo
 
 N = 5
 
@@ -380,18 +380,8 @@ def test_cli_quirk_parsing():
 def test_separate_process_over_udp_multicast(tmp_path):
     with DrivePeer(tmp_path, nodes=(1, 2), quirks=("2:tpdo-no-rtr",)) as peer, \
             can.Bus(interface="udp_multicast", channel=peer.group, port=peer.port) as bus:
-        def sdo(node, cmd, index, sub, raw=b""):
-            bus.send(can.Message(arbitration_id=0x600 + node, is_extended_id=False,
-                                 data=bytes([cmd]) + struct.pack("<HB", index, sub)
-                                 + raw.ljust(4, b"\0")))
-            while True:
-                msg = bus.recv(timeout=2.0)
-                assert msg is not None, "no SDO answer"
-                if msg.arbitration_id == 0x580 + node:
-                    return bytes(msg.data)
-
-        assert sdo(2, 0x40, 0x1800, 1)[4:8] == struct.pack("<I", 0x40000182)
-        assert sdo(1, 0x2B, 0x6040, 0, struct.pack("<H", 0x06))[0] == 0x60
+        assert sdo(bus, 2, 0x1800, 1)[4:8] == struct.pack("<I", 0x40000182)
+        assert sdo(bus, 1, 0x6040, 0, struct.pack("<H", 0x06))[0] == 0x60
         bus.send(can.Message(arbitration_id=0, is_extended_id=False, data=[cia.NMT_START, 1]))
         peer.wait_for(lambda s: s["drives"]["1"]["nmt"] == "OPERATIONAL", "NMT start")
         end = peer.stop()
