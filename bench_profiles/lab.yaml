@@ -45,9 +45,11 @@ controllers:
     breakaway: {enabled: false}
 
 devices:
+  # Any other python-can bus keyword of the interface goes in `bus_kwargs: {...}` (drivers/README.md).
   can:
     actuators: {interface: socketcan, channel: can0, bitrate: 1000000}
     sensors: {interface: socketcan, channel: can1, bitrate: 1000000}
+  clock: wall                                   # drives keep their own time: realtime pacing, wall-clock heartbeat
   amplifiers:
     node_ids: {roll: 1, pitch: 2, azimuth: 3}   # as set by the amplifiers' DIP switches / LSS
     heartbeat_ms: 100

@@ -77,3 +77,11 @@ def test_a_udp_multicast_channel_drops_the_echo_of_its_own_frames_only():
         channel.close()
     assert seen == [(0x101, b"\x07")]
     assert channel.rx_frames == 1 and channel.tx_frames == 2
+
+
+def test_the_udp_profile_puts_each_channel_on_a_group_and_port_of_its_own():
+    data = load_profile("udp").data
+    act, sen = data["devices"]["can"]["actuators"], data["devices"]["can"]["sensors"]
+    assert act["interface"] == sen["interface"] == "udp_multicast"
+    assert bus_key(act) != bus_key(sen) and act["bus_kwargs"]["port"] != sen["bus_kwargs"]["port"]
+    assert data["backend"] == "external" and max(check_bus_load(data).values()) < 0.8
