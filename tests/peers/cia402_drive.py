@@ -11,8 +11,9 @@ through a `send` callable, so it runs without a bus or a clock of its own (the u
     python -m tests.peers.cia402_drive --interface udp_multicast --channel 239.74.1.1 --port 43200 \
         --node 1 --node 2 --quirk 2:slow-enable=0.8 --state-file STATE.json
 
-`--state-file` is rewritten atomically whenever a drive's NMT state, statusword, mode or targets
-change (and every 0.2 s while it moves), so a test reads every drive's end state from outside.
+`--state-file` is rewritten atomically whenever a drive's NMT state, statusword, mode or another
+setting changes, every 0.05 s besides (the cyclic targets and actual values), and on exit
+(SIGTERM, SIGINT), so a test reads every drive's end state from outside.
 """
 
 from __future__ import annotations
@@ -106,7 +107,7 @@ class Quirks:
     slow_enable_s: float = 0.0        # Enable operation takes this long (statusword stays SWITCHED ON)
     mode_lag_s: float = 0.0           # 0x6061 follows 0x6060 this late
     tpdo_no_rtr: bool = False         # TPDO COB-ID bit 30 forced to 1 (RTR not allowed)
-    sto_after_s: float | None = None  # safe torque off: drops to SWITCH ON DISABLED, no EMCY
+    sto_after_s: float | None = None  # safe torque off: SWITCH ON DISABLED for good, no EMCY
     emcy_after_s: float | None = None  # output overcurrent: EMCY 0x2310, FAULT
     power_loss_after_s: float | None = None  # goes silent: no frame in or out
     dead_heartbeat: bool = False      # never produces a heartbeat (boot-up still sent)
@@ -167,6 +168,7 @@ class Drive:
         self.powered = True
         self.emcy_sent: list[int] = []
         self.consumer_timeouts = 0
+        self.sto_active = False
         self.changed = True
         self._power_on(now_s)
 
@@ -240,10 +242,15 @@ class Drive:
     def value(self, index: int, sub: int = 0) -> int:
         return self.od[(index, sub)].value
 
+    CYCLIC = (0x6071, 0x6077, 0x6078, 0x607A, 0x60B1)  # objects that change every cycle in a run
+
     def _set(self, index: int, value: int, sub: int = 0) -> None:
+        """Store `value`; `changed` marks a change of state (not of the cyclic objects)."""
         entry = self.od[(index, sub)]
         if entry.value != value:
-            entry.value, self.changed = value, True
+            entry.value = value
+            if index not in self.CYCLIC:
+                self.changed = True
 
     # --- power, NMT -------------------------------------------------------------------------
     def _power_on(self, now_s: float) -> None:
@@ -255,6 +262,7 @@ class Drive:
         self._fault_reset_bit = False
         self._sync_count: dict[int, int] = {}
         self._last_tpdo: dict[int, bytes] = {}
+        self._tpdo_sent_s: dict[int, float] = {}
         self._last_sync_s: float | None = None
         self._last_step_s = now_s
         self._to(SWITCH_ON_DISABLED)           # transitions 0, 1: initialisation done
@@ -490,12 +498,16 @@ class Drive:
         if t.fault_at_s is not None and now_s >= t.fault_at_s and self.state == FAULT_REACTION:
             t.fault_at_s = None
             self._to(FAULT)
+        if self.nmt == NMT_OPERATIONAL:
+            for i in range(self.TPDOS):
+                self._tpdo_on_event(i, now_s)
         if self.nmt != NMT_OPERATIONAL and now_s - self._last_step_s >= 0.001:
             self._step_motor(min(now_s - self._last_step_s, 0.1))   # no SYNC: the drive runs on
             self._last_step_s = now_s
         if self.state == OPERATION_ENABLED:
             if q.sto_after_s is not None and self._since_enabled(now_s) >= q.sto_after_s:
                 q.sto_after_s = None
+                self.sto_active, self.changed = True, True
                 self._to(SWITCH_ON_DISABLED)
             if q.emcy_after_s is not None and self._since_enabled(now_s) >= q.emcy_after_s:
                 q.emcy_after_s = None
@@ -569,7 +581,7 @@ class Drive:
         switch_on = cw & 0x0F == 0x07
         enable = cw & 0x0F == 0x0F
         if s == SWITCH_ON_DISABLED:
-            if shutdown:
+            if shutdown and not self.sto_active:
                 self._to(READY)                                      # 2
         elif s == READY:
             if disable_voltage or quick_stop:
@@ -664,6 +676,21 @@ class Drive:
             self._frame(cob_id & 0x7FF, payload)
         self._sync_count[i] = count
 
+    def _tpdo_on_event(self, i: int, now_s: float) -> None:
+        """Event-driven TPDO (254, 255): sent when its data change, no sooner than the inhibit time
+        (sub 3, 100 µs) after the last, and at least every event timer (sub 5, ms) if that is set."""
+        comm = 0x1800 + i
+        if self.value(comm, 1) & COB_INVALID or self.value(comm, 2) < 254:
+            return
+        payload, last_s = self._tpdo_payload(i), self._tpdo_sent_s.get(i)
+        if last_s is not None and now_s - last_s < self.value(comm, 3) * 1e-4:
+            return
+        timer_ms = self.value(comm, 5)
+        due = last_s is None or (timer_ms and now_s - last_s >= timer_ms / 1000)
+        if due or payload != self._last_tpdo.get(i):
+            self._last_tpdo[i], self._tpdo_sent_s[i] = payload, now_s
+            self._frame(self.value(comm, 1) & 0x7FF, payload)
+
     def _tpdo_payload(self, i: int) -> bytes:
         out = b""
         for s in range(1, self.value(0x1A00 + i, 0) + 1):
@@ -708,7 +735,8 @@ class Drive:
     def snapshot(self) -> dict:
         """What a test checks: NMT state, statusword and state, mode, targets, faults."""
         statusword = self.value(0x6041)
-        return {"node_id": self.node_id, "powered": self.powered, "nmt": NMT_NAMES[self.nmt],
+        return {"node_id": self.node_id, "powered": self.powered, "sto_active": self.sto_active,
+                "nmt": NMT_NAMES[self.nmt],
                 "statusword": statusword, "state": state_of(statusword),
                 "mode_display": self.value(0x6061), "target_torque_permille": self.value(0x6071),
                 "torque_actual_permille": self.value(0x6077), "max_torque_permille":
@@ -748,7 +776,7 @@ def serve(bus: can.BusABC, drives: list[Drive], state_file: str | None, stop) ->
                 d.receive(msg, now)
         for d in drives:
             d.tick(now)
-        if state_file and (any(d.changed for d in drives) or now - last_write > 0.2):
+        if state_file and (any(d.changed for d in drives) or now - last_write > 0.05):
             for d in drives:
                 d.changed = False
             write_state(state_file, drives, True)

@@ -277,6 +277,24 @@ def test_rpdo_applied_on_the_next_sync_and_tpdo_on_every_sync():
     assert struct.unpack("<Hh", rig.sent(0x180 + N)[-1])[1] == 100
 
 
+def test_event_driven_tpdo_on_change_with_inhibit_time():
+    rig = Rig()                                    # TPDO1: statusword, transmission type 255
+    rig.sdo(0x1800, 1, 0x180 + N | cia.COB_INVALID)
+    rig.sdo(0x1800, 3, 100, "<H")                  # 10 ms inhibit time
+    rig.sdo(0x1800, 1, 0x180 + N)
+    rig.feed(0x000, bytes([cia.NMT_START, N]))
+    rig.frames.clear()
+    rig.advance(0.005)
+    assert rig.sent(0x180 + N) == [struct.pack("<H", 0x0240)]      # the first, then no change
+    rig.sdo(0x6040, 0, 0x06, "<H")
+    rig.sdo(0x6040, 0, 0x07, "<H")
+    rig.frames.clear()
+    rig.advance(0.004)                                             # to 9 ms: 1 ms + 10 ms not yet
+    assert rig.sent(0x180 + N) == []                               # inhibited
+    rig.advance(0.002)
+    assert rig.sent(0x180 + N) == [struct.pack("<H", 0x0233)]      # the latest state only
+
+
 def test_short_rpdo_is_refused_with_emcy():
     rig = cst_drive()
     rig.frames.clear()
@@ -341,6 +359,7 @@ def test_sto_drops_to_switch_on_disabled_without_emcy():
     rig.advance(0.2)
     assert rig.drive.state == cia.SWITCH_ON_DISABLED
     assert rig.sent(0x80 + N) == []
+    assert rig.cw(0x06) == cia.SWITCH_ON_DISABLED   # no way back while STO is active
 
 
 def test_emcy_fault_quirk():
