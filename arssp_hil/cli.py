@@ -283,9 +283,8 @@ def cmd_faults(args) -> int:
 
 
 def cmd_sim(args) -> int:
-    from arssp_hil.sim.serve import serve
-
     from arssp_hil.runtime.pacing import devices_clock
+    from arssp_hil.sim.serve import serve
 
     profile = load_profile(args.profile, args.overrides)
     return serve(profile, seed=args.seed, clock=args.clock or devices_clock(profile.data),

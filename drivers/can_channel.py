@@ -250,7 +250,7 @@ class CanChannel:
         try:
             self.bus = can.Bus(interface=self.interface, channel=self.channel, bitrate=self.bitrate,
                                **self._bus_kwargs)
-        except (can.CanError, OSError, ValueError, ImportError) as exc:
+        except (can.CanError, OSError, ValueError, TypeError, ImportError) as exc:  # TypeError: a bus_kwargs key
             raise CanBusError(f"CAN channel {self.name} ({self.interface}:{self.channel}): "
                               f"cannot open: {exc}") from exc
         self.synchronous = bool(getattr(self.bus, "SYNCHRONOUS", False))  # the in-process rig's bus

@@ -7,6 +7,7 @@ import can
 import pytest
 
 from arssp_hil.drivers.can_channel import bus_key, profile_channel
+from arssp_hil.drivers.can_errors import CanBusError
 from arssp_hil.drivers.can_load import check_bus_load
 from arssp_hil.errors import ProfileError
 from arssp_hil.profile import load_profile
@@ -85,3 +86,12 @@ def test_the_udp_profile_puts_each_channel_on_a_group_and_port_of_its_own():
     assert act["interface"] == sen["interface"] == "udp_multicast"
     assert bus_key(act) != bus_key(sen) and act["bus_kwargs"]["port"] != sen["bus_kwargs"]["port"]
     assert data["backend"] == "external" and max(check_bus_load(data).values()) < 0.8
+
+
+def test_a_keyword_the_interface_does_not_take_is_one_line_naming_the_channel():
+    group, port = unique_group()
+    cfg = {"interface": "udp_multicast", "channel": group, "bitrate": 1_000_000,
+           "bus_kwargs": {"port": port, "receive_own_messages": True}}
+    with pytest.raises(CanBusError, match=r"CAN channel sensors \(udp_multicast:239\.[0-9.]+\): cannot open: "
+                                          "receiving own messages is not yet implemented"):
+        profile_channel("sensors", cfg).open()

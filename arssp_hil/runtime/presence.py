@@ -37,7 +37,7 @@ def missing_can(data: dict) -> list[tuple[str, str]]:
     for (interface, channel, bus_kwargs), (bitrate, what) in _channels(data).items():
         try:
             bus = can.Bus(interface=interface, channel=channel, bitrate=bitrate, **dict(bus_kwargs))
-        except (can.CanError, OSError, ValueError, ImportError) as exc:
+        except (can.CanError, OSError, ValueError, TypeError, ImportError) as exc:
             problems.append((f"CAN channel {interface}:{channel}", f"cannot be opened ({exc}); it should carry "
                              + "; ".join(what)))
         else:
