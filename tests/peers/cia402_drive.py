@@ -147,6 +147,7 @@ class Consumer:
 
 @dataclass
 class Timers:
+    """When the drive's pending timed events fall due (monotonic seconds; None: none pending)."""
     enable_at_s: float | None = None
     mode_at_s: float | None = None
     fault_at_s: float | None = None
@@ -467,12 +468,32 @@ class Drive:
         """Wall-clock work: heartbeat producer and consumers, timed transitions, quirks."""
         if not self.powered:
             return
-        q, t = self.quirks, self.timers
+        q = self.quirks
         if q.power_loss_after_s is not None and self._since_enabled(now_s) >= q.power_loss_after_s:
             self.powered, self.changed = False, True
             return
+        self._tick_heartbeats(now_s)
+        self._tick_timers(now_s)
+        if self.nmt == NMT_OPERATIONAL:
+            for i in range(self.TPDOS):
+                self._tpdo_on_event(i, now_s)
+        if self.nmt != NMT_OPERATIONAL and now_s - self._last_step_s >= 0.001:
+            self._step_motor(min(now_s - self._last_step_s, 0.1))   # no SYNC: the drive runs on
+            self._last_step_s = now_s
+        if self.state == OPERATION_ENABLED:
+            if q.sto_after_s is not None and self._since_enabled(now_s) >= q.sto_after_s:
+                q.sto_after_s = None
+                self.sto_active, self.changed = True, True
+                self._to(SWITCH_ON_DISABLED)
+            if q.emcy_after_s is not None and self._since_enabled(now_s) >= q.emcy_after_s:
+                q.emcy_after_s = None
+                self.fault(EMCY_OVERCURRENT, ERR_CURRENT, now_s)
+
+    def _tick_heartbeats(self, now_s: float) -> None:
+        """The producer (0x1017) and the consumers (0x1016); RPDO deadlines (0x1400+i sub 5)."""
+        t = self.timers
         if t.next_heartbeat_s is not None and now_s >= t.next_heartbeat_s:
-            if not q.dead_heartbeat:
+            if not self.quirks.dead_heartbeat:
                 self._frame(0x700 + self.node_id, bytes([self.nmt]))
             period = self.value(0x1017) / 1000
             t.next_heartbeat_s = max(t.next_heartbeat_s + period, now_s) if period else None
@@ -489,6 +510,10 @@ class Drive:
             if timer_ms and last is not None and now_s - last > timer_ms / 1000:
                 del t.rpdo_last_s[i]
                 self._communication_error(EMCY_RPDO_TIMEOUT, now_s)
+
+    def _tick_timers(self, now_s: float) -> None:
+        """The delayed mode display, enable (slow-enable quirk) and FAULT after the fault reaction."""
+        t = self.timers
         if t.mode_at_s is not None and now_s >= t.mode_at_s:
             t.mode_at_s = None
             self._set(0x6061, self.value(0x6060))
@@ -498,20 +523,6 @@ class Drive:
         if t.fault_at_s is not None and now_s >= t.fault_at_s and self.state == FAULT_REACTION:
             t.fault_at_s = None
             self._to(FAULT)
-        if self.nmt == NMT_OPERATIONAL:
-            for i in range(self.TPDOS):
-                self._tpdo_on_event(i, now_s)
-        if self.nmt != NMT_OPERATIONAL and now_s - self._last_step_s >= 0.001:
-            self._step_motor(min(now_s - self._last_step_s, 0.1))   # no SYNC: the drive runs on
-            self._last_step_s = now_s
-        if self.state == OPERATION_ENABLED:
-            if q.sto_after_s is not None and self._since_enabled(now_s) >= q.sto_after_s:
-                q.sto_after_s = None
-                self.sto_active, self.changed = True, True
-                self._to(SWITCH_ON_DISABLED)
-            if q.emcy_after_s is not None and self._since_enabled(now_s) >= q.emcy_after_s:
-                q.emcy_after_s = None
-                self.fault(EMCY_OVERCURRENT, ERR_CURRENT, now_s)
 
     def _since_enabled(self, now_s: float) -> float:
         first = self.timers.first_enabled_s

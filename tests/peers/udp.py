@@ -1,4 +1,4 @@
-"""A udp_multicast group and port no other test, lane or parallel run on this host uses."""
+"""A udp_multicast group and port that no other test or parallel run on this host uses."""
 
 import itertools
 import os
