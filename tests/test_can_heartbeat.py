@@ -47,7 +47,7 @@ def test_wall_clock_heartbeat_keeps_a_drive_consumer_alive_while_the_loop_stalls
         finally:
             producer.stop()
             channel.close()
-        tripped = peer.wait_for(lambda s: s["drives"]["4"]["heartbeat_consumer_timeouts"] == 1,
-                                "the consumer timeout")["drives"]["4"]
+        tripped = peer.wait_for(lambda s: s["drives"]["4"]["state"] == "FAULT",
+                                "FAULT after the consumer timeout")["drives"]["4"]
     assert alive["state"] == "OPERATION ENABLED" and alive["heartbeat_consumer_timeouts"] == 0
-    assert tripped["state"] == "FAULT" and 0x8130 in tripped["emcy_sent"]
+    assert tripped["heartbeat_consumer_timeouts"] == 1 and 0x8130 in tripped["emcy_sent"]
