@@ -4,7 +4,8 @@
 #   arssp-hil run paper-sim --profile udp
 # For lockstep across the two, add `--set devices.clock=sync` to both commands.
 # Each channel has a multicast group and UDP port of its own (`bus_kwargs`: any python-can bus
-# keyword); two benches on one host need groups or ports of their own.
+# keyword). Two benches on one host need ports of their own: on Linux a socket hears every group
+# joined on its port, whatever group it joined itself.
 name: udp
 extends: vcan
 description: Virtual devices served on python-can udp_multicast groups and ptys by `arssp-hil sim serve`
