@@ -110,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_run(args) -> int:
-    from arssp_hil.model.plant import ensure_compiled
+    from arssp_hil.model.jit import ensure_compiled
     from arssp_hil.progress import make_progress
     from arssp_hil.protocols.runner import RunOptions, protocol_module, run
     from arssp_hil.report import render
@@ -141,8 +141,8 @@ def cmd_run(args) -> int:
                           decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,
                           faults=faults, rt_priority=args.rt_priority, cpu=args.cpu, can_log=args.can_log,
                           dut=dut, operator=operator)
+        ensure_compiled()
         progress = make_progress(args.quiet)
-        ensure_compiled(progress.line)
         try:
             record = run(opts, progress)
         finally:

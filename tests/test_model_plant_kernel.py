@@ -273,7 +273,7 @@ def test_jit_off_never_imports_numba():
         import arssp_hil.cli, arssp_hil.model
         from arssp_hil.model import Plant, PlantParams
         from arssp_hil.model.base_motion import Still
-        from arssp_hil.model.plant import ensure_compiled
+        from arssp_hil.model.jit import ensure_compiled
         from arssp_hil.profile import load_profile
         assert ensure_compiled(print) is None
         from arssp_hil.control import build_control_law
@@ -297,19 +297,19 @@ def test_importing_the_package_does_not_import_numba_with_jit_on():
 
 
 def test_first_run_compiles_and_says_so_then_the_cache_serves(tmp_path):
-    """Cold cache (NUMBA_CACHE_DIR empty): ensure_compiled reports a compile; a second process
-    finds the kernel in the cache and reports nothing."""
+    """Cold cache: ensure_compiled says it compiles, once, naming the cache directory; a second
+    process finds the kernel in the cache and says nothing."""
     code = """
-        from arssp_hil.model.plant import ensure_compiled
+        from arssp_hil.model.jit import ensure_compiled
         lines = []
         ensure_compiled(lines.append)
         print(len(lines))
         for line in lines:
             print(line)
     """
-    cache = {"NUMBA_CACHE_DIR": str(tmp_path / "numba"), "ARSSP_HIL_JIT": "1"}
+    cache = {"ARSSP_HIL_NUMBA_CACHE_DIR": str(tmp_path / "numba"), "ARSSP_HIL_JIT": "1"}
     cold = _python(code, **cache).splitlines()
-    assert cold[0] == "2" and "compiling the plant kernel" in cold[1] and "compiled in" in cold[2]
+    assert cold[0] == "1" and "compiling the plant kernel" in cold[1] and str(tmp_path / "numba") in cold[1]
     assert any((tmp_path / "numba").rglob("*.nbi"))
     warm = _python(code, **cache).splitlines()
     assert warm == ["0"]

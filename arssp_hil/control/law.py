@@ -33,7 +33,7 @@ from arssp_hil.errors import UsageError
 from arssp_hil.model.dynamics import GimbalDynamics
 from arssp_hil.model.friction import StribeckParams
 from arssp_hil.model.motor import MotorParams
-from arssp_hil.model.plant import jit_enabled
+from arssp_hil.model.jit import jit_enabled
 from arssp_hil.units import arcsec_to_rad
 
 MEASURES = ("axis", "inertial")

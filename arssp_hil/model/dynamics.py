@@ -38,12 +38,10 @@ class GimbalDynamics:
                                  f"moments (Jx, Jy, Jz) in kg·m², got {j}")
         self._compiled = self._compiled_carried = None
         if jit:
-            from arssp_hil.model.plant import load_kernel   # numba only when asked for
+            from arssp_hil.model.jit import load_kernel   # numba only when asked for
 
-            load_kernel()
-            from arssp_hil.model.plant_kernel import bias_and_mass_rows, bias_mass_rows_carried
-
-            self._compiled, self._compiled_carried = bias_and_mass_rows, bias_mass_rows_carried
+            kernel = load_kernel()
+            self._compiled, self._compiled_carried = kernel.bias_and_mass_rows, kernel.bias_mass_rows_carried
 
     def __repr__(self):
         return f"GimbalDynamics(roll={self.j_r}, pitch={self.j_p}, azimuth={self.j_y})"

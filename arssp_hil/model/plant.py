@@ -39,13 +39,10 @@ prescribed callables stay Python: they are evaluated at the step's stage times (
 or one that says it is `constant_within_step` this step, once; a prescribed callable with a
 `samples(times)` method, the rig's `HermiteSegment`, gives all of them in one call) and handed to
 the kernel as arrays, so `prescribed` may change between steps as before.
-The first use in a process loads the kernel from numba's disk cache, or compiles it (seconds;
-`ensure_compiled` reports that).
+`jit.load_kernel` loads the kernel from numba's disk cache, or compiles it.
 """
 
 import math
-import os
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,61 +52,11 @@ from arssp_hil.errors import ProfileError, UsageError
 from arssp_hil.model.base_motion import Still
 from arssp_hil.model.dynamics import GimbalDynamics, solve3
 from arssp_hil.model.friction import StribeckParams, sliding_friction_Nm, sticks
+from arssp_hil.model.jit import jit_enabled, load_kernel
 from arssp_hil.model.kinematics import _ZERO3, _as3, gyro_rates
 from arssp_hil.model.motor import MotorParams, axis_torque_Nm, current_rate_A_s, static_current_A
 
 _RK4_ELECTRICAL_LIMIT = 2.5   # max R h / L, inside RK4's real-axis stability bound 2.785
-_kernel_step = None           # plant_kernel.step once loaded and compiled in this process
-_kernel_gyro = None           # plant_kernel.gyro_rates, loaded with it
-
-
-def jit_enabled():
-    """Whether a Plant uses the compiled kernel by default: unless ARSSP_HIL_JIT is 0/false/no/off."""
-    return os.environ.get("ARSSP_HIL_JIT", "1").strip().lower() not in ("0", "false", "no", "off")
-
-
-def ensure_compiled(progress_callback=None):
-    """Load the plant kernel (numba's cache) or compile it, unless the kernel is off.
-
-    Call before a run so the compile does not land in its first period. `progress_callback(text)`
-    gets a line before and after a real compile (not when the cache has the kernel). Returns the
-    seconds spent, or None when the kernel is off.
-    """
-    if not jit_enabled():
-        return None
-    start = time.perf_counter()
-    load_kernel(progress_callback)
-    return time.perf_counter() - start
-
-
-def load_kernel(progress_callback=None):
-    """plant_kernel.step, compiled (or loaded) and run once on dummy arrays of the Plant's types;
-    the kernel's other functions with it."""
-    global _kernel_step, _kernel_gyro
-    if _kernel_step is not None:
-        return _kernel_step
-    from numba.core import event
-
-    compiling = []
-
-    class _Announce(event.Listener):
-        def on_start(self, ev):
-            if not compiling and progress_callback is not None:
-                progress_callback("compiling the plant kernel (numba; first run only, then cached)…")
-            compiling.append(ev)
-
-        def on_end(self, ev):
-            pass
-
-    start = time.perf_counter()
-    with event.install_listener("numba:compile", _Announce()):
-        from arssp_hil.model import plant_kernel   # compiles its eagerly typed functions (or loads them)
-
-        plant_kernel.warm_up()
-    if compiling and progress_callback is not None:
-        progress_callback(f"plant kernel compiled in {time.perf_counter() - start:.1f} s")
-    _kernel_step, _kernel_gyro = plant_kernel.step, plant_kernel.gyro_rates
-    return _kernel_step
 
 
 @dataclass(frozen=True)
@@ -210,13 +157,13 @@ class Plant:
         self._cam0 = self._camera_from_inertial()
         self._boresight, self._boresight_step = (0.0, 0.0), -1
         self._gyro_turn = None           # ∫ g dt over the last step (3,); None before the first
-        self._kernel = load_kernel() if (jit_enabled() if jit is None else jit) else None
-        if self._kernel is not None:
-            from arssp_hil.model.plant_kernel import pack_params, stage_times
-
-            self._stage_times = stage_times
+        kernel = load_kernel() if (jit_enabled() if jit is None else jit) else None
+        self._kernel = kernel.step if kernel is not None else None
+        if kernel is not None:
+            self._kernel_gyro = kernel.gyro_rates
+            self._stage_times = kernel.stage_times
             self._sign = np.zeros(3)
-            self._packed = pack_params(params)
+            self._packed = kernel.pack_params(params)
             self._still = self._still_row = None
             self._row_of = None  # the BaseState `_base_row` holds (a turntable at rest keeps its one)
             self._no_prescription = (np.zeros(3, dtype=np.bool_), np.zeros((1, 3, 3)))
@@ -254,7 +201,7 @@ class Plant:
         omega_b = self.base_state().omega_b
         if self._kernel is None:
             return gyro_rates(self.theta, self.theta_dot, omega_b)
-        return np.array(_kernel_gyro(*self.theta.tolist(), *self.theta_dot.tolist(), *_as3(omega_b)))
+        return np.array(self._kernel_gyro(*self.theta.tolist(), *self.theta_dot.tolist(), *_as3(omega_b)))
 
     def gyro_mean_rates(self):
         """The three gyros' mean over the last step, ∫ g dt / dt (rad/s); before the first step

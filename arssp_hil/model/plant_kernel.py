@@ -6,7 +6,7 @@ RK4 with substeps), so the two agree bit for bit (tested step by step in
 tests/test_model_plant_kernel.py). Python callables cannot run here: `Plant` evaluates the base
 motion and the prescribed motions at `stage_times` (each substep's start and midpoint, and the
 step's end) and hands the kernel arrays. Imported only when the kernel is used (numba is slow to
-import); compiled functions are cached on disk (`cache=True`, numba's cache directory rules).
+import); compiled functions are cached on disk in `jit.cache_dir()` (never beside this file).
 
 Parameters travel as one float64 vector (`pack_params`): inertias, then per axis the motor
 (k_t, k_e, n, R_ohm, L_H, b_m) and the friction (F_c, F_m, v_s, k_v, alpha), then friction_enabled.
@@ -15,7 +15,12 @@ Parameters travel as one float64 vector (`pack_params`): inertias, then per axis
 import math
 
 import numpy as np
-from numba import njit, types
+
+from arssp_hil.model.jit import configure_cache
+
+_CACHE = configure_cache() is not None   # before numba is imported: numba reads NUMBA_CACHE_DIR then
+
+from numba import njit, types  # noqa: E402
 
 _MOTOR = 9          # P[_MOTOR + 6 j :]: k_t, k_e, n, R_ohm, L_H, b_m of axis j
 _FRICTION = 27      # P[_FRICTION + 5 j :]: F_c, F_m, v_s, k_v, alpha of axis j
@@ -34,13 +39,13 @@ def pack_params(params):
     return np.array(out, dtype=np.float64)
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _substep(t_start, t_end, h, n, k):
     """(t0, t1) of substep k, as plant.Plant.step computes them."""
     return t_start + k * h, (t_start + (k + 1) * h if k + 1 < n else t_end)
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def stage_times(t_start, t_end, h, n):
     """[t0, tm] of each substep, then t_end: the times at which the plant samples its inputs."""
     out = np.empty(2 * n + 1)
@@ -53,44 +58,44 @@ def stage_times(t_start, t_end, h, n):
 
 
 # -- kinematics and dynamics (kinematics.py, dynamics.py) --------------------------------------
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _rot_y(c, s, v):
     return (c * v[0] - s * v[2], v[1], s * v[0] + c * v[2])
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _rot_x(c, s, v):
     return (v[0], c * v[1] + s * v[2], -s * v[1] + c * v[2])
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _rot_x_t(c, s, v):
     return (v[0], c * v[1] - s * v[2], s * v[1] + c * v[2])
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _rot_z(c, s, v):
     return (c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2])
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _rot_z_t(c, s, v):
     return (c * v[0] - s * v[1], s * v[0] + c * v[1], v[2])
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _euler(j, w, wd):
     jw = (j[0] * w[0], j[1] * w[1], j[2] * w[2])
     g = _cross(w, jw)
     return (j[0] * wd[0] + g[0], j[1] * wd[1] + g[1], j[2] * wd[2] + g[2])
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _torques(jr, jp, jy, trig, qd, qdd, wb, wbd):
     cr, sr, cp, sp, cy, sy = trig
     a = _rot_y(cr, sr, wb)
@@ -114,7 +119,7 @@ def _torques(jr, jp, jy, trig, qd, qdd, wb, wbd):
     return (t_r[1] + tp_r[1], t_p[0], t_y[2])
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _static_torques(jr, jp, jy, trig, qdd):
     cr, sr, cp, sp, cy, sy = trig
     wd_r = (0.0, qdd[0], 0.0)
@@ -129,7 +134,7 @@ def _static_torques(jr, jp, jy, trig, qdd):
     return (jr[1] * wd_r[1] + tp_r[1], t_p[0], t_y[2])
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _mass_rows(jr, jp, jy, trig):
     c0 = _static_torques(jr, jp, jy, trig, (1.0, 0.0, 0.0))
     c1 = _static_torques(jr, jp, jy, trig, (0.0, 1.0, 0.0))
@@ -137,7 +142,7 @@ def _mass_rows(jr, jp, jy, trig):
     return ((c0[0], c1[0], c2[0]), (c0[1], c1[1], c2[1]), (c0[2], c1[2], c2[2]))
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _solve3(m, b):
     a, bb, c = m[0]
     d, e, f = m[1]
@@ -152,13 +157,13 @@ def _solve3(m, b):
     return (x0, x1, x2)
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _with(t, j, x):
     """The tuple t with t[j] = x."""
     return (x if j == 0 else t[0], x if j == 1 else t[1], x if j == 2 else t[2])
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _constrained_solve(mm, rhs, on, acc):
     """θ'' with θ''_C = acc_C on the constrained axes C (on[j]), M_FF θ''_F = rhs_F − M_FC θ''_C."""
     n_on = int(on[0]) + int(on[1]) + int(on[2])
@@ -187,7 +192,7 @@ def _constrained_solve(mm, rhs, on, acc):
 
 
 # -- motor and friction (motor.py, friction.py) -------------------------------------------------
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _axis_load(P, j, u, v, i, sign):
     """(motor torque − friction where sign != 0, i') of axis j."""
     m = _MOTOR + 6 * j
@@ -207,19 +212,19 @@ def _axis_load(P, j, u, v, i, sign):
     return rhs, di
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _trig(q):
     return (math.cos(q[0]), math.sin(q[0]), math.cos(q[1]), math.sin(q[1]),
             math.cos(q[2]), math.sin(q[2]))
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _accels(P, wb, wbd, q, v, i, u, on, acc, sign):
     """(θ'', i', rhs, M) with the axes in `on` constrained to `acc`; friction where not constrained."""
     return _accels_at(P, wb, wbd, _trig(q), v, i, u, on, acc, sign)
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _accels_at(P, wb, wbd, trig, v, i, u, on, acc, sign):
     """`_accels` with θ's cosines and sines given."""
     r0, d0 = _axis_load(P, 0, u[0], v[0], i[0], 0.0 if on[0] else sign[0])
@@ -232,12 +237,12 @@ def _accels_at(P, wb, wbd, trig, v, i, u, on, acc, sign):
     return _constrained_solve(mm, rhs, on, acc), (d0, d1, d2), rhs, mm
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _sgn(x):
     return float((x > 0.0) - (x < 0.0))
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _friction_modes(P, wb, wbd, q, v, i, u, on, acc, sign):
     """Stick/slip for one substep (plant._friction_modes): updates `sign` in place, returns
     (v with held rates zeroed, constrained axes, their θ'')."""
@@ -288,14 +293,14 @@ def _friction_modes(P, wb, wbd, q, v, i, u, on, acc, sign):
 
 
 # -- the step -------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _row(base, r):
     """(ω_b, ω_b') at stage row r; a one-row table is a constant base motion."""
     k = r if base.shape[0] > 1 else 0
     return (base[k, 0], base[k, 1], base[k, 2]), (base[k, 3], base[k, 4], base[k, 5])
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _prescribe(presc, r, on, q, v, acc):
     """q, v and acc with the prescribed axes' θ, θ', θ'' at stage row r."""
     for j in range(3):
@@ -306,12 +311,12 @@ def _prescribe(presc, r, on, q, v, acc):
     return q, v, acc
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _add(x, dx, c):
     return (x[0] + c * dx[0], x[1] + c * dx[1], x[2] + c * dx[2])
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _gyros(trig, v, wb):
     """kinematics.gyro_rates: (ω_r[1], ω_p[0], ω_y[2]) for θ (its cosines and sines), θ', ω_b."""
     a = _rot_y(trig[0], trig[1], wb)
@@ -322,7 +327,7 @@ def _gyros(trig, v, wb):
     return (w_r[1], w_p[0], c[2] + v[2])
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _stage(P, base, presc, r, p_on, any_p, q, v, i, u, on, acc, sign):
     """One RK4 evaluation at stage row r: (θ', θ'', i', the gyros)."""
     if any_p:
@@ -333,7 +338,7 @@ def _stage(P, base, presc, r, p_on, any_p, q, v, i, u, on, acc, sign):
     return v, a, di, _gyros(trig, v, wb)
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _rk4_sum(x, h, k1, k2, k3, k4):
     c = h / 6.0
     return (x[0] + c * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
@@ -341,7 +346,7 @@ def _rk4_sum(x, h, k1, k2, k3, k4):
             x[2] + c * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]))
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def step(P, n, t_start, t_end, h_sub, base, p_on, presc, u, theta, theta_dot, current, sign):
     """Advance one control period: returns [θ, θ', i_out, ∫ g dt over the period] (12,); updates
     `sign` (the sliding friction's sign per axis) in place. base: (2n+1, 6) [ω_b, ω_b'] at the stage times, or (1, 6)
@@ -391,7 +396,7 @@ _V3 = types.UniTuple(types.float64, 3)
 _F = types.float64
 
 
-@njit((_V3, _V3, _V3) + (_F,) * 12, cache=True)
+@njit((_V3, _V3, _V3) + (_F,) * 12, cache=_CACHE)
 def bias_and_mass_rows(jr, jp, jy, q0, q1, q2, v0, v1, v2, w0, w1, w2, d0, d1, d2):
     """dynamics.GimbalDynamics.bias_and_mass_rows: (h, M rows) for θ, θ', ω_b, ω_b'."""
     trig = _trig((q0, q1, q2))
@@ -399,7 +404,7 @@ def bias_and_mass_rows(jr, jp, jy, q0, q1, q2, v0, v1, v2, w0, w1, w2, d0, d1, d
             _mass_rows(jr, jp, jy, trig))
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _carried(trig, qd, qdd, wb, wbd):
     cr, sr, cp, sp = trig[0], trig[1], trig[2], trig[3]
     a = _rot_y(cr, sr, wb)
@@ -409,7 +414,7 @@ def _carried(trig, qd, qdd, wb, wbd):
     return (ad[1], wd_r[0], -sp * wd_r[1] + cp * wd_r[2] - b1 * qd[1])
 
 
-@njit((_V3, _V3, _V3) + (_F,) * 15, cache=True)
+@njit((_V3, _V3, _V3) + (_F,) * 15, cache=_CACHE)
 def bias_mass_rows_carried(jr, jp, jy, q0, q1, q2, v0, v1, v2, a0, a1, a2, w0, w1, w2, d0, d1, d2):
     """dynamics.GimbalDynamics.bias_mass_rows_carried: (h, M rows, carried accelerations) for
     θ, θ', θ'', ω_b, ω_b'."""
@@ -419,7 +424,7 @@ def bias_mass_rows_carried(jr, jp, jy, q0, q1, q2, v0, v1, v2, a0, a1, a2, w0, w
             _carried(trig, qd, (a0, a1, a2), wb, wbd))
 
 
-@njit((_F,) * 9, cache=True)
+@njit((_F,) * 9, cache=_CACHE)
 def gyro_rates(q0, q1, q2, v0, v1, v2, w0, w1, w2):
     """kinematics.gyro_rates: the gyros (ω_r[1], ω_p[0], ω_y[2]) for θ, θ', ω_b."""
     return _gyros(_trig((q0, q1, q2)), (v0, v1, v2), (w0, w1, w2))
