@@ -3,6 +3,7 @@
 Exit codes: 0 all measurements within limits; 1 a measurement out of limits; 2 bad usage, bad profile
 or bad input (one message naming what is wrong, no traceback); 3 a device fault or safety stop.
 An unexpected internal error prints its traceback and exits 4 (a bug to report, not a bench verdict).
+`arssp-hil` with no command prints the help and exits 0; `--version` prints `arssp-hil X.Y.Z`.
 """
 
 from __future__ import annotations
@@ -17,12 +18,53 @@ from arssp_hil.profile import PROTOCOL_NAMES, builtin_names, load_profile
 
 EXIT_INTERNAL = 4
 
+# what each protocol does, and its bench time on the `sim` profile: the loop's cycles × period of a
+# measured lockstep run, one variant (`--decoupling compare` runs two; paper-sim runs the paper's three)
+PROTOCOL_SUMMARIES = {
+    "paper-sim": ("3 × 2 s", "the paper's simulation: three controllers on the pitch response"),
+    "pointing-accuracy": ("27 s", "base steps -5° … +5° about pitch, then roll; residual per step"),
+    "tracking": ("6 s", "pitch and roll follow 0 → 1° (step, ramp, sine); tracking error"),
+    "identify": ("34 s", "excites each axis, fits the model; writes RUN_DIR/model.yaml"),
+    "isolation": ("114 s", "base sines over frequency; boresight residual against base motion"),
+}
+
 
 class _Parser(argparse.ArgumentParser):
     """argparse, but a usage mistake is a UsageError (exit 2, one message) like every other bad input."""
 
     def error(self, message):
-        raise UsageError(f"{self.prog}: {message}")
+        command = self.prog.removeprefix("arssp-hil").strip()
+        where = f"{command}: " if command else ""
+        raise UsageError(f"{where}{message} (see `{self.prog} --help`)")
+
+
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The epilog as written; each option's default appended, unless its help says it or it has
+    none worth printing (a flag, None, an empty list)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if ("default" in text or not action.option_strings or default is None or default is False
+                or default == [] or default is argparse.SUPPRESS):
+            return text
+        return f"{text} (default: %(default)s)".lstrip()
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("arssp-hil")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def _protocols_epilog() -> str:
+    rows = [f"  {name:17s} {time:>7s}  {what}" for name, (time, what) in PROTOCOL_SUMMARIES.items()]
+    return ("protocols, their bench time on the sim profile (one variant) and what they do:\n"
+            + "\n".join(rows) + "\n\nA run refused before it starts (a bad option, controller or "
+            "profile; a device not found)\nwrites no run directory and no index entry.")
 
 
 def _seed(text: str) -> int:
@@ -39,29 +81,40 @@ def _seed(text: str) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="arssp-hil", description="HIL test bench for a three-axis aerial-camera "
                      "stabilization platform (ARSSP)")
+    parser.add_argument("--version", action="version", version=f"arssp-hil {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    run = sub.add_parser("run", help="run a bench protocol")
-    run.add_argument("protocol", help=f"one of: {', '.join(PROTOCOL_NAMES)}")
+    run = sub.add_parser("run", help="run a bench protocol", formatter_class=_HelpFormatter,
+                         description="Run a bench protocol; writes a run directory and indexes it.",
+                         epilog=_protocols_epilog())
+    run.add_argument("protocol", help=f"one of: {', '.join(PROTOCOL_NAMES)} (below)")
     run.add_argument("--profile", default=None, help="built-in profile name or YAML path (default: sim)")
-    run.add_argument("--controller", default=None, help="pid | cmac-pid | smc | smc-cmac")
-    run.add_argument("--decoupling", choices=("on", "off", "compare"), default=None)
-    run.add_argument("--pacing", choices=("lockstep", "realtime"), default="lockstep")
+    run.add_argument("--controller", default=None, help="pid | cmac-pid | smc | smc-cmac (default: the "
+                     "profile's controllers.default; paper-sim: the paper's three variants)")
+    run.add_argument("--decoupling", choices=("on", "off", "compare"), default=None,
+                     help="compare: off, then on (default: on; paper-sim: the paper's three variants)")
+    run.add_argument("--pacing", choices=("lockstep", "realtime"), default="lockstep",
+                     help="lockstep: as fast as the host runs, bit-identical; realtime: the wall clock")
     run.add_argument("--rt-priority", type=int, default=None, metavar="N",
-                     help="realtime pacing: run the loop under SCHED_FIFO priority N where permitted")
-    run.add_argument("--cpu", type=int, default=None, metavar="N", help="realtime pacing: pin the loop to CPU N")
+                     help="realtime pacing: run the loop under SCHED_FIFO priority N where permitted "
+                          "(default: normal scheduling)")
+    run.add_argument("--cpu", type=int, default=None, metavar="N",
+                     help="realtime pacing: pin the loop to CPU N (default: not pinned)")
     run.add_argument("--out", default=None, help="run directory, new or empty (default runs/<UTC time>-<protocol>-<suffix>)")
     run.add_argument("--force", action="store_true", help="--out names a non-empty directory: clear it first")
-    run.add_argument("--seed", type=_seed, default=0)
+    run.add_argument("--seed", type=_seed, default=0, help="seed of the virtual bench's noise")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                     help="override a profile field, e.g. --set axes.pitch.voltage_limit_V=12")
+                     help="override a profile field, e.g. --set axes.pitch.voltage_limit_V=12 "
+                          "(repeatable; default: the profile as it is)")
     run.add_argument("--bare", action="store_true", help="run the bare plant model, no virtual buses")
     run.add_argument("--fault", dest="faults", action="append", default=[], metavar="NAME:KEY=VALUE,...",
-                     help="inject a fault into the virtual bench, e.g. board-mute:at_s=0.8,axis=pitch")
+                     help="inject a fault into the virtual bench, e.g. board-mute:at_s=0.8,axis=pitch "
+                          "(repeatable, added to the profile's faults; default: the profile's faults only)")
     run.add_argument("--quiet", action="store_true", help="print only the verdict")
     run.add_argument("--can-log", choices=("candump", "blf", "asc", "none"), default="candump",
-                     help="the CAN log's format (default candump; blf for Vector tools; none: no log)")
-    run.add_argument("--dut", default=None, metavar="SERIAL", help="the device under test (serial number)")
+                     help="the CAN log's format (blf for Vector tools; none: no log)")
+    run.add_argument("--dut", default=None, metavar="SERIAL",
+                     help="the device under test's serial number (default: none recorded)")
     run.add_argument("--operator", default=None, metavar="NAME", help="who runs the test (default: login name)")
     run.add_argument("--require-calibration", action="store_true",
                      help="refuse to run when an instrument's calibration_due has passed")
@@ -110,9 +163,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_run(args) -> int:
+    from dataclasses import replace
+
     from arssp_hil.model.jit import ensure_compiled
     from arssp_hil.progress import make_progress
-    from arssp_hil.protocols.runner import RunOptions, protocol_module, run
+    from arssp_hil.protocols.runner import RunOptions, preflight, protocol_module, run
     from arssp_hil.report import render
     from arssp_hil.results.indexer import RunIndexer
     from arssp_hil.runtime.calibration import check_calibration
@@ -121,33 +176,42 @@ def cmd_run(args) -> int:
     from arssp_hil.runtime.provenance import check_label, login_name
     from arssp_hil.runtime.rundir import RunDir
 
-    module = protocol_module(args.protocol)
+    protocol_module(args.protocol)
     _check_run_args(args)
     dut = check_label("--dut", args.dut)
     operator = check_label("--operator", args.operator) or login_name()
     profile = load_profile(args.profile, args.overrides)
-    if hasattr(module, "check_profile"):  # a protocol's own refusals, before the run directory exists
-        module.check_profile(profile.data)
     faults = schedule_from(profile.data["faults"], args.faults)
     check_applicable(faults, "bare" if args.bare else profile.data["backend"],
                      has_instruments=args.protocol != "paper-sim")
+    opts = RunOptions(protocol=args.protocol, profile=profile, out_dir=None, controller=args.controller,
+                      decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,
+                      faults=faults, rt_priority=args.rt_priority, cpu=args.cpu, can_log=args.can_log,
+                      dut=dut, operator=operator)
+    check = "arssp-hil devices check" + (f" --profile {args.profile}" if args.profile else "")
+    preflight(opts, check)   # every refusal before the run directory exists
     for state in check_calibration(profile.data, args.require_calibration):
         if state.expired:
             print(f"arssp-hil: {calibration_warning(state)}", file=sys.stderr)
     indexer = RunIndexer.prepare(args.db, profile.data.get("results_db"))
-    with RunDir.claim(args.out, args.protocol, args.force) as out:
+    claim = RunDir.claim(args.out, args.protocol, args.force)
+    with claim as out:
         indexer.try_open(out.parent)
-        opts = RunOptions(protocol=args.protocol, profile=profile, out_dir=out, controller=args.controller,
-                          decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,
-                          faults=faults, rt_priority=args.rt_priority, cpu=args.cpu, can_log=args.can_log,
-                          dut=dut, operator=operator)
+        opts = replace(opts, out_dir=out)
         ensure_compiled()
         progress = make_progress(args.quiet)
+        refused = False
         try:
             record = run(opts, progress)
+        except UsageError:  # refused before the record was written: no run to keep or index
+            refused = True
+            raise
         finally:
             progress.close()
-            indexer.index(out)
+            if refused:
+                claim.discard()
+            else:
+                indexer.index(out)
         try:
             render(out)
         except BenchError as exc:
@@ -276,8 +340,13 @@ COMMANDS = {"run": cmd_run, "report": cmd_report, "profiles": cmd_profiles, "sim
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        args = build_parser().parse_args(argv)
+        parser = build_parser()
+        if not argv:
+            parser.print_help()
+            return 0
+        args = parser.parse_args(argv)
         handler = COMMANDS.get(args.command) or args.func
         return handler(args)
     except ProfileError as exc:

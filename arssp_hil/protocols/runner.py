@@ -82,6 +82,20 @@ def plan_variants(opts: RunOptions) -> tuple[str, list[Variant]]:
     return mode, [Variant(controller, mode == "on")]
 
 
+def preflight(opts: RunOptions, check_command: str) -> None:
+    """The refusals (UsageError) a run makes before its run directory exists: the protocol's own
+    profile checks, its variants (a controller unknown) and, on an external backend, every device
+    there (`check_command` is the `devices check` that says why one is not)."""
+    module = protocol_module(opts.protocol)
+    if hasattr(module, "check_profile"):
+        module.check_profile(opts.profile.data)
+    (module.plan_variants if hasattr(module, "plan_variants") else plan_variants)(opts)
+    if not opts.bare and opts.profile.data["backend"] == "external":
+        from arssp_hil.runtime.presence import refuse_missing
+
+        refuse_missing(opts.profile.data, serial=opts.protocol != "paper-sim", check_command=check_command)
+
+
 def protocol_module(name: str):
     if name not in PROTOCOL_NAMES:
         raise UsageError(f"unknown protocol {name!r}; known: {', '.join(PROTOCOL_NAMES)}")

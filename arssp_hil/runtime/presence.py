@@ -13,7 +13,7 @@ import os
 import can
 
 from arssp_hil import AXES
-from arssp_hil.errors import DeviceError
+from arssp_hil.errors import DeviceError, UsageError
 from arssp_hil.runtime.instruments import SERIAL_DEVICES, resolve_serial_port
 
 
@@ -70,3 +70,14 @@ def require_present(data: dict, serial: bool) -> dict:
                           + "; ".join(f"{device}: {why}" for device, why in problems))
     return ports
 
+
+
+def refuse_missing(data: dict, serial: bool, check_command: str) -> None:
+    """Before a run: UsageError naming every missing device on one line (`check_command`, the
+    `devices check` of this profile, says why for each)."""
+    problems = missing_can(data)
+    if serial:
+        serial_ports(data, problems)
+    if problems:
+        raise UsageError(f"devices not found, nothing was started: {', '.join(d for d, _ in problems)} "
+                         f"(`{check_command}` says why)")

@@ -55,22 +55,24 @@ def _mkdir(path: Path, parents: bool) -> None:
 class RunDir:
     """A run directory held for one run: `with RunDir.claim(out, protocol, force) as path: ...`."""
 
-    def __init__(self, path: Path, fd: int):
+    def __init__(self, path: Path, fd: int, created: bool = False):
         self.path = path
         self._fd = fd
+        self.created = created   # this claim made the directory (default, or a new --out)
 
     @classmethod
     def claim(cls, out: str | None, protocol: str, force: bool = False) -> "RunDir":
         """Lock `out` (a new default directory when None), refusing one in use or not empty."""
         if out is None:
-            path = new_run_dir(protocol)
+            path, created = new_run_dir(protocol), True
         elif not out.strip():
             raise UsageError("--out: empty path (name a run directory)")
         else:
             path = Path(out)
+            created = not path.exists()
             _mkdir(path, parents=True)
         fd = _lock(path)
-        held = cls(path, fd)
+        held = cls(path, fd, created)
         try:
             others = [p for p in path.iterdir() if p.name != LOCK_NAME]
             if others and not force:
@@ -103,6 +105,16 @@ class RunDir:
             pass
         os.close(self._fd)
         self._fd = None
+
+    def discard(self) -> None:
+        """Release, and remove the directory if this claim made it and nothing was written into it
+        (a run refused before it started)."""
+        self.release()
+        if self.created:
+            try:
+                self.path.rmdir()
+            except OSError:
+                pass
 
     def __enter__(self) -> Path:
         return self.path
