@@ -58,3 +58,25 @@ def test_an_unwritable_cache_dir_warns_once_and_turns_the_cache_off(tmp_path):
     assert proc.stdout.split() == ["None", "None", "False"]
     lines = proc.stderr.splitlines()
     assert len(lines) == 1 and "warning: numba cache directory" in lines[0] and str(blocker) in lines[0]
+
+
+@pytest.mark.slow
+def test_without_a_cache_dir_the_kernel_compiles_and_writes_nowhere(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    before = {p for p in PACKAGE.rglob("*")}
+    code = ("from arssp_hil.model.jit import ensure_compiled\n"
+            "from arssp_hil.model import Plant, PlantParams\n"
+            "from arssp_hil.model.base_motion import Still\n"
+            "from arssp_hil.profile import load_profile\n"
+            "ensure_compiled()\n"
+            "Plant(PlantParams.from_profile(load_profile('sim').data), Still()).step([1.0, 0.0, 0.0])\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
+                          env={**os.environ, "ARSSP_HIL_JIT": "1",
+                               "ARSSP_HIL_NUMBA_CACHE_DIR": str(blocker / "numba")})
+    assert proc.returncode == 0, proc.stderr
+    warning, notice = proc.stderr.splitlines()
+    assert "warning: numba cache directory" in warning
+    assert notice.startswith("compiling the plant kernel") and notice.endswith("not cached)")
+    new = {p for p in set(PACKAGE.rglob("*")) - before if p.suffix != ".pyc" and p.name != "__pycache__"}
+    assert new == set()

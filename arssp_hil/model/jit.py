@@ -50,12 +50,14 @@ def configure_cache() -> Path | None:
     global _cache
     if _cache is not _UNSET:
         return _cache
-    path = cache_dir()
+    path = None
     try:
+        path = cache_dir()
         path.mkdir(parents=True, exist_ok=True)
         tempfile.TemporaryFile(dir=path).close()
-    except OSError as exc:
-        print(f"arssp-hil: warning: numba cache directory {path}: {exc.strerror or exc}; "
+    except (OSError, RuntimeError) as exc:   # RuntimeError: no home directory to be found
+        where = f" {path}" if path is not None else ""
+        print(f"arssp-hil: warning: numba cache directory{where}: {getattr(exc, 'strerror', None) or exc}; "
               "the plant kernel is compiled in every process", file=sys.stderr)
         path = None
     else:
