@@ -194,11 +194,11 @@ def cmd_run(args) -> int:
         if state.expired:
             print(f"arssp-hil: {calibration_warning(state)}", file=sys.stderr)
     indexer = RunIndexer.prepare(args.db, profile.data.get("results_db"))
+    ensure_compiled()   # before the run directory: a compile stopped by Ctrl-C leaves nothing behind
     claim = RunDir.claim(args.out, args.protocol, args.force)
     with claim as out:
         indexer.try_open(out.parent)
         opts = replace(opts, out_dir=out)
-        ensure_compiled()
         progress = make_progress(args.quiet)
         refused = False
         try:
