@@ -14,7 +14,7 @@ import can
 
 from arssp_hil import AXES
 from arssp_hil.drivers.can_channel import bus_key
-from arssp_hil.errors import DeviceError
+from arssp_hil.errors import DeviceError, UsageError
 from arssp_hil.runtime.instruments import SERIAL_DEVICES, resolve_serial_port
 
 
@@ -71,3 +71,15 @@ def require_present(data: dict, serial: bool) -> dict:
                           + "; ".join(f"{device}: {why}" for device, why in problems))
     return ports
 
+
+
+def refuse_missing(data: dict, serial: bool, check_command: str) -> None:
+    """Before a run: DeviceError (exit 3, nothing started, no run directory) naming every missing
+    device on one line (`check_command`, the
+    `devices check` of this profile, says why for each)."""
+    problems = missing_can(data)
+    if serial:
+        serial_ports(data, problems)
+    if problems:
+        raise DeviceError(f"devices not found, nothing was started: {', '.join(d for d, _ in problems)} "
+                         f"(`{check_command}` says why)")
