@@ -155,9 +155,10 @@ def cmd_run(args) -> int:
         else:
             unrendered = None
             print_verdict(record, out, args.quiet)
+    motors = next((v.motors_stopped for v in reversed(record.variants) if v.motors_stopped), "motors stopped")
     for fault in record.faults:  # exit 1: the run ended, but its data gave no result (identify)
         what = "failed" if record.exit_code == 1 else "stopped"
-        print(f"arssp-hil: {what}: {fault.message} (motors stopped; data in {out})", file=sys.stderr)
+        print(f"arssp-hil: {what}: {fault.message} ({motors}; data in {out})", file=sys.stderr)
     if unrendered is not None:  # the run is over and recorded; its reports could not be written
         print(f"arssp-hil: stopped: reports not written: {unrendered} (record and data in {out})",
               file=sys.stderr)

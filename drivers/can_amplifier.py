@@ -113,6 +113,9 @@ class AmplifierDriver:
         self.torque_clips = 0
         self.faults: list[AmplifierFault] = []
         self._booted = threading.Event()
+        self.heartbeats = 0  # heartbeats (and boot-ups) heard, the last one's NMT state and time
+        self.heartbeat_state: int | None = None
+        self.heartbeat_at_s = 0.0
         self.node.nmt.add_heartbeat_callback(self._on_heartbeat)
         self.node.emcy.add_callback(self._on_emcy)
 
@@ -121,6 +124,8 @@ class AmplifierDriver:
 
     # --- receive-thread callbacks -------------------------------------------------------------
     def _on_heartbeat(self, state: int) -> None:
+        self.heartbeat_state, self.heartbeat_at_s = state, time.monotonic()
+        self.heartbeats += 1
         if state == 0:
             self._booted.set()
 
@@ -151,6 +156,10 @@ class AmplifierDriver:
     def read(self, index: int, subindex: int | None = None):
         """Read one object by SDO (start-up and diagnostics only)."""
         return self._sdo(index, subindex)
+
+    def write(self, index: int, value: int, subindex: int | None = None) -> None:
+        """Write one object by SDO (acyclic: start-up, the safe state)."""
+        self._sdo(index, subindex, value)
 
     def statusword(self) -> int:
         return int(self._sdo(0x6041))
@@ -282,14 +291,14 @@ class AmplifierDriver:
         self._command(cia402.CW_SWITCH_ON, cia402.SWITCHED_ON)
         self._command(cia402.CW_ENABLE_OPERATION, cia402.OPERATION_ENABLED)
 
-    def _override_pending_rpdo(self, controlword: int) -> None:
+    def zero_pending_rpdo(self, controlword: int) -> None:
         """Replace the RPDO the drive holds for its next SYNC (it would re-enable it) with a zero
         demand. In CSP the RPDO carries no controlword (nothing to replace)."""
         self.cyclic_controlword = controlword
         if self.mode == cia402.MODE_CYCLIC_SYNC_POSITION:
             return
-        msg = (self.rpdo_torque(0.0) if self.mode == cia402.MODE_CYCLIC_SYNC_TORQUE
-               else self.rpdo_voltage(0.0))
+        msg = self._rpdo_msg
+        msg.data = bytearray(self._rpdo_struct.pack(controlword, 0))  # controlword, zero demand
         try:
             self.channel.send(msg)
         except TxBufferFull as exc:  # the SDO that follows is the confirmed path
@@ -299,12 +308,12 @@ class AmplifierDriver:
         """Quick stop: an RPDO with quick stop and a zero demand (so no older RPDO re-enables the
         drive at the next SYNC), then the controlword by SDO (immediate, confirmed); later cyclic
         RPDOs keep it."""
-        self._override_pending_rpdo(cia402.CW_QUICK_STOP)
+        self.zero_pending_rpdo(cia402.CW_QUICK_STOP)
         self._sdo(0x6040, value=cia402.CW_QUICK_STOP)
 
     def disable(self) -> None:
         """Disable voltage → SWITCH ON DISABLED (from any powered state; FAULT stays FAULT)."""
-        self._override_pending_rpdo(cia402.CW_DISABLE_VOLTAGE)
+        self.zero_pending_rpdo(cia402.CW_DISABLE_VOLTAGE)
         if self.state() in (cia402.FAULT, cia402.FAULT_REACTION_ACTIVE):
             return
         self._command(cia402.CW_DISABLE_VOLTAGE, cia402.SWITCH_ON_DISABLED)

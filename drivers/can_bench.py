@@ -25,14 +25,18 @@ motor law gives at the axis rate measured by the encoders, `motor_torque_Nm`, in
 rated torque).
 
 Faults: EMCY frames are collected wherever they are read; `collect` raises the first not yet raised
-as a typed `AmplifierFault` (naming node and axis); the caller then calls `quick_stop()`. A bus error
+as a typed `AmplifierFault` (naming node and axis), then what the drive watch finds in the cycle's
+statuswords and the drives' heartbeats (`DriveStateFault`, drivers/can_drive_watch.py); the caller
+then calls `safe_stop()` (drivers/can_safe_state.py: every drive `start()` touched, also after a
+start-up that failed part way; `close()` does it for any still pending). A bus error
 raises `CanBusError` from `collect`. ENOBUFS while sending SYNC, heartbeat or
 RPDOs is counted (`counters["tx_overruns"]`) and logged, not raised: the lost frame shows up as a
 missing frame or trips the amplifier's RPDO timeout, which the supervisor sees.
 
-The bench's own heartbeat (node `BENCH_NODE_ID`) goes out every `bench_heartbeat_ms` worth of
-cycles: like the twins, the bench counts time in SYNCs. With `bench_time_log` (lockstep) the CAN
-log stamps every frame with the bench's time, cycle × period, not the wall clock.
+The bench's own heartbeat (node `BENCH_NODE_ID`) goes out at start-up before the drives are enabled
+and then every `bench_heartbeat_ms` worth of cycles: like the twins, the bench counts time in SYNCs.
+With `bench_time_log` (lockstep) the CAN log stamps every frame with the bench's time, cycle ×
+period, not the wall clock.
 """
 
 import logging
@@ -46,13 +50,15 @@ import numpy as np
 
 from arssp_hil import AXES
 from arssp_hil.control.nominal import AxisNominal
-from arssp_hil.errors import ProtocolViolation, SafetyTrip, UsageError
+from arssp_hil.errors import BenchError, ProtocolViolation, SafetyTrip, UsageError
 
 from . import can_cia402 as cia402
-from .can_amplifier import NMT_PRE_OPERATIONAL, NMT_START, AmplifierDriver, mode_pdo_bytes
+from .can_amplifier import NMT_PRE_OPERATIONAL, NMT_START, ZERO_DEMAND, AmplifierDriver, mode_pdo_bytes
 from .can_channel import CanChannel, CanopenNetwork, CanRecorder
 from .can_errors import AmplifierFault, TxBufferFull
+from .can_drive_watch import DriveWatch
 from .can_load import check_bus_load
+from .can_safe_state import SafeState, SafeStopReport
 from .can_sensor_boards import SYNC_COB_ID, BoardSample, SensorBoardDriver
 
 log = logging.getLogger(__name__)
@@ -126,6 +132,9 @@ class BenchCan:
         self.encoder_rate_rad_s = np.zeros(3)  # axis rates from the encoder angles (CST conversion)
         self._earlier_encoder = (np.full(3, np.nan), np.full(3, np.nan))  # cycles k-1, k-2
         self._last_encoder_cycle = 0
+        self._identities: dict | None = None
+        self.safe_state = SafeState()
+        self.watch = DriveWatch(self.dt_s, float(self._amp_cfg["heartbeat_ms"]) * 1e-3)
         self._new_slot(0)
 
     # --- set-up ---------------------------------------------------------------------------------
@@ -162,22 +171,38 @@ class BenchCan:
         return self
 
     def start(self) -> None:
-        """Boot, configure (SDO, PDO mapping of its mode) and enable every amplifier, NMT OPERATIONAL."""
+        """Bring the amplifiers up, enabling last: each is registered with `safe_state` before the
+        bench first talks to it, booted and configured (SDO, heartbeat consumer 0x1016 of the bench,
+        PDO mapping of its mode); then every identity is read, the bench heartbeat starts (arming
+        the drives' consumers), NMT OPERATIONAL, and each drive is enabled, the heartbeat sent
+        again before each — the last step before the first SYNC."""
         cfg = self._amp_cfg
         for i, amp in enumerate(self.amplifiers):
+            self.safe_state.touch(amp)
             amp.boot()
             amp.configure(heartbeat_ms=int(cfg["heartbeat_ms"]), bench_node_id=self.BENCH_NODE_ID,
                           bench_heartbeat_ms=int(cfg["bench_heartbeat_ms"]),
                           rpdo_timeout_ms=int(cfg["rpdo_timeout_ms"]),
                           voltage_limit_V=self._voltage_limits_V[i],
                           current_limit_A=float(cfg["current_limit_A"]))
+        self._identities = self._read_identities()
+        self._send(self.actuators, self._heartbeat)
+        for amp in self.amplifiers:
             amp.nmt(NMT_START)
+        for amp in self.amplifiers:
+            self._send(self.actuators, self._heartbeat)
             amp.enable()
+        self._send(self.actuators, self._heartbeat)
+        self.watch.arm(self.amplifiers)
 
-    def identities(self) -> dict:
-        """Each amplifier's CiA 301 identity (SDO) and each sensor board's identity frame, by axis."""
+    def _read_identities(self) -> dict:
         return {"amplifiers": {amp.axis: amp.identity() for amp in self.amplifiers},
                 "sensor_boards": self.boards.identities()}
+
+    def identities(self) -> dict:
+        """Each amplifier's CiA 301 identity (SDO) and each sensor board's identity frame, by axis:
+        as read by `start()` before enabling (read now if the bench was not started)."""
+        return self._identities if self._identities is not None else self._read_identities()
 
     # --- cyclic ---------------------------------------------------------------------------------
     def _new_slot(self, cycle: int) -> None:
@@ -245,19 +270,31 @@ class BenchCan:
             if bad:
                 self._flags.append(f"board:{sample.axis}:{flag}")
 
-    def collect(self, cycle: int, timeout_s: float | None = None) -> CycleSample:
+    def collect(self, cycle: int, timeout_s: float | None = None,
+                zero_after_s: float | None = None) -> CycleSample:
         """Read the buses (in the caller's thread) until all of `cycle`'s frames are in or
         `timeout_s` (default: the profile's `frame_deadline_ms`) has passed — 0: only what is
         already queued — then the rest already queued; raise the first new EMCY fault as
-        `AmplifierFault`. A synchronous bus (the in-process rig) is not read: its frames were
-        dispatched inside `sync`'s sends."""
+        `AmplifierFault`, then what the drive watch finds (`DriveStateFault`). With `zero_after_s`,
+        an amplifier's TPDO still missing that long after the call zeroes the other drives' demand
+        by SDO (`zero_demands`) before the wait goes on. A synchronous bus (the in-process rig) is
+        not read: its frames were dispatched inside `sync`'s sends."""
         if cycle != self.cycle:
             raise UsageError(f"collect({cycle}): the current cycle is {self.cycle}")
-        deadline = time.monotonic() + (self.frame_deadline_s if timeout_s is None else timeout_s)
+        now = time.monotonic()
+        deadline = now + (self.frame_deadline_s if timeout_s is None else timeout_s)
+        zero_at = None if zero_after_s is None else now + zero_after_s
         have = self._have
         for channel, (first, end) in self._reads:
             while False in have[first:end]:
-                if channel.read(max(0.0, deadline - time.monotonic())) is None and time.monotonic() >= deadline:
+                now = time.monotonic()
+                drives = first == 0 and zero_at is not None
+                if drives and now >= zero_at and False in have[:3]:
+                    zero_at = None
+                    self.zero_demands([i for i in range(3) if have[i]])
+                    continue
+                until = min(deadline, zero_at) if drives else deadline
+                if channel.read(max(0.0, until - now)) is None and time.monotonic() >= deadline:
                     break
         for channel, _ in self._reads:
             while channel.read(0) is not None:
@@ -274,6 +311,7 @@ class BenchCan:
         if sample.missing:
             self.missed_cycles += 1
             self.missed_frames += len(sample.missing)
+        self.watch.check(self.amplifiers, have, self._statusword, self.actuators.synchronous)
         return sample
 
     def _update_encoder_rate(self, cycle: int, encoder_rad: np.ndarray) -> None:
@@ -322,6 +360,22 @@ class BenchCan:
             self._send(self.actuators, msg)
 
     # --- stopping -------------------------------------------------------------------------------
+    def zero_demands(self, drives) -> None:
+        """A drive has gone missing mid-cycle: the demand (0x2000 / 0x6071) of the drives at indices
+        `drives` set to 0 by SDO at once, so none holds its last one while the bench waits; then the
+        buses are taken back into the caller's thread. Failures are logged (the wait decides)."""
+        missing = ", ".join(amp.axis for i, amp in enumerate(self.amplifiers) if i not in drives)
+        log.warning("no TPDO1 from %s yet: zeroing the demand of the others", missing)
+        for i in drives:
+            amp = self.amplifiers[i]
+            if amp.mode in ZERO_DEMAND:
+                try:
+                    amp.write(ZERO_DEMAND[amp.mode], 0)
+                except BenchError as exc:
+                    log.error("%s", exc)
+        for channel in self._channels():
+            channel.take()
+
     def _each_amplifier(self, action) -> None:
         errors = []
         for amp in self.amplifiers:
@@ -334,15 +388,26 @@ class BenchCan:
 
     def quick_stop(self) -> None:
         """Quick stop every amplifier by SDO (all are tried; the first failure is raised)."""
+        self.watch.disarm()
         self._each_amplifier(AmplifierDriver.quick_stop)
 
     def disable(self) -> None:
         """Every amplifier to SWITCH ON DISABLED, then NMT PRE-OPERATIONAL (PDOs stop)."""
+        self.watch.disarm()
         self._each_amplifier(AmplifierDriver.disable)
         self._each_amplifier(lambda amp: amp.nmt(NMT_PRE_OPERATIONAL))
 
+    def safe_stop(self) -> SafeStopReport:
+        """Every drive touched since `start()` to the safe state, each statusword read back
+        (drivers/can_safe_state.py); the report names the drives that did not confirm."""
+        self.watch.disarm()
+        return self.safe_state.stop()
+
     def close(self) -> None:
-        """Stop the receive threads, shut the buses, close the CAN log. Idempotent."""
+        """The safe state for any drive touched and not yet stopped, then stop the receive threads,
+        shut the buses, close the CAN log. Idempotent."""
+        if self.safe_state.pending and self.actuators is not None and self.actuators.bus is not None:
+            self.safe_stop()
         for channel in self._channels():
             channel.close()
         if self.recorder is not None:

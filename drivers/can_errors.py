@@ -52,3 +52,17 @@ def amplifier_fault(node_id: int, axis: str, code: int, register: int = 0) -> Am
     """The typed fault for one EMCY error code (by its high byte)."""
     cls = _BY_CODE_CLASS.get(code >> 8, AmplifierFault)
     return cls(node_id, axis, code, register)
+
+
+class DriveStateFault(DeviceFault):
+    """A drive the bench watches left the state the run needs (statusword, heartbeat, NMT state)
+    without an EMCY the bench could raise; `node_id` and `axis` name it."""
+
+    def __init__(self, node_id: int, axis: str, message: str):
+        self.node_id, self.axis = node_id, axis
+        super().__init__(message)
+
+
+class DriveNotStopped(DeviceFault):
+    """The safe state was commanded but one or more drives did not confirm it (statusword read
+    back); the message names them and the state each showed."""

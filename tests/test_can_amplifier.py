@@ -214,7 +214,9 @@ def test_an_amplifier_that_never_answers_is_a_timeout_naming_its_node(can_profil
     with BenchCan(can_profile) as bench:
         with pytest.raises(DeviceTimeout, match=r"amplifier node 3 \(azimuth\): no boot-up .* 0.3 s"):
             bench.start()
-        assert rig.amplifiers["roll"].state == cia402.OPERATION_ENABLED
+        assert rig.amplifiers["roll"].state == cia402.SWITCH_ON_DISABLED  # enabling comes last
+    # the bench's close brought the drives it had touched to the safe state
+    assert [rig.amplifiers[a].node.nmt.state for a in ("roll", "pitch")] == ["PRE-OPERATIONAL"] * 2
 
 
 def test_an_amplifier_that_stops_mid_run_shows_as_missing_frames(bench, rig):
@@ -281,8 +283,8 @@ def test_a_drive_that_refuses_the_mapping_stops_start_up_naming_node_and_object(
         with pytest.raises(DeviceError, match=r"amplifier node 2 \(pitch\): SDO 0x1600:0 aborted: "
                                               r"Code 0x06010002, Attempt to write a read only object"):
             bench.start()
-    assert rig.amplifiers["roll"].state == cia402.OPERATION_ENABLED
-    assert rig.amplifiers["pitch"].state == cia402.SWITCH_ON_DISABLED
+    assert {a.state for a in rig.amplifiers.values()} == {cia402.SWITCH_ON_DISABLED}  # none was enabled
+    assert {a.node.nmt.state for a in rig.amplifiers.values()} <= {"PRE-OPERATIONAL"}
 
 
 def test_a_drive_that_keeps_another_mapping_is_caught_on_read_back(can_profile, rig):

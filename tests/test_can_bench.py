@@ -33,6 +33,7 @@ def _stack_run(profile, cycles, log_path=None):
             samples.append(bench.collect(bench.sync(), timeout_s=1.0))
             bench.send_voltages(_voltages(k))
         wall_s = time.perf_counter() - t0
+        bench.safe_stop()
         counters = bench.counters
     return samples, counters, wall_s
 
@@ -77,7 +78,8 @@ def test_the_can_log_reads_back_with_every_frame_sent_and_received(quiet, tmp_pa
     syncs = [f for f in sent if f.arbitration_id == 0x80]
     assert len(syncs) == 2 * 120                               # both channels
     assert [f.data[0] for f in syncs[::2]][:3] == [1, 2, 3]    # SYNC counter
-    assert sum(f.arbitration_id == 0x77F for f in sent) == 1   # bench heartbeat at cycle 100
+    # bench heartbeat: before NMT start, before each drive's enable, after the last, at cycle 100
+    assert sum(f.arbitration_id == 0x77F for f in sent) == 6
     received_ids = {f.arbitration_id for f in frames if f.is_rx}
     assert {0x181, 0x182, 0x183, 0x101, 0x102, 0x103} <= received_ids
 

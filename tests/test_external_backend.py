@@ -77,7 +77,7 @@ def test_external_lockstep_stops_on_a_missing_frame_instead_of_holding_it(device
     assert "holds none" in fault["message"]
     variant = record["variants"][0]
     assert variant["cycles_recorded"] == 0 and variant["can_counters"]["missed_cycles"] == 1
-    assert set(variant["amplifier_end_states"].values()) == {"QUICK STOP ACTIVE"}
+    assert set(variant["amplifier_end_states"].values()) == {"SWITCH ON DISABLED"}
 
 
 ISOLATION_VM = ["isolation", "--set", "protocols.isolation.axes=[pitch]", "--set", "protocols.isolation.frequencies_hz=[2.0, 4.0]",

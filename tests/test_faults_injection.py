@@ -13,11 +13,12 @@ from arssp_hil.sim.can_faults import LinkFaults, Window
 PAPER = ["paper-sim", "--controller", "smc-cmac", "--decoupling", "on"]
 POINTING = ["pointing-accuracy", "--set", "protocols.pointing-accuracy.beta_deg=[-2]",
             "--set", "protocols.pointing-accuracy.axes=[pitch]"]
+ALL_DISABLED = {"roll": "SWITCH ON DISABLED", "pitch": "SWITCH ON DISABLED", "azimuth": "SWITCH ON DISABLED"}
 ALL_QUICK_STOPPED = {"roll": "QUICK STOP ACTIVE", "pitch": "QUICK STOP ACTIVE", "azimuth": "QUICK STOP ACTIVE"}
 TABLE_SAFE = {"interlock": "open", "modes": {"roll": "OFF", "pitch": "OFF"}}
 
 
-def run(tmp_path, protocol, *faults, expect):
+def run(tmp_path, protocol, *faults, expect, end_states=ALL_DISABLED):
     out = tmp_path / "run"
     args = ["run", *protocol, "--quiet", "--out", str(out)]
     for fault in faults:
@@ -29,7 +30,7 @@ def run(tmp_path, protocol, *faults, expect):
     cycles = read_cycles(out / variant["data"])
     assert len(cycles["t_s"]) == variant["cycles_recorded"] == variant["loop"]["cycles"] > 0
     assert np.allclose(np.diff(cycles["t_s"]), 1e-3)  # no recording gap
-    assert variant["amplifier_end_states"] == ALL_QUICK_STOPPED
+    assert variant["amplifier_end_states"] == end_states
     return record, variant, cycles
 
 
@@ -99,7 +100,8 @@ def test_sensors_bus_off_safe_stops(tmp_path):
 def test_actuators_bus_off_safe_stops_and_the_drives_stop_themselves(tmp_path):
     """The bench's SDO quick stop cannot reach drives that are bus-off: their own communication-loss
     reaction (0x6007 = quick stop) is what stops the motors, and the record says the SDO failed."""
-    record, variant, _ = run(tmp_path, PAPER, "bus-off:at_s=0.5,channel=actuators", expect=3)
+    record, variant, _ = run(tmp_path, PAPER, "bus-off:at_s=0.5,channel=actuators", expect=3,
+                             end_states=ALL_QUICK_STOPPED)
     stopped_by(record, "amplifier:roll", "amplifier:pitch", "amplifier:azimuth")
     assert any("no SDO answer" in e for e in variant["stop_errors"])
 

@@ -1,4 +1,4 @@
-"""Runs stopped from outside (issue #13): SIGINT, SIGTERM and SIGHUP quick-stop the bench and keep
+"""Runs stopped from outside (issue #13): SIGINT, SIGTERM and SIGHUP stop the bench (drives disabled) and keep
 every finished β step; after SIGKILL `report` rebuilds what the files kept and says the run was cut
 off. The run is a real subprocess; the test waits on the record (rewritten as each step completes),
 never on the wall clock."""
@@ -41,7 +41,7 @@ def _start_and_wait_for_steps(out: Path, n: int) -> subprocess.Popen:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
-def test_a_stop_signal_quick_stops_and_keeps_the_finished_steps(tmp_path, sig):
+def test_a_stop_signal_disables_the_drives_and_keeps_the_finished_steps(tmp_path, sig):
     out = tmp_path / "run"
     proc = _start_and_wait_for_steps(out, 2)
     proc.send_signal(sig)
@@ -55,7 +55,7 @@ def test_a_stop_signal_quick_stops_and_keeps_the_finished_steps(tmp_path, sig):
     assert len(variant["steps"]) >= 2 and all(STEP_KEYS <= set(s) for s in variant["steps"])
     assert [s["beta_deg"] for s in variant["steps"][:2]] == [-1.0, 0.0]
     assert variant["completed"] is False
-    assert set(variant["amplifier_end_states"].values()) == {"QUICK STOP ACTIVE"}
+    assert set(variant["amplifier_end_states"].values()) == {"SWITCH ON DISABLED"}
     assert variant["turntable_end_state"]["interlock"] == "open"
 
 
@@ -100,5 +100,5 @@ def test_a_hung_up_terminal_stops_the_run_cleanly(tmp_path):
     assert record["finished"] is not None and "SIGHUP received" in record["faults"][0]["message"]
     (variant,) = record["variants"]
     assert len(variant["steps"]) >= 1
-    assert set(variant["amplifier_end_states"].values()) == {"QUICK STOP ACTIVE"}
+    assert set(variant["amplifier_end_states"].values()) == {"SWITCH ON DISABLED"}
     assert (out / "report.html").is_file()

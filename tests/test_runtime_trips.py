@@ -1,5 +1,5 @@
 """Each supervisor trip on the virtual bench (full stack): exit 3, one clear message, the motors
-quick-stopped, every recorded cycle on disk; and the faults the bench rides through."""
+disabled (the safe state), every recorded cycle on disk; and the faults the bench rides through."""
 
 import json
 import signal
@@ -34,12 +34,12 @@ def assert_stopped_with_data(out, record, words):
 
 
 @pytest.mark.slow
-def test_emcy_mid_run_quick_stops_every_amplifier(tmp_path):
+def test_emcy_mid_run_disables_every_amplifier(tmp_path):
     out, record = run(tmp_path, *PAPER, "--fault", "amplifier-fault:at_s=0.5,axis=pitch,kind=overcurrent")
     variant = assert_stopped_with_data(out, record, ["node 2", "pitch", "EMCY 0x2310", "overcurrent"])
     assert record["faults"][0]["kind"] == "OvercurrentFault"
     states = variant["amplifier_end_states"]
-    assert states["roll"] == states["azimuth"] == "QUICK STOP ACTIVE"
+    assert states["roll"] == states["azimuth"] == "SWITCH ON DISABLED"
     assert states["pitch"] in ("FAULT REACTION ACTIVE", "FAULT")
     assert 499 <= variant["cycles_recorded"] <= 502
 
@@ -48,7 +48,7 @@ def test_emcy_mid_run_quick_stops_every_amplifier(tmp_path):
 def test_missing_board_frames_trip_after_a_few_cycles(tmp_path):
     out, record = run(tmp_path, *PAPER, "--fault", "board-mute:at_s=0.5,axis=roll")
     variant = assert_stopped_with_data(out, record, ["sensor frames missing", "board:roll"])
-    assert set(variant["amplifier_end_states"].values()) == {"QUICK STOP ACTIVE"}
+    assert set(variant["amplifier_end_states"].values()) == {"SWITCH ON DISABLED"}
     assert variant["can_counters"]["missed_cycles"] >= 5
 
 
@@ -56,8 +56,8 @@ def test_missing_board_frames_trip_after_a_few_cycles(tmp_path):
 def test_silent_amplifier_trips_on_missing_tpdos(tmp_path):
     out, record = run(tmp_path, *PAPER, "--fault", "amplifier-mute:at_s=0.3,axis=azimuth")
     variant = assert_stopped_with_data(out, record, ["amplifier:azimuth"])
-    # the others are quick-stopped; the dead one cannot be, and the record says so
-    assert variant["amplifier_end_states"]["roll"] == variant["amplifier_end_states"]["pitch"] == "QUICK STOP ACTIVE"
+    # the others are disabled; the dead one cannot be, and the record says so
+    assert variant["amplifier_end_states"]["roll"] == variant["amplifier_end_states"]["pitch"] == "SWITCH ON DISABLED"
     assert any("node 3" in e for e in variant["stop_errors"])
 
 
@@ -65,7 +65,7 @@ def test_silent_amplifier_trips_on_missing_tpdos(tmp_path):
 def test_axis_limit_trips_through_the_stack(tmp_path):
     out, record = run(tmp_path, *PAPER, "--set", "axes.pitch.limits_deg=[-0.5, 0.5]")
     variant = assert_stopped_with_data(out, record, ["pitch axis at", "outside its limits"])
-    assert set(variant["amplifier_end_states"].values()) == {"QUICK STOP ACTIVE"}
+    assert set(variant["amplifier_end_states"].values()) == {"SWITCH ON DISABLED"}
 
 
 @pytest.mark.slow
@@ -81,7 +81,7 @@ def test_voltage_command_beyond_the_limit_trips(tmp_path, monkeypatch):
     monkeypatch.setattr(ControlLaw, "step", runaway)
     out, record = run(tmp_path, *PAPER)
     variant = assert_stopped_with_data(out, record, ["pitch voltage command 60.000 V exceeds its limit ±24.0 V"])
-    assert set(variant["amplifier_end_states"].values()) == {"QUICK STOP ACTIVE"}
+    assert set(variant["amplifier_end_states"].values()) == {"SWITCH ON DISABLED"}
 
 
 @pytest.mark.slow
@@ -89,7 +89,7 @@ def test_interlock_opening_mid_run_stops_the_bench(tmp_path):
     out, record = run(tmp_path, "pointing-accuracy", "--set", "protocols.pointing-accuracy.beta_deg=[-2, 2]",
                       "--fault", "interlock-open:at_s=1.0")
     variant = assert_stopped_with_data(out, record, ["turntable interlock opened"])
-    assert set(variant["amplifier_end_states"].values()) == {"QUICK STOP ACTIVE"}
+    assert set(variant["amplifier_end_states"].values()) == {"SWITCH ON DISABLED"}
     assert variant["turntable_end_state"] == {"interlock": "open", "modes": {"roll": "OFF", "pitch": "OFF"}}
     lines = (out / variant["autocollimator_data"]).read_text().splitlines()
     assert len(lines) - 1 == variant["autocollimator_samples_recorded"] >= 20  # 25 Hz for ≥ 1 s
@@ -134,7 +134,7 @@ def test_bad_fault_options_exit_2(tmp_path, capsys, bad, words):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 @pytest.mark.slow
-def test_signal_through_the_stack_leaves_the_amplifiers_quick_stopped(tmp_path, sig):
+def test_signal_through_the_stack_leaves_the_amplifiers_disabled(tmp_path, sig):
     out = tmp_path / "run"
     # realtime pacing with a roomy frame deadline: this test is about the stop, not about jitter
     proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "run", *PAPER, "--quiet", "--pacing", "realtime",
@@ -151,5 +151,5 @@ def test_signal_through_the_stack_leaves_the_amplifiers_quick_stopped(tmp_path, 
     assert sig.name in err and "Traceback" not in err
     record = json.loads((out / "record.json").read_text())
     variant = assert_stopped_with_data(out, record, [sig.name])
-    assert set(variant["amplifier_end_states"].values()) == {"QUICK STOP ACTIVE"}
+    assert set(variant["amplifier_end_states"].values()) == {"SWITCH ON DISABLED"}
     assert variant["cycles_recorded"] >= 300  # the wait saw 300 rows on disk; the stop may come at the next cycle

@@ -1,5 +1,5 @@
 """A full disk or an unwritable output (issue #13): exit 3 once the run has started (2 before), one
-message naming the path, the motors quick-stopped and the message saying so, no temp file left.
+message naming the path, the motors stopped and the message saying so, no temp file left.
 
 The disk fills for real in a subprocess: RLIMIT_FSIZE (EFBIG at the limit; works wherever Python
 runs, root or not) and, where a private mount namespace is allowed, a 300 kB tmpfs (ENOSPC) and a
@@ -49,7 +49,7 @@ def test_file_size_limit_mid_run_is_exit_3_motors_stopped(tmp_path):
     assert record["exit_code"] == 3 and record["finished"] is not None
     assert [f["kind"] for f in record["faults"]] == ["StorageError"]
     (variant,) = record["variants"]
-    assert set(variant["amplifier_end_states"].values()) == {"QUICK STOP ACTIVE"}
+    assert set(variant["amplifier_end_states"].values()) == {"SWITCH ON DISABLED"}
     assert variant["cycles_recorded"] > 0
     assert not _leftover_tmp(tmp_path)
 

@@ -31,7 +31,8 @@ realtime miss, and however slow the host nothing else is — lockstep does not r
 on a bus with receive threads — python-can `virtual`, SocketCAN — are waited for up to the profile's
 `frame_deadline_ms`, like realtime: that is not deterministic under load.) On an external backend
 it waits up to `ExternalBackend.FRAME_TIMEOUT_S`, and a frame still missing then stops the run
-(`DeviceTimeout`, exit 3): an external device is never silently held.
+(`DeviceTimeout`, exit 3): an external device is never silently held; a drive missing for
+`CanIO.ZERO_AFTER_S` of that wait has the other drives' demand zeroed by SDO first.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ from arssp_hil import AXES
 from arssp_hil.drivers import can_cia402 as cia402
 from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.drivers.can_channel import LOG_FORMATS
+from arssp_hil.drivers.can_errors import DriveNotStopped
 from arssp_hil.errors import BenchError, DeviceTimeout, storage_error
 from arssp_hil.runtime.bare_io import BareIO
 from arssp_hil.runtime.instruments import Instruments
@@ -58,13 +60,17 @@ class CanIO:
 
     `frame_timeout_s`: how long `collect` waits for a cycle's frames (None: the profile's
     `frame_deadline_ms`; 0: only the frames already queued). `strict`: a frame still missing then
-    raises `DeviceTimeout` instead of being held.
+    raises `DeviceTimeout` instead of being held, and a drive's TPDO missing for `ZERO_AFTER_S`
+    first zeroes the other drives' demand (none holds its last torque through the wait).
     """
+
+    ZERO_AFTER_S = 0.1  # strict: a drive's TPDO missing this long zeroes the others' demand
 
     def __init__(self, bench: BenchCan, frame_timeout_s: float | None, strict: bool = False):
         self.bench = bench
         self.frame_timeout_s = frame_timeout_s
         self.strict = strict
+        self._zero_after_s = self.ZERO_AFTER_S if strict else None
         self._last_encoder = np.zeros(3)
         self._last_gyro = np.zeros(3)
 
@@ -75,7 +81,7 @@ class CanIO:
         log_file = self.bench.recorder
         if log_file is not None and log_file.error is not None:
             raise storage_error(log_file.path, log_file.error)
-        sample = self.bench.collect(cycle, self.frame_timeout_s)
+        sample = self.bench.collect(cycle, self.frame_timeout_s, self._zero_after_s)
         if sample.missing:
             if self.strict:
                 raise DeviceTimeout(f"no frame from {', '.join(sample.missing)} for cycle {cycle} within "
@@ -102,6 +108,7 @@ class Backend:
         self.instruments: Instruments | None = None
         self.can: BenchCan | None = None
         self.can_log_name: str | None = None
+        self.stop_report = None  # the drives' SafeStopReport once `safe_stop` ran
 
     @property
     def truth(self):
@@ -125,7 +132,12 @@ class Backend:
         self.can = BenchCan(opts.profile.data, log_path=can_log_path, log_format=opts.can_log,
                             csp_axes=csp_axes, bench_time_log=lockstep).open()
         self.can_log_name = can_log_path.name if can_log_path is not None else None
-        self.can.start()
+        try:
+            self.can.start()
+        except BaseException as exc:  # start-up failed part way: every drive touched is stopped
+            self.stop_report = self.can.safe_stop()
+            exc.safe_stop_report = self.stop_report
+            raise
         self.io = CanIO(self.can, self._lockstep_frame_timeout() if lockstep else None,
                         strict=strict and lockstep)
 
@@ -134,14 +146,24 @@ class Backend:
         return None
 
     def safe_stop(self) -> None:
-        """Quick-stop every amplifier, then stop the turntable (interlock open) and the
-        autocollimator stream. Every device is tried; the first amplifier failure is raised."""
+        """Every drive to the safe state (zero demand, Disable voltage, NMT pre-operational, the
+        statusword read back: `stop_report`), then stop the turntable (interlock open) and the
+        autocollimator stream. Every device is tried; `DriveNotStopped` names any drive that did
+        not confirm."""
         try:
-            if self.can is not None and self.can.amplifiers:
-                self.can.quick_stop()
+            if self.can is not None:
+                self.stop_report = self.can.safe_stop()
+                unconfirmed = self.stop_report.unconfirmed
+                if unconfirmed:
+                    raise DriveNotStopped("the safe state was not confirmed by " + "; ".join(
+                        f"{d.axis} (node {d.node_id}: {d.problem})" for d in unconfirmed))
         finally:
             if self.instruments is not None:
                 self.instruments.safe()
+
+    def stopped_summary(self) -> str | None:
+        """The console's line on the motors (`SafeStopReport.summary`), None without CAN drives."""
+        return self.stop_report.summary() if self.stop_report is not None else None
 
     def identities(self) -> dict:
         """Every device's identity as it reports it, read at start-up: amplifiers (SDO 0x1018,

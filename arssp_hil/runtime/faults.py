@@ -4,7 +4,7 @@ A fault is scheduled from the profile (`faults: [{name: board-mute, at_s: 0.8, a
 the CLI (`--fault board-mute:at_s=0.8,axis=pitch`), and applied to the twins between two control
 cycles once the bench's time reaches `at_s`. Every fault has one documented reaction (`FAULTS`):
 
-- `safe-stop`: the supervisor (or a typed device error) stops the run — amplifiers quick-stopped,
+- `safe-stop`: the supervisor (or a typed device error) stops the run — the drives disabled,
   turntable stopped with its interlock open, every recorded cycle on disk, exit 3;
 - `ride-through`: the bench keeps running and counts the event in the record;
 - `degrade`: the bench keeps running, leaves the affected data out (e.g. invalid autocollimator
@@ -35,6 +35,9 @@ FAULTS = {
     "amplifier-fault": FaultSpec(
         "an amplifier faults (EMCY with the CiA 402 error code, drive to FAULT)", "safe-stop",
         {"axis": "pitch", "kind": "overcurrent"}),
+    "amplifier-sto": FaultSpec(
+        "an amplifier's power stage is switched off without an EMCY (safe torque off, enable input "
+        "lost): the drive drops to SWITCH ON DISABLED", "safe-stop", {"axis": "pitch"}),
     "amplifier-mute": FaultSpec("an amplifier stops answering (powered off, cable cut)", "safe-stop",
                                 {"axis": "pitch"}),
     "board-mute": FaultSpec("a gyro/encoder board stops sending frames", "safe-stop", {"axis": "pitch"}),
@@ -240,6 +243,8 @@ class FaultInjector:
             target.inject_fault(p["axis"], p["kind"])
         elif name == "amplifier-mute":
             target.inject_fault(p["axis"], "mute")
+        elif name == "amplifier-sto":
+            target.inject_fault(p["axis"], "sto")
         elif name in ("board-mute", "counter-jump", "stuck-encoder"):
             target.inject_fault(p["axis"], name)
         elif name in ("can-frame-loss", "can-frame-delay"):

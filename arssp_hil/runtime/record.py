@@ -248,6 +248,7 @@ class VariantRecord:
     amplifier_end_states: dict[str, str] | None = None
     can_counters: dict[str, int] | None = None
     stop_errors: list[str] = field(default_factory=list)
+    motors_stopped: str | None = None  # the safe state's summary: which drives confirmed it, which not
     faults_injected: list[dict[str, Any]] | None = None
     autocollimator_data: str | None = None
     autocollimator_samples_recorded: int | None = None

@@ -4,8 +4,9 @@
 turntable and autocollimator drivers when the protocol asks for `instruments` — a protocol then
 speaks to the turntable through `turntable`, the run's `TurntableQueue`, never the driver's
 blocking calls), and on the way out — normal end, safety trip, device fault or Ctrl-C alike —
-quick-stops the amplifiers, stops the turntable (interlock open) and the autocollimator, closes the
-backend and the recorders (every recorded cycle reaches disk), and stores the loop statistics, end
+brings the drives to the safe state (`BenchCan.safe_stop`, its summary in `motors_stopped`; after
+a start-up that failed part way, the summary the backend attached to the error), stops the
+turntable (interlock open) and the autocollimator, closes the backend and the recorders (every recorded cycle reaches disk), and stores the loop statistics, end
 states and counters in the variant's `VariantRecord`.
 """
 
@@ -160,6 +161,9 @@ class VariantSession:
         try:
             if self.backend is not None:
                 attempt(self.backend.safe_stop)
+                self.result.motors_stopped = self.backend.stopped_summary()
+            elif getattr(cause, "safe_stop_report", None) is not None:  # the backend's start-up failed
+                self.result.motors_stopped = cause.safe_stop_report.summary()
             if self.loop is not None:
                 self.loop.pacer.stop()
                 stats = self.loop.pacer.stats()

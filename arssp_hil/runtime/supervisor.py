@@ -4,9 +4,12 @@ Trips (each raises `SafetyTrip` with one line saying what happened): an axis out
 angle limits, a voltage command that is not finite or beyond its limit, an axis driven hard that does
 not move (stuck encoder or jammed axis), sensor frames missing for more than `max_missing_cycles`
 consecutive cycles, the turntable interlock opening, and SIGINT/SIGTERM (`request_stop`). An
-amplifier's EMCY is not checked here: `BenchCan.collect` raises it as a typed `AmplifierFault` in the
-same cycle. What to do on a trip — quick-stop the amplifiers, make the turntable safe, flush the
-data — is the session's and the protocol's `finally`, so it happens whatever trips.
+amplifier's EMCY and its own state are not checked here: `BenchCan.collect` raises them in the same
+cycle, an EMCY as a typed `AmplifierFault`, a statusword out of OPERATION ENABLED, a warning bit or
+a heartbeat that lapsed or left NMT OPERATIONAL as `DriveStateFault` (drivers/can_drive_watch.py);
+a drive's missing TPDO is a missing frame here. What to do on a trip — the drives to their safe
+state, the turntable safe, the data flushed — is the session's and the protocol's `finally`, so it
+happens whatever trips.
 """
 
 from __future__ import annotations

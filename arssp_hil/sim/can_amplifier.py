@@ -33,6 +33,10 @@ Behaviour (what a bench engineer can rely on; all timing in SYNC periods, never 
      in CSP and only if it came after the drive entered that: on entering it the drive drops older
      targets and holds its actual position until the first new one; a SYNC without a new target
      re-applies the last.
+- Quirks for the bench's exit paths: `slow_enable` (enable operation completes at the drive's next
+  SYNC, not when the controlword arrives: a bench that waits for OPERATION ENABLED before the first
+  SYNC times out; any other command cancels it) and the `sto` fault (at the next SYNC the drive
+  drops to SWITCH ON DISABLED without an EMCY: safe torque off, enable input lost).
 - RPDO timeout (0x2010 ms): armed by the first RPDO after OPERATION ENABLED; that many SYNCs without
   an RPDO → EMCY 0x8250 and the 0x6007 abort-connection reaction (default 3: quick stop → 0 V).
 - Heartbeat producer 0x1017 (virtual time, see `can_network`); consumer 0x1016:1 of the bench's
@@ -183,6 +187,9 @@ class VirtualAmplifier:
         self._pending_fault: int | None = None
         self._pending_bus_off = False
         self.output_offset_V = 0.0  # fault injection (axis-limit): the output stage adds this
+        self.slow_enable = False  # quirk: enable operation completes at the next SYNC
+        self._enable_pending = False
+        self._pending_sto = False
         self._consumer_cob_id: int | None = None
         self._rpdo_subscribed: int | None = None
         self._reset_application()
@@ -434,6 +441,7 @@ class VirtualAmplifier:
     def _controlword(self, controlword: int) -> None:
         rising_reset = controlword & 0x80 and not self._last_controlword & 0x80
         self._last_controlword = controlword
+        self._enable_pending = False
         if self.state == cia402.FAULT:
             if rising_reset:
                 self.state = cia402.SWITCH_ON_DISABLED
@@ -441,6 +449,12 @@ class VirtualAmplifier:
                 self.node.emcy.reset()
             return
         new = _TRANSITIONS.get((self.state, _command(controlword)))
+        if new == cia402.OPERATION_ENABLED and self.state != new and self.slow_enable:
+            self._enable_pending = True
+            return
+        self._enter(new)
+
+    def _enter(self, new: str | None) -> None:
         if new is not None:
             if new == cia402.OPERATION_ENABLED and self.state != new:
                 self._since_rpdo = None
@@ -471,7 +485,8 @@ class VirtualAmplifier:
             self.state = cia402.QUICK_STOP_ACTIVE
 
     def inject_fault(self, kind: str) -> None:
-        """`overcurrent`, `overvoltage`, `overtemperature` (EMCY + FAULT at the next SYNC),
+        """`overcurrent`, `overvoltage`, `overtemperature` (EMCY + FAULT at the next SYNC), `sto`
+        (SWITCH ON DISABLED at the next SYNC, no EMCY),
         `mute` (stops answering anything at once, like a powered-off node) or `bus-off` (its CAN
         controller leaves the bus: silent like mute, and at the next SYNC the drive applies its
         0x6007 communication-loss reaction with error code 0x8140; no EMCY can go out)."""
@@ -480,10 +495,12 @@ class VirtualAmplifier:
             del self.network[self.node_id]
             self.node.nmt.stop_heartbeat()
             self._pending_bus_off = kind == "bus-off"
+        elif kind == "sto":
+            self._pending_sto = True
         elif kind in EMCY_CODES:
             self._pending_fault = EMCY_CODES[kind]
         else:
-            raise ValueError(f"unknown amplifier fault kind {kind!r}; expected mute or one of "
+            raise ValueError(f"unknown amplifier fault kind {kind!r}; expected mute, sto or one of "
                              f"{sorted(EMCY_CODES)}")
 
     # --- one SYNC period ----------------------------------------------------------------------
@@ -503,6 +520,13 @@ class VirtualAmplifier:
         if self._pending_fault is not None:
             self._fault(self._pending_fault)
             self._pending_fault = None
+        if self._pending_sto:
+            self._pending_sto = False
+            if self.state in (_R, _O, _E, _Q):
+                self.state = cia402.SWITCH_ON_DISABLED
+        if self._enable_pending:
+            self._enable_pending = False
+            self._enter(_TRANSITIONS.get((self.state, "enable")))
         received = self._apply_rpdo()
         if self.state == cia402.OPERATION_ENABLED and self.rpdo_timeout_cycles:
             if received:

@@ -51,7 +51,7 @@ from .can_sensor_board import VirtualSensorBoard, boards_for, gyro_truth
 
 log = logging.getLogger(__name__)
 
-AMPLIFIER_FAULTS = (*EMCY_CODES, "mute")
+AMPLIFIER_FAULTS = (*EMCY_CODES, "mute", "sto")
 BOARD_FAULTS = {"board-mute": "mute", "counter-jump": "counter-jump", "gyro-fault": "gyro-fault",
                 "encoder-fault": "encoder-fault", "stuck-encoder": "stuck-encoder"}
 _KEEP_SAMPLES = 64
@@ -173,7 +173,7 @@ class CanRig:
 
     def inject_fault(self, axis: str, kind: str) -> None:
         """Amplifier faults: overcurrent, overvoltage, overtemperature (EMCY at the next SYNC),
-        mute; board faults: board-mute, counter-jump, gyro-fault, encoder-fault."""
+        mute, sto (SWITCH ON DISABLED at the next SYNC, no EMCY); board faults: board-mute, counter-jump, gyro-fault, encoder-fault."""
         if kind in AMPLIFIER_FAULTS:
             self.amplifiers[axis].inject_fault(kind)
         elif kind in BOARD_FAULTS:

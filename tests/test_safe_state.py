@@ -1,0 +1,162 @@
+"""The safe state on every exit path, checked on the devices: after a normal end, a start-up that
+fails part way, an exception, a safety trip and a drive that drops out of OPERATION ENABLED without
+an EMCY, every twin the bench touched shows SWITCH ON DISABLED (statusword 0x6041) and NMT
+PRE-OPERATIONAL, with a zero demand; and the console names what confirmed."""
+
+import contextlib
+import json
+
+import pytest
+
+from arssp_hil.cli import main
+from arssp_hil.control.law import ControlLaw
+from arssp_hil.drivers import can_cia402 as cia402
+from arssp_hil.drivers.can_bench import BenchCan
+from arssp_hil.drivers.can_errors import DriveStateFault
+from arssp_hil.model.base_motion import Still
+from arssp_hil.model.plant import Plant, PlantParams
+from arssp_hil.sim.bench import VirtualBench
+from arssp_hil.sim.can_rig import CanRig
+
+pytestmark = pytest.mark.usefixtures("no_can_threads_left")
+
+SHORT = ["paper-sim", "--controller", "smc", "--decoupling", "on",
+         "--set", "protocols.paper-sim.duration_s=0.6", "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.6]"]
+
+
+@pytest.fixture
+def twins(monkeypatch):
+    """The in-process rigs the runs build (their amplifier twins by axis), and the quirks to set on
+    them before the bench starts (`quirks[axis] = {attribute: value}`)."""
+    rigs, quirks = [], {}
+    build = VirtualBench.__init__
+
+    def spying(self, *args, **kwargs):
+        build(self, *args, **kwargs)
+        if self.rig is not None:
+            for axis, values in quirks.items():
+                for name, value in values.items():
+                    setattr(self.rig.amplifiers[axis], name, value)
+            rigs.append(self.rig.amplifiers)
+    monkeypatch.setattr(VirtualBench, "__init__", spying)
+    return rigs, quirks
+
+
+def run(tmp_path, capsys, *args):
+    out = tmp_path / "run"
+    code = main(["run", *SHORT, *args, "--quiet", "--out", str(out)])
+    record = json.loads((out / "record.json").read_text())
+    return code, record, capsys.readouterr().err
+
+
+def assert_safe(amplifiers):
+    for axis, amp in amplifiers.items():
+        assert cia402.state_of(amp.statusword) == cia402.SWITCH_ON_DISABLED, (axis, amp.state)
+        assert amp.node.nmt.state == "PRE-OPERATIONAL", axis
+        assert amp.target_mV == amp.target_torque_permille == 0, axis
+
+
+def test_a_normal_end_leaves_every_drive_disabled_and_pre_operational(tmp_path, capsys, twins):
+    rigs, _ = twins
+    code, record, _ = run(tmp_path, capsys)
+    assert code == 0, record["faults"]
+    assert_safe(rigs[-1])
+    assert record["variants"][0]["motors_stopped"] == "motors stopped: roll, pitch, azimuth"
+
+
+def test_a_start_up_failing_part_way_leaves_no_drive_enabled(tmp_path, capsys, twins):
+    rigs, quirks = twins
+    quirks["azimuth"] = {"slow_enable": True}   # roll and pitch are enabled when azimuth times out
+    code, record, err = run(tmp_path, capsys)
+    assert code == 3
+    assert "amplifier node 3 (azimuth)" in record["faults"][0]["message"]
+    assert_safe(rigs[-1])
+    assert "motors stopped: roll, pitch, azimuth; data in" in err
+
+
+def test_an_exception_mid_run_leaves_every_drive_disabled(tmp_path, capsys, twins, monkeypatch):
+    rigs, _ = twins
+    step, calls = ControlLaw.step, []
+
+    def failing(self, *args):
+        calls.append(1)
+        if len(calls) == 50:
+            raise RuntimeError("a bug in the law")
+        return step(self, *args)
+    monkeypatch.setattr(ControlLaw, "step", failing)
+    code, record, _ = run(tmp_path, capsys)
+    assert code == 4 and record["faults"][0]["kind"] == "InternalError"
+    assert_safe(rigs[-1])
+
+
+def test_a_safety_trip_leaves_every_drive_disabled(tmp_path, capsys, twins):
+    rigs, _ = twins
+    code, record, err = run(tmp_path, capsys, "--set", "axes.pitch.limits_deg=[-0.05, 0.05]")
+    assert code == 3 and "outside its limits" in record["faults"][0]["message"]
+    assert_safe(rigs[-1])
+    assert "motors stopped: roll, pitch, azimuth" in err
+
+
+@pytest.mark.parametrize("mode", ["voltage", "cst"])
+def test_a_drive_dropping_out_without_emcy_stops_the_run_naming_drive_and_state(tmp_path, capsys, twins, mode):
+    rigs, _ = twins
+    code, record, err = run(tmp_path, capsys, "--set", f"devices.amplifiers.mode={mode}",
+                            "--fault", "amplifier-sto:at_s=0.2,axis=pitch")
+    assert code == 3
+    fault = record["faults"][0]
+    assert fault["kind"] == "DriveStateFault"
+    assert fault["message"].startswith("pitch drive (node 2): SWITCH ON DISABLED (statusword 0x0240, 0x6041) "
+                                       "without EMCY — STO or enable input lost")
+    # the fault acts at SYNC 201; that cycle's TPDO shows it and the cycle is not completed
+    assert record["variants"][0]["cycles_recorded"] == 200
+    assert_safe(rigs[-1])
+    assert "pitch drive (node 2)" in err
+
+
+@contextlib.contextmanager
+def running(can_profile, cycles):
+    """(rig, bench): the twins and a started bench that has run `cycles` cycles at ±3 V."""
+    plant = Plant(PlantParams.from_profile(can_profile), Still())
+    with CanRig(can_profile, plant) as rig, BenchCan(can_profile) as bench:
+        bench.start()
+        for _ in range(cycles):
+            bench.collect(bench.sync(), timeout_s=1.0)
+            bench.send_voltages([3.0, -3.0, 3.0])
+        yield rig, bench
+
+
+def test_the_other_drives_apply_zero_in_the_cycle_after_a_drive_drops_out(can_profile):
+    with running(can_profile, 5) as (rig, bench):
+        rig.inject_fault("pitch", "sto")
+        with pytest.raises(DriveStateFault, match=r"pitch drive \(node 2\): SWITCH ON DISABLED"):
+            bench.collect(bench.sync(), timeout_s=1.0)
+        report = bench.safe_stop()
+        bench.sync()                           # one more period: what would the drives apply?
+        bench.amplifiers[0].read(0x1000)       # an SDO round trip: the twins have handled that SYNC
+        assert [amp.applied_V for amp in rig.amplifiers.values()] == [0.0, 0.0, 0.0]
+        assert_safe(rig.amplifiers)
+        assert report.summary() == "motors stopped: roll, pitch, azimuth"
+
+
+def test_a_drive_that_does_not_confirm_is_named_with_its_state(can_profile):
+    with running(can_profile, 1) as (rig, bench):
+        stuck = rig.amplifiers["azimuth"]
+        stuck._controlword = lambda controlword: None   # a drive that ignores every controlword
+        report = bench.safe_stop()
+        assert stuck.state == cia402.OPERATION_ENABLED
+        assert report.summary() == ("motors stopped: roll, pitch; azimuth did NOT confirm "
+                                    "(statusword 0x0237 OPERATION ENABLED)")
+        del stuck._controlword
+        bench.disable()                        # the test leaves no drive enabled
+
+
+def test_a_drive_missing_mid_cycle_zeroes_the_others_before_the_wait_ends(can_profile):
+    """External lockstep waits long for a cycle's frames; a drive whose TPDO is missing for
+    `zero_after_s` of that wait gets the others' demand zeroed at once, not held until it ends."""
+    if can_profile["devices"]["can"]["actuators"]["interface"] == "arssp_rig":
+        pytest.skip("the rig bus has every frame in when SYNC's send returns: nothing is waited for")
+    with running(can_profile, 3) as (rig, bench):
+        rig.inject_fault("pitch", "mute")
+        sample = bench.collect(bench.sync(), timeout_s=0.5, zero_after_s=0.05)
+        assert "amplifier:pitch" in sample.missing
+        assert [rig.amplifiers[a].target_mV for a in ("roll", "azimuth")] == [0, 0]
