@@ -6,8 +6,9 @@ speaks to the turntable through `turntable`, the run's `TurntableQueue`, never t
 blocking calls), and on the way out — normal end, safety trip, device fault or Ctrl-C alike —
 brings the drives to the safe state (`BenchCan.safe_stop`, its summary in `motors_stopped`; after
 a start-up that failed part way, the summary the backend attached to the error), stops the
-turntable (interlock open) and the autocollimator, closes the backend and the recorders (every recorded cycle reaches disk), and stores the loop statistics, end
-states and counters in the variant's `VariantRecord`.
+turntable (interlock open) and the autocollimator, closes the backend and the recorders (every
+recorded cycle reaches disk), and stores the loop statistics, end states and counters in the
+variant's `VariantRecord`.
 """
 
 from __future__ import annotations
