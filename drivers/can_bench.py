@@ -33,9 +33,12 @@ raises `CanBusError` from `collect`. ENOBUFS while sending SYNC, heartbeat or
 RPDOs is counted (`counters["tx_overruns"]`) and logged, not raised: the lost frame shows up as a
 missing frame or trips the amplifier's RPDO timeout, which the supervisor sees.
 
-The bench's own heartbeat (node `BENCH_NODE_ID`) goes out at start-up before the drives are enabled
-and then every `bench_heartbeat_ms` worth of cycles: like the twins, the bench counts time in SYNCs.
-With `bench_time_log` (lockstep) the CAN log stamps every frame with the bench's time, cycle ×
+The bench's own heartbeat (node `BENCH_NODE_ID`): with `heartbeat_clock="wall"` (devices that keep
+wall time: the rig, `sim serve --clock wall`) a thread sends it every `bench_heartbeat_ms` on the
+monotonic clock from `open()` to `close()`, whatever the loop does (`can_heartbeat.py`); with
+`"sync"` (devices that count SYNCs, like the in-process twins) it goes out at start-up before the
+drives are enabled and then every `bench_heartbeat_ms` worth of cycles from `sync()`. With
+`bench_time_log` (in-process lockstep) the CAN log stamps every frame with the bench's time, cycle ×
 period, not the wall clock.
 """
 
@@ -54,9 +57,10 @@ from arssp_hil.errors import BenchError, ProtocolViolation, SafetyTrip, UsageErr
 
 from . import can_cia402 as cia402
 from .can_amplifier import NMT_PRE_OPERATIONAL, NMT_START, ZERO_DEMAND, AmplifierDriver, mode_pdo_bytes
-from .can_channel import CanChannel, CanopenNetwork, CanRecorder
-from .can_errors import AmplifierFault, TxBufferFull
+from .can_channel import CanChannel, CanopenNetwork, CanRecorder, bus_key, profile_channel
 from .can_drive_watch import DriveWatch
+from .can_errors import AmplifierFault, TxBufferFull
+from .can_heartbeat import HeartbeatProducer
 from .can_load import check_bus_load
 from .can_safe_state import SafeState, SafeStopReport
 from .can_sensor_boards import SYNC_COB_ID, BoardSample, SensorBoardDriver
@@ -97,7 +101,7 @@ class BenchCan:
     BENCH_NODE_ID = 0x7F
 
     def __init__(self, data: dict, *, log_path=None, log_format: str = "candump", csp_axes=(),
-                 bench_time_log: bool = False):
+                 bench_time_log: bool = False, heartbeat_clock: str = "sync"):
         unknown = sorted(set(csp_axes) - set(AXES))
         if unknown:
             raise UsageError(f"BenchCan csp_axes: unknown axes {unknown}; known: {', '.join(AXES)}")
@@ -120,6 +124,8 @@ class BenchCan:
         self.log_path = log_path
         self.log_format = log_format
         self.bench_time_log = bench_time_log
+        self.heartbeat_clock = heartbeat_clock
+        self.heartbeat: HeartbeatProducer | None = None  # the wall-clock heartbeat's thread
         self.recorder: CanRecorder | None = None
         self.actuators: CanChannel | None = None
         self.sensors: CanChannel | None = None
@@ -144,12 +150,11 @@ class BenchCan:
             self.recorder = CanRecorder(self.log_path, clock=(lambda: self.cycle * self.dt_s)
                                         if self.bench_time_log else None, fmt=self.log_format)
         act, sen = self._can_cfg["actuators"], self._can_cfg["sensors"]
-        shared = (act["interface"], str(act["channel"])) == (sen["interface"], str(sen["channel"]))
-        self.actuators = CanChannel("actuators+sensors" if shared else "actuators", act["interface"],
-                                    act["channel"], int(act["bitrate"]), recorder=self.recorder).open()
-        self.sensors = self.actuators if shared else CanChannel(
-            "sensors", sen["interface"], sen["channel"], int(sen["bitrate"]),
-            recorder=self.recorder).open()
+        shared = bus_key(act) == bus_key(sen)
+        self.actuators = profile_channel("actuators+sensors" if shared else "actuators", act,
+                                         recorder=self.recorder).open()
+        self.sensors = self.actuators if shared else profile_channel(
+            "sensors", sen, recorder=self.recorder).open()
         network = CanopenNetwork(self.actuators)
         self.amplifiers = []
         for i, axis in enumerate(AXES):
@@ -168,14 +173,18 @@ class BenchCan:
         self._syncs = [(channel, can.Message(arbitration_id=SYNC_COB_ID, data=b"\x00", is_extended_id=False))
                        for channel in self._channels()]  # one SYNC frame per channel, its counter set each cycle
         self._heartbeat = can.Message(arbitration_id=0x700 + self.BENCH_NODE_ID, data=b"\x05", is_extended_id=False)
+        if self.heartbeat_clock == "wall":
+            self.heartbeat = HeartbeatProducer(self.actuators, self.BENCH_NODE_ID,
+                                               float(self._amp_cfg["bench_heartbeat_ms"]) * 1e-3).start()
         return self
 
     def start(self) -> None:
         """Bring the amplifiers up, enabling last: each is registered with `safe_state` before the
         bench first talks to it, booted and configured (SDO, heartbeat consumer 0x1016 of the bench,
-        PDO mapping of its mode); then every identity is read, the bench heartbeat starts (arming
-        the drives' consumers), NMT OPERATIONAL, and each drive is enabled, the heartbeat sent
-        again before each — the last step before the first SYNC."""
+        PDO mapping of its mode); then every identity is read, the bench heartbeat is sent (arming
+        the drives' consumers; the wall-clock one runs from `open()`), NMT OPERATIONAL, and each
+        drive is enabled, the heartbeat sent again before each — the last step before the first
+        SYNC."""
         cfg = self._amp_cfg
         for i, amp in enumerate(self.amplifiers):
             self.safe_state.touch(amp)
@@ -186,14 +195,20 @@ class BenchCan:
                           voltage_limit_V=self._voltage_limits_V[i],
                           current_limit_A=float(cfg["current_limit_A"]))
         self._identities = self._read_identities()
-        self._send(self.actuators, self._heartbeat)
+        self._start_up_heartbeat()
         for amp in self.amplifiers:
             amp.nmt(NMT_START)
         for amp in self.amplifiers:
-            self._send(self.actuators, self._heartbeat)
+            self._start_up_heartbeat()
             amp.enable()
-        self._send(self.actuators, self._heartbeat)
+        self._start_up_heartbeat()
         self.watch.arm(self.amplifiers)
+
+    def _start_up_heartbeat(self) -> None:
+        """The SYNC-counted heartbeat has no cycles yet at start-up: one now (the wall-clock one
+        runs on its own)."""
+        if self.heartbeat is None:
+            self._send(self.actuators, self._heartbeat)
 
     def _read_identities(self) -> dict:
         return {"amplifiers": {amp.axis: amp.identity() for amp in self.amplifiers},
@@ -234,7 +249,7 @@ class BenchCan:
         for channel, msg in self._syncs:
             msg.data = bytearray((counter,))  # a new one: the receivers' copies share the last one's
             self._send(channel, msg)
-        if self.cycle % self._heartbeat_cycles == 0:
+        if self.heartbeat is None and self.cycle % self._heartbeat_cycles == 0:
             self._send(self.actuators, self._heartbeat)
         return self.cycle
 
@@ -404,10 +419,12 @@ class BenchCan:
         return self.safe_state.stop()
 
     def close(self) -> None:
-        """The safe state for any drive touched and not yet stopped, then stop the receive threads,
-        shut the buses, close the CAN log. Idempotent."""
+        """The safe state for any drive touched and not yet stopped, then the wall-clock heartbeat
+        stopped, the receive threads stopped, the buses shut, the CAN log closed. Idempotent."""
         if self.safe_state.pending and self.actuators is not None and self.actuators.bus is not None:
             self.safe_stop()
+        if self.heartbeat is not None:  # the last frame the bench sends
+            self.heartbeat.stop()
         for channel in self._channels():
             channel.close()
         if self.recorder is not None:
