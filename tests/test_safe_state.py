@@ -160,3 +160,45 @@ def test_a_drive_missing_mid_cycle_zeroes_the_others_before_the_wait_ends(can_pr
         sample = bench.collect(bench.sync(), timeout_s=0.5, zero_after_s=0.05)
         assert "amplifier:pitch" in sample.missing
         assert [rig.amplifiers[a].target_mV for a in ("roll", "azimuth")] == [0, 0]
+
+
+def _until_tripped(bench, cycles):
+    for _ in range(cycles):
+        bench.collect(bench.sync(), timeout_s=1.0)
+        bench.send_voltages([0.0, 0.0, 0.0])
+
+
+@pytest.fixture
+def rig_profile(can_profile):
+    if can_profile["devices"]["can"]["actuators"]["interface"] != "arssp_rig":
+        pytest.skip("counts cycles exactly: the rig bus, where the drives keep time in SYNCs")
+    return can_profile
+
+
+def test_a_drive_heartbeat_missing_beyond_its_consumer_time_trips(rig_profile):
+    with running(rig_profile, 150) as (rig, bench):   # pitch's heartbeat came at cycle 100
+        rig.amplifiers["pitch"].node.nmt.stop_heartbeat()
+        with pytest.raises(DriveStateFault, match=r"pitch drive \(node 2\): no heartbeat \(0x702\) for 201 cycles"):
+            _until_tripped(bench, 400)
+        assert bench.cycle == 301  # 2 × heartbeat_ms (200 cycles) after the last one, plus one
+
+
+def test_a_drive_leaving_nmt_operational_trips_at_its_next_heartbeat(rig_profile):
+    rig_profile["devices"]["amplifiers"]["rpdo_timeout_ms"] = 1000   # not its RPDO timeout first
+    with running(rig_profile, 50) as (rig, bench):
+        bench.amplifiers[1].nmt(0x80)                   # pitch to PRE-OPERATIONAL: its TPDOs stop
+        with pytest.raises(DriveStateFault, match=r"pitch drive \(node 2\): NMT PRE-OPERATIONAL "
+                                                  r"\(heartbeat 0x702 \[0x7F\]\)"):
+            _until_tripped(bench, 200)
+        assert bench.cycle == 100
+
+
+def test_a_warning_bit_in_the_statusword_trips(rig_profile, monkeypatch):
+    with running(rig_profile, 5) as (rig, bench):
+        warned = rig.amplifiers["azimuth"]
+        shown = type(warned).statusword
+        monkeypatch.setattr(type(warned), "statusword",
+                            property(lambda amp: shown.fget(amp) | (0x80 if amp is warned else 0)))
+        with pytest.raises(DriveStateFault, match=r"azimuth drive \(node 3\): warning bit 7 set in OPERATION "
+                                                  r"ENABLED \(statusword 0x02B7, 0x6041\)"):
+            _until_tripped(bench, 1)
