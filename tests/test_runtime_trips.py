@@ -59,6 +59,8 @@ def test_silent_amplifier_trips_on_missing_tpdos(tmp_path):
     # the others are disabled; the dead one cannot be, and the record says so
     assert variant["amplifier_end_states"]["roll"] == variant["amplifier_end_states"]["pitch"] == "SWITCH ON DISABLED"
     assert any("node 3" in e for e in variant["stop_errors"])
+    assert variant["motors_stopped"] == ("motors stopped: roll, pitch; azimuth did NOT confirm "
+                                         "(node 3: no SDO answer within 0.3 s)")
 
 
 @pytest.mark.slow

@@ -216,7 +216,7 @@ def run(opts: RunOptions, progress) -> RunRecord:
         if not ran:
             raise StorageError(f"{lost}{cause}; no motor had been started")
         cycles = sum(v.cycles_recorded for v in ran)
-        raise StorageError(f"{lost}{cause}; motors quick-stopped; {cycles} cycles were recorded in "
+        raise StorageError(f"{lost}{cause}; motors stopped; {cycles} cycles were recorded in "
                            f"{opts.out_dir / 'data'} before that")
     return record
 
