@@ -28,6 +28,7 @@ from arssp_hil.drivers.serial_port import port_problem
 from arssp_hil.errors import ProfileError
 from arssp_hil.protocols import catalog
 from arssp_hil.runtime.still_base import DEFAULT_TOLERANCE_ARCSEC, tolerance_problem
+from arssp_hil.text import excerpt
 
 DEFAULT_PROFILE = "sim"
 PROTOCOL_NAMES = ("paper-sim", "pointing-accuracy", "tracking", "identify", "isolation")
@@ -73,6 +74,21 @@ class Str:
             problems.append(f"{path}: expected a string, got {_show(value)}")
         elif self.choices and value not in self.choices:
             problems.append(f"{path}: unknown value {value!r}; expected one of {', '.join(self.choices)}")
+
+
+@dataclass(frozen=True)
+class Line:
+    """One printable line of 1 to `max_chars` characters: a label the record, the reports and the
+    console show (no line break, no control character)."""
+
+    max_chars: int = 64
+
+    def check(self, value, path, problems):
+        if not isinstance(value, str):
+            problems.append(f"{path}: expected a string, got {_show(value)}")
+        elif not value.strip() or len(value) > self.max_chars or not value.isprintable():
+            problems.append(f"{path}: expected one printable line of 1 to {self.max_chars} characters, "
+                            f"got \"{excerpt(value)}\"")
 
 
 @dataclass(frozen=True)
@@ -306,7 +322,7 @@ SCHEMA = {
         "autocollimator": {**_SERIAL, "line_format": Str(), "calibration_due": Opt(Date())},
     },
     "require_calibration": Opt(Bool()),
-    "station": Opt({"id": Str(), "location": Opt(Str())}),
+    "station": Opt({"id": Line(), "location": Opt(Line(200))}),
     "protocols": {
         "paper-sim": {"duration_s": Num(positive=True, high=MAX_DURATION_S), "coupling_window_s": Vec(2, ordered=True),
                       "settling_band_pct": Num(positive=True),

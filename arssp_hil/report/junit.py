@@ -6,6 +6,10 @@ claims are testcases `paper-sim.claims` named by their measurement (`<claim>@fri
 failing binding claim carries a <failure>, a failing claim that does not count for the verdict is
 <skipped> with the reason. An aborted run adds a testcase `<protocol>` / `run` with an <error>
 holding the faults.
+
+Every name and text passes through `text.visible` (line breaks of a text kept), so a control
+character from a device or a record is written escaped (`\\x1b`): XML 1.0 has no way to carry most of
+them, even as character references, and a CI server refuses the file.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import xml.etree.ElementTree as ET
 
 from arssp_hil.report.document import fmt, limits_text
 from arssp_hil.report.record import Run
+from arssp_hil.text import visible
 
 
 def to_junit(run: Run) -> bytes:
@@ -61,8 +66,18 @@ def to_junit(run: Run) -> bytes:
         element.set("skipped", str(skipped))
     if run.record.started:
         suite.set("timestamp", run.record.started)
+    _escape(suites)
     ET.indent(suites)
     return ET.tostring(suites, encoding="utf-8", xml_declaration=True)
+
+
+def _escape(root: ET.Element) -> None:
+    """Every attribute and text under `root` through `visible`, a text's line breaks kept."""
+    for element in root.iter():
+        for key, value in element.attrib.items():
+            element.set(key, visible(value))
+        if element.text:
+            element.text = "\n".join(visible(line) for line in element.text.split("\n"))
 
 
 def _out_of_limits(m) -> str:

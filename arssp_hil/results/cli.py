@@ -15,6 +15,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from arssp_hil.errors import UsageError
+from arssp_hil.text import visible
 
 RUNS_ROOT = Path("runs")
 INDEX_BATCH = 200  # runs written per transaction by `runs index`
@@ -73,7 +74,8 @@ def _list(args, db) -> int:
     print(f"{'id':>5}  {'started (UTC)':19}  {'protocol':17}  {'dut':12}  {'verdict':17}  run")
     for r in rows:
         verdict = r.verdict + (" (cut off)" if r.cut_off else f" (exit {r.exit_code})")
-        print(f"{r.id:>5}  {_when(r.started):19}  {r.protocol:17}  {r.dut or '—':12}  {verdict:17}  {r.name}")
+        print(f"{r.id:>5}  {_when(r.started):19}  {visible(r.protocol):17}  {visible(r.dut or '—'):12}  "
+              f"{verdict:17}  {visible(r.name)}")
     return 0
 
 
@@ -91,21 +93,23 @@ def _show(args, db) -> int:
              ("first fault", run.first_fault), ("indexed", _when(run.indexed_at))]
     for key, value in facts:
         if value is not None:
-            print(f"{key + ':':12} {value}")
+            print(f"{key + ':':12} {visible(value)}")
     for v in [*variants, None]:
         mine = [m for m in measurements if m.slug == (v.slug if v else None)]
         if v is None and not mine:
             continue
-        print(f"\n{v.label if v else 'across variants'}" + (f" ({v.cycles_recorded} cycles)" if v and v.cycles_recorded else ""))
+        print(f"\n{visible(v.label) if v else 'across variants'}"
+              + (f" ({v.cycles_recorded} cycles)" if v and v.cycles_recorded else ""))
         for m in mine:
-            print(f"  {m.name:32} {_value(m.value):>12} {m.unit:6} {_limits(m.low, m.high):24} "
+            print(f"  {visible(m.name):32} {_value(m.value):>12} {visible(m.unit):6} {_limits(m.low, m.high):24} "
                   f"{'ok' if m.passed else 'FAIL'}{' (rebuilt)' if m.rebuilt else ''}")
     if devices:
         print("\ndevices")
         for d in devices:
             identity = ", ".join(f"{k} {getattr(d, k)}" for k in ("vendor", "product", "revision", "serial", "firmware")
                                  if getattr(d, k) is not None) or "identity not recorded"
-            print(f"  {d.slug or 'run':24} {d.role:14} {d.axis or '':8} {d.mode or '':8} {d.end_state or '':24} {identity}")
+            print(visible(f"  {d.slug or 'run':24} {d.role:14} {d.axis or '':8} {d.mode or '':8} {d.end_state or '':24} "
+                          f"{identity}"))
     return 0
 
 
@@ -120,8 +124,8 @@ def _trend(args, db) -> int:
                          f"indexed measurements: {', '.join(known) or 'none'}")
     print(f"{'started (UTC)':19}  {'run':40}  {'dut':12}  {'variant':28}  {'value':>12}  {'limits':22}")
     for r in rows:
-        print(f"{_when(r.started):19}  {r.run:40}  {r.dut or '—':12}  {r.variant or '—':28}  "
-              f"{_value(r.value):>12}  {_limits(r.low, r.high):22}  {r.unit}  {'ok' if r.passed else 'FAIL'}")
+        print(f"{_when(r.started):19}  {visible(r.run):40}  {visible(r.dut or '—'):12}  {visible(r.variant or '—'):28}  "
+              f"{_value(r.value):>12}  {_limits(r.low, r.high):22}  {visible(r.unit)}  {'ok' if r.passed else 'FAIL'}")
     plot = args.plot or Path(f"trend-{args.measurement}.png")
     try:
         plot_trend(rows, args.measurement, plot, f" — DUT {args.dut}" if args.dut else "")
@@ -132,6 +136,9 @@ def _trend(args, db) -> int:
 
 
 def _index(args, url) -> int:
+    """Index the run directories named. A bad record (one the reader refuses, or one whose rows the
+    database refuses) is one `bad record` line naming it and the field, and the others are indexed:
+    exit 1; a DIR that holds no run directory is exit 2."""
     from arssp_hil.results.database import ResultsDB
     from arssp_hil.results.source import read_run
     from arssp_hil.results.url import shown
@@ -143,25 +150,54 @@ def _index(args, url) -> int:
         except OSError as exc:
             raise UsageError(f"{url.database}: cannot create the index there ({exc.strerror or exc})") from None
     started = time.perf_counter()
-    batch, running = [], 0
+    batch, bad, running = [], [], 0
     for run_dir in found:
         if in_progress(run_dir):
             running += 1
-            print(f"arssp-hil: {run_dir}: still running (its own run indexes it at its end)", file=sys.stderr)
+            print(f"arssp-hil: {visible(run_dir)}: still running (its own run indexes it at its end)", file=sys.stderr)
             continue
         try:
-            batch.append(read_run(run_dir))
+            batch.append((run_dir, read_run(run_dir)))
         except UsageError as exc:
-            problems.append(str(exc))
+            bad.append(str(exc))
+    indexed = []
     with ResultsDB.open(url) as db:
         for start in range(0, len(batch), INDEX_BATCH):
-            db.index_all(batch[start:start + INDEX_BATCH])
+            part = batch[start:start + INDEX_BATCH]
+            indexed += _index_part(db, part, bad)
     for problem in problems:
-        print(f"arssp-hil: error: {problem}", file=sys.stderr)
-    cut_off = sum(rows.run["cut_off"] for rows in batch)
-    print(f"indexed {len(batch)} runs ({cut_off} cut off) into {shown(url)} in {time.perf_counter() - started:.2f} s"
-          + (f"; {running} still running" if running else "") + (f"; {len(problems)} not indexed" if problems else ""))
-    return 2 if problems else 0
+        print(f"arssp-hil: error: {visible(problem)}", file=sys.stderr)
+    for problem in bad:
+        print(f"arssp-hil: bad record: {visible(problem)}; not indexed", file=sys.stderr)
+    cut_off = sum(rows.run["cut_off"] for rows in indexed)
+    skipped = len(problems) + len(bad)
+    print(f"indexed {len(indexed)} runs ({cut_off} cut off) into {shown(url)} in {time.perf_counter() - started:.2f} s"
+          + (f"; {running} still running" if running else "") + (f"; {skipped} not indexed" if skipped else ""))
+    return 2 if problems else 1 if bad else 0
+
+
+def _index_part(db, part: list, bad: list) -> list:
+    """Write one batch of (run_dir, rows) in one transaction; if the database refuses it, each run on its
+    own, a run it refuses added to `bad`. The rows written. A database that refuses every run of the
+    batch is the database's problem: its error is raised."""
+    from arssp_hil.results.database import ResultsDBError
+
+    try:
+        db.index_all([rows for _, rows in part])
+        return [rows for _, rows in part]
+    except ResultsDBError as exc:
+        first = exc
+    written, refused = [], []
+    for run_dir, rows in part:
+        try:
+            db.index(rows)
+            written.append(rows)
+        except ResultsDBError as exc:
+            refused.append(f"{run_dir / 'record.json'}: the database refuses its rows ({exc})")
+    if not written and len(part) > 1:
+        raise first
+    bad += refused
+    return written
 
 
 def run_dirs(dirs) -> tuple[list[Path], list[str]]:

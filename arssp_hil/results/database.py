@@ -18,6 +18,7 @@ from arssp_hil.errors import BenchError
 from arssp_hil.results import schema
 from arssp_hil.results.schema import devices, measurements, runs, variants
 from arssp_hil.results.url import shown
+from arssp_hil.text import visible
 
 if TYPE_CHECKING:  # the rows' reader pulls in the report package; queries do not need it
     from arssp_hil.results.source import RunRows
@@ -74,12 +75,13 @@ class ResultsDB:
             return [_write(conn, rows, now) for rows in many]
 
     def list_runs(self, dut=None, protocol=None, since=None, failed=False) -> list:
-        """Runs, oldest first, filtered by DUT, protocol, start time (naive UTC) and verdict."""
+        """Runs, oldest first, filtered by DUT, protocol, start time (naive UTC) and verdict (the text
+        filters compared as the index holds text: `visible`)."""
         query = select(runs)
         if dut is not None:
-            query = query.where(runs.c.dut == dut)
+            query = query.where(runs.c.dut == visible(dut))
         if protocol is not None:
-            query = query.where(runs.c.protocol == protocol)
+            query = query.where(runs.c.protocol == visible(protocol))
         if since is not None:
             query = query.where(runs.c.started >= since)
         if failed:
@@ -88,14 +90,15 @@ class ResultsDB:
 
     def find_run(self, key: str):
         """The run named `key`: its id, directory (path), name, or a unique start of the name; or None."""
-        exact = [runs.c.name == key, runs.c.run_dir == str(Path(key).resolve())]
+        path, key = visible(Path(key).resolve()), visible(key)
+        exact = [runs.c.name == key, runs.c.run_dir == path]
         if key.isdigit():
             exact.append(runs.c.id == int(key))
         found = self._all(select(runs).where(or_(*exact)))
         if not found:
             found = self._all(select(runs).where(runs.c.name.startswith(key, autoescape=True)))
         if len(found) > 1:
-            raise ResultsDBError(f"run {key!r} is ambiguous: {', '.join(r.name for r in found[:5])}"
+            raise ResultsDBError(f"run {key!r} is ambiguous: {', '.join(visible(r.name) for r in found[:5])}"
                                  f"{' …' if len(found) > 5 else ''}")
         return found[0] if found else None
 
@@ -115,9 +118,9 @@ class ResultsDB:
                         measurements.c.low, measurements.c.high, measurements.c.passed)
                  .select_from(measurements.join(runs, measurements.c.run_id == runs.c.id)
                               .outerjoin(variants, measurements.c.variant_id == variants.c.id))
-                 .where(measurements.c.name == name))
+                 .where(measurements.c.name == visible(name)))
         if dut is not None:
-            query = query.where(runs.c.dut == dut)
+            query = query.where(runs.c.dut == visible(dut))
         return self._all(query.order_by(runs.c.started, runs.c.id, variants.c.position.nulls_last(),
                                          measurements.c.id))
 

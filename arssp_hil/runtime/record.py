@@ -8,6 +8,10 @@ record's schema version writes is there, and raises `RecordError` naming the fie
 (`variants[0].completed: expected true or false, got "yes"`). A record without `schema_version` is
 from before the typed record (schema 0): read leniently (see `_LEGACY`).
 
+Reading is bounded (`read_record`, `_parse`): a regular file of at most MAX_RECORD_BYTES, nesting at
+most MAX_DEPTH, whole numbers within int64, finite numbers, no NUL or unpaired surrogate in a string;
+a record beyond them is a RecordError naming the field, like any other malformed record.
+
 The runner rewrites the record atomically (`write_record`) as each variant starts, as each step
 completes, at the end and on abort.
 
@@ -23,16 +27,23 @@ import functools
 import json
 import math
 import os
+import re
+import stat
 import types
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from datetime import datetime, timezone
+from itertools import accumulate
 from pathlib import Path
 from typing import Any, ClassVar, Union, get_args, get_origin, get_type_hints
 
 from arssp_hil.errors import UsageError, storage_error
+from arssp_hil.text import excerpt, visible
 
 SCHEMA_VERSION = 3
 RECORD_NAME = "record.json"
+MAX_RECORD_BYTES = 16 * 2**20  # a pointing sweep of thousands of steps is well under 1 MiB
+MAX_DEPTH = 32  # nesting of JSON arrays and objects; the schema's deepest is under 10
+INT64 = (-(2**63), 2**63 - 1)  # a record's whole numbers: what the index's BIGINT holds
 
 
 def since(version: int) -> dict:
@@ -333,16 +344,15 @@ _LEGACY = {RunRecord: ("protocol",), VariantRecord: ("slug",), Measurement: ("na
 
 
 def to_json(record: RunRecord) -> str:
-    """The record as JSON text (non-finite numbers as null, numpy scalars as numbers)."""
+    """The record as JSON text (non-finite numbers as null, numpy scalars as numbers, every string with
+    its control characters escaped visibly: `text.visible`)."""
     return json.dumps(_encode(record), indent=2, ensure_ascii=False) + "\n"
 
 
 def from_json(text: str) -> RunRecord:
-    """Parse and check a record; RecordError naming the field on any mismatch."""
-    try:
-        raw = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise RecordError(f"not JSON ({exc})") from None
+    """Parse and check a record; RecordError naming the field on any mismatch, also for a record beyond
+    the reading limits (`_parse`)."""
+    raw = _parse(text)
     if not isinstance(raw, dict):
         raise RecordError("not a run record (expected a JSON object)")
     version = raw.get("schema_version", 0)
@@ -359,18 +369,34 @@ def from_json(text: str) -> RunRecord:
 
 
 def read_record(run_dir) -> RunRecord:
-    """RUN_DIR/record.json; UsageError naming the file (and the field) if it is missing or malformed."""
+    """RUN_DIR/record.json; UsageError naming the file (and the field) if it is missing, not a regular
+    file, larger than MAX_RECORD_BYTES or malformed."""
     path = Path(run_dir) / RECORD_NAME
     try:
-        text = path.read_text(encoding="utf-8")
+        text = _read_bounded(path).decode("utf-8")
     except FileNotFoundError:
-        raise UsageError(f"{path}: missing; {run_dir} is not a run directory") from None
+        raise UsageError(visible(f"{path}: missing; {run_dir} is not a run directory")) from None
+    except RecordError as exc:
+        raise UsageError(visible(f"{path}: {exc}")) from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise UsageError(f"{path}: unreadable ({exc})") from None
+        raise UsageError(visible(f"{path}: unreadable ({excerpt(exc)})")) from None
     try:
         return from_json(text)
     except RecordError as exc:
-        raise UsageError(f"{path}: {exc}") from None
+        raise UsageError(visible(f"{path}: {exc}")) from None
+
+
+def _read_bounded(path: Path) -> bytes:
+    """The bytes of `path` if it is a regular file of at most MAX_RECORD_BYTES (a FIFO or a device is
+    refused without blocking on it); RecordError otherwise."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    with os.fdopen(fd, "rb") as f:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise RecordError("not a regular file")
+        data = f.read(MAX_RECORD_BYTES + 1)
+    if len(data) > MAX_RECORD_BYTES:
+        raise RecordError(f"larger than a record may be ({MAX_RECORD_BYTES // 2**20} MiB)")
+    return data
 
 
 def write_record(run_dir: Path, record: RunRecord) -> Path:
@@ -394,6 +420,71 @@ def write_record(run_dir: Path, record: RunRecord) -> Path:
     return path
 
 
+class _Unfit:
+    """A JSON number a record cannot hold (beyond int64, not finite), kept as its text until `_check`
+    names the field it is in."""
+
+    __slots__ = ("text",)
+
+    def __init__(self, text: str):
+        self.text = text
+
+
+def _int(text: str):
+    if len(text) <= 20 and INT64[0] <= (value := int(text)) <= INT64[1]:
+        return value
+    return _Unfit(text)
+
+
+def _float(text: str):
+    value = float(text)
+    return value if math.isfinite(value) else _Unfit(text)
+
+
+_NOT_STRUCTURE = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"|[^\[\]{}"\n]+|"')  # strings and all but [ ] { } \n
+_DEPTH_STEP = {"[": 1, "{": 1, "]": -1, "}": -1, "\n": 0}
+_BAD_CHAR = re.compile("[\x00\ud800-\udfff]")  # NUL (no database stores it), an unpaired surrogate
+
+
+def _parse(text: str):
+    """JSON text as Python values within the reading limits: nesting at most MAX_DEPTH (measured on
+    the text before parsing, so a deep one never reaches the recursive parser), whole numbers within
+    int64, numbers finite (a record writes null for a non-finite one), strings without NUL or unpaired
+    surrogates; RecordError naming the field otherwise."""
+    structure = _NOT_STRUCTURE.sub("", text)
+    if structure and max(accumulate(map(_DEPTH_STEP.__getitem__, structure))) > MAX_DEPTH:
+        depths = accumulate(map(_DEPTH_STEP.__getitem__, structure))
+        at = next(i for i, depth in enumerate(depths) if depth > MAX_DEPTH)
+        raise RecordError(f"line {structure.count(chr(10), 0, at) + 1}: nested deeper than {MAX_DEPTH} "
+                          "levels; not a run record")
+    try:
+        raw = json.loads(text, parse_int=_int, parse_float=_float, parse_constant=_Unfit)
+    except json.JSONDecodeError as exc:
+        raise RecordError(f"not JSON ({exc})") from None
+    _check(raw, "")
+    return raw
+
+
+def _check(value, where: str) -> None:
+    """RecordError naming the first value under `where` that breaks `_parse`'s limits."""
+    if isinstance(value, str):
+        if bad := _BAD_CHAR.search(value):
+            raise RecordError(f"{where or 'record'}: a string with {visible(bad.group())} in it "
+                              f"({excerpt(value, 40)})")
+    elif isinstance(value, _Unfit):
+        kind = "a whole number beyond int64" if value.text.lstrip("-").isdigit() else "not a finite number"
+        raise RecordError(f"{where or 'record'}: {kind} ({excerpt(value.text, 24)})")
+    elif isinstance(value, dict):
+        prefix = f"{where}." if where else ""
+        for key, item in value.items():
+            name = prefix + excerpt(key, 40)
+            _check(key, name)
+            _check(item, name)
+    elif isinstance(value, list):
+        for i, item in enumerate(value):
+            _check(item, f"{where}[{i}]")
+
+
 def _encode(value):
     if is_dataclass(value):
         out = {f.name: _encode(getattr(value, f.name)) for f in fields(value)
@@ -402,7 +493,9 @@ def _encode(value):
             out[name] = getattr(value, name)
         return out
     if isinstance(value, dict):
-        return {str(k): _encode(v) for k, v in value.items()}
+        return {visible(k): _encode(v) for k, v in value.items()}
+    if isinstance(value, str):
+        return visible(value)
     if isinstance(value, (list, tuple)):
         return [_encode(v) for v in value]
     if hasattr(value, "item") and not isinstance(value, (str, bytes)):
@@ -481,6 +574,8 @@ def _object(cls, raw, where: str, version: int):
     if cls is Claim and obj.measurement is not None and obj.holds != obj.measurement.passed:
         raise RecordError(f"{prefix}holds: recorded {_show(obj.holds)}, but its measurement "
                           f"{'passed' if obj.measurement.passed else 'failed'} its limits")
+    if cls is RunRecord and obj.exit_code is not None and not 0 <= obj.exit_code <= 255:
+        raise RecordError(f"exit_code: expected a process exit code 0 … 255, got {obj.exit_code}")
     if cls is VariantRecord:
         _check_rows(obj, prefix, version)
         if version == 0 and not obj.label:
