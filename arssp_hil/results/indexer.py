@@ -9,6 +9,7 @@ from arssp_hil.errors import BenchError, UsageError
 from arssp_hil.results import url as db_url
 from arssp_hil.results.database import ResultsDB, ResultsDBError
 from arssp_hil.results.source import read_run
+from arssp_hil.text import visible
 
 
 class RunIndexer:
@@ -56,4 +57,4 @@ class RunIndexer:
 
 
 def _warn(message: str) -> None:
-    print(f"arssp-hil: warning: {message}", file=sys.stderr)
+    print(f"arssp-hil: warning: {visible(message)}", file=sys.stderr)
