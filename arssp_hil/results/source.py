@@ -8,6 +8,7 @@ PostgreSQL alike; a value that does not fit is a UsageError naming the record an
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass
@@ -69,6 +70,16 @@ def read_run(run_dir) -> RunRows:
     return RunRows(row, variants, measurements, devices)
 
 
+@functools.cache
+def _limits(table: Table) -> dict:
+    """Each column's limit: a text column's length (None: unbounded), a whole-number column's range."""
+    def limit(column):
+        if isinstance(column.type, Integer):
+            return INT64 if isinstance(column.type, BigInteger) else INT32
+        return column.type.length if isinstance(column.type, String) else None
+    return {column.name: limit(column) for column in table.columns}
+
+
 _FIELD = {"run_dir": "the run directory", "name": "the run directory's name", "faults": "faults",
           "first_fault": "faults[0].message"}  # a runs column → the record field it comes from
 
@@ -81,18 +92,17 @@ class _Fitter:
 
     def __call__(self, table: Table, where: str, row: dict) -> dict:
         names = _FIELD if table is schema.runs else {}
-        return {key: self._value(table.c[key], value, where + names.get(key, key)) for key, value in row.items()}
+        limits = _limits(table)
+        return {key: self._value(limits[key], value, where + names.get(key, key)) for key, value in row.items()}
 
-    def _value(self, column, value, field: str):
+    def _value(self, limit, value, field: str):
         if isinstance(value, str):
             value = visible(value)
-            length = column.type.length if isinstance(column.type, String) else None
-            if length is not None and len(value) > length:
-                self._refuse(field, f"{len(value)} characters, the index holds at most {length}")
-        elif isinstance(value, int) and not isinstance(value, bool) and isinstance(column.type, Integer):
-            low, high = INT64 if isinstance(column.type, BigInteger) else INT32
-            if not low <= value <= high:
-                self._refuse(field, f"{value} does not fit the index ({low} … {high})")
+            if limit is not None and len(value) > limit:
+                self._refuse(field, f"{len(value)} characters, the index holds at most {limit}")
+        elif isinstance(value, int) and not isinstance(value, bool) and isinstance(limit, tuple):
+            if not limit[0] <= value <= limit[1]:
+                self._refuse(field, f"{value} does not fit the index ({limit[0]} … {limit[1]})")
         return value
 
     def _refuse(self, field: str, why: str):

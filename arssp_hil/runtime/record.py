@@ -430,39 +430,61 @@ class _Unfit:
         self.text = text
 
 
-def _int(text: str):
-    if len(text) <= 20 and INT64[0] <= (value := int(text)) <= INT64[1]:
-        return value
-    return _Unfit(text)
+class _Numbers:
+    """The number hooks of one `json.loads`: a number a record cannot hold becomes an `_Unfit`, counted."""
 
+    def __init__(self):
+        self.unfit = 0
 
-def _float(text: str):
-    value = float(text)
-    return value if math.isfinite(value) else _Unfit(text)
+    def whole(self, text: str):
+        if len(text) <= 20 and INT64[0] <= (value := int(text)) <= INT64[1]:
+            return value
+        return self.refused(text)
+
+    def real(self, text: str):
+        value = float(text)
+        return value if math.isfinite(value) else self.refused(text)
+
+    def refused(self, text: str) -> _Unfit:
+        self.unfit += 1
+        return _Unfit(text)
 
 
 _NOT_STRUCTURE = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"|[^\[\]{}"\n]+|"')  # strings and all but [ ] { } \n
 _DEPTH_STEP = {"[": 1, "{": 1, "]": -1, "}": -1, "\n": 0}
 _BAD_CHAR = re.compile("[\x00\ud800-\udfff]")  # NUL (no database stores it), an unpaired surrogate
+_BAD_ESCAPE = re.compile(r"\\u(?:0000|[dD][89a-fA-F])")  # how JSON text writes them (no raw NUL is JSON)
 
 
 def _parse(text: str):
     """JSON text as Python values within the reading limits: nesting at most MAX_DEPTH (measured on
     the text before parsing, so a deep one never reaches the recursive parser), whole numbers within
     int64, numbers finite (a record writes null for a non-finite one), strings without NUL or unpaired
-    surrogates; RecordError naming the field otherwise."""
+    surrogates; RecordError naming the field otherwise. The values are walked (`_check`) only when the
+    text or its numbers hold something to refuse."""
     structure = _NOT_STRUCTURE.sub("", text)
     if structure and max(accumulate(map(_DEPTH_STEP.__getitem__, structure))) > MAX_DEPTH:
         depths = accumulate(map(_DEPTH_STEP.__getitem__, structure))
         at = next(i for i, depth in enumerate(depths) if depth > MAX_DEPTH)
         raise RecordError(f"line {structure.count(chr(10), 0, at) + 1}: nested deeper than {MAX_DEPTH} "
                           "levels; not a run record")
+    numbers = _Numbers()
     try:
-        raw = json.loads(text, parse_int=_int, parse_float=_float, parse_constant=_Unfit)
+        raw = json.loads(text, parse_int=numbers.whole, parse_float=numbers.real, parse_constant=numbers.refused)
     except json.JSONDecodeError as exc:
         raise RecordError(f"not JSON ({exc})") from None
-    _check(raw, "")
+    if numbers.unfit or _BAD_ESCAPE.search(text) or not _encodes(text):
+        _check(raw, "")
     return raw
+
+
+def _encodes(text: str) -> bool:
+    """Whether `text` is valid UTF-8 material (no unpaired surrogate)."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
 
 
 def _check(value, where: str) -> None:
