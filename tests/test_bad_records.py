@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from arssp_hil.cli import main
+from arssp_hil.report.record import load_run
 from arssp_hil.runtime import record as rec
 from test_results_db import make_run
 
@@ -192,3 +193,19 @@ def test_station_id_is_one_printable_line(tmp_path, capsys, station):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "station.id: expected one printable line of 1 to 64 characters" in err
     assert "\x1b" not in err
+
+
+def test_a_cut_off_pointing_record_with_a_null_figure_is_rebuilt(tmp_path):
+    """A step's non-finite figure is written null; rebuilding a cut-off run's measurements reads it as NaN."""
+    def step(beta_deg, peak):
+        return {"axis": "pitch", "beta_deg": beta_deg, "error_arcsec": 1.0, "spread_arcsec": 0.1, "samples": 10,
+                "invalid_samples": 0, "dynamic_rms_arcsec": 1.0, "dynamic_peak_arcsec": peak,
+                "dynamic_samples": 5, "holding_arcsec": 0.5, "estimate_drift_arcsec": 0.1}
+    record = rec.RunRecord(protocol="pointing-accuracy", pointing_plan=rec.PointingPlan(["pitch"], [0.0, 10.0], {}),
+                           variants=[rec.VariantRecord(label="v", slug="v", steps=[step(0.0, float("nan")),
+                                                                                   step(10.0, 2.0)])])
+    rec.write_record(tmp_path, record)
+    assert "null" in (tmp_path / "record.json").read_text()
+    run = load_run(tmp_path)
+    rebuilt = {m.name: m.value for m in run.rebuilt}
+    assert rebuilt["pitch_pointing_rms_arcsec"] == 1.0 and "pitch_pointing_dynamic_peak_arcsec" in rebuilt

@@ -611,7 +611,8 @@ def _hints(cls) -> dict:
 
 
 def _check_rows(variant: VariantRecord, prefix: str, version: int) -> None:
-    """Each step / segment row is an object with the keys the report reads, of the right types."""
+    """Each step / segment row is an object with the keys the report reads, of the right types; a
+    number column holds a float (a null, a non-finite number as written, is NaN)."""
     for key, columns in ROW_KEYS.items():
         required = row_keys(key, version)
         for i, row in enumerate(getattr(variant, key) or []):
@@ -623,7 +624,7 @@ def _check_rows(variant: VariantRecord, prefix: str, version: int) -> None:
                     raise RecordError(f"{where}.{column}: missing (a required field)")
             for column, tp in columns.items():
                 if column in row:
-                    _decode(tp, row[column], f"{where}.{column}", version)
+                    row[column] = _decode(tp, row[column], f"{where}.{column}", version)
 
 
 def _show(value) -> str:
