@@ -50,14 +50,27 @@ def legacy_record() -> dict:
                           .read_text())
 
 
-BASES = {"current": current_record(), "legacy": legacy_record()}
+def cut_off_pointing_record() -> dict:
+    """A pointing-accuracy record killed after its steps: `report` rebuilds its measurements from them."""
+    step = {"axis": "pitch", "beta_deg": 0.0, "error_arcsec": 1.0, "spread_arcsec": 0.1, "samples": 10,
+            "invalid_samples": 0, "dynamic_rms_arcsec": 1.0, "dynamic_peak_arcsec": 2.0, "dynamic_samples": 5,
+            "holding_arcsec": 0.5, "estimate_drift_arcsec": 0.1}
+    record = rec.RunRecord(protocol="pointing-accuracy", started="2026-01-01T00:00:00Z",
+                           pointing_plan=rec.PointingPlan(["pitch"], [0.0, 10.0], {"pitch_pointing_rms_arcsec": (None, 5.0)}),
+                           variants=[rec.VariantRecord(label="v", slug="v", steps=[step, {**step, "beta_deg": 10.0}])])
+    return json.loads(rec.to_json(record))
+
+
+BASES = {"current": current_record(), "legacy": legacy_record(), "cut-off pointing": cut_off_pointing_record()}
 PATHS = ["seed", "dut", "operator", "protocol", "controller", "pacing", "exit_code", "started", "passed",
          "profile", "notes", "faults", "station", "measurements.0.name", "measurements.0.value",
          "measurements.0.unit", "measurements.0.high", "variants.0.slug", "variants.0.label",
          "variants.0.cycles_recorded", "variants.0.devices", "variants.0.amplifier_modes",
          "variants.0.amplifier_end_states", "variants.0.turntable_end_state", "variants.0.data", "unknown_key",
          "faults.0.message", "faults.0.kind", "variants.0.measurements.0.name", "variants.0.devices.amplifiers",
-         "variants.0.devices.amplifiers.pitch.serial", "station.id"]
+         "variants.0.devices.amplifiers.pitch.serial", "station.id", "variants.0.steps.0.error_arcsec",
+         "variants.0.steps.1.dynamic_peak_arcsec", "variants.0.steps.0.axis", "variants.0.steps.1.dynamic_samples",
+         "pointing_plan.beta_deg", "pointing_plan.beta_deg.1", "pointing_plan.limits", "pointing_plan.axes.0"]
 
 
 def _parent(record: dict, path: str):
