@@ -1,7 +1,7 @@
 """A run directory as the index's rows. The one place the index reads `record.json`: through the
 typed record's reader (`report/record.py`'s `load_run` over `runtime/record.py`'s `read_record`).
 
-Every row is fitted to its table's columns (`_fit`): text with its control characters escaped
+Every row is fitted to its table's columns (`_Fitter`): text with its control characters escaped
 (`text.visible`, so the index holds only printable text), no longer than its column, whole numbers
 within the column's range (INTEGER 32-bit, BIGINT 64-bit), so a record writes on SQLite and
 PostgreSQL alike; a value that does not fit is a UsageError naming the record and the field."""
@@ -80,7 +80,7 @@ def _limits(table: Table) -> dict:
     return {column.name: limit(column) for column in table.columns}
 
 
-_FIELD = {"run_dir": "the run directory", "name": "the run directory's name", "faults": "faults",
+_FIELD = {"run_dir": "the run directory", "name": "the run directory's name",
           "first_fault": "faults[0].message"}  # a runs column → the record field it comes from
 
 
