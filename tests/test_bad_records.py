@@ -209,3 +209,17 @@ def test_a_cut_off_pointing_record_with_a_null_figure_is_rebuilt(tmp_path):
     run = load_run(tmp_path)
     rebuilt = {m.name: m.value for m in run.rebuilt}
     assert rebuilt["pitch_pointing_rms_arcsec"] == 1.0 and "pitch_pointing_dynamic_peak_arcsec" in rebuilt
+
+
+def test_a_run_out_with_a_newline_is_one_escaped_line_in_runs_list(tmp_path, capsys):
+    """`run --out` a directory whose name injects a line: the run's own index update and `runs list`
+    keep it one line, escaped."""
+    from test_results_db import RUN
+
+    db = str(tmp_path / "i.sqlite")
+    out = tmp_path / "x\n    2  2026-01-01 00:00:00  paper-sim  SN-9  PASS (exit 0)  forged"
+    assert main([*RUN, "--out", str(out), "--db", db]) in (0, 1)
+    capsys.readouterr()
+    assert main(["runs", "list", "--db", db]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 2 and lines[1].endswith("x\\n    2  2026-01-01 00:00:00  paper-sim  SN-9  PASS (exit 0)  forged")
