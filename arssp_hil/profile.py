@@ -25,7 +25,8 @@ from arssp_hil.control.axis import CONTROLLER_NAMES
 from arssp_hil.control.knowledge import MODEL_ERROR_KEYS
 from arssp_hil.control.estimator import GYRO_OUTPUTS
 from arssp_hil.drivers.serial_port import port_problem
-from arssp_hil.errors import ProfileError
+from arssp_hil.drivers.serial_tables import TERMINATORS, turntable_table
+from arssp_hil.errors import ProfileError, UsageError
 from arssp_hil.protocols import catalog
 from arssp_hil.runtime.still_base import DEFAULT_TOLERANCE_ARCSEC, tolerance_problem
 
@@ -258,6 +259,8 @@ _CAN_CHANNEL = {"interface": Str(), "channel": Str(), "bitrate": Num(low=10_000,
 _SERIAL = {"port": Port(), "baudrate": Num(positive=True, integer=True), "timeout_s": Num(positive=True),
            "framing": Opt(Str())}
 
+_SERIAL_LINE = {"command_terminator": Opt(Str(tuple(TERMINATORS))), "reply_terminator": Opt(Str(tuple(TERMINATORS)))}
+
 _MODEL = {"inertia_kg_m2": _per_axis(Vec(3, Num(positive=True))), "motors": _per_axis(_MOTOR),
           "friction": _per_axis(_FRICTION)}
 
@@ -301,9 +304,11 @@ SCHEMA = {
         },
         "sensor_boards": {"board_ids": _per_axis(Num(low=0, high=15, integer=True)),
                           "frame_deadline_ms": Num(positive=True), "calibration_due": Opt(Date())},
-        "turntable": {**_SERIAL, "retries": Num(low=0, high=10, integer=True), "calibration_due": Opt(Date()),
-                      "still_tolerance_arcsec": Opt(Num(low=0))},
-        "autocollimator": {**_SERIAL, "line_format": Str(), "calibration_due": Opt(Date())},
+        "turntable": {**_SERIAL, **_SERIAL_LINE, "retries": Num(low=0, high=10, integer=True),
+                      "calibration_due": Opt(Date()), "still_tolerance_arcsec": Opt(Num(low=0)),
+                      "remote_arming": Opt(Bool()), "commands": Opt(Str()), "echo": Opt(Bool()),
+                      "late_reply_s": Opt(Num(positive=True))},
+        "autocollimator": {**_SERIAL, **_SERIAL_LINE, "line_format": Str(), "calibration_due": Opt(Date())},
     },
     "require_calibration": Opt(Bool()),
     "station": Opt({"id": Str(), "location": Opt(Str())}),
@@ -461,8 +466,13 @@ def _check_consistency(tree, problems):
         problems.append("model: missing: with backend: external the controllers need the model of the "
                         "platform on the buses (inertia_kg_m2, motors, friction, as in plant:), or "
                         "`model: plant` when the devices simulate this profile's plant: (sim serve)")
+    try:
+        table = turntable_table(tree["devices"]["turntable"])
+    except UsageError as exc:
+        problems.append(str(exc))
+        table = turntable_table()
     tolerance = tree["devices"]["turntable"].get("still_tolerance_arcsec", DEFAULT_TOLERANCE_ARCSEC)
-    if problem := tolerance_problem(tolerance, tree["sample_time_s"]):
+    if problem := tolerance_problem(tolerance, tree["sample_time_s"], float(table.limits["min_rate_deg_s"])):
         problems.append(f"devices.turntable.still_tolerance_arcsec: {problem}")
     ids = tree["devices"]["amplifiers"]["node_ids"]
     if len(set(ids.values())) != len(ids):

@@ -62,7 +62,11 @@ devices:
   # The base counts as still (the estimator's gyro-bias correction) while no axis reports moving and
   # each reported angle changes by at most this between two 50 ms polls. Watch POS? of YOUR table at
   # rest: set it above twice its hold jitter, below 1.8″ (docs/control.md, "Pointing drift").
-  turntable: {port: /dev/ttyUSB0, baudrate: 115200, timeout_s: 0.5, retries: 2, still_tolerance_arcsec: 1.0}
+  # The operator arms the interlock at the turntable controller (door closed) before a run; the bench
+  # only reads it and refuses to move while it is open. commands: FILE (default the built-in table),
+  # echo, command_terminator / reply_terminator (CR, LF, CRLF): drivers/SERIAL.md.
+  turntable: {port: /dev/ttyUSB0, baudrate: 115200, timeout_s: 0.5, retries: 2, still_tolerance_arcsec: 1.0,
+              remote_arming: false}
   autocollimator: {port: /dev/ttyUSB1, baudrate: 115200, timeout_s: 1.0, line_format: elcomat}
 
 axes:                       # mechanical stops are at ±12° / ±12° / ±32°: keep a margin

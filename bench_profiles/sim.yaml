@@ -125,7 +125,10 @@ devices:
   # still_tolerance_arcsec: the most a reported angle may change between two instrument polls (50 ms)
   # for the base to count as still (with no axis reporting moving): above the hold jitter, below the
   # 1.8″ the slowest rate (0.01°/s) covers in a poll (docs/control.md, "Pointing drift")
-  turntable: {port: virtual, baudrate: 115200, timeout_s: 0.5, retries: 2, still_tolerance_arcsec: 1.0}
+  # remote_arming: the bench closes the twin's interlock itself (no operator at a twin); a real rig's
+  # interlock is armed by the operator at the turntable controller (lab: false)
+  turntable: {port: virtual, baudrate: 115200, timeout_s: 0.5, retries: 2, still_tolerance_arcsec: 1.0,
+              remote_arming: true}
   autocollimator: {port: virtual, baudrate: 115200, timeout_s: 1.0, line_format: elcomat}
 
 protocols:

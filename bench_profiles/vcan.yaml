@@ -20,5 +20,5 @@ devices:
     sensors: {interface: socketcan, channel: vcan1, bitrate: 1000000}
   # `arssp-hil sim serve` prints the pty paths and writes them to $XDG_RUNTIME_DIR (or /tmp)
   # /arssp-hil-serve.json; `auto` makes the bench read them from there.
-  turntable: {port: auto}
+  turntable: {port: auto, remote_arming: true}   # the served twin: no operator to arm it
   autocollimator: {port: auto}

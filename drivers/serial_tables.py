@@ -13,14 +13,18 @@ type, or the template's format spec) and the instrument's physical range, both f
 import re
 import string
 from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
 
 import yaml
 
 from arssp_hil.errors import UsageError
+from arssp_hil.text import excerpt
 
 from . import files
 
 TURNTABLE_FILE = "turntable_commands.yaml"
+TERMINATORS = {"CR": "\r", "LF": "\n", "CRLF": "\r\n"}  # a profile's terminator names
 AUTOCOLLIMATOR_FILE = "autocollimator_lines.yaml"
 
 
@@ -93,7 +97,38 @@ def _load(name: str) -> dict:
 class TurntableCommand:
     name: str
     send: Template
-    reply: Template | None  # None: the reply is the table's `ok` line
+    reply: Template | None  # None: the reply is the table's `ok` line (or none at all: `answered`)
+    answered: bool = True   # False (`reply: none`): the device sends no reply to this line
+    confirm: str | None = None  # the query that confirms a reply-less line (its reply: done)
+
+
+def turntable_table(config: dict | None = None) -> "TurntableTable":
+    """The command table of the profile section `devices.turntable` (its `commands: FILE`, else the
+    built-in drivers/turntable_commands.yaml), built once per file."""
+    name = (config or {}).get("commands")
+    return _table(str(Path(name).resolve()) if name else None)
+
+
+@lru_cache(maxsize=8)
+def _table(path: str | None) -> "TurntableTable":
+    if path is None:
+        return TurntableTable()
+    where = f"devices.turntable.commands: {path}"
+    try:
+        with open(path, encoding="utf-8") as stream:
+            data = yaml.safe_load(stream)
+    except OSError as exc:
+        raise UsageError(f"{where}: cannot read ({exc.strerror or exc})") from None
+    except yaml.YAMLError as exc:
+        raise UsageError(f"{where}: not YAML ({excerpt(exc)})") from None
+    try:
+        return TurntableTable(data)
+    except UsageError:
+        raise
+    except KeyError as exc:
+        raise UsageError(f"{where}: not a turntable command table (no {excerpt(exc.args[0])!s} key)") from None
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise UsageError(f"{where}: not a turntable command table ({excerpt(exc)})") from None
 
 
 class TurntableTable:
@@ -114,9 +149,18 @@ class TurntableTable:
         self.field_types = dict(data["fields"])
         self.commands = {
             name: TurntableCommand(name, Template(spec["send"]),
-                                   None if spec["reply"] == "ok" else Template(spec["reply"]))
+                                   None if spec["reply"] in ("ok", "none") else Template(spec["reply"]),
+                                   answered=spec["reply"] != "none", confirm=spec.get("confirm"))
             for name, spec in data["commands"].items()
         }
+        for command in self.commands.values():
+            target = self.commands.get(command.confirm) if command.confirm else None
+            if command.answered and command.confirm:
+                raise UsageError(f"{TURNTABLE_FILE}: commands.{command.name}: confirm is for a line with reply: none")
+            if not command.answered and (target is None or not target.answered):
+                raise UsageError(f"{TURNTABLE_FILE}: commands.{command.name}: reply: none needs confirm: naming "
+                                 "a query of the table that answers (e.g. *OPC?), got "
+                                 f"{excerpt(command.confirm)!r}")
         self.by_keyword = {command.send.keyword: command for command in self.commands.values()}
         self.interlock_words = dict(data["interlock_words"])
         self.power_up_interlock = data["power_up_interlock"]

@@ -28,15 +28,17 @@ import math
 import termios
 import threading
 import time
+from collections import deque
 from collections.abc import Mapping
 
 import serial
 
 from arssp_hil.errors import BenchError, DeviceError, DeviceFault, DeviceTimeout, ProtocolViolation, UsageError
+from arssp_hil.text import excerpt
 from arssp_hil.units import deg_to_rad, rad_to_deg
 
 from .serial_port import open_port
-from .serial_tables import BadReply, TurntableTable, parse_framing
+from .serial_tables import TERMINATORS, BadReply, TurntableTable, parse_framing, turntable_table
 
 log = logging.getLogger(__name__)
 
@@ -61,8 +63,11 @@ class _Exchange:
         self.command, self.line, self.payload = command, line, payload
         self.attempt = 0
         self.unusable = None  # (the reply as received, why it is no reply) of the last unusable one
-        self.received = b""
-        self.deadline = 0.0  # time.monotonic() by which this try's reply is due (split phase)
+        self.sent = line.strip()  # the line as an echo of it reads
+        self.silent = 0  # tries that got no reply through their late window
+        self.phase = 0  # this try's reply: 0 due, 1 late, 2 taken as lost (`_receive`)
+        self.deadline = 0.0  # time.monotonic() by which this try's reply is due
+        self.late_deadline = 0.0  # ... and after which it is taken as lost (the try resent)
         self.convert = None  # the query's reply values -> its SI value (split phase)
         self.outcome = None  # (value, error) once a blocking command finished it for `take_reply`
 
@@ -76,8 +81,10 @@ class TurntableDriver:
     SETTINGS = ("set_mode", "move_to", "set_rate", "set_sine", "interlock", "stop")
 
     def __init__(self, port: str, baudrate: int = 115200, timeout_s: float = 0.5, retries: int = 2,
-                 framing: str | tuple | None = None, table: TurntableTable | None = None):
-        self.table = table or TurntableTable()
+                 framing: str | tuple | None = None, table: TurntableTable | None = None, *,
+                 echo: bool = False, command_terminator: str | None = None, reply_terminator: str | None = None,
+                 late_reply_s: float | None = None):
+        self.table = table or turntable_table()
         self.port = port
         self.baudrate = int(baudrate)
         self.timeout_s = float(timeout_s)
@@ -86,11 +93,16 @@ class TurntableDriver:
             framing = parse_framing(framing, "devices.turntable.framing")
         self.framing = tuple(framing or self.table.framing)
         self._serial = open_port("turntable", port, baudrate, timeout_s, self.framing)
-        self._terminator = self.table.terminator.encode(self.table.encoding)
+        self.echo = bool(echo)
+        self._command_end = _ending(command_terminator, self.table.terminator)
+        self._reply_end = _ending(reply_terminator, self.table.terminator)
+        self.late_reply_s = float(late_reply_s) if late_reply_s is not None else 2.0 * self.timeout_s
+        self._rx = bytearray()  # bytes received and not yet taken as a line
+        self._owed = deque()  # commands of lines that got no reply yet may: an arriving one is discarded
         self._lock = threading.Lock()
         self._in_flight = None  # the split-phase line whose reply `take_reply` has not taken
         self.counters = {"commands": 0, "resends": 0, "timeouts": 0, "garbage_replies": 0, "bad_replies": 0,
-                         "refused": 0}
+                         "refused": 0, "late_replies": 0, "discarded_replies": 0}
         lim = self.table.limits
         self.angle_limit_rad = deg_to_rad(float(lim["angle_deg"]))
         self.max_rate_rad_s = deg_to_rad(float(lim["max_rate_deg_s"]))
@@ -101,7 +113,9 @@ class TurntableDriver:
     def from_config(cls, config: Mapping, port: str | None = None) -> "TurntableDriver":
         """From the profile section `devices.turntable`; `port` overrides it (a twin's slave path)."""
         return cls(port or config["port"], baudrate=config["baudrate"], timeout_s=config["timeout_s"],
-                   retries=config.get("retries", 2), framing=config.get("framing"))
+                   retries=config.get("retries", 2), framing=config.get("framing"), table=turntable_table(config),
+                   echo=config.get("echo", False), command_terminator=config.get("command_terminator"),
+                   reply_terminator=config.get("reply_terminator"), late_reply_s=config.get("late_reply_s"))
 
     # --- commands -------------------------------------------------------------------------------
     def identify(self) -> dict:
@@ -167,7 +181,19 @@ class TurntableDriver:
         its demands checked here as the blocking method checks them (`DemandOutOfRange`, `UsageError`)."""
         if what not in self.SETTINGS:
             raise UsageError(f"turntable: {what!r} is not a setting ({', '.join(self.SETTINGS)})")
-        return getattr(self, f"_{what}_lines")(*args)
+        return self._confirmed(getattr(self, f"_{what}_lines")(*args))
+
+    def _confirmed(self, lines: list[tuple[str, dict]]) -> list[tuple[str, dict]]:
+        """`lines`, each one the table says gets no reply followed by its confirming query (`*OPC?`, a
+        status query: its reply says the setting is done), never resent itself."""
+        out = []
+        for name, fields in lines:
+            out.append((name, fields))
+            confirm = self.table.commands[name].confirm
+            if confirm:
+                wanted = self.table.commands[confirm].send.fields
+                out.append((confirm, {key: value for key, value in fields.items() if key in wanted}))
+        return out
 
     def send_setting(self, line: tuple[str, dict]) -> None:
         """Write one line of `setting_lines` and return without waiting; `take_reply` gives {} once the
@@ -295,7 +321,7 @@ class TurntableDriver:
 
     def _write(self, lines: list[tuple[str, dict]]) -> None:
         """A setting's lines, one blocking transaction each."""
-        for name, fields in lines:
+        for name, fields in self._confirmed(lines):
             self._transact(name, **fields)
 
     def _transact(self, name: str, **fields) -> dict:
@@ -318,14 +344,17 @@ class TurntableDriver:
     def _start(self, name: str, fields: dict) -> _Exchange:
         command = self.table.commands[name]
         line = command.send.format(**fields)
-        exchange = _Exchange(command, line, self.table.encode(line))
+        exchange = _Exchange(command, line, line.encode(self.table.encoding) + self._command_end)
         self.counters["commands"] += 1
         self._send(exchange)
         return exchange
 
     def _settle(self, exchange: _Exchange, wait: bool) -> dict | None:
         """The command's reply values once a usable reply is in; None while it is still due (`wait`
-        False). Silence or an unusable reply resends (stale input flushed first) while tries are left."""
+        False). Silence (through the late window) or an unusable reply resends while tries are left;
+        a line the table says gets no reply is done once written."""
+        if not exchange.command.answered:
+            return {}
         while True:
             raw = self._receive(exchange, wait)
             if raw is None:
@@ -342,12 +371,11 @@ class TurntableDriver:
     def _evaluate(self, exchange: _Exchange, raw: bytes) -> dict | None:
         """The reply's values, or None for silence or an unusable reply (counted, kept for the error)."""
         if not raw:
-            self.counters["timeouts"] += 1
             return None
         reply = self._decode(raw)
         if reply is None:
             self.counters["garbage_replies"] += 1
-            exchange.unusable = (raw, None)
+            exchange.unusable = (raw, self._framing_problem(raw))
             return None
         refusal = self.table.error.parse(reply)
         if refusal is not None:
@@ -355,69 +383,185 @@ class TurntableDriver:
             code = int(refusal["code"]) if refusal["code"].isdigit() else -1
             meaning = self.table.errors.get(code, "unknown error")
             raise CommandRefused(f"turntable on {self.port} refused {exchange.line!r}: error {code} ({meaning}): "
-                                 f"{refusal['message']}", code, refusal["message"])
+                                 f"{excerpt(refusal['message'])}", code, refusal["message"])
         try:
             return self.table.read_reply(exchange.command, reply)
         except BadReply as why:
             self.counters["bad_replies"] += 1
+            if not self.echo and reply == exchange.line.strip():
+                why = BadReply(f"it is the command line itself: the device echoes its input "
+                               f"(devices.turntable.echo: true)")
             exchange.unusable = (reply, str(why))
             return None
+
+    def _usable(self, command, line: str) -> bool:
+        """Whether `line` would be a reply (values or an error line) to `command`."""
+        if self.table.error.parse(line) is not None:
+            return True
+        try:
+            self.table.read_reply(command, line)
+        except BadReply:
+            return False
+        return True
 
     def _failure(self, exchange: _Exchange) -> DeviceError:
         line, tries = exchange.line, self.retries + 1
         settings = f"{self.baudrate} baud {''.join(map(str, self.framing))}"
         if exchange.unusable is None:
+            self._owed.extend([exchange.command] * exchange.silent)  # they may still come: discarded then
             return DeviceTimeout(f"turntable on {self.port}: no reply to {line!r} within {self.timeout_s} s "
-                                 f"({tries} tries); check the device is on and set to {settings}")
+                                 f"({tries} tries, each awaited {self.late_reply_s:g} s); check the device is on "
+                                 f"and set to {settings}")
         reply, why = exchange.unusable
-        if why is None:
-            return ProtocolViolation(f"turntable on {self.port}: unreadable reply {reply[:40]!r} to {line!r} "
-                                     f"({tries} tries); check the baud rate and framing ({settings})")
-        return ProtocolViolation(f"turntable on {self.port}: reply {reply[:60]!r} to {line!r} is no valid reply: "
-                                 f"{why} ({tries} tries)")
+        if isinstance(reply, bytes):
+            shown = excerpt(reply.decode("ascii", "backslashreplace"), 40)
+            return ProtocolViolation(f"turntable on {self.port}: unreadable reply '{shown}' to "
+                                     f"{line!r} ({tries} tries); {why or f'check the baud rate and framing ({settings})'}")
+        return ProtocolViolation(f"turntable on {self.port}: reply '{excerpt(reply, 60)}' to {line!r} is no valid "
+                                 f"reply: {why} ({tries} tries)")
+
+    def _framing_problem(self, raw: bytes) -> str | None:
+        """What a reply's end says about the line settings when it is not the expected terminator."""
+        expected = self._reply_end
+        if raw.endswith(expected):
+            return None
+        for name, ending in sorted(TERMINATORS.items(), key=lambda item: -len(item[1])):
+            if raw.endswith(ending.encode()) and ending.encode() != expected:
+                return (f"turntable reply ended with {name}, expected {_terminator_name(expected)} "
+                        "(devices.turntable.reply_terminator)")
+        return None
 
     def _send(self, exchange: _Exchange) -> None:
-        """Flush stale input and write the command line."""
-        exchange.received = b""
+        """Drain stale input (late replies to earlier lines: discarded and counted), then write the line."""
+        exchange.phase = 0
         try:
-            self._serial.reset_input_buffer()
+            self._drain()
             self._serial.write(exchange.payload)
         except serial.SerialTimeoutException:
             raise DeviceTimeout(f"turntable on {self.port}: could not send {exchange.line!r} within "
                                 f"{self.timeout_s} s (the port does not take output)") from None
         except (serial.SerialException, OSError, termios.error) as exc:
             raise self._port_lost(exchange, exc) from None
-        exchange.deadline = time.monotonic() + self.timeout_s
+        now = time.monotonic()
+        exchange.deadline = now + self.timeout_s
+        exchange.late_deadline = now + self.late_reply_s
+
+    def _drain(self) -> None:
+        """Every line already in is no reply to the line about to be written: discard and count it
+        (a reply owed to an earlier line pays its debt); a partial line is kept only while a reply is
+        owed (its start), else it is noise and dropped."""
+        waiting = self._serial.in_waiting
+        if waiting:
+            self._rx += self._serial.read(waiting)
+        while self._next_line() is not None:
+            self.counters["discarded_replies"] += 1
+            if self._owed:
+                self._owed.popleft()
+        if self._rx and not self._owed:
+            self.counters["discarded_replies"] += 1
+            self._rx.clear()
+
+    def _next_line(self) -> bytes | None:
+        end = self._rx.find(self._reply_end)
+        if end < 0:
+            return None
+        line = bytes(self._rx[:end + len(self._reply_end)])
+        del self._rx[:end + len(self._reply_end)]
+        return line
 
     def _receive(self, exchange: _Exchange, wait: bool) -> bytes | None:
-        """This try's reply: a line, or what came before the timeout (b"" on silence); None while the
-        line is incomplete and not yet overdue (`wait` False: only the bytes already there are read)."""
-        room = self.table.max_line_bytes + 2 - len(exchange.received)
+        """This try's reply: a line; what came by the deadline without a terminator (the unusable
+        reply); b"" on silence through the late window. None while the reply is still due (`wait`
+        False: only the bytes already there are read). A line that is an owed reply to an earlier
+        line, or the command's echo, is skipped. The try's phase: 0 due, 1 late (past `timeout_s`:
+        still this try's reply), 2 lost (past `late_reply_s`: resent) — by the clock, and when
+        blocking also by the port's read timeout running out."""
+        room = self.table.max_line_bytes + len(self._reply_end)
+        while True:
+            line = self._next_line()
+            if line is not None:
+                if self._skip(exchange, line):
+                    continue
+                if exchange.phase:
+                    self.counters["late_replies"] += 1
+                return line
+            now = time.monotonic()
+            self._enter(exchange, 2 if now > exchange.late_deadline else 1 if now > exchange.deadline else 0)
+            if self._rx and (exchange.phase or len(self._rx) >= room):
+                raw, self._rx = bytes(self._rx), bytearray()
+                return raw
+            if exchange.phase == 2:
+                exchange.silent += 1
+                return b""
+            try:
+                if wait:
+                    chunk = self._read_until(exchange, room - len(self._rx))
+                else:
+                    waiting = self._serial.in_waiting
+                    chunk = self._serial.read(min(waiting, room)) if waiting else b""
+            except (serial.SerialException, OSError, termios.error) as exc:
+                raise self._port_lost(exchange, exc) from None
+            if not wait and not chunk:
+                return None
+            self._rx += chunk
+            if wait and self._rx.find(self._reply_end) < 0:  # the read's timeout ran out
+                self._enter(exchange, exchange.phase + 1)
+
+    def _enter(self, exchange: _Exchange, phase: int) -> None:
+        if phase > exchange.phase:
+            if exchange.phase == 0:
+                self.counters["timeouts"] += 1
+            exchange.phase = phase
+
+    def _read_until(self, exchange: _Exchange, size: int) -> bytes:
+        """Blocking read of a line: the port's own timeout while the reply is due, then the rest of
+        the late window."""
+        if exchange.phase == 0:
+            return self._serial.read_until(self._reply_end, size)
+        rest = self.late_reply_s - self.timeout_s
+        if rest <= 0:
+            return b""
+        self._serial.timeout = rest
         try:
-            if wait:
-                exchange.received += self._serial.read_until(self._terminator, room)
-                return exchange.received
-            waiting = self._serial.in_waiting
-            if waiting:
-                exchange.received += self._serial.read(min(waiting, room))
-        except (serial.SerialException, OSError, termios.error) as exc:
-            raise self._port_lost(exchange, exc) from None
-        end = exchange.received.find(self._terminator)
-        if end >= 0:  # the line; anything after it is stale (a command's flush would drop it too)
-            exchange.received = exchange.received[:end + len(self._terminator)]
-            return exchange.received
-        if len(exchange.received) >= self.table.max_line_bytes + 2 or time.monotonic() > exchange.deadline:
-            return exchange.received
-        return None
+            return self._serial.read_until(self._reply_end, size)
+        finally:
+            self._serial.timeout = self.timeout_s
+
+    def _skip(self, exchange: _Exchange, raw: bytes) -> bool:
+        """Whether a received line is not this try's reply: the command's echo, or an owed reply to an
+        earlier line (discarded and counted; an owed reply that cannot be that line's, where this
+        one's can, was lost: forgotten)."""
+        line = self._decode(raw)
+        if self.echo and line == exchange.sent:
+            return True
+        while self._owed:
+            owed = self._owed[0]
+            if line is not None and self._usable(exchange.command, line) and not self._usable(owed, line):
+                self._owed.popleft()  # that reply was lost; this is the command's
+                continue
+            self._owed.popleft()
+            self.counters["discarded_replies"] += 1
+            return True
+        return False
 
     def _port_lost(self, exchange: _Exchange, exc: Exception) -> DeviceError:
         return DeviceError(f"turntable on {self.port}: port lost sending {exchange.line!r} ({exc}); check the "
                            "cable, the device (server) and its power")
 
     def _decode(self, raw: bytes) -> str | None:
-        if not raw.endswith(self._terminator):
+        if not raw.endswith(self._reply_end):
             return None
         try:
-            return raw.decode(self.table.encoding).strip()
+            text = raw.decode(self.table.encoding).strip()
         except UnicodeDecodeError:
             return None
+        return text if text.isascii() else None
+
+
+def _ending(name: str | None, default: str) -> bytes:
+    """A terminator's bytes from its profile name (CR, LF, CRLF), else the table's."""
+    return (TERMINATORS[name] if name else default).encode("ascii")
+
+
+def _terminator_name(ending: bytes) -> str:
+    return next((name for name, text in TERMINATORS.items() if text.encode() == ending), repr(ending))

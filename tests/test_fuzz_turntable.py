@@ -44,8 +44,16 @@ class ScriptedPort:
         self._input = bytearray()
         self.writes = []
 
-    def reset_input_buffer(self):
-        self._input.clear()
+    timeout = 0.05
+
+    @property
+    def in_waiting(self):
+        return len(self._input)
+
+    def read(self, size=1):
+        data = bytes(self._input[:size])
+        del self._input[:size]
+        return data
 
     def write(self, data):
         self.writes.append(bytes(data))
@@ -66,10 +74,14 @@ class ScriptedPort:
 
 @pytest.fixture(scope="module")
 def scripted():
+    """The port and a fresh driver on it per example: a reply an earlier example's driver still owed
+    (its tries timed out) is no concern of this one's."""
     port = ScriptedPort()
-    with mock.patch.object(serial_turntable, "open_port", lambda *args, **kwargs: port):
-        driver = TurntableDriver("/dev/fuzz-turntable", timeout_s=0.05, retries=RETRIES, table=TABLE)
-    return port, driver
+
+    def fresh():
+        with mock.patch.object(serial_turntable, "open_port", lambda *args, **kwargs: port):
+            return port, TurntableDriver("/dev/fuzz-turntable", timeout_s=0.05, retries=RETRIES, table=TABLE)
+    return fresh
 
 
 def bounded(call):
@@ -178,7 +190,7 @@ def _check_error(exc, replies, tries):
 @given(name=st.sampled_from(sorted(CALLS)), replies=st.lists(reply, max_size=RETRIES + 2))
 @pytest.mark.slow
 def test_any_reply_bytes_give_the_value_or_a_typed_error(scripted, name, replies):
-    port, driver = scripted
+    port, driver = scripted()
     port.replies = deque(replies)
     port.writes.clear()
     try:
@@ -196,7 +208,7 @@ def test_any_reply_bytes_give_the_value_or_a_typed_error(scripted, name, replies
 @given(value_deg=st.floats(-ANGLE_DEG, ANGLE_DEG), garbled=st.lists(reply, max_size=RETRIES))
 @pytest.mark.slow
 def test_a_good_position_reply_after_garbage_is_read_exactly(scripted, value_deg, garbled):
-    port, driver = scripted
+    port, driver = scripted()
     attempts = [r for r in garbled if b"\n" not in r]  # silence or no line at all
     port.replies = deque([*attempts, f"{value_deg!r}\n".encode()])
     assert bounded(lambda: driver.read_position("roll")) == deg_to_rad(value_deg)
@@ -206,7 +218,7 @@ def test_a_good_position_reply_after_garbage_is_read_exactly(scripted, value_deg
 @given(magnitude_deg=st.floats(ANGLE_DEG, 1e60, exclude_min=True), sign=st.sampled_from([1.0, -1.0]),
        notation=st.sampled_from(["{!r}", "{:.6f}", "{:E}"]))
 def test_a_position_beyond_the_range_of_motion_is_never_a_reading(scripted, magnitude_deg, sign, notation):
-    port, driver = scripted
+    port, driver = scripted()
     text = notation.format(sign * magnitude_deg)
     assume(abs(float(text)) > ANGLE_DEG)  # not rounded back onto the limit by the notation
     port.replies = deque([f"{text}\n".encode()] * (RETRIES + 1))

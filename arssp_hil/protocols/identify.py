@@ -30,6 +30,7 @@ from arssp_hil.protocols.runner import Variant
 from arssp_hil.runtime.record import IdentifyPlan, RunRecord, VariantRecord
 from arssp_hil.runtime.recorder import read_cycles
 from arssp_hil.runtime.session import VariantSession
+from arssp_hil.runtime.turntable_queue import remote_arming
 from arssp_hil.units import deg_to_rad, rad_to_deg
 
 TORQUE_CSV = "data/identify-torque.csv"
@@ -112,7 +113,7 @@ def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
     refs = tuple(plan.reference(j) for j in range(3))
     result.segments = [s.as_dict() for s in plan.segments]
     with VariantSession(opts, variant, result, stop, instruments=True, law=law) as session:
-        _hold_turntable(session.turntable)
+        _hold_turntable(session.turntable, remote_arming(opts.profile.data))
         progress.start(f"{variant.label}: identify", plan.n_cycles)
         for seg in plan.segments:  # each segment on disk (CSV and record) as it completes
             session.loop.run(int(round(seg.t1_s / dt_s)) - session.loop.cycle, refs, on_cycle=_status(progress))
@@ -123,12 +124,12 @@ def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
     _identify(opts, result, cfg, dt_s, prior, clip, law.aborted)
 
 
-def _hold_turntable(tt) -> None:
+def _hold_turntable(tt, remote: bool) -> None:
     """The turntable holds its position (interlock closed, position mode, no move commanded), asked
     through the session's `TurntableQueue` (None: no instruments)."""
     if tt is None:
         return
-    tt.setting("interlock", "close")
+    tt.arm_interlock(remote)
     for axis in ("roll", "pitch"):
         tt.setting("set_mode", axis, "POS")
 

@@ -31,13 +31,14 @@ import math
 
 import numpy as np
 
-from arssp_hil.drivers.serial_tables import TurntableTable
+from arssp_hil.drivers.serial_tables import turntable_table
 from arssp_hil.errors import UsageError
 from arssp_hil.protocols import metrics
 from arssp_hil.protocols.measurement import compare_notes, measure
 from arssp_hil.protocols.pointing import REFS, RESIDUAL_COMPONENT, move_axis
 from arssp_hil.runtime.record import IsolationBand, IsolationPlan, IsolationPoint, RunRecord, VariantRecord
 from arssp_hil.runtime.session import VariantSession
+from arssp_hil.runtime.turntable_queue import remote_arming
 from arssp_hil.units import deg_to_rad
 
 BASE_POLL_CYCLES = 10  # the turntable's angle read every 10 ms of bench time (≥ 25 per period at 4 Hz)
@@ -54,7 +55,7 @@ def check_profile(data: dict) -> None:
         if cfg["amplitude_deg"] >= reach_deg:
             raise UsageError(f"protocols.isolation.amplitude_deg: {cfg['amplitude_deg']:g}° is beyond what the "
                              f"platform's {axis} axis can compensate (axes.{axis}.limits_deg ±{reach_deg:g}°)")
-    check_frequencies(cfg, TurntableTable().limits)
+    check_frequencies(cfg, turntable_table(data["devices"]["turntable"]).limits)
 
 
 def max_frequency_hz(amplitude_rad: float, limits: dict) -> tuple[float, str]:
@@ -93,7 +94,7 @@ def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
     points = result.isolation = []
     with VariantSession(opts, variant, result, stop, measure="inertial", instruments=True) as session:
         loop, tt, ac = session.loop, session.turntable, session.instruments.autocollimator
-        tt.setting("interlock", "close")
+        tt.arm_interlock(remote_arming(opts.profile.data))
         for axis in ("roll", "pitch"):
             tt.setting("set_mode", axis, "POS")
         ac.start_continuous()

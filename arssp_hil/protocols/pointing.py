@@ -40,6 +40,7 @@ from arssp_hil.protocols.measurement import compare_notes, measure
 from arssp_hil.protocols.references import zero
 from arssp_hil.runtime.record import PointingPlan, RunRecord, VariantRecord
 from arssp_hil.runtime.session import VariantSession
+from arssp_hil.runtime.turntable_queue import remote_arming
 from arssp_hil.units import deg_to_rad, rad_to_arcsec, rad_to_deg
 
 REFS = (zero, zero, zero)
@@ -71,7 +72,7 @@ def record_facts(opts, record: RunRecord) -> None:
 def _run_steps(session, cfg, dt_s, progress, variant, steps):
     """Run every β step, appending each to `steps` (the variant's record) and checkpointing it."""
     loop, tt, ac = session.loop, session.turntable, session.instruments.autocollimator
-    tt.setting("interlock", "close")
+    tt.arm_interlock(remote_arming(session.opts.profile.data))
     rate = deg_to_rad(cfg["move_rate_deg_s"])
     for axis in ("roll", "pitch"):
         tt.setting("set_mode", axis, "POS")

@@ -26,6 +26,7 @@ from arssp_hil.protocols.references import tracking_reference, zero
 from arssp_hil.runtime.record import RunRecord, VariantRecord
 from arssp_hil.runtime.recorder import read_cycles
 from arssp_hil.runtime.session import VariantSession
+from arssp_hil.runtime.turntable_queue import remote_arming
 from arssp_hil.units import deg_to_rad, rad_to_deg
 
 STEP_AT_S = 0.2
@@ -41,7 +42,7 @@ def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
     n_cycles = int(round(3 * cfg["segment_s"] / dt_s))
     done = result.segments = []
     with VariantSession(opts, variant, result, stop, instruments=True) as session:
-        _excite(session.turntable, cfg["turntable_excitation"])
+        _excite(session.turntable, cfg["turntable_excitation"], remote_arming(opts.profile.data))
         progress.start(f"{variant.label}: tracking", n_cycles)
         for kind, t0, t1 in segments:  # each segment on disk (CSV and record) as it completes
             session.loop.run(int(round(t1 / dt_s)) - session.loop.cycle, refs,
@@ -52,9 +53,9 @@ def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
     result.measurements = evaluate(Path(opts.out_dir) / result.data, cfg)
 
 
-def _excite(tt, excitation):
+def _excite(tt, excitation, remote: bool):
     """Queued on the session's `TurntableQueue`: written in the first cycles, one a cycle."""
-    tt.setting("interlock", "close")
+    tt.arm_interlock(remote)
     amplitude = deg_to_rad(excitation["amplitude_deg"])
     for axis in ("roll", "pitch"):
         tt.setting("set_mode", axis, "SINE")

@@ -17,9 +17,6 @@ even if the status bit were wrong. `tolerance_problem` holds a profile to the se
 
 from __future__ import annotations
 
-from functools import cache
-
-from arssp_hil.drivers.serial_tables import TurntableTable
 from arssp_hil.units import arcsec_to_rad, deg_to_rad, rad_to_arcsec
 
 INSTRUMENT_POLL_CYCLES = 50  # the session reads the instruments every this many control periods
@@ -50,18 +47,14 @@ class StillBase:
         return not (moving or was_moving) and all(abs(a - b) <= self.tolerance_rad for a, b in zip(angles, before))
 
 
-@cache
-def _slowest_rate_deg_s() -> float:
-    return float(TurntableTable().limits["min_rate_deg_s"])
-
-
-def tolerance_problem(tolerance_arcsec: float, sample_time_s: float) -> str | None:
-    """Why a tolerance would take the table's slowest commanded motion for rest, or None."""
+def tolerance_problem(tolerance_arcsec: float, sample_time_s: float, min_rate_deg_s: float) -> str | None:
+    """Why a tolerance would take the table's slowest commanded motion (`min_rate_deg_s`, its command
+    table's) for rest, or None."""
     poll_s = INSTRUMENT_POLL_CYCLES * sample_time_s
-    slowest_arcsec = rad_to_arcsec(deg_to_rad(_slowest_rate_deg_s()) * poll_s)
+    slowest_arcsec = rad_to_arcsec(deg_to_rad(min_rate_deg_s) * poll_s)
     if tolerance_arcsec < slowest_arcsec:
         return None
     return (f"must be below {slowest_arcsec:.3g}″, the angle the turntable's slowest rate "
-            f"({_slowest_rate_deg_s():g}°/s) covers in one instrument poll ({poll_s * 1e3:g} ms): "
+            f"({min_rate_deg_s:g}°/s) covers in one instrument poll ({poll_s * 1e3:g} ms): "
             f"a move that slow would be taken for rest wherever the table does not report it moving, "
             f"got {tolerance_arcsec:g}")

@@ -13,6 +13,11 @@ host load. The taken reply fills its `Reply` — the value, and `cycle`, the cyc
 lockstep the cycle whose state it reports; in realtime the latest the device can have read it: it
 answers on receipt) — and calls its `on_reply(loop, reply)`.
 
+The interlock is the operator's: `arm_interlock(remote)`, queued before any motion line, reads it and
+ends the run (`InterlockOpen`, exit 3) while it is open; only a profile that allows remote arming
+(`devices.turntable.remote_arming: true`, the twins' profiles) has the bench close it instead, and a
+table that refuses to close (its door open: error 201) ends the run the same way.
+
 Between `loop.run` calls nothing is written or waited for: a protocol asks, runs cycles, and reads
 the `Reply` once it is `done`. A setting is checked when it is queued (`DemandOutOfRange` at once);
 an error reply, a timeout or an unusable reply raises from the cycle that takes it, as the blocking
@@ -25,17 +30,38 @@ from __future__ import annotations
 from collections import deque
 from functools import partial
 
+from arssp_hil.drivers.serial_turntable import CommandRefused
+from arssp_hil.errors import SafetyTrip
+
+INTERLOCK_OPEN = ("turntable interlock open: close the enclosure door and arm the interlock at the "
+                  "turntable controller, then run again")
+
+
+class InterlockOpen(SafetyTrip):
+    """The turntable's interlock is open before a motion: the operator arms it (exit 3)."""
+
+
+def remote_arming(data: dict) -> bool:
+    """Whether the profile lets the bench close the turntable's interlock itself."""
+    return bool(data["devices"]["turntable"].get("remote_arming", False))
+
+
+def _require_closed(loop, reply) -> None:
+    if reply.value != "closed":
+        raise InterlockOpen(INTERLOCK_OPEN)
+
 
 class Reply:
     """A queued request's outcome: `done` once its reply is taken; `value` (a setting's is `{}`) and
     `cycle`, the loop's cycle when it was taken."""
 
-    __slots__ = ("value", "cycle", "on_reply")
+    __slots__ = ("value", "cycle", "on_reply", "on_refused")
 
-    def __init__(self, on_reply=None):
+    def __init__(self, on_reply=None, on_refused=None):
         self.value = None
         self.cycle = None
         self.on_reply = on_reply  # callable(loop, reply) or None
+        self.on_refused = on_refused  # CommandRefused -> the error raised instead, or None
 
     @property
     def done(self) -> bool:
@@ -65,6 +91,18 @@ class TurntableQueue:
         self._queue.extend((partial(self.driver.send_setting, line), reply) for line, reply in zip(lines, replies))
         return replies[-1]
 
+    def arm_interlock(self, remote: bool) -> Reply:
+        """Queue what makes the interlock closed before any motion queued after it: with `remote`
+        `ILK CLOSE` (its `OK` the table's word that it closed; refused → `InterlockOpen`), else `ILK?`
+        (open → `InterlockOpen`). The instrument poll reads it again every poll."""
+        if not remote:
+            return self.query("interlock", on_reply=_require_closed)
+        replies = []
+        for line in self.driver.setting_lines("interlock", "close"):
+            replies.append(Reply(on_refused=lambda exc: InterlockOpen(f"{INTERLOCK_OPEN} ({exc})")))
+            self._queue.append((partial(self.driver.send_setting, line), replies[-1]))
+        return replies[-1]
+
     @property
     def idle(self) -> bool:
         """Nothing queued and nothing in flight."""
@@ -85,6 +123,11 @@ class TurntableQueue:
         reply = self._in_flight
         try:
             value = self.driver.take_reply(wait=self.wait)
+        except CommandRefused as exc:
+            self._in_flight = None
+            if reply.on_refused is not None:
+                raise reply.on_refused(exc) from None
+            raise
         except BaseException:
             self._in_flight = None  # the driver has let the line go: its error ends the run
             raise

@@ -17,6 +17,7 @@ Imports go one way: runtime → sim, never back.
 
 from __future__ import annotations
 
+from arssp_hil.drivers.serial_tables import turntable_table
 from arssp_hil.model import Plant, PlantParams
 from arssp_hil.units import arcsec_to_rad
 
@@ -103,6 +104,7 @@ class VirtualBench:
         self.rig = None
         self.autocollimator = None
         self.turntable = TurntableTwin(seed=seed, baudrate=dev["turntable"]["baudrate"],
+                                       table=turntable_table(dev["turntable"]),
                                        dither_rad=arcsec_to_rad(data["sensors"].get("turntable_dither_arcsec", 0.0)))
         try:
             self.plant = self._plant()

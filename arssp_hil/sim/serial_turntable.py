@@ -10,7 +10,7 @@ the rotation-accuracy error) as the plant's base motion: outer axis = roll, inne
 angles [roll, pitch, 0] in the gimbal's Y–X–Z sequence. Motion state is shared under one lock.
 
 Decisions where the SPEC is silent: the twin's maximum rate is exactly Table 1's 90°/s; the interlock
-is open at power-up (the bench closes it); opening it brings every axis to OFF (braking to rest); a
+is open at power-up (the operator, or a bench the profile allows to arm remotely, closes it); opening it brings every axis to OFF (braking to rest); a
 demand needs its mode (POS/RATE/SINE) and a closed interlock; the sine runs about the angle the axis
 had when SINE was commanded, and is refused when its peak, peak rate or peak acceleration exceeds a
 limit; a non-zero rate (or slew rate) below the 0.01°/s minimum is refused.
@@ -21,7 +21,9 @@ reported angle (`POS?`) is the encoder's plus −1, 0 or +1 times `dither_rad`, 
 period and axis from a stream seeded by `seed` (so lockstep stays bit-identical, however often and
 whenever the angle is read); the table top itself (`base_state()`) and the status bits do not see it.
 
-Fault hooks: `open_interlock()`; `garble_replies(count, n_bytes)` — the next `count` commands
+Fault hooks: `open_interlock()` — the enclosure door opens: the interlock opens and stays open
+(`ILK CLOSE` is refused with error 201 while the door is open, as a real interlock cannot be armed
+then); `garble_replies(count, n_bytes)` — the next `count` commands
 each get one reply replaced by a line of `n_bytes` high-bit noise bytes (every other reply, so the
 driver's resend of that command is answered cleanly; the command itself is carried out);
 `go_silent(commands)` — the next `commands` command lines (0: all from now on) are lost unanswered
@@ -34,7 +36,7 @@ import threading
 import numpy as np
 
 from arssp_hil import __version__
-from arssp_hil.drivers.serial_tables import TurntableTable
+from arssp_hil.drivers.serial_tables import TurntableTable, turntable_table
 from arssp_hil.model.base_motion import euler_base_state
 from arssp_hil.units import arcsec_to_rad, deg_to_rad, rad_to_deg
 
@@ -55,7 +57,7 @@ class TurntableTwin:
 
     def __init__(self, seed: int = 0, baudrate: int = 115200, framing: tuple[int, str, int] | None = None,
                  table: TurntableTable | None = None, dither_rad: float = 0.0):
-        self.table = table or TurntableTable()
+        self.table = table or turntable_table()
         limits = self.table.limits
         self._angle_limit_deg = float(limits["angle_deg"])
         self._max_rate_deg_s = float(limits["max_rate_deg_s"])
@@ -79,6 +81,7 @@ class TurntableTwin:
         self.t_s = 0.0
         self.advances = 0         # advance() calls so far
         self.interlock_open = self.table.power_up_interlock == self.table.interlock_words["open"]
+        self.door_open = False  # `open_interlock()`: the interlock cannot be closed
         self.lines_answered = 0
         self.errors_sent = 0
         self.garbage_replies_sent = 0
@@ -138,8 +141,10 @@ class TurntableTwin:
         return euler_base_state((roll[0], pitch[0], 0.0), (roll[1], pitch[1], 0.0), (roll[2], pitch[2], 0.0))
 
     def open_interlock(self) -> None:
-        """The safety interlock opens (a door, an e-stop): every axis brakes to OFF (fault injection)."""
+        """The enclosure door opens: the interlock opens, every axis brakes to OFF, and the interlock
+        cannot be closed again (fault injection)."""
         with self._lock:
+            self.door_open = True
             self._do_interlock(self.table.interlock_words["open"])
             self._base_state = None
 
@@ -346,6 +351,8 @@ class TurntableTwin:
             for target in self._axes.values():
                 target.set_mode("OFF", self.t_s)
         elif state == words["close"]:
+            if self.door_open:
+                raise self._refuse("interlock open", "enclosure door open: the interlock cannot be armed")
             self.interlock_open = False
         else:
             raise self._refuse("bad arguments", f"ILK takes {words['open']} or {words['close']}")
