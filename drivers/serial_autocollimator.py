@@ -33,10 +33,11 @@ from typing import NamedTuple
 import serial
 
 from arssp_hil.errors import DeviceError, DeviceFault, DeviceTimeout, ProtocolViolation
+from arssp_hil.text import excerpt
 from arssp_hil.units import arcsec_to_rad
 
 from .serial_port import open_port
-from .serial_tables import BadReply, LineFormat, parse_framing
+from .serial_tables import FIELD_GRAMMAR, TERMINATORS, BadReply, LineFormat, parse_framing
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +66,8 @@ class MeanReading:
 
 class AutocollimatorDriver:
     def __init__(self, port: str, baudrate: int = 115200, timeout_s: float = 1.0, line_format: str = "elcomat",
-                 framing: str | tuple | None = None, history: int = 4096):
+                 framing: str | tuple | None = None, history: int = 4096, *,
+                 command_terminator: str | None = None, reply_terminator: str | None = None):
         self.format = LineFormat.load(line_format)
         if isinstance(framing, str):
             framing = parse_framing(framing, "devices.autocollimator.framing")
@@ -76,10 +78,12 @@ class AutocollimatorDriver:
         self._serial = open_port("autocollimator", port, baudrate, timeout_s, self.framing)
         self._serial.timeout = _POLL_S
         self._kinds = {code: kind for kind, code in self.format.types.items()}
-        self._end = self.format.line_terminator.encode(self.format.encoding)[-1:]
+        self._command_end = TERMINATORS.get(command_terminator, self.format.command_terminator).encode("ascii")
+        self._end = TERMINATORS.get(reply_terminator, self.format.line_terminator).encode("ascii")  # whole
         self._samples = deque(maxlen=history)
         self._cond = threading.Condition()
         self._info = None
+        self._bad_info = None  # a ProtocolViolation for an info line that is no identity
         self._bad_single = None  # a ProtocolViolation for an impossible single-shot reply
         self._count = 0
         self.bytes_read = 0
@@ -99,18 +103,22 @@ class AutocollimatorDriver:
     def from_config(cls, config: Mapping, port: str | None = None) -> "AutocollimatorDriver":
         """From the profile section `devices.autocollimator`; `port` overrides it (a twin's slave path)."""
         return cls(port or config["port"], baudrate=config["baudrate"], timeout_s=config["timeout_s"],
-                   line_format=config.get("line_format", "elcomat"), framing=config.get("framing"))
+                   line_format=config.get("line_format", "elcomat"), framing=config.get("framing"),
+                   command_terminator=config.get("command_terminator"), reply_terminator=config.get("reply_terminator"))
 
     # --- commands -------------------------------------------------------------------------------
     def identify(self) -> dict:
         """{model, serial, firmware, focal_length_mm, rate_hz, port} from the info line."""
         with self._cond:
             self._raise_pending(command=True)
-            self._info = None
+            self._info = self._bad_info = None
             self._send("info")
-            if not self._cond.wait_for(lambda: self._info is not None or self._pending is not None, self.timeout_s):
+            if not self._cond.wait_for(lambda: self._info is not None or self._bad_info is not None
+                                       or self._pending is not None, self.timeout_s):
                 raise self._timeout("no info reply")
             self._raise_pending()
+            if self._bad_info is not None:
+                raise self._bad_info
             return {**self._info, "port": self.port}
 
     def single(self) -> Sample:
@@ -227,7 +235,7 @@ class AutocollimatorDriver:
 
     # --- the wire -------------------------------------------------------------------------------
     def _send(self, command: str) -> None:
-        data = self.format.command_bytes(command)
+        data = self.format.commands[command].encode(self.format.encoding) + self._command_end
         try:
             self._serial.write(data)
             self.bytes_sent += len(data)
@@ -280,9 +288,9 @@ class AutocollimatorDriver:
             if not data:
                 continue
             pending += data
-            while (end := pending.find(self._end)) >= 0:
+            while (end := pending.find(self._end)) >= 0:  # the whole terminator sequence ends a line
                 line = bytes(pending[:end])
-                del pending[:end + 1]
+                del pending[:end + len(self._end)]
                 if not skipping:
                     self._handle(line, time.monotonic())
                 skipping = False
@@ -318,7 +326,13 @@ class AutocollimatorDriver:
                 self._recent_bad.append(False)
             elif text is not None and (info := self.format.info.parse(text)) is not None:
                 self.counters["lines"] += 1
-                self._info = info
+                bad = [name for name, value in info.items() if not FIELD_GRAMMAR["text"].fullmatch(value)]
+                if bad:
+                    self._bad_info = ProtocolViolation(
+                        f"autocollimator on {self.port}: info line '{excerpt(text)}' is no identity: "
+                        f"{', '.join(bad)} not printable ASCII")
+                else:
+                    self._info = info
             else:
                 self.counters["garbage"] += 1
                 return
@@ -336,7 +350,7 @@ class AutocollimatorDriver:
         self._bad_in_a_row += 1
         self._recent_bad.append(True)
         kind = self._kinds[int(self.format.measurement.parse(text)["type"])]
-        what = (f"autocollimator on {self.port}: impossible reading {text!r} in reply to "
+        what = (f"autocollimator on {self.port}: impossible reading '{excerpt(text)}' in reply to "
                 f"{self.format.commands[kind]!r} ({kind}): {why}")
         limits, in_window = self.format.bad_readings, sum(self._recent_bad)
         if kind == "single":

@@ -514,13 +514,13 @@ class TurntableDriver:
             exchange.phase = phase
 
     def _read_until(self, exchange: _Exchange, size: int) -> bytes:
-        """Blocking read of a line: the port's own timeout while the reply is due, then the rest of
-        the late window."""
-        if exchange.phase == 0:
-            return self._serial.read_until(self._reply_end, size)
-        rest = self.late_reply_s - self.timeout_s
+        """Blocking read of a line until the try's deadline (phase 0) or the end of its late window:
+        the port's own timeout for a try just sent, else the time left."""
+        rest = (exchange.deadline if exchange.phase == 0 else exchange.late_deadline) - time.monotonic()
         if rest <= 0:
             return b""
+        if exchange.phase == 0 and rest >= 0.9 * self.timeout_s:
+            return self._serial.read_until(self._reply_end, size)
         self._serial.timeout = rest
         try:
             return self._serial.read_until(self._reply_end, size)
