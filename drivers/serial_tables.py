@@ -24,6 +24,7 @@ from arssp_hil.text import excerpt
 from . import files
 
 TURNTABLE_FILE = "turntable_commands.yaml"
+MAX_TABLE_BYTES = 1 << 20  # a command table file beyond this is refused unread
 TERMINATORS = {"CR": "\r", "LF": "\n", "CRLF": "\r\n"}  # a profile's terminator names
 AUTOCOLLIMATOR_FILE = "autocollimator_lines.yaml"
 
@@ -115,12 +116,20 @@ def _table(path: str | None) -> "TurntableTable":
         return TurntableTable()
     where = f"devices.turntable.commands: {path}"
     try:
+        if not Path(path).exists():
+            raise UsageError(f"{where}: no such file")
+        if not Path(path).is_file():
+            raise UsageError(f"{where}: not a regular file")
+        if Path(path).stat().st_size > MAX_TABLE_BYTES:
+            raise UsageError(f"{where}: larger than {MAX_TABLE_BYTES} bytes: no command table")
         with open(path, encoding="utf-8") as stream:
             data = yaml.safe_load(stream)
     except OSError as exc:
         raise UsageError(f"{where}: cannot read ({exc.strerror or exc})") from None
-    except yaml.YAMLError as exc:
-        raise UsageError(f"{where}: not YAML ({excerpt(exc)})") from None
+    except (yaml.YAMLError, ValueError, RecursionError) as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise UsageError(f"{where}: not YAML{at}") from None
     try:
         return TurntableTable(data)
     except UsageError:
@@ -139,6 +148,9 @@ class TurntableTable:
         self.data = data
         self.encoding = data["encoding"]
         self.terminator = data["terminator"]
+        self.command_terminator = data.get("command_terminator", self.terminator)  # bench → device
+        self.reply_terminator = data.get("reply_terminator", self.terminator)      # device → bench
+        self.echo = bool(data.get("echo", False))  # the device sends each line back before its reply
         self.max_line_bytes = int(data["max_line_bytes"])
         self.framing = parse_framing(data["framing"], TURNTABLE_FILE)
         self.axis_names = {int(number): name for number, name in data["axes"].items()}

@@ -1,23 +1,33 @@
-"""Driver of the two-axis turntable over pyserial, speaking drivers/turntable_commands.yaml.
+"""Driver of the two-axis turntable over pyserial, speaking its command table (the profile's
+`devices.turntable.commands`, else drivers/turntable_commands.yaml).
 
-Command/response: each command waits for its one reply line within `timeout_s`; on silence or an
-unusable reply it is sent again, up to `retries` more times (stale input is flushed first). A reply is
-usable only if it is this command's reply and every field keeps its grammar and the physical range
-of the table's `readings` (the interlock reads closed only on exactly CLOSED); the last unusable reply
-ends in `ProtocolViolation`, silence in `DeviceTimeout`. Settings are idempotent, so a repeat is
-harmless (a repeated SINE restarts its phase). An error reply is not retried: it raises
-`CommandRefused` with the device's code and text. A port that fails under the driver (hung up, a
-device server gone) is a `DeviceError`. Demands are checked against the table's limits before they
-are sent (`DemandOutOfRange`, naming the limit). SI at this API, degrees on the wire. Axes are named
-`roll` (outer, wire axis 1) and `pitch` (inner, wire axis 2). Every error names the port.
+Command/response, one line in flight: input already there is drained before a line is written (no
+line of it can be the new line's reply: discarded and counted, `discarded_replies`); the reply is due
+within `timeout_s`, and one that comes later but within `late_reply_s` (default 2 × `timeout_s`) is
+still this line's reply (`late_replies`): only after that window is the line resent, up to `retries`
+more times. So a device answering in order, late, never has one line's reply taken for another's.
+A line that failed through every try still owes its replies: each that arrives later is discarded
+and counted, never returned (one that can only be the new line's reply, where the owed one's could
+not, counts the owed one lost). With `echo` the device's copy of each line is skipped; terminators
+per direction (`command_terminator`, `reply_terminator`: CR, LF, CRLF) are the profile's, else the
+table's. A setting the table says gets no reply (`reply: none`) is written once and confirmed by the
+table's confirming query (`confirm:`, e.g. `*OPC?`), which alone is resent. A reply is usable only
+if every field keeps its grammar and the physical range of the table's `readings` (the interlock
+reads closed only on exactly CLOSED); the last unusable reply ends in `ProtocolViolation` (a reply
+ended by another terminator says which), silence in `DeviceTimeout`. An error reply is not retried:
+it raises `CommandRefused` with the device's code and text (escaped, bounded). A port that fails
+under the driver (hung up, a device server gone) is a `DeviceError`. Demands are checked against the
+table's limits before they are sent (`DemandOutOfRange`, naming the limit). SI at this API, degrees
+on the wire. Axes are named `roll` (outer, wire axis 1) and `pitch` (inner, wire axis 2). Every error
+names the port.
 
 Split phase, for the control loop (docs/control.md "The turntable poll"; `runtime/turntable_queue.py`
 is its one user in a run): `send_query` writes one query (interlock, an axis's angle or status),
 `send_setting` one line of a setting (`setting_lines`: the lines a setting writes, its demands
 checked as the blocking method checks them), and each returns at once; `take_reply` takes the reply
 when it is there — without waiting (None while it has not come) or, with `wait=True`, blocking like a
-command. The same timeout, resends and errors as a command: a reply that has not come within
-`timeout_s` of its send is resent, and after the last try is a `DeviceTimeout`; the last unusable one
+command. The same timeout, late window, resends and errors as a command: a reply that has not come
+within `late_reply_s` of its send is resent, and after the last try is a `DeviceTimeout`; the last unusable one
 a `ProtocolViolation`, an error reply `CommandRefused`. One line is in flight at a time. A blocking
 command sent while one is in flight first waits for that reply and keeps it (or its error) for
 `take_reply`, so no reply is read by the wrong caller.
@@ -82,7 +92,7 @@ class TurntableDriver:
 
     def __init__(self, port: str, baudrate: int = 115200, timeout_s: float = 0.5, retries: int = 2,
                  framing: str | tuple | None = None, table: TurntableTable | None = None, *,
-                 echo: bool = False, command_terminator: str | None = None, reply_terminator: str | None = None,
+                 echo: bool | None = None, command_terminator: str | None = None, reply_terminator: str | None = None,
                  late_reply_s: float | None = None):
         self.table = table or turntable_table()
         self.port = port
@@ -93,9 +103,9 @@ class TurntableDriver:
             framing = parse_framing(framing, "devices.turntable.framing")
         self.framing = tuple(framing or self.table.framing)
         self._serial = open_port("turntable", port, baudrate, timeout_s, self.framing)
-        self.echo = bool(echo)
-        self._command_end = _ending(command_terminator, self.table.terminator)
-        self._reply_end = _ending(reply_terminator, self.table.terminator)
+        self.echo = self.table.echo if echo is None else bool(echo)
+        self._command_end = _ending(command_terminator, self.table.command_terminator)
+        self._reply_end = _ending(reply_terminator, self.table.reply_terminator)
         self.late_reply_s = float(late_reply_s) if late_reply_s is not None else 2.0 * self.timeout_s
         self._rx = bytearray()  # bytes received and not yet taken as a line
         self._owed = deque()  # commands of lines that got no reply yet may: an arriving one is discarded
@@ -114,7 +124,7 @@ class TurntableDriver:
         """From the profile section `devices.turntable`; `port` overrides it (a twin's slave path)."""
         return cls(port or config["port"], baudrate=config["baudrate"], timeout_s=config["timeout_s"],
                    retries=config.get("retries", 2), framing=config.get("framing"), table=turntable_table(config),
-                   echo=config.get("echo", False), command_terminator=config.get("command_terminator"),
+                   echo=config.get("echo"), command_terminator=config.get("command_terminator"),
                    reply_terminator=config.get("reply_terminator"), late_reply_s=config.get("late_reply_s"))
 
     # --- commands -------------------------------------------------------------------------------

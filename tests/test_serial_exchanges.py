@@ -117,8 +117,10 @@ def test_a_reply_less_setting_without_its_confirmation_is_refused_in_the_table(t
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(UsageError, match="commands.stop: reply: none needs confirm"):
         turntable_table({"commands": str(path)})
-    with pytest.raises(UsageError, match="devices.turntable.commands: .*cannot read"):
+    with pytest.raises(UsageError, match="devices.turntable.commands: .*no such file"):
         turntable_table({"commands": str(tmp_path / "missing.yaml")})
+    with pytest.raises(UsageError, match="devices.turntable.commands: /dev/zero: not a regular file"):
+        turntable_table({"commands": "/dev/zero"})
 
 
 def test_an_error_reply_with_terminal_escapes_is_shown_escaped_and_bounded():
@@ -164,3 +166,16 @@ def test_autocollimator_lines_end_only_on_the_whole_terminator():
         peer.send(b"2 0 +0001.00 +0002.00\r2 0 +0003.00 +0004.00\r")
         _wait_lines(driver, 3)
         assert driver.counter == 2 and driver.counters["garbage"] == 0
+
+
+def test_the_profile_section_sets_echo_terminators_and_the_table(tmp_path):
+    table = _scpi_table(tmp_path)
+    section = {"port": "virtual", "baudrate": 115200, "timeout_s": 0.2, "retries": 1, "echo": True,
+               "command_terminator": "CRLF", "reply_terminator": "CR", "commands": str(tmp_path / "scpi.yaml")}
+    with TurntablePeer(echo=True, reply_end=b"\r", scpi=True) as peer, \
+            TurntableDriver.from_config(section, port=peer.path) as driver:
+        assert driver.table is table
+        driver.set_mode("roll", "POS")
+        assert driver.mode("roll") == "POS" and driver.read_position("roll") == ROLL
+        assert peer.received == ["MODE 1,POS", "*OPC?", "MODE? 1", "POS? 1"]
+        assert driver.counters["resends"] == 0

@@ -71,8 +71,10 @@ def test_the_bench_arms_the_twin_only_where_the_profile_allows(tmp_path, twins, 
         sent.append(raw.strip().decode())
         on_line(self, raw)
     monkeypatch.setattr(TurntableTwin, "_on_line", logged)
-    code, _ = run(tmp_path / "sim")
+    code, record = run(tmp_path / "sim")
     assert code == 0 and "ILK CLOSE" in sent
+    counters = record["variants"][0]["serial_counters"]["turntable"]  # the exchange counters reach the record
+    assert counters["late_replies"] == counters["discarded_replies"] == 0
     sent.clear()
     code, _ = run(tmp_path / "operator", "--set", "devices.turntable.remote_arming=false")
     assert code == 3 and "ILK CLOSE" not in sent and "ILK?" in sent

@@ -10,8 +10,9 @@ the rotation-accuracy error) as the plant's base motion: outer axis = roll, inne
 angles [roll, pitch, 0] in the gimbal's Y–X–Z sequence. Motion state is shared under one lock.
 
 Decisions where the SPEC is silent: the twin's maximum rate is exactly Table 1's 90°/s; the interlock
-is open at power-up (the operator, or a bench the profile allows to arm remotely, closes it); opening it brings every axis to OFF (braking to rest); a
-demand needs its mode (POS/RATE/SINE) and a closed interlock; the sine runs about the angle the axis
+is open at power-up (the operator, or a bench the profile allows to arm remotely, closes it);
+opening it brings every axis to OFF (braking to rest); a demand needs its mode (POS/RATE/SINE) and a
+closed interlock; the sine runs about the angle the axis
 had when SINE was commanded, and is refused when its peak, peak rate or peak acceleration exceeds a
 limit; a non-zero rate (or slew rate) below the 0.01°/s minimum is refused.
 
