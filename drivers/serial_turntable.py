@@ -109,6 +109,7 @@ class TurntableDriver:
         self.late_reply_s = float(late_reply_s) if late_reply_s is not None else 2.0 * self.timeout_s
         self._rx = bytearray()  # bytes received and not yet taken as a line
         self._owed = deque()  # commands of lines that got no reply yet may: an arriving one is discarded
+        self._echoes = deque(maxlen=8)  # with `echo`: lines written whose copy has not come back yet
         self._lock = threading.Lock()
         self._in_flight = None  # the split-phase line whose reply `take_reply` has not taken
         self.counters = {"commands": 0, "resends": 0, "timeouts": 0, "garbage_replies": 0, "bad_replies": 0,
@@ -419,9 +420,12 @@ class TurntableDriver:
         settings = f"{self.baudrate} baud {''.join(map(str, self.framing))}"
         if exchange.unusable is None:
             self._owed.extend([exchange.command] * exchange.silent)  # they may still come: discarded then
+            hint = ("; a device that answers settings with nothing (SCPI style) needs a command table "
+                    "saying `reply: none` with its `confirm:` query (devices.turntable.commands)"
+                    if exchange.command.reply is None else "")
             return DeviceTimeout(f"turntable on {self.port}: no reply to {line!r} within {self.timeout_s} s "
                                  f"({tries} tries, each awaited {self.late_reply_s:g} s); check the device is on "
-                                 f"and set to {settings}")
+                                 f"and set to {settings}{hint}")
         reply, why = exchange.unusable
         if isinstance(reply, bytes):
             shown = excerpt(reply.decode("ascii", "backslashreplace"), 40)
@@ -447,6 +451,8 @@ class TurntableDriver:
         try:
             self._drain()
             self._serial.write(exchange.payload)
+            if self.echo:
+                self._echoes.append(exchange.sent)
         except serial.SerialTimeoutException:
             raise DeviceTimeout(f"turntable on {self.port}: could not send {exchange.line!r} within "
                                 f"{self.timeout_s} s (the port does not take output)") from None
@@ -463,7 +469,9 @@ class TurntableDriver:
         waiting = self._serial.in_waiting
         if waiting:
             self._rx += self._serial.read(waiting)
-        while self._next_line() is not None:
+        while (line := self._next_line()) is not None:
+            if self._is_echo(line):
+                continue
             self.counters["discarded_replies"] += 1
             if self._owed:
                 self._owed.popleft()
@@ -541,9 +549,9 @@ class TurntableDriver:
         """Whether a received line is not this try's reply: the command's echo, or an owed reply to an
         earlier line (discarded and counted; an owed reply that cannot be that line's, where this
         one's can, was lost: forgotten)."""
-        line = self._decode(raw)
-        if self.echo and line == exchange.sent:
+        if self._is_echo(raw):
             return True
+        line = self._decode(raw)
         while self._owed:
             owed = self._owed[0]
             if line is not None and self._usable(exchange.command, line) and not self._usable(owed, line):
@@ -553,6 +561,14 @@ class TurntableDriver:
             self.counters["discarded_replies"] += 1
             return True
         return False
+
+    def _is_echo(self, raw: bytes) -> bool:
+        """With `echo`: whether `raw` is the copy of a line written (then no longer expected)."""
+        line = self._decode(raw) if self.echo else None
+        if line is None or line not in self._echoes:
+            return False
+        self._echoes.remove(line)
+        return True
 
     def _port_lost(self, exchange: _Exchange, exc: Exception) -> DeviceError:
         return DeviceError(f"turntable on {self.port}: port lost sending {exchange.line!r} ({exc}); check the "

@@ -41,8 +41,8 @@ def test_a_late_reply_split_phase_is_taken_for_its_own_query():
 
 
 def test_a_reply_owed_to_a_failed_line_is_discarded_and_counted_never_returned():
-    with TurntablePeer(delay_s=1.2) as peer, \
-            TurntableDriver(peer.path, timeout_s=0.5, retries=0, late_reply_s=1.0) as driver:
+    with TurntablePeer(delay_s=1.5) as peer, \
+            TurntableDriver(peer.path, timeout_s=0.4, retries=0, late_reply_s=0.8) as driver:
         with pytest.raises(DeviceTimeout, match="no reply to 'POS\\? 1'"):
             driver.read_position("roll")
         with pytest.raises(DeviceTimeout, match="no reply to 'POS\\? 2'"):  # roll's angle came meanwhile
@@ -108,6 +108,12 @@ def test_reply_less_settings_are_confirmed_by_opc_and_never_resent(tmp_path):
                                  "POS 2,1.000000", "*OPC?", "MODE? 2", "ILK?"]
         assert driver.counters["timeouts"] == driver.counters["resends"] == 0
         assert driver.setting_lines("stop") == [("stop", {}), ("opc", {})]  # split phase confirms too
+
+
+def test_a_reply_less_device_on_a_table_expecting_ok_is_told_what_to_configure():
+    with TurntablePeer(scpi=True) as peer, TurntableDriver(peer.path, timeout_s=0.1, retries=0) as driver:
+        with pytest.raises(DeviceTimeout, match=r"no reply to 'MODE 1,POS'.*SCPI style.*reply: none.*confirm:"):
+            driver.set_mode("roll", "POS")
 
 
 def test_a_reply_less_setting_without_its_confirmation_is_refused_in_the_table(tmp_path):

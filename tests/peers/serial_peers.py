@@ -15,6 +15,7 @@ test hands it (`send`), as an instrument's stream.
 from __future__ import annotations
 
 import os
+import select
 import threading
 import time
 from collections import deque
@@ -34,6 +35,8 @@ class _Pty:
         self._reader.start()
 
     def write(self, data: bytes) -> None:
+        if self._stop.is_set():
+            return
         try:
             os.write(self.master, data)
         except OSError:
@@ -46,6 +49,8 @@ class _Pty:
         pending = b""
         while not self._stop.is_set():
             try:
+                if not select.select([self.master], [], [], 0.05)[0]:
+                    continue
                 data = os.read(self.master, 4096)
             except OSError:
                 return
@@ -58,12 +63,18 @@ class _Pty:
                     self.on_line(text)
 
     def close(self) -> None:
+        """Stop the threads first: no write may reach a descriptor number reused after the close."""
         self._stop.set()
+        for thread in self._threads():
+            thread.join(5.0)
         for fd in (self.master, self._slave):
             try:
                 os.close(fd)
             except OSError:
                 pass
+
+    def _threads(self) -> list[threading.Thread]:
+        return [self._reader]
 
     def __enter__(self):
         return self
@@ -106,12 +117,14 @@ class TurntablePeer(_Pty):
                 if not self._out:
                     return
                 due, data = self._out[0]
-            wait = due - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
+            if self._stop.wait(max(0.0, due - time.monotonic())):
+                return
             with self._wake:
                 self._out.popleft()
             self.write(data)
+
+    def _threads(self) -> list[threading.Thread]:
+        return [self._reader, self._writer]
 
     def _answer(self, line: str):
         word, _, args = line.upper().partition(" ")
