@@ -173,6 +173,10 @@ class TurntableTable:
                 raise UsageError(f"{TURNTABLE_FILE}: commands.{command.name}: reply: none needs confirm: naming "
                                  "a query of the table that answers (e.g. *OPC?), got "
                                  f"{excerpt(command.confirm)!r}")
+            if target is not None and not set(target.send.fields) <= set(command.send.fields):
+                raise UsageError(f"{TURNTABLE_FILE}: commands.{command.name}: its confirm: {command.confirm} "
+                                 f"asks for {', '.join(sorted(set(target.send.fields) - set(command.send.fields)))}, "
+                                 "which the setting does not give")
         self.by_keyword = {command.send.keyword: command for command in self.commands.values()}
         self.interlock_words = dict(data["interlock_words"])
         self.power_up_interlock = data["power_up_interlock"]

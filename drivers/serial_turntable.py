@@ -67,7 +67,7 @@ class DemandOutOfRange(UsageError):
 
 
 class _Exchange:
-    """One command on the wire: its line, the try it is on, the bytes of its reply so far."""
+    """One command on the wire: its line, the try it is on and where that try's reply stands."""
 
     def __init__(self, command, line: str, payload: bytes):
         self.command, self.line, self.payload = command, line, payload

@@ -123,6 +123,10 @@ def test_a_reply_less_setting_without_its_confirmation_is_refused_in_the_table(t
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(UsageError, match="commands.stop: reply: none needs confirm"):
         turntable_table({"commands": str(path)})
+    data["commands"]["stop"]["confirm"] = "read_status"  # STAT? {axis}: STOP names no axis
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(UsageError, match="commands.stop: its confirm: read_status asks for axis"):
+        turntable_table({"commands": str(path)})
     with pytest.raises(UsageError, match="devices.turntable.commands: .*no such file"):
         turntable_table({"commands": str(tmp_path / "missing.yaml")})
     with pytest.raises(UsageError, match="devices.turntable.commands: /dev/zero: not a regular file"):
@@ -185,3 +189,15 @@ def test_the_profile_section_sets_echo_terminators_and_the_table(tmp_path):
         assert driver.mode("roll") == "POS" and driver.read_position("roll") == ROLL
         assert peer.received == ["MODE 1,POS", "*OPC?", "MODE? 1", "POS? 1"]
         assert driver.counters["resends"] == 0
+
+
+def test_a_reply_less_axis_setting_may_be_confirmed_by_the_axis_status_query(tmp_path):
+    data = copy.deepcopy(turntable_table().data)
+    data["commands"]["set_mode"].update(reply="none", confirm="read_status")
+    path = tmp_path / "status.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with TurntablePeer() as peer, TurntableDriver(peer.path, timeout_s=0.2,
+                                                  table=turntable_table({"commands": str(path)})) as driver:
+        peer.scpi = True
+        driver.set_mode("pitch", "POS")
+        assert peer.received == ["MODE 2,POS", "STAT? 2"] and driver.counters["resends"] == 0
