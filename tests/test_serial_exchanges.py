@@ -201,3 +201,23 @@ def test_a_reply_less_axis_setting_may_be_confirmed_by_the_axis_status_query(tmp
         peer.scpi = True
         driver.set_mode("pitch", "POS")
         assert peer.received == ["MODE 2,POS", "STAT? 2"] and driver.counters["resends"] == 0
+
+
+def test_the_runs_queue_gives_each_query_its_own_late_reply_in_realtime():
+    from types import SimpleNamespace
+
+    from arssp_hil.runtime.turntable_queue import TurntableQueue
+
+    with TurntablePeer(delay_s=0.7) as peer, TurntableDriver(peer.path, timeout_s=0.5, retries=2) as driver:
+        queue = TurntableQueue(driver, wait=False)
+        replies = [queue.query("position", axis) for axis in ("roll", "pitch", "roll")]
+        status = queue.query("status", "pitch")
+        loop = SimpleNamespace(cycle=0)
+        while not queue.idle and loop.cycle < 10_000:
+            queue.before_sync(loop)
+            queue.after_io(loop)
+            loop.cycle += 1
+            time.sleep(0.001)
+        assert [r.value for r in replies] == [ROLL, PITCH, ROLL]
+        assert status.value["interlock_open"] and not status.value["enabled"]
+        assert driver.counters["resends"] == 0 and driver.counters["late_replies"] == 4
