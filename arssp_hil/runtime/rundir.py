@@ -3,25 +3,26 @@
 A default directory is `runs/<UTC time to the µs>-<protocol>-<6 hex>`, created exclusively (a
 clash, however unlikely, draws a new suffix). `--out DIR` must be empty or new; `force` clears it.
 `force` clears only an earlier run (a directory with a `record.json`), never a directory of other
-files (`--out . --force`). Whichever it is, `RUN_DIR/.lock` is flock'ed for the whole run and names its holder, so a second
-run into the same directory is refused (exit 2) instead of truncating the first one's files.
+files (`--out . --force`). Whichever it is, `RUN_DIR/.lock` (runtime/dirlock.py) is held for the whole
+run and names its holder, so a second run into the same directory is refused (exit 2) instead of
+truncating the first one's files; a planted `.lock` link or file is refused, never followed or removed.
 Every problem found here is a UsageError: nothing has started yet.
 """
 
 from __future__ import annotations
 
-import errno
-import fcntl
 import os
 import secrets
 import shutil
-import socket
+import stat
 from datetime import datetime, timezone
 from pathlib import Path
 
 from arssp_hil.errors import UsageError
+from arssp_hil.runtime.dirlock import LOCK_NAME, DirLock
+from arssp_hil.text import excerpt, visible
 
-LOCK_NAME = ".lock"
+__all__ = ["LOCK_NAME", "RunDir", "new_run_dir"]
 
 
 def new_run_dir(protocol: str, root: Path = Path("runs")) -> Path:
@@ -40,12 +41,12 @@ def new_run_dir(protocol: str, root: Path = Path("runs")) -> Path:
 
 
 def _unwritable(path: Path, exc: OSError) -> UsageError:
-    return UsageError(f"{path}: cannot create the run directory there ({exc.strerror or exc})")
+    return UsageError(f"{visible(path)}: cannot create the run directory there ({exc.strerror or exc})")
 
 
 def _mkdir(path: Path, parents: bool) -> None:
     if path.exists() and not path.is_dir():
-        raise UsageError(f"{path}: exists and is not a directory")
+        raise UsageError(f"{visible(path)}: exists and is not a directory")
     try:
         path.mkdir(parents=parents, exist_ok=True)
     except OSError as exc:
@@ -55,9 +56,9 @@ def _mkdir(path: Path, parents: bool) -> None:
 class RunDir:
     """A run directory held for one run: `with RunDir.claim(out, protocol, force) as path: ...`."""
 
-    def __init__(self, path: Path, fd: int):
+    def __init__(self, path: Path, lock: DirLock):
         self.path = path
-        self._fd = fd
+        self._lock = lock
 
     @classmethod
     def claim(cls, out: str | None, protocol: str, force: bool = False) -> "RunDir":
@@ -69,25 +70,12 @@ class RunDir:
         else:
             path = Path(out)
             _mkdir(path, parents=True)
-        fd = _lock(path)
-        held = cls(path, fd)
+        held = cls(path, DirLock.acquire(path, "run directory"))
         try:
-            others = [p for p in path.iterdir() if p.name != LOCK_NAME]
-            if others and not force:
-                raise UsageError(f"{path}: not empty ({len(others)} entries, e.g. {others[0].name}); "
-                                 "choose another --out or pass --force to replace it")
-            if others and not (path / "record.json").is_file():
-                raise UsageError(f"{path}: not a run directory (no record.json): --force replaces only "
-                                 "an earlier run, never other files")
-            for p in others:
-                if p.is_dir() and not p.is_symlink():
-                    shutil.rmtree(p)
-                else:
-                    p.unlink()
-            _write_holder(fd)
+            _clear(path, held._lock.dir_fd, force)
         except OSError as exc:
             held.release()
-            raise UsageError(f"{path}: cannot prepare the run directory ({exc.strerror or exc})") from None
+            raise UsageError(f"{visible(path)}: cannot prepare the run directory ({exc.strerror or exc})") from None
         except BaseException:
             held.release()
             raise
@@ -95,14 +83,7 @@ class RunDir:
 
     def release(self) -> None:
         """Remove the lock file and drop the lock (the directory stays)."""
-        if self._fd is None:
-            return
-        try:
-            (self.path / LOCK_NAME).unlink()
-        except OSError:
-            pass
-        os.close(self._fd)
-        self._fd = None
+        self._lock.release()
 
     def __enter__(self) -> Path:
         return self.path
@@ -111,39 +92,24 @@ class RunDir:
         self.release()
 
 
-def _lock(path: Path) -> int:
-    """An fd holding an exclusive flock on path/.lock; UsageError naming the holder if taken."""
-    lock_path = path / LOCK_NAME
-    while True:
-        try:
-            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError as exc:
-            raise UsageError(f"{path}: cannot write into the run directory ({exc.strerror or exc})") from None
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            holder = _read_holder(fd)
-            os.close(fd)
-            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
-                raise UsageError(f"{path}: in use by another run ({holder or 'holder unknown'})") from None
-            raise UsageError(f"{path}: cannot lock the run directory ({exc.strerror or exc})") from None
-        try:
-            same = os.fstat(fd).st_ino == os.stat(lock_path).st_ino
-        except FileNotFoundError:
-            same = False
-        if same:
-            return fd
-        os.close(fd)  # the holder released and removed the file between our open and flock: retry
-
-
-def _write_holder(fd: int) -> None:
-    since = datetime.now(timezone.utc).isoformat(timespec="seconds").replace("+00:00", "Z")
-    os.ftruncate(fd, 0)
-    os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()} since {since}\n".encode(), 0)
-
-
-def _read_holder(fd: int) -> str:
+def _clear(path: Path, dir_fd: int, force: bool) -> None:
+    """Refuse a directory with entries besides the lock, or (`force`) empty an earlier run's, every
+    entry removed relative to `dir_fd` without following a link."""
+    others = sorted(name for name in os.listdir(dir_fd) if name != LOCK_NAME)
+    if not others:
+        return
+    if not force:
+        raise UsageError(f"{visible(path)}: not empty ({len(others)} entries, e.g. {excerpt(others[0])}); "
+                         "choose another --out or pass --force to replace it")
     try:
-        return os.pread(fd, 200, 0).decode(errors="replace").strip()
-    except OSError:
-        return ""
+        record = stat.S_ISREG(os.stat("record.json", dir_fd=dir_fd, follow_symlinks=False).st_mode)
+    except FileNotFoundError:
+        record = False
+    if not record:
+        raise UsageError(f"{visible(path)}: not a run directory (no record.json): --force replaces only "
+                         "an earlier run, never other files")
+    for name in others:
+        if stat.S_ISDIR(os.stat(name, dir_fd=dir_fd, follow_symlinks=False).st_mode):
+            shutil.rmtree(name, dir_fd=dir_fd)
+        else:
+            os.unlink(name, dir_fd=dir_fd)

@@ -1,0 +1,85 @@
+"""Files the bench creates, replaces and reads, without following links or trusting what is there.
+
+`create_new(path)` opens a file that must not exist yet (O_CREAT|O_EXCL|O_NOFOLLOW: a planted file
+or symbolic link is refused, never truncated or followed). `replace_text(path, text)` writes a file
+whole through a fresh temporary beside it and renames it over `path` (a rename replaces a symbolic
+link, never writes through it). `read_regular_file(path, limit_bytes)` reads a regular file of at
+most `limit_bytes` (a FIFO, a device, a symbolic link or a larger file is refused with a
+`BadFile` naming it, before anything is read).
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import secrets
+import stat
+from pathlib import Path
+
+_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+_CLOEXEC = getattr(os, "O_CLOEXEC", 0)
+CREATE_FLAGS = os.O_WRONLY | os.O_CREAT | os.O_EXCL | _NOFOLLOW | _CLOEXEC
+
+
+class BadFile(OSError):
+    """A file the bench will not read: not a regular file, or larger than allowed."""
+
+
+def create_new(path: Path, mode: str = "w", **open_kwargs):
+    """`open(path, mode)` of a file created here and now (FileExistsError if anything is there)."""
+    fd = os.open(path, CREATE_FLAGS, 0o644)
+    try:
+        return os.fdopen(fd, mode, **open_kwargs)
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def replace_bytes(path: Path, data: bytes) -> None:
+    """Write `data` as the whole of `path`: a new temporary file beside it, renamed over it."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+    try:
+        with create_new(tmp, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def replace_text(path: Path, text: str) -> None:
+    """`replace_bytes` of `text` in UTF-8."""
+    replace_bytes(path, text.encode("utf-8"))
+
+
+def read_regular_file(path: Path, limit_bytes: int) -> bytes:
+    """The bytes of `path` if it is a regular file (not a link) of at most `limit_bytes`; else BadFile.
+    O_NONBLOCK: opening a FIFO returns at once instead of waiting for a writer."""
+    try:
+        fd = os.open(path, os.O_RDONLY | _NOFOLLOW | os.O_NONBLOCK | _CLOEXEC)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise BadFile(f"{path}: a symbolic link, not a regular file") from None
+        raise
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise BadFile(f"{path}: not a regular file")
+        if st.st_size > limit_bytes:
+            raise BadFile(f"{path}: {st.st_size} bytes, more than the {limit_bytes} allowed")
+        chunks, left = [], limit_bytes + 1
+        while left > 0:
+            chunk = os.read(fd, min(left, 1 << 20))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            left -= len(chunk)
+        if left <= 0:
+            raise BadFile(f"{path}: more than the {limit_bytes} bytes allowed")
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
