@@ -9,6 +9,7 @@ each varied parameter against the main measurement.
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from arssp_hil.protocols import catalog  # noqa: E402
 from arssp_hil.report.document import Document, Image, Paragraph, Section, Table, fmt  # noqa: E402
 from arssp_hil.report.html_page import to_html  # noqa: E402
 from arssp_hil.report.markdown import to_markdown  # noqa: E402
+from arssp_hil.safe_files import replace_bytes, replace_text  # noqa: E402
 
 WORST_RUNS = 5
 
@@ -77,8 +79,8 @@ def render_campaign(out: Path, summary: dict, metric: str) -> None:
     banner = (f"INCOMPLETE: {summary['remaining']} of {summary['total']} runs remain; rerun the same "
               "command to finish them." if summary["remaining"] else None)
     doc = Document(f"arssp-hil sweep {c['protocol']} — {out.name}", verdict, banner, sections)
-    (out / "report.md").write_text(to_markdown(doc))
-    (out / "report.html").write_text(to_html(doc, out))
+    replace_text(out / "report.md", to_markdown(doc))
+    replace_text(out / "report.html", to_html(doc, out))
 
 
 def _worst(summary: dict, metric: str) -> Section:
@@ -106,8 +108,7 @@ def _histogram(plots: Path, name: str, by_variant: dict) -> tuple[str, str]:
     axes[0][0].set_ylabel("runs")
     fig.tight_layout()
     rel = f"plots/hist_{name}.png"
-    fig.savefig(plots.parent / rel, dpi=80)
-    plt.close(fig)
+    _save(fig, plots.parent / rel)
     return f"{name} over the runs", rel
 
 
@@ -130,10 +131,17 @@ def _scatters(plots: Path, summary: dict, values: dict, metric: str) -> list[tup
             ax.legend(fontsize=7)
         fig.tight_layout()
         rel = f"plots/scatter_{param.replace('.', '_')}.png"
-        fig.savefig(plots.parent / rel, dpi=80)
-        plt.close(fig)
+        _save(fig, plots.parent / rel)
         out.append((f"{metric} against {param}", rel))
     return out
+
+
+def _save(fig, path: Path) -> None:
+    """The figure as a PNG at `path`, written through a fresh file (never through a planted link)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80)
+    plt.close(fig)
+    replace_bytes(path, buf.getvalue())
 
 
 def _scalar(value) -> float:

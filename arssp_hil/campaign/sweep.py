@@ -1,7 +1,7 @@
 """`arssp-hil sweep`: a campaign of runs over drawn parameters, resumable, on local workers or Dask.
 
-DIR holds `campaign.json` (the command that defines the campaign: rerunning another command into
-DIR is refused), `base-profile.yaml` (the unvaried profile, the controllers' model fixed),
+DIR holds `.lock` (held while the campaign runs: a second campaign into DIR is refused),
+`campaign.json` (the command that defines the campaign: rerunning another command into DIR is refused), `base-profile.yaml` (the unvaried profile, the controllers' model fixed),
 `profiles/`, `runs/` (one run directory per run), `logs/`, `summary.json` (rewritten as each run
 finishes) and `report.md` / `report.html` with `plots/`. A rerun skips the runs already complete and
 runs the rest. Exit 0 when every run passed, 1 when some run failed its limits, tripped or crashed
@@ -25,9 +25,13 @@ from arssp_hil.campaign.task import entry, is_complete, run_paths
 from arssp_hil.campaign.vary import apply_values
 from arssp_hil.errors import UsageError, storage_error
 from arssp_hil.profile import load_profile
+from arssp_hil.runtime.dirlock import LOCK_NAME, DirLock
 from arssp_hil.runtime.record import read_record
+from arssp_hil.safe_files import read_regular_file, replace_text
+from arssp_hil.text import excerpt, visible
 
 CAMPAIGN_FILE = "campaign.json"
+MAX_CAMPAIGN_FILE_BYTES = 1 << 20
 
 
 @dataclass
@@ -70,7 +74,14 @@ def sweep(opts: SweepOptions, progress) -> int:
     base, runs = plan(profile.data, opts.vary, opts.runs, opts.seed)
     metric = metric_name(opts.protocol, opts.metric)
     out = Path(opts.out)
-    _claim(out, opts.command())
+    lock = _claim(out, opts.command())
+    try:
+        return _run_campaign(opts, progress, out, base, runs, metric)
+    finally:
+        lock.release()
+
+
+def _run_campaign(opts: SweepOptions, progress, out: Path, base: dict, runs: list, metric: str) -> int:
     _write(out / "base-profile.yaml", yaml.safe_dump(base, sort_keys=False))
     entries = {}
     for run in runs:
@@ -131,25 +142,40 @@ def _exit_code(out: Path, index: int) -> int:
     return int(read_record(run_paths(out, index)["run"]).exit_code)
 
 
-def _claim(out: Path, command: dict) -> None:
-    """Create DIR for this campaign, or accept it when it holds the same campaign; else exit 2."""
-    path = out / CAMPAIGN_FILE
-    if path.exists():
-        try:
-            existing = json.loads(path.read_text())
-        except (OSError, ValueError) as exc:
-            raise UsageError(f"{path}: not a campaign file ({exc})") from None
-        if existing != command:
-            changed = sorted(k for k in set(existing) | set(command) if existing.get(k) != command.get(k))
-            raise UsageError(f"{out} holds another campaign (it differs in {', '.join(changed)}): use a new "
-                             "--out, or the same command to resume it")
-        return
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise UsageError(f"--out {out}: exists and is not a campaign directory")
+def _claim(out: Path, command: dict) -> DirLock:
+    """Lock DIR for this campaign (created if new), accepting it empty or holding the same campaign;
+    else exit 2. The lock is held until the campaign ends: a second campaign into DIR is refused."""
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {visible(out)}: exists and is not a campaign directory")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise UsageError(f"--out {out}: cannot create it ({exc.strerror})") from None
+        raise UsageError(f"--out {visible(out)}: cannot create it ({exc.strerror})") from None
+    lock = DirLock.acquire(out, "campaign directory")
+    try:
+        _check_campaign(out, lock.dir_fd, command)
+    except BaseException:
+        lock.release()
+        raise
+    return lock
+
+
+def _check_campaign(out: Path, dir_fd: int, command: dict) -> None:
+    path = out / CAMPAIGN_FILE
+    if CAMPAIGN_FILE in os.listdir(dir_fd):
+        try:
+            existing = json.loads(read_regular_file(path, MAX_CAMPAIGN_FILE_BYTES))
+        except (OSError, ValueError, RecursionError) as exc:
+            raise UsageError(f"{visible(path)}: not a campaign file ({excerpt(exc)})") from None
+        if not isinstance(existing, dict):
+            raise UsageError(f"{visible(path)}: not a campaign file (not a JSON object)")
+        if existing != command:
+            changed = sorted(k for k in set(existing) | set(command) if existing.get(k) != command.get(k))
+            raise UsageError(f"{visible(out)} holds another campaign (it differs in {excerpt(', '.join(changed))}): "
+                             "use a new --out, or the same command to resume it")
+        return
+    if any(name != LOCK_NAME for name in os.listdir(dir_fd)):
+        raise UsageError(f"--out {visible(out)}: exists and is not a campaign directory")
     _write(path, json.dumps(command, indent=2) + "\n")
 
 
@@ -163,9 +189,7 @@ def _write_summary(out: Path, opts: SweepOptions, entries: dict, total: int) -> 
 
 
 def _write(path: Path, text: str) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
     try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
+        replace_text(path, text)
     except OSError as exc:
         raise storage_error(path, exc) from None

@@ -11,8 +11,10 @@ cluster's workers).
 
 from __future__ import annotations
 
+import os
 import shutil
 import signal
+import stat
 import subprocess
 import sys
 import threading
@@ -20,7 +22,11 @@ from pathlib import Path
 
 from arssp_hil.errors import UsageError
 from arssp_hil.runtime.record import read_record
+from arssp_hil.safe_files import create_new, read_regular_file, replace_text
+from arssp_hil.text import excerpt
 
+MAX_LOG_BYTES = 16 << 20  # a run's console log read back for its last line
+MAX_MESSAGE_CHARS = 500
 _running: set[subprocess.Popen] = set()  # this process's runs in flight, for a campaign Ctrl-C
 _lock = threading.Lock()
 
@@ -36,13 +42,13 @@ def run_one(task: dict) -> dict:
     paths = run_paths(Path(task["campaign_dir"]), task["index"])
     for key in ("profile", "log"):
         paths[key].parent.mkdir(parents=True, exist_ok=True)
-    paths["profile"].write_text(task["profile_yaml"])
-    if paths["run"].exists():
-        shutil.rmtree(paths["run"])  # an incomplete earlier attempt: this run starts again
+    replace_text(paths["profile"], task["profile_yaml"])
+    _remove(paths["run"])  # an incomplete earlier attempt: this run starts again
+    _remove(paths["log"])
     paths["run"].parent.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, "-m", "arssp_hil", "run", *task["run_args"], "--profile", str(paths["profile"]),
            "--seed", str(task["seed"]), "--out", str(paths["run"]), "--quiet"]
-    with paths["log"].open("w") as log:
+    with create_new(paths["log"]) as log:
         # cwd: a process started in a checkout would import its source tree before the installed package
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                 cwd=task["campaign_dir"])
@@ -54,6 +60,18 @@ def run_one(task: dict) -> dict:
             with _lock:
                 _running.discard(proc)
     return entry(task, paths, code)
+
+
+def _remove(path: Path) -> None:
+    """Remove the campaign's own `path` (this run's directory or log), a link as a link, never its target."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return
+    if stat.S_ISDIR(st.st_mode):
+        shutil.rmtree(path)
+    else:
+        os.unlink(path)
 
 
 def stop_running() -> None:
@@ -71,8 +89,12 @@ def entry(task: dict, paths: dict[str, Path], code: int) -> dict:
     try:
         record = read_record(paths["run"])
     except UsageError:
-        lines = [line for line in paths["log"].read_text(errors="replace").splitlines() if line.strip()]
-        out["message"] = lines[-1] if lines else f"exit {code}, no record"
+        try:
+            text = read_regular_file(paths["log"], MAX_LOG_BYTES).decode(errors="replace")
+        except OSError:
+            text = ""
+        lines = [line for line in text.splitlines() if line.strip()]
+        out["message"] = excerpt(lines[-1], MAX_MESSAGE_CHARS) if lines else f"exit {code}, no record"
         return out
     if record.faults:
         out["message"] = record.faults[0].message

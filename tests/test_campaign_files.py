@@ -1,0 +1,99 @@
+"""A campaign directory under attack: held by one campaign at a time, its files never through links."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import pytest
+
+from arssp_hil.campaign import task as campaign_task
+from arssp_hil.cli import main
+from arssp_hil.runtime.dirlock import LOCK_NAME, DirLock
+
+SWEEP = ["sweep", "paper-sim", "--bare", "--controller", "pid", "--decoupling", "on", "--quiet",
+         "--vary", "controllers.pid.kp=[1, 2]"]
+
+
+def test_a_second_campaign_into_a_held_directory_is_refused_and_the_firsts_runs_kept(tmp_path, capsys):
+    out = tmp_path / "c"
+    out.mkdir()
+    first = DirLock.acquire(out, "campaign directory")  # the first campaign, running
+    try:
+        (out / "runs" / "00000").mkdir(parents=True)
+        (out / "runs" / "00000" / "record.json").write_text("the first campaign's live run")
+        assert main(SWEEP + ["--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert "in use by another campaign" in err and "Traceback" not in err
+        assert len(err.strip().splitlines()) == 1
+        assert (out / "runs" / "00000" / "record.json").read_text() == "the first campaign's live run"
+        assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME, "runs"]
+    finally:
+        first.release()
+    assert not (out / LOCK_NAME).exists()
+
+
+def test_a_campaign_lock_symlink_is_refused_and_its_target_untouched(tmp_path, capsys):
+    victim = tmp_path / "victim"
+    victim.write_text("precious")
+    out = tmp_path / "c"
+    out.mkdir()
+    (out / LOCK_NAME).symlink_to(victim)
+    assert main(SWEEP + ["--out", str(out)]) == 2
+    assert "symbolic link" in capsys.readouterr().err
+    assert victim.read_text() == "precious" and (out / LOCK_NAME).is_symlink()
+
+
+def test_a_refused_campaign_releases_its_lock_and_keeps_the_directory(tmp_path, capsys):
+    out = tmp_path / "c"
+    out.mkdir()
+    (out / "campaign.json").write_text(json.dumps({"protocol": "tracking"}))
+    assert main(SWEEP + ["--out", str(out)]) == 2
+    assert "holds another campaign" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["campaign.json"]
+
+
+def test_a_run_task_writes_through_no_planted_link(tmp_path, monkeypatch):
+    """The run's profile and log replace a link planted at their names; an earlier run directory that
+    is a link is removed as a link, its target kept."""
+    victim = tmp_path / "victim"
+    (victim / "keep").mkdir(parents=True)
+    (victim / "keep" / "file").write_text("precious")
+    out = tmp_path / "c"
+    paths = campaign_task.run_paths(out, 0)
+    for key in paths:
+        paths[key].parent.mkdir(parents=True, exist_ok=True)
+    paths["profile"].symlink_to(victim / "keep" / "file")
+    paths["log"].symlink_to(victim / "keep" / "file")
+    paths["run"].symlink_to(victim)
+    monkeypatch.setattr(campaign_task, "sys", type("S", (), {"executable": sys.executable}))
+    task = {"index": 0, "seed": 1, "params": {}, "campaign_dir": str(out), "profile_yaml": "name: x\n",
+            "run_args": ["no-such-protocol"]}
+    result = campaign_task.run_one(task)
+    assert result["exit_code"] == 2
+    assert (victim / "keep" / "file").read_text() == "precious"
+    assert not paths["profile"].is_symlink() and paths["profile"].read_text() == "name: x\n"
+    assert not paths["log"].is_symlink() and "no-such-protocol" in paths["log"].read_text()
+
+
+@pytest.mark.slow
+def test_two_campaigns_at_once_one_is_refused_the_other_completes(tmp_path):
+    out = tmp_path / "c"
+    cmd = [sys.executable, "-m", "arssp_hil", "sweep", "paper-sim", "--bare", "--controller", "smc-cmac",
+           "--decoupling", "on", "--quiet", "--vary", "plant.motors.pitch.k_t=±20%", "--runs", "2",
+           "--set", "protocols.paper-sim.duration_s=0.8", "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.8]",
+           "--workers", "1", "--out", str(out)]
+    first = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / LOCK_NAME).exists() and first.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        second = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    finally:
+        first_out, first_err = first.communicate(timeout=300)
+    assert second.returncode == 2 and "in use by another campaign" in second.stderr, second.stderr
+    assert first.returncode in (0, 1), first_err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["completed"] == 2
