@@ -233,7 +233,9 @@ def cmd_profiles(args) -> int:
             print(f"{name:12s} {data.get('description', '')}")
         return 0
     if args.profiles_command == "show":
-        print(yaml.safe_dump(load_profile(args.name).data, sort_keys=False), end="")
+        from arssp_hil.results.url import masked_tree
+
+        print(yaml.safe_dump(masked_tree(load_profile(args.name).data), sort_keys=False), end="")
         return 0
     path = Path(args.path)
     if not path.is_file() and args.path not in builtin_names():

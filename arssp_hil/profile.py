@@ -26,11 +26,14 @@ from arssp_hil.control.knowledge import MODEL_ERROR_KEYS
 from arssp_hil.control.estimator import GYRO_OUTPUTS
 from arssp_hil.drivers.serial_port import port_problem
 from arssp_hil.errors import ProfileError
+from arssp_hil.profile_limits import KEY_CHARS, check_limits, load_yaml_file
 from arssp_hil.protocols import catalog
 from arssp_hil.runtime.still_base import DEFAULT_TOLERANCE_ARCSEC, tolerance_problem
+from arssp_hil.text import excerpt
 
 DEFAULT_PROFILE = "sim"
 PROTOCOL_NAMES = ("paper-sim", "pointing-accuracy", "tracking", "identify", "isolation")
+SHOWN_CHARS = 60  # the most of a bad value a message quotes
 _FLOAT = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)[eE][+-]?\d+")  # exponent forms YAML 1.1 leaves as strings
 
 
@@ -72,7 +75,7 @@ class Str:
         if not isinstance(value, str):
             problems.append(f"{path}: expected a string, got {_show(value)}")
         elif self.choices and value not in self.choices:
-            problems.append(f"{path}: unknown value {value!r}; expected one of {', '.join(self.choices)}")
+            problems.append(f"{path}: unknown value {_show(value)}; expected one of {', '.join(self.choices)}")
 
 
 @dataclass(frozen=True)
@@ -83,7 +86,7 @@ class Port:
         if not isinstance(value, str):
             problems.append(f"{path}: expected a device path or URL, got {_show(value)}")
         elif problem := port_problem(value):
-            problems.append(f"{path}: {problem}, got {value!r}")
+            problems.append(f"{path}: {problem}, got {_show(value)}")
 
 
 @dataclass(frozen=True)
@@ -125,7 +128,7 @@ class Vec:
         for i, v in enumerate(value):
             self.item.check(v, f"{path}[{i}]", problems)
         if self.ordered and value != sorted(value):
-            problems.append(f"{path}: expected increasing numbers (low, high), got {value}")
+            problems.append(f"{path}: expected increasing numbers (low, high), got {_show(value)}")
 
 
 @dataclass(frozen=True)
@@ -172,7 +175,7 @@ class AnyMap:
             problems.append(f"{path}: expected a mapping, got {_show(value)}")
             return
         for key, v in value.items():
-            _check(self.value, v, f"{path}.{key}", problems)
+            _check(self.value, v, _join(path, key), problems)
 
 
 @dataclass(frozen=True)
@@ -192,7 +195,7 @@ class OrPlant:
 def _show(value):
     if isinstance(value, (dict, list)):  # reprlib: bounded however large or deep (YAML aliases)
         return type(value).__name__ if not value else reprlib.repr(value)[:40]
-    return repr(value)
+    return excerpt(repr(value), SHOWN_CHARS)
 
 
 def _check(node, value, path, problems):
@@ -217,7 +220,8 @@ def _check(node, value, path, problems):
 
 
 def _join(path, key):
-    return f"{path}.{key}" if path else str(key)
+    key = excerpt(key, KEY_CHARS)
+    return f"{path}.{key}" if path else key
 
 
 def _per_axis(node):
@@ -367,35 +371,46 @@ def builtin_path(name: str) -> Path:
     return Path(str(resources.files("arssp_hil.bench_profiles").joinpath(f"{name}.yaml")))
 
 
-def _read(name_or_path: str, chain=()) -> dict:
-    """Read one profile file (by built-in name or path) and resolve its `extends` chain."""
+def _read(name_or_path: str, chain: tuple = ()) -> dict:
+    """Read one profile file (by built-in name or path) and resolve its `extends` chain; `chain`
+    holds (file, name as written) of the files that extend this one, for a loop's message."""
     path = Path(name_or_path)
     if name_or_path in builtin_names():
         path = builtin_path(name_or_path)
     elif not (path.suffix in (".yaml", ".yml") or path.exists()):
         known = ", ".join(builtin_names())
-        raise ProfileError([f"profile {name_or_path!r}: no such built-in profile or file; built-in: {known}"])
+        raise ProfileError([f"profile {excerpt(name_or_path)!r}: no such built-in profile or file; built-in: {known}"])
     if not path.is_file():
-        raise ProfileError([f"profile {name_or_path!r}: file not found"])
-    try:
-        tree = yaml.safe_load(path.read_text())
-    except (yaml.YAMLError, ValueError, RecursionError) as exc:  # ValueError: not UTF-8, a bad date,
-        # an integer of over 4300 digits; RecursionError: nesting too deep for the YAML composer
-        mark = getattr(exc, "problem_mark", None)
-        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
-        raise ProfileError([f"{path}: not valid YAML{where}: {getattr(exc, 'problem', exc)}"]) from None
+        what = "not a regular file" if path.exists() else "file not found"
+        raise ProfileError([f"profile {excerpt(name_or_path)!r}: {what}"])
+    chain = chain + ((_identity(path), name_or_path),)
+    tree = load_yaml_file(path)
     if not isinstance(tree, dict):
-        raise ProfileError([f"{path}: expected a mapping at the top level"])
+        raise ProfileError([f"{excerpt(path, 200)}: expected a mapping at the top level"])
+    if tree and not any(isinstance(key, str) and key in SCHEMA for key in tree):
+        raise ProfileError([f"{excerpt(path, 200)}: not a bench profile (none of its {len(tree)} top-level keys "
+                            "is a profile key: name, backend, plant, …)"])
+    check_limits(tree, excerpt(path, 200))
     parent = tree.get("extends")
     if parent is None:
         return tree
     if not isinstance(parent, str):
         raise ProfileError([f"extends: expected a profile name, got {_show(parent)}"])
     parent = _beside(path, parent)
-    if parent in chain:
-        raise ProfileError([f"extends: profile {parent!r} extends itself"])
-    base = _read(parent, chain + (parent,))
+    parent_path = builtin_path(parent) if parent in builtin_names() else Path(parent)
+    if any(identity == _identity(parent_path) for identity, _ in chain):
+        names = " extends ".join(excerpt(name) for _, name in chain + ((None, parent),))
+        raise ProfileError([f"extends: {names} (a loop)"])
+    base = _read(parent, chain)
     return merge(base, tree)
+
+
+def _identity(path: Path) -> str:
+    """One name per file however it is reached (relative, through links)."""
+    try:
+        return str(path.resolve())
+    except (OSError, RuntimeError):
+        return str(path)
 
 
 def _beside(path: Path, parent: str) -> str:
@@ -425,14 +440,12 @@ def apply_overrides(tree: dict, assignments) -> dict:
     for text in assignments:
         key, sep, raw = text.partition("=")
         if not sep or not key.strip():
-            problems.append(f"--set {text!r}: expected KEY=VALUE, e.g. axes.pitch.voltage_limit_V=12")
+            problems.append(f"--set {excerpt(text)!r}: expected KEY=VALUE, e.g. axes.pitch.voltage_limit_V=12")
             continue
         try:
-            value = yaml.safe_load(raw) if raw.strip() else ""
+            value = yaml_value(raw) if raw.strip() else ""
         except (yaml.YAMLError, ValueError, RecursionError):  # as in _read
             value = raw
-        if isinstance(value, str) and _FLOAT.fullmatch(value.strip()):
-            value = float(value)  # YAML 1.1 reads 2e-5 (no dot) as a string; a user means a number
         node = out
         parts = key.strip().split(".")
         for part in parts[:-1]:
@@ -443,6 +456,21 @@ def apply_overrides(tree: dict, assignments) -> dict:
     if problems:
         raise ProfileError(problems)
     return out
+
+
+def yaml_value(text: str):
+    """The YAML value a command-line `text` means: yaml.safe_load, with an exponent YAML 1.1 leaves
+    as a string (2e-5, no dot) read as the number a user means, alone or as a list's item."""
+    value = yaml.safe_load(text)
+    if isinstance(value, list):
+        return [_exponent_float(v) for v in value]
+    return _exponent_float(value)
+
+
+def _exponent_float(value):
+    if isinstance(value, str) and _FLOAT.fullmatch(value.strip()):
+        return float(value)
+    return value
 
 
 def validate(tree: dict) -> None:
@@ -482,7 +510,7 @@ def _check_consistency(tree, problems):
     for protocol in ("pointing-accuracy", "tracking", "identify"):
         for key in tree["protocols"][protocol]["limits"]:
             if not catalog.declared(protocol, key):
-                problems.append(f"protocols.{protocol}.limits.{key}: {protocol} measures no such quantity; "
+                problems.append(f"{_join(f'protocols.{protocol}.limits', key)}: {protocol} measures no such quantity; "
                                 f"it measures {catalog.names(protocol)} (axis: {' or '.join(catalog.axes(protocol))})")
     _check_isolation(tree["protocols"]["isolation"], problems)
     for name in ("cmac-pid", "smc-cmac"):
@@ -507,7 +535,7 @@ def _check_paper_claims(paper, problems):
         problems.append(f"{where}.binding_friction_scales: {extra} not among friction_scales {scales}")
     for key in paper["limits"]:
         if not catalog.declared("paper-sim", key):
-            problems.append(f"protocols.paper-sim.limits.{key}: paper-sim measures no such quantity; "
+            problems.append(f"{_join('protocols.paper-sim.limits', key)}: paper-sim measures no such quantity; "
                             f"it measures {catalog.names('paper-sim')}")
 
 
@@ -529,7 +557,7 @@ def _check_isolation(cfg, problems):
     for i, band in enumerate(cfg["limits"]):
         for key in band["limits"]:
             if not catalog.band_declared("isolation", key):
-                problems.append(f"{path}.limits[{i}].limits.{key}: isolation takes no band limit of that name; "
+                problems.append(f"{_join(f'{path}.limits[{i}].limits', key)}: isolation takes no band limit of that name; "
                                 f"it takes {', '.join(p for p, _ in catalog.BAND_LIMITS['isolation'])} "
                                 f"(axis: {' or '.join(catalog.axes('isolation'))})")
 
@@ -538,5 +566,7 @@ def load_profile(name_or_path: str | None = None, overrides=()) -> Profile:
     """Load a built-in profile by name or a YAML file by path, apply overrides, validate."""
     name_or_path = name_or_path or DEFAULT_PROFILE
     tree = apply_overrides(_read(name_or_path), overrides)
+    if overrides:
+        check_limits(tree, "the profile with --set applied")
     validate(tree)
     return Profile(name=tree["name"], source=name_or_path, data=tree)

@@ -56,11 +56,12 @@ def replace_text(path: Path, text: str) -> None:
     replace_bytes(path, text.encode("utf-8"))
 
 
-def read_regular_file(path: Path, limit_bytes: int) -> bytes:
-    """The bytes of `path` if it is a regular file (not a link) of at most `limit_bytes`; else BadFile.
-    O_NONBLOCK: opening a FIFO returns at once instead of waiting for a writer."""
+def read_regular_file(path: Path, limit_bytes: int, follow_links: bool = False) -> bytes:
+    """The bytes of `path` if it is a regular file of at most `limit_bytes`, not a symbolic link
+    unless `follow_links` (then the file it names); else BadFile. O_NONBLOCK: opening a FIFO returns
+    at once instead of waiting for a writer."""
     try:
-        fd = os.open(path, os.O_RDONLY | _NOFOLLOW | os.O_NONBLOCK | _CLOEXEC)
+        fd = os.open(path, os.O_RDONLY | (0 if follow_links else _NOFOLLOW) | os.O_NONBLOCK | _CLOEXEC)
     except OSError as exc:
         if exc.errno == errno.ELOOP:
             raise BadFile(f"{path}: a symbolic link, not a regular file") from None

@@ -97,3 +97,69 @@ def test_two_campaigns_at_once_one_is_refused_the_other_completes(tmp_path):
     assert first.returncode in (0, 1), first_err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["completed"] == 2
+
+
+class _Progress:
+    def __init__(self):
+        self.calls = []
+
+    def start(self, label, total, unit="cycles"):
+        self.calls.append(("start", label, total))
+
+    def update(self, done, status=""):
+        self.calls.append(("update", done))
+
+    def finish(self):
+        self.calls.append(("finish",))
+
+
+def test_a_large_plan_says_how_far_its_validation_is_and_builds_each_run_when_asked():
+    from arssp_hil.campaign.plan import Plan, plan
+    from arssp_hil.profile import load_profile
+
+    sim = load_profile("sim").data
+    progress = _Progress()
+    base, runs = plan(sim, ["controllers.smc.c=[5, 10]", "plant.motors.pitch.k_e=±10%"], 150, seed=2,
+                      progress=progress)
+    assert isinstance(runs, Plan) and len(runs) == 300
+    assert progress.calls[0] == ("start", "validating the campaign's profiles", 300)
+    assert ("update", 200) in progress.calls and progress.calls[-1] == ("finish",)
+    assert runs[299].params["controllers.smc.c"] == 10 and runs[0].params["controllers.smc.c"] == 5
+    assert [r.index for r in runs[-2:]] == [298, 299]
+    huge = Plan(base, runs._grids, runs._randoms, 50_000, seed=2)  # nothing built until asked for
+    assert len(huge) == 100_000 and huge[99_999].params == huge[99_999].params
+
+
+def test_local_workers_take_tasks_as_runs_finish_not_all_at_once(monkeypatch):
+    from arssp_hil.campaign import engine
+
+    pulled = []
+
+    def tasks():
+        for i in range(1000):
+            pulled.append(i)
+            yield {"index": i}
+
+    monkeypatch.setattr(engine, "run_one", lambda task: task)
+    built_ahead = []  # tasks built and not yet handed back, at each hand-back
+    engine.run_local(tasks(), 2, lambda result: built_ahead.append(len(pulled) - len(built_ahead)))
+    assert len(pulled) == 1000 and max(built_ahead) <= 2 * engine.QUEUED_PER_WORKER * 2
+
+
+@pytest.mark.parametrize("spec, words", [
+    ("plant.motors.*.k_t=0..1e400", "must be finite"),
+    ("plant.motors.*.k_t=-1e308..1e308", "its width below"),
+])
+def test_a_vary_range_beyond_the_floats_is_one_clear_line(tmp_path, capsys, spec, words):
+    assert main(["sweep", "paper-sim", "--bare", "--vary", spec, "--out", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err
+    assert words in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "c").exists()
+
+
+def test_a_grid_takes_exponents_without_a_dot():
+    from arssp_hil.campaign.plan import plan
+    from arssp_hil.profile import load_profile
+
+    _, runs = plan(load_profile("sim").data, ["controllers.smc.eta=[1e-1,2.0e-1]"], 1, seed=0)
+    assert [r.params["controllers.smc.eta"] for r in runs] == [0.1, 0.2]

@@ -165,5 +165,4 @@ def test_an_alias_bomb_is_refused_without_expanding_it(folder):
     path = folder / "bomb.yaml"
     path.write_text(text)
     problems = outcome(lambda: load_profile(str(path)))
-    assert any(p.startswith("sample_time_s: expected a number") for p in problems)
-    assert any(p.startswith("faults[0]: expected a mapping") for p in problems)
+    assert problems == [f"{path}: more than 200000 values in all (YAML aliases repeating a large part?)"]

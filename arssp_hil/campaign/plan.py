@@ -12,8 +12,8 @@ draws come from numpy's generator seeded with (seed, i), its run seed from (seed
 from __future__ import annotations
 
 import copy
-import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +25,8 @@ from arssp_hil.profile import validate
 
 RUN_SEED_LIMIT = 2**31 - 1
 MAX_RUNS = 100_000  # a campaign's runs in all (grid points × --runs): each is a run directory on disk
+VALIDATE_QUIETLY = 200  # a plan of more runs shows its validation's progress
+VALIDATE_STEP = 100
 
 
 @dataclass(frozen=True)
@@ -47,9 +49,40 @@ def base_tree(tree: dict) -> dict:
     return out
 
 
-def plan(tree: dict, vary: list[str], runs: int, seed: int) -> tuple[dict, list[PlannedRun]]:
+class Plan(Sequence):
+    """Every run of a campaign, each built when asked for (`plan[i]`, iteration): memory independent
+    of the number of runs."""
+
+    def __init__(self, base: dict, grids: list, randoms: list, runs: int, seed: int):
+        self.base, self._grids, self._randoms, self._runs, self._seed = base, grids, randoms, runs, seed
+        self._points = math.prod(len(values) for _, values in grids)
+
+    def __len__(self) -> int:
+        return self._runs * self._points
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return [self[i] for i in range(len(self))[index]]
+        if not 0 <= index < len(self):
+            raise IndexError(index)
+        point, digits = index // self._runs, []
+        for _, grid in reversed(self._grids):  # the last grid varies fastest, as itertools.product
+            point, i = divmod(point, len(grid))
+            digits.append(i)
+        values = {}
+        for (paths, grid), i in zip(self._grids, reversed(digits)):
+            values.update({path: copy.deepcopy(grid[i]) for path in paths})
+        rng = np.random.default_rng([self._seed, index])
+        for draw in self._randoms:
+            values[draw.path] = _draw(draw, get_path(self.base, draw.path), rng)
+        run_seed = int(np.random.default_rng([self._seed, index, 1]).integers(RUN_SEED_LIMIT))
+        return PlannedRun(index, run_seed, values)
+
+
+def plan(tree: dict, vary: list[str], runs: int, seed: int, progress=None) -> tuple[dict, Plan]:
     """(base tree, every run) for `--vary` specs on the unvaried profile `tree`; each run's profile
-    is validated here, so a draw outside what the profile allows is a usage error before any run."""
+    is validated here, so a draw outside what the profile allows is a usage error before any run
+    (`progress`, if given, is told how far the validation is)."""
     if runs < 1:
         raise UsageError(f"--runs: expected at least 1, got {runs}")
     base = base_tree(tree)
@@ -61,25 +94,28 @@ def plan(tree: dict, vary: list[str], runs: int, seed: int) -> tuple[dict, list[
     n_points = math.prod(len(values) for _, values in grids)
     if runs * n_points > MAX_RUNS:
         raise UsageError(f"--runs {runs} × {n_points} grid points = {runs * n_points} runs: at most {MAX_RUNS}")
-    points = list(itertools.product(*(values for _, values in grids))) or [()]
-    randoms = [d for d in draws if d.kind != "grid"]
-    out = []
-    for index in range(runs * len(points)):
-        values = {}
-        for (paths, _), value in zip(grids, points[index // runs]):
-            values.update({path: copy.deepcopy(value) for path in paths})
-        rng = np.random.default_rng([seed, index])
-        for draw in randoms:
-            values[draw.path] = _draw(draw, get_path(base, draw.path), rng)
-        run_seed = int(np.random.default_rng([seed, index, 1]).integers(RUN_SEED_LIMIT))
-        out.append(PlannedRun(index, run_seed, values))
-    for run in out:
-        try:
-            validate(apply_values(base, run.values))
-        except ProfileError as exc:
-            raise UsageError(f"run {run.index} ({_describe(run)}) would not be a valid profile: "
-                             + "; ".join(exc.problems)) from None
+    out = Plan(base, grids, [d for d in draws if d.kind != "grid"], runs, seed)
+    _validate_all(out, progress)
     return base, out
+
+
+def _validate_all(runs: Plan, progress) -> None:
+    """Validate every run's profile, reporting progress on a plan of more than VALIDATE_QUIETLY runs."""
+    shown = progress is not None and len(runs) > VALIDATE_QUIETLY
+    if shown:
+        progress.start("validating the campaign's profiles", len(runs), unit="runs")
+    try:
+        for run in runs:
+            try:
+                validate(apply_values(runs.base, run.values))
+            except ProfileError as exc:
+                raise UsageError(f"run {run.index} ({_describe(run)}) would not be a valid profile: "
+                                 + "; ".join(exc.problems)) from None
+            if shown and run.index % VALIDATE_STEP == 0:
+                progress.update(run.index, f"{run.index}/{len(runs)} validated")
+    finally:
+        if shown:
+            progress.finish()
 
 
 def _draw(draw: Draw, nominal, rng):

@@ -25,6 +25,7 @@ from arssp_hil.campaign.task import entry, is_complete, run_paths
 from arssp_hil.campaign.vary import apply_values
 from arssp_hil.errors import UsageError, storage_error
 from arssp_hil.profile import load_profile
+from arssp_hil.results.url import masked, masked_tree
 from arssp_hil.runtime.dirlock import LOCK_NAME, DirLock
 from arssp_hil.runtime.record import read_record
 from arssp_hil.safe_files import read_regular_file, replace_text
@@ -53,7 +54,7 @@ class SweepOptions:
 
     def command(self) -> dict:
         """What defines the campaign's results (not where or how fast they are computed)."""
-        return {"protocol": self.protocol, "profile": self.profile or "sim", "set": list(self.overrides),
+        return {"protocol": self.protocol, "profile": self.profile or "sim", "set": [masked(o) for o in self.overrides],
                 "controller": self.controller, "decoupling": self.decoupling, "bare": self.bare, "faults": list(self.faults),
                 "vary": list(self.vary), "runs": self.runs, "seed": self.seed}
 
@@ -71,7 +72,7 @@ def sweep(opts: SweepOptions, progress) -> int:
     profile = load_profile(opts.profile, opts.overrides)
     if not opts.bare and profile.data["backend"] == "external":
         _check_external(opts, profile.name)
-    base, runs = plan(profile.data, opts.vary, opts.runs, opts.seed)
+    base, runs = plan(profile.data, opts.vary, opts.runs, opts.seed, progress)
     metric = metric_name(opts.protocol, opts.metric)
     out = Path(opts.out)
     lock = _claim(out, opts.command())
@@ -82,15 +83,15 @@ def sweep(opts: SweepOptions, progress) -> int:
 
 
 def _run_campaign(opts: SweepOptions, progress, out: Path, base: dict, runs: list, metric: str) -> int:
-    _write(out / "base-profile.yaml", yaml.safe_dump(base, sort_keys=False))
+    _write(out / "base-profile.yaml", yaml.safe_dump(masked_tree(base), sort_keys=False))
     entries = {}
     for run in runs:
         if is_complete(out, run.index):
             entries[run.index] = entry(_task(opts, base, run, out), run_paths(out, run.index), _exit_code(out, run.index))
-    todo = [_task(opts, base, run, out) for run in runs if run.index not in entries]
+    todo = (_task(opts, base, run, out) for run in runs if run.index not in entries)
     total = len(runs)
     if entries:
-        progress.line(f"sweep: {len(entries)} of {total} runs already complete in {out}; running {len(todo)}")
+        progress.line(f"sweep: {len(entries)} of {total} runs already complete in {out}; running {total - len(entries)}")
     progress.start(f"sweep {opts.protocol}", total, unit="runs")
     failed = sum(1 for e in entries.values() if e["exit_code"] != 0)
 
@@ -134,8 +135,8 @@ def _check_external(opts: SweepOptions, name: str) -> None:
 
 def _task(opts: SweepOptions, base: dict, run, out: Path) -> dict:
     return {"index": run.index, "seed": run.seed, "params": run.params, "campaign_dir": str(out.resolve()),
-            "profile_yaml": yaml.safe_dump(apply_values(base, run.values), sort_keys=False),
-            "run_args": opts.run_args()}
+            "profile_yaml": yaml.safe_dump(masked_tree(apply_values(base, run.values)), sort_keys=False),
+            "results_db": base.get("results_db"), "run_args": opts.run_args()}
 
 
 def _exit_code(out: Path, index: int) -> int:

@@ -3,10 +3,10 @@
 `run_one(task)` writes the run's profile, runs `arssp-hil run` in a process of its own (no python-can
 virtual channels, signal handlers or numba state shared between concurrent runs) into its own run
 directory, and returns the run's summary entry read back from its record. The task is a plain dict
-(picklable for Dask): `index`, `seed`, `params`, `profile_yaml` (the run's whole profile),
-`campaign_dir`, `run_args` (protocol and run options). The campaign directory must be one the
-executing machine sees at the same path (the local machine, or a file system shared with the
-cluster's workers).
+(picklable for Dask): `index`, `seed`, `params`, `profile_yaml` (the run's whole profile, its
+results database password masked), `results_db` (the profile's setting, or None), `campaign_dir`,
+`run_args` (protocol and run options). The campaign directory must be one the executing machine
+sees at the same path (the local machine, or a file system shared with the cluster's workers).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import threading
 from pathlib import Path
 
 from arssp_hil.errors import UsageError
+from arssp_hil.results.url import ENV_VAR
 from arssp_hil.runtime.record import read_record
 from arssp_hil.safe_files import create_new, read_regular_file, replace_text
 from arssp_hil.text import excerpt
@@ -51,7 +52,7 @@ def run_one(task: dict) -> dict:
     with create_new(paths["log"]) as log:
         # cwd: a process started in a checkout would import its source tree before the installed package
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                cwd=task["campaign_dir"])
+                                cwd=task["campaign_dir"], env=_environment(task))
         with _lock:
             _running.add(proc)
         try:
@@ -60,6 +61,15 @@ def run_one(task: dict) -> dict:
             with _lock:
                 _running.discard(proc)
     return entry(task, paths, code)
+
+
+def _environment(task: dict) -> dict:
+    """The run's environment: the profile's results database passed as ARSSP_HIL_DB (unless already
+    set, which takes precedence over a profile anyway), since the written profile holds it masked."""
+    env = dict(os.environ)
+    if task.get("results_db") and ENV_VAR not in env:
+        env[ENV_VAR] = task["results_db"]
+    return env
 
 
 def _remove(path: Path) -> None:

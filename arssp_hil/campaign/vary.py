@@ -12,12 +12,16 @@ naming it.
 from __future__ import annotations
 
 import copy
+import math
 import re
+import sys
 from dataclasses import dataclass
 
 import yaml
 
 from arssp_hil.errors import UsageError
+from arssp_hil.profile import yaml_value
+from arssp_hil.text import excerpt
 
 _RELATIVE = re.compile(r"^(?:±|\+-|\+/-)\s*(\d+(?:\.\d*)?|\.\d+)\s*%$")
 _NUMBER = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?"
@@ -44,20 +48,20 @@ def parse_vary(text: str, tree: dict) -> list[Draw]:
     path, sep, spec = text.partition("=")
     path, spec = path.strip(), spec.strip()
     if not sep or not path or not spec:
-        raise UsageError(f"--vary {text!r}: expected PATH=SPEC, e.g. plant.motors.*.k_t=±20%")
+        raise UsageError(f"--vary {excerpt(text)!r}: expected PATH=SPEC, e.g. plant.motors.*.k_t=±20%")
     matched = _match(tree, path.split("."), ())
     if not matched:
-        raise UsageError(f"--vary {text!r}: the path {path} matches nothing in the profile")
+        raise UsageError(f"--vary {excerpt(text)!r}: the path {excerpt(path)} matches nothing in the profile")
     kind, low, high, values = _parse_spec(text, spec)
     for concrete in matched:
         value = get_path(tree, concrete)
         numbers = value if isinstance(value, list) else [value]
         if not numbers or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in numbers):
-            raise UsageError(f"--vary {text!r}: {'.'.join(map(str, concrete))} holds {value!r}, not a number "
-                             "or a list of numbers")
+            raise UsageError(f"--vary {excerpt(text)!r}: {'.'.join(map(str, concrete))} holds "
+                             f"{excerpt(repr(value))}, not a number or a list of numbers")
         if kind == "absolute" and isinstance(value, list):
-            raise UsageError(f"--vary {text!r}: {'.'.join(map(str, concrete))} is a list; an absolute range "
-                             "needs one number (name an element, or use ±P%)")
+            raise UsageError(f"--vary {excerpt(text)!r}: {'.'.join(map(str, concrete))} is a list; an absolute "
+                             "range needs one number (name an element, or use ±P%)")
     return [Draw(concrete, kind, low, high, values) for concrete in matched]
 
 
@@ -65,21 +69,24 @@ def _parse_spec(text: str, spec: str):
     if m := _RELATIVE.match(spec):
         p = float(m.group(1)) / 100.0
         if not 0 < p < 1:
-            raise UsageError(f"--vary {text!r}: a relative spread must lie between 0 and 100 %")
+            raise UsageError(f"--vary {excerpt(text)!r}: a relative spread must lie between 0 and 100 %")
         return "relative", 1.0 - p, 1.0 + p, ()
     if m := _ABSOLUTE.match(spec):
         low, high = float(m.group(1)), float(m.group(2))
+        if not (math.isfinite(low) and math.isfinite(high) and math.isfinite(high - low)):
+            raise UsageError(f"--vary {excerpt(text)!r}: the range a..b must be finite, its width below "
+                             f"{sys.float_info.max:.3g}")
         if not low < high:
-            raise UsageError(f"--vary {text!r}: the range a..b needs a < b")
+            raise UsageError(f"--vary {excerpt(text)!r}: the range a..b needs a < b")
         return "absolute", low, high, ()
     if spec.startswith("["):
         try:
-            values = yaml.safe_load(spec)
-        except yaml.YAMLError:
+            values = yaml_value(spec)
+        except (yaml.YAMLError, ValueError, RecursionError):
             values = None
         if isinstance(values, list) and values:
             return "grid", 0.0, 0.0, tuple(values)
-    raise UsageError(f"--vary {text!r}: expected ±P%, a..b or [v1, v2, …] after =")
+    raise UsageError(f"--vary {excerpt(text)!r}: expected ±P%, a..b or [v1, v2, …] after =")
 
 
 def _match(node, parts, prefix) -> list[tuple]:

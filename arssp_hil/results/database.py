@@ -17,7 +17,7 @@ from sqlalchemy.exc import DBAPIError, SQLAlchemyError
 from arssp_hil.errors import BenchError
 from arssp_hil.results import schema
 from arssp_hil.results.schema import devices, measurements, runs, variants
-from arssp_hil.results.url import shown
+from arssp_hil.results.url import redact, shown
 
 if TYPE_CHECKING:  # the rows' reader pulls in the report package; queries do not need it
     from arssp_hil.results.source import RunRows
@@ -178,7 +178,7 @@ class _Guard:
             raise ResultsDBError(f"results database {shown(self.url)} {exc}") from None
         if isinstance(exc, SQLAlchemyError):
             cause = exc.orig if isinstance(exc, DBAPIError) and exc.orig is not None else exc
-            reason = (str(cause).strip().splitlines() or [type(cause).__name__])[0]
+            reason = redact((str(cause).strip().splitlines() or [type(cause).__name__])[0], self.url)
             raise ResultsDBError(f"results database {shown(self.url)}: {self.what}: {reason}") from None
         return False
 

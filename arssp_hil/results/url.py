@@ -1,22 +1,29 @@
 """Which results database: `--db`, else `ARSSP_HIL_DB`, else the profile's `results_db:`, else
 `index.sqlite` in the runs folder. A plain path is an SQLite file; a URL is `sqlite:///PATH` or
 `postgresql://…` (driven by psycopg 3). Anything else is a UsageError naming where it came from,
-raised before anything moves."""
+raised before anything moves. A password is never shown: `masked(text)` hides it in a setting as
+given (parsable or not), `shown(url)` in a parsed URL, `redact` in a driver's message, `masked_tree`
+in a profile written to disk or printed."""
 
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
+from urllib.parse import parse_qsl, quote, unquote
 
 from sqlalchemy.engine import URL, make_url
 from sqlalchemy.exc import ArgumentError
 
 from arssp_hil.errors import UsageError
+from arssp_hil.text import excerpt
 
 ENV_VAR = "ARSSP_HIL_DB"
 DEFAULT_NAME = "index.sqlite"
 SCHEMES = {"sqlite": "sqlite", "sqlite+pysqlite": "sqlite", "postgresql": "postgresql+psycopg",
            "postgresql+psycopg": "postgresql+psycopg", "postgres": "postgresql+psycopg"}
+_SCHEME = re.compile(r"[A-Za-z][A-Za-z0-9+.-]*")
+MAX_SHOWN_CHARS = 200  # the most of a database setting a message quotes
 
 
 def chosen_setting(cli_value: str | None, profile_value: str | None = None) -> tuple[str, str] | None:
@@ -29,27 +36,107 @@ def chosen_setting(cli_value: str | None, profile_value: str | None = None) -> t
 
 
 def parse_db(text: str, where: str = "--db") -> URL:
-    """The database URL `text` names; UsageError if it does not parse or names an unknown scheme."""
+    """The database URL `text` names; UsageError if it does not parse or names an unknown scheme.
+    Every message shows `text` with its password masked."""
     text = text.strip()
     if not text:
         raise UsageError(f"{where}: empty (give a file path, sqlite:///PATH or postgresql://…)")
     if "://" not in text:
         return URL.create("sqlite", database=str(Path(text)))
-    try:
-        url = make_url(text)
-    except (ArgumentError, ValueError) as exc:
-        raise UsageError(f"{where} {text!r}: not a database URL ({exc})") from None
-    if url.port is not None and not 0 < url.port < 65536:
-        raise UsageError(f"{where} {text!r}: not a database URL (port {url.port} is not 1 … 65535)")
-    driver = SCHEMES.get(url.drivername)
+    quoted = f"{where} {excerpt(masked(text), MAX_SHOWN_CHARS)!r}"
+    scheme = text.partition("://")[0]
+    driver = SCHEMES.get(scheme)
+    if not scheme or not _SCHEME.fullmatch(scheme):
+        raise UsageError(f"{quoted}: not a database URL (no scheme before ://)")
     if driver is None:
-        raise UsageError(f"{where} {url.render_as_string()!r}: unknown database scheme {url.drivername!r}; "
+        raise UsageError(f"{quoted}: unknown database scheme {excerpt(scheme)!r}; "
                          "expected a file path, sqlite:///PATH or postgresql://…")
-    if driver == "sqlite" and not url.database:
-        raise UsageError(f"{where} {text!r}: names no file (an in-memory index would be lost at exit)")
-    if driver != "sqlite" and not url.database:
-        raise UsageError(f"{where} {url.render_as_string()!r}: names no database (postgresql://HOST/DBNAME)")
-    return url.set(drivername=driver)
+    if driver == "sqlite":
+        try:
+            url = make_url(text)
+        except (ArgumentError, ValueError) as exc:
+            raise UsageError(f"{quoted}: not a database URL ({excerpt(exc)})") from None
+        if not url.database:
+            raise UsageError(f"{quoted}: names no file (an in-memory index would be lost at exit)")
+        return url.set(drivername=driver)
+    url = _parse_server_url(text, driver, quoted)
+    if not url.database:
+        raise UsageError(f"{quoted}: names no database (postgresql://HOST/DBNAME)")
+    return url
+
+
+def _parse_server_url(text: str, driver: str, quoted: str) -> URL:
+    """scheme://[user[:password]@][host][:port][/database][?query]; the userinfo ends at its last `@`
+    (a password may hold `@`, `/`, `:`), percent-escapes decoded as SQLAlchemy does."""
+    userinfo, hostpart = _split_userinfo(text.partition("://")[2])
+    user, colon, password = userinfo.partition(":") if userinfo is not None else ("", "", "")
+    authority, _, query_text = hostpart.partition("?")
+    authority, slash, database = authority.partition("/")
+    if authority.startswith("["):
+        host, bracket, port_text = authority[1:].partition("]")
+        if not bracket:
+            raise UsageError(f"{quoted}: not a database URL (an IPv6 host's [ is not closed)")
+        if port_text and not port_text.startswith(":"):
+            raise UsageError(f"{quoted}: not a database URL (after the IPv6 host's ] comes :PORT or /)")
+        port_text = port_text[1:]
+    else:
+        host, _, port_text = authority.partition(":")
+    port = None
+    if port_text:
+        if not port_text.isascii() or not port_text.isdigit():
+            raise UsageError(f"{quoted}: not a database URL (port {excerpt(port_text, 20)!r} is not a number)")
+        port = int(port_text) if len(port_text) <= 5 else 0
+        if not 0 < port < 65536:
+            raise UsageError(f"{quoted}: not a database URL (port {excerpt(port_text, 20)} is not 1 … 65535)")
+    query: dict = {}
+    for key, value in parse_qsl(query_text, keep_blank_values=True):
+        query[key] = value if key not in query else (*_as_tuple(query[key]), value)
+    return URL.create(driver, username=unquote(user) or None, password=unquote(password) if colon else None,
+                      host=unquote(host) or None, port=port, database=unquote(database) if slash else None,
+                      query=query)
+
+
+def _as_tuple(value) -> tuple:
+    return value if isinstance(value, tuple) else (value,)
+
+
+def _split_userinfo(rest: str) -> tuple[str | None, str]:
+    """(userinfo or None, the rest after it): the userinfo ends at the last `@` before the query, or
+    (a password holding `?`) at the last `@` of all."""
+    query_at = rest.find("?")
+    at = rest.rfind("@", 0, query_at if query_at >= 0 else len(rest))
+    if at < 0:
+        at = rest.rfind("@")
+    return (rest[:at], rest[at + 1:]) if at >= 0 else (None, rest)
+
+
+def masked(text: str) -> str:
+    """`text` (a database URL as given, parsable or not) with the password between `user:` and the
+    userinfo's last `@` replaced by `***`; text without one unchanged."""
+    scheme, sep, rest = str(text).partition("://")
+    if not sep:
+        return str(text)
+    userinfo, hostpart = _split_userinfo(rest)
+    if userinfo is None or ":" not in userinfo:
+        return str(text)
+    return f"{scheme}://{userinfo.partition(':')[0]}:***@{hostpart}"
+
+
+def redact(message: str, url: URL | None) -> str:
+    """`message` (e.g. a driver's error) with `url`'s password, wherever it appears, replaced by `***`."""
+    password = getattr(url, "password", None)
+    if not password:
+        return message
+    for form in {str(password), quote(str(password), safe="")}:
+        message = message.replace(form, "***")
+    return message
+
+
+def masked_tree(tree: dict) -> dict:
+    """A copy of profile `tree` with `results_db:`'s password masked (what is written or shown of it)."""
+    if isinstance(tree.get("results_db"), str):
+        return {**tree, "results_db": masked(tree["results_db"])}
+    return tree
 
 
 def resolve(setting: tuple[str, str] | None, runs_root: Path) -> URL:

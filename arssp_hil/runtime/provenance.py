@@ -24,7 +24,10 @@ import yaml
 
 from arssp_hil import __version__
 from arssp_hil.errors import UsageError, storage_error
+from arssp_hil.results.url import masked_tree
 from arssp_hil.runtime.record import GitCommit, Software
+from arssp_hil.safe_files import create_new
+from arssp_hil.text import excerpt
 
 LIBRARIES = ("python-can", "canopen", "cantools", "pyserial", "numpy", "numba", "pyyaml", "matplotlib")
 PROFILE_FILE = "profile.yaml"
@@ -58,8 +61,9 @@ def _git(folder: Path) -> GitCommit | None:
 
 
 def resolved_profile(data: dict) -> tuple[bytes, str]:
-    """The run's resolved profile as the bytes of `profile.yaml`, and their sha256 (hex)."""
-    tree = {key: value for key, value in data.items() if key != "extends"}  # already merged in
+    """The run's resolved profile as the bytes of `profile.yaml`, and their sha256 (hex); a results
+    database password is masked (`***`), never written."""
+    tree = {key: value for key, value in masked_tree(data).items() if key != "extends"}  # merged in
     text = ("# The profile of this run, fully resolved (extends merged, every --set applied).\n"
             "# Run it again with: arssp-hil run PROTOCOL --profile THIS_FILE\n"
             + yaml.safe_dump(tree, sort_keys=False, allow_unicode=True))
@@ -71,7 +75,8 @@ def write_resolved_profile(out_dir: Path, raw: bytes) -> None:
     """Write `resolved_profile`'s bytes to `out_dir/profile.yaml` (StorageError naming it if refused)."""
     path = Path(out_dir) / PROFILE_FILE
     try:
-        path.write_bytes(raw)
+        with create_new(path, "wb") as f:
+            f.write(raw)
     except OSError as exc:
         raise storage_error(path, exc, "cannot write the resolved profile") from None
 
@@ -81,7 +86,8 @@ def check_label(flag: str, value: str | None) -> str | None:
     if value is None:
         return None
     if not value.strip() or len(value) > MAX_LABEL or not value.isprintable():
-        raise UsageError(f"{flag}: expected one printable line of 1 to {MAX_LABEL} characters, got {value!r}")
+        raise UsageError(f"{flag}: expected one printable line of 1 to {MAX_LABEL} characters, "
+                         f"got {excerpt(value)}")
     return value
 
 
