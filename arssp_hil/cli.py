@@ -2,20 +2,25 @@
 
 Exit codes: 0 all measurements within limits; 1 a measurement out of limits; 2 bad usage, bad profile
 or bad input (one message naming what is wrong, no traceback); 3 a device fault or safety stop.
-An unexpected internal error prints its traceback and exits 4 (a bug to report, not a bench verdict).
+An unexpected internal error prints its traceback and exits 4 (a bug to report, not a bench verdict);
+running out of memory or file descriptors is a message and exit 3, a closed output pipe (`| head`)
+a quiet end (exit 1: the output was cut).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import traceback
 from pathlib import Path
 
-from arssp_hil.errors import BenchError, ProfileError, UsageError
+from arssp_hil.errors import BenchError, ProfileError, UsageError, resource_problem
 from arssp_hil.profile import PROTOCOL_NAMES, builtin_names, load_profile
+from arssp_hil.text import excerpt
 
 EXIT_INTERNAL = 4
+EXIT_CLOSED_PIPE = 1  # as Python's documented recipe and rich's Console end on a closed pipe
 
 
 class _Parser(argparse.ArgumentParser):
@@ -135,14 +140,19 @@ def cmd_run(args) -> int:
         if state.expired:
             print(f"arssp-hil: {calibration_warning(state)}", file=sys.stderr)
     indexer = RunIndexer.prepare(args.db, profile.data.get("results_db"))
+    progress = make_progress(args.quiet)
+    try:
+        ensure_compiled(progress.line)  # before the run directory: a kernel that cannot load leaves none
+    except (ImportError, OSError, MemoryError) as exc:
+        progress.close()
+        raise UsageError(f"cannot load the plant model's compiled kernel ({excerpt(exc) or type(exc).__name__}): "
+                         "too little memory or too few file descriptors for this process (ulimit -v / -n)?") from None
     with RunDir.claim(args.out, args.protocol, args.force) as out:
         indexer.try_open(out.parent)
         opts = RunOptions(protocol=args.protocol, profile=profile, out_dir=out, controller=args.controller,
                           decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,
                           faults=faults, rt_priority=args.rt_priority, cpu=args.cpu, can_log=args.can_log,
                           dut=dut, operator=operator)
-        progress = make_progress(args.quiet)
-        ensure_compiled(progress.line)
         try:
             record = run(opts, progress)
         finally:
@@ -281,7 +291,9 @@ def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
         handler = COMMANDS.get(args.command) or args.func
-        return handler(args)
+        code = handler(args)
+        sys.stdout.flush()  # here, where a closed pipe is caught, not at the interpreter's exit
+        return code
     except ProfileError as exc:
         for problem in exc.problems:
             print(f"arssp-hil: profile error: {problem}", file=sys.stderr)
@@ -292,9 +304,25 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("arssp-hil: stopped: interrupted", file=sys.stderr)
         return 3
-    except Exception:  # noqa: BLE001 - the last resort: a bug, shown in full
+    except BrokenPipeError:
+        return _closed_pipe()
+    except Exception as exc:  # noqa: BLE001 - the last resort: a bug, shown in full
+        if (problem := resource_problem(exc)) is not None:
+            print(f"arssp-hil: stopped: {problem}", file=sys.stderr)
+            return 3
         traceback.print_exc()
         return EXIT_INTERNAL
+
+
+def _closed_pipe() -> int:
+    """The reader of our output went away (`| head`): end quietly (Python's documented recipe: the
+    rest of the output to devnull, so the flush at exit cannot fail again)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    return EXIT_CLOSED_PIPE
 
 
 if __name__ == "__main__":

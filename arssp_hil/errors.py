@@ -4,6 +4,8 @@
 3 — a device fault or a safety stop: motors stopped, data on disk, message printed.
 """
 
+import errno
+
 
 class BenchError(Exception):
     """Base of every error the bench turns into a clean message and an exit code."""
@@ -53,3 +55,21 @@ class StorageError(BenchError):
 def storage_error(path, exc: OSError, what: str = "cannot write") -> StorageError:
     """A StorageError naming `path` and the OS's reason."""
     return StorageError(f"{path}: {what} ({exc.strerror or exc})")
+
+
+RESOURCE_ERRNOS = {errno.EMFILE: "too many open files for this process (ulimit -n)",
+                   errno.ENFILE: "too many open files on this system",
+                   errno.ENOMEM: "out of memory (ulimit -v, or the machine's)",
+                   errno.ENOSPC: "no space left on the device"}
+
+_NO_MEMORY_TO_LOAD = ("failed to map segment", "cannot allocate memory", "Cannot allocate memory")  # dlopen's
+
+
+def resource_problem(exc: BaseException) -> str | None:
+    """What ran out, when `exc` is the system refusing resources (memory, file descriptors); else None."""
+    if isinstance(exc, MemoryError) or (isinstance(exc, ImportError) and any(
+            words in str(exc) for words in _NO_MEMORY_TO_LOAD)):
+        return RESOURCE_ERRNOS[errno.ENOMEM]
+    if isinstance(exc, OSError) and exc.errno in RESOURCE_ERRNOS:
+        return RESOURCE_ERRNOS[exc.errno]
+    return None

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from arssp_hil.control.knowledge import controller_knowledge
-from arssp_hil.errors import BenchError, StorageError, UsageError
+from arssp_hil.errors import BenchError, StorageError, UsageError, resource_problem
 from arssp_hil.profile import CONTROLLER_NAMES, PROTOCOL_NAMES, Profile
 from arssp_hil.runtime.calibration import calibration_states, warning
 from arssp_hil.runtime.provenance import PROFILE_FILE, resolved_profile, software, write_resolved_profile
@@ -191,9 +191,12 @@ def run(opts: RunOptions, progress) -> RunRecord:
             record.faults.append(Fault(getattr(exc, "t_s", None), stop.running, type(exc).__name__, str(exc)))
             record.exit_code = exc.exit_code
         except Exception as exc:  # a bug: recorded as such, then shown in full by the CLI (exit 4)
-            record.faults.append(Fault(None, None, "InternalError", repr(exc)))
-            record.exit_code = 4
-            raise
+            if (problem := resource_problem(exc)) is None:
+                record.faults.append(Fault(None, None, "InternalError", repr(exc)))
+                record.exit_code = 4
+                raise
+            record.faults.append(Fault(None, stop.running, "ResourceExhausted", f"the system refused: {problem}"))
+            record.exit_code = 3
         else:
             record.passed = all(m.passed for m in record.measurements)
             record.exit_code = 0 if record.passed else 1
