@@ -1,7 +1,8 @@
 """Files the bench creates, replaces and reads, without following links or trusting what is there.
 
 `create_new(path)` opens a file that must not exist yet (O_CREAT|O_EXCL|O_NOFOLLOW: a planted file
-or symbolic link is refused, never truncated or followed). `replace_text(path, text)` writes a file
+or symbolic link is refused, never truncated or followed); `create_fresh(path)` removes what is at
+one of the bench's own names first. `replace_text(path, text)` writes a file
 whole through a fresh temporary beside it and renames it over `path` (a rename replaces a symbolic
 link, never writes through it). `read_regular_file(path, limit_bytes)` reads a regular file of at
 most `limit_bytes` (a FIFO, a device, a symbolic link or a larger file is refused with a
@@ -33,6 +34,16 @@ def create_new(path: Path, mode: str = "w", **open_kwargs):
     except BaseException:
         os.close(fd)
         raise
+
+
+def create_fresh(path: Path, mode: str = "w", **open_kwargs):
+    """`create_new` of one of the bench's own file names: whatever is at `path` (an earlier attempt's
+    file, or a planted file or link) is removed first, a link as the link, never its target."""
+    try:
+        os.unlink(path)
+    except FileNotFoundError:
+        pass
+    return create_new(path, mode, **open_kwargs)
 
 
 def replace_bytes(path: Path, data: bytes) -> None:

@@ -127,3 +127,34 @@ def test_read_regular_file_refuses_fifo_device_link_and_oversize(tmp_path):
     with pytest.raises(BadFile, match="not a regular file"):
         read_regular_file(Path("/dev/zero"), 100)
     assert read_regular_file(tmp_path / "ok", 100) == b"x" * 100
+
+
+def test_run_readers_refuse_a_fifo_or_dev_zero_instead_of_hanging_or_filling_memory(tmp_path):
+    from arssp_hil.imaging.run_trace import load_traces
+    from arssp_hil.results.cli import in_progress
+    from arssp_hil.runtime.recorder import read_cycles
+
+    run = tmp_path / "run"
+    run.mkdir()
+    os.mkfifo(run / "record.json")
+    with pytest.raises(UsageError, match="not a regular file"):
+        load_traces(run)
+    os.mkfifo(run / LOCK_NAME)
+    assert in_progress(run) is False  # a FIFO there is no run's lock, and opening it does not wait
+    (run / "cycles.csv").symlink_to("/dev/zero")
+    with pytest.raises(BadFile, match="symbolic link"):
+        read_cycles(run / "cycles.csv")
+
+
+def test_the_run_record_is_never_written_through_a_planted_temporary_link(tmp_path):
+    from arssp_hil.runtime.record import RunRecord, write_record
+
+    victim = tmp_path / "victim"
+    victim.write_text("precious")
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "record.json.tmp").symlink_to(victim)
+    write_record(run, RunRecord(protocol="paper-sim"))
+    assert victim.read_text() == "precious"
+    assert '"protocol": "paper-sim"' in (run / "record.json").read_text()
+    assert sorted(p.name for p in run.iterdir()) == ["record.json"]

@@ -14,8 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from arssp_hil.errors import UsageError
+from arssp_hil.runtime.recorder import MAX_CSV_BYTES
+from arssp_hil.safe_files import read_regular_file
+from arssp_hil.text import excerpt
 
 COLUMNS = ("t_s", "boresight_x_rad", "boresight_y_rad")
+MAX_RECORD_BYTES = 64 << 20  # a run's record.json
 
 
 @dataclass(frozen=True)
@@ -35,11 +39,11 @@ def load_traces(run_dir) -> list[BoresightTrace]:
     run_dir = Path(run_dir)
     record_path = run_dir / "record.json"
     try:
-        record = json.loads(record_path.read_text(encoding="utf-8"))
+        record = json.loads(read_regular_file(record_path, MAX_RECORD_BYTES).decode("utf-8"))
     except FileNotFoundError as exc:
         raise UsageError(f"{record_path}: no such file (is {run_dir} a run directory?)") from exc
-    except (OSError, ValueError) as exc:
-        raise UsageError(f"{record_path}: cannot read it as JSON ({exc})") from exc
+    except (OSError, ValueError, RecursionError) as exc:
+        raise UsageError(f"{record_path}: cannot read it as JSON ({excerpt(exc, 200)})") from None
     variants = record.get("variants") if isinstance(record, dict) else None
     if not isinstance(variants, list) or not variants:
         raise UsageError(f"{record_path}: 'variants' must be a non-empty list")
@@ -59,21 +63,21 @@ def load_traces(run_dir) -> list[BoresightTrace]:
 
 def _read_columns(csv_path: Path):
     try:
-        with csv_path.open(newline="", encoding="utf-8") as f:
-            reader = csv.reader(f)
-            header = [h.strip() for h in next(reader, [])]
-            missing = [c for c in COLUMNS if c not in header]
-            if missing:
-                raise UsageError(f"{csv_path}: missing column(s) {', '.join(missing)}")
-            idx = [header.index(c) for c in COLUMNS]
-            rows = []
-            for line_no, row in enumerate(reader, start=2):
-                try:
-                    rows.append([float(row[i]) for i in idx])
-                except (IndexError, ValueError) as exc:
-                    raise UsageError(f"{csv_path}:{line_no}: bad row ({exc})") from exc
+        text = read_regular_file(csv_path, MAX_CSV_BYTES).decode("utf-8", errors="replace")
     except OSError as exc:
         raise UsageError(f"{csv_path}: cannot read the run data ({exc})") from exc
+    reader = csv.reader(text.splitlines())
+    header = [h.strip() for h in next(reader, [])]
+    missing = [c for c in COLUMNS if c not in header]
+    if missing:
+        raise UsageError(f"{csv_path}: missing column(s) {excerpt(', '.join(missing), 200)}")
+    idx = [header.index(c) for c in COLUMNS]
+    rows = []
+    for line_no, row in enumerate(reader, start=2):
+        try:
+            rows.append([float(row[i]) for i in idx])
+        except (IndexError, ValueError) as exc:
+            raise UsageError(f"{csv_path}:{line_no}: bad row ({excerpt(exc)})") from None
     data = np.array(rows, dtype=np.float64).reshape(-1, 3)
     if len(data) < 2 or np.any(np.diff(data[:, 0]) <= 0):
         raise UsageError(f"{csv_path}: t_s must hold at least two increasing times")

@@ -30,6 +30,7 @@ from arssp_hil.protocols.runner import Variant
 from arssp_hil.runtime.record import IdentifyPlan, RunRecord, VariantRecord
 from arssp_hil.runtime.recorder import read_cycles
 from arssp_hil.runtime.session import VariantSession
+from arssp_hil.safe_files import create_fresh
 from arssp_hil.units import deg_to_rad, rad_to_deg
 
 TORQUE_CSV = "data/identify-torque.csv"
@@ -203,7 +204,7 @@ def _measurements(axis, p, limits):
 
 def _write_torque_csv(path: Path, rows) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as f:
+    with create_fresh(path, "w", newline="") as f:  # never written through a planted link
         w = csv.writer(f)
         w.writerow(["t_s", "axis", "validation", "measured_Nm", "predicted_Nm"])
         w.writerows([f"{t:.3f}", j, seg, f"{m:.6g}", f"{pr:.6g}"] for t, j, seg, m, pr in rows)

@@ -18,6 +18,7 @@ import yaml
 from arssp_hil.control.knowledge import controller_model
 from arssp_hil.control.nominal import AxisNominal
 from arssp_hil.profile import builtin_names
+from arssp_hil.safe_files import replace_text
 
 AXIS_MOMENTS = {"roll": (("roll", 1), ("pitch", 1), ("azimuth", 1)), "pitch": (("pitch", 0), ("azimuth", 0)),
                 "azimuth": (("azimuth", 2),)}
@@ -104,4 +105,4 @@ def write_model_yaml(path: Path, opts, model: dict, identified: list, torque_con
     if data.get("model_error"):
         tree["model_error"] = {key: 1.0 for key in data["model_error"]}
     text = "\n".join(header) + "\n" + yaml.safe_dump(tree, sort_keys=False, default_flow_style=None)
-    path.write_text(text)
+    replace_text(path, text)  # a fresh file renamed over it: never written through a link

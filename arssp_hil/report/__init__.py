@@ -16,6 +16,7 @@ from arssp_hil.report.junit import to_junit
 from arssp_hil.report.markdown import to_markdown
 from arssp_hil.report.plots import render_plots
 from arssp_hil.report.record import load_run
+from arssp_hil.safe_files import replace_bytes
 
 __all__ = ["render"]
 
@@ -42,7 +43,7 @@ def render(run_dir: Path) -> list[Path]:
     for name, content in outputs.items():
         path = run.run_dir / name
         try:
-            path.write_bytes(content)
+            replace_bytes(path, content)  # a fresh file renamed over it: never written through a link
         except OSError as exc:
             raise UsageError(f"{path}: cannot write the report ({exc.strerror})") from exc
         written.append(path)

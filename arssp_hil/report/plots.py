@@ -12,6 +12,7 @@ the end of the data.
 
 from __future__ import annotations
 
+import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +23,7 @@ from matplotlib.ticker import FuncFormatter, NullFormatter
 
 from arssp_hil.report.record import Run, coupling_errors
 from arssp_hil.runtime.record import LoopStats, VariantRecord
+from arssp_hil.safe_files import replace_bytes
 from arssp_hil.units import rad_to_deg
 
 PLOTS_DIR = "plots"
@@ -85,7 +87,9 @@ def _thin(*columns: np.ndarray) -> list[np.ndarray]:
 
 def _save(fig: Figure, out: Path, name: str, title: str) -> Plot:
     fig.tight_layout()
-    fig.savefig(out / name, format="png", dpi=100)
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=100)
+    replace_bytes(out / name, png.getvalue())  # a fresh file renamed over it: never written through a link
     return Plot(title, f"{PLOTS_DIR}/{name}")
 
 

@@ -186,7 +186,7 @@ def in_progress(run_dir: Path) -> bool:
     """Whether a run still holds the directory's lock (runtime/rundir.py)."""
     lock = run_dir / ".lock"
     try:
-        fd = os.open(lock, os.O_RDONLY)
+        fd = os.open(lock, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW)  # a FIFO or link there: no wait
     except OSError:
         return False
     try:

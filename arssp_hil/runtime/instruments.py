@@ -14,6 +14,7 @@ from pathlib import Path
 from arssp_hil.drivers.serial_autocollimator import AutocollimatorDriver
 from arssp_hil.drivers.serial_turntable import TurntableDriver
 from arssp_hil.errors import DeviceError, UsageError, storage_error
+from arssp_hil.safe_files import create_fresh
 
 
 SERIAL_DEVICES = ("turntable", "autocollimator")
@@ -49,7 +50,7 @@ class AutocollimatorRecorder:
         self.error = None
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = self.path.open("w", newline="")
+            self._file = create_fresh(self.path, "w", newline="")  # never written through a planted link
             self._writer = csv.writer(self._file)
             self._writer.writerow(self.COLUMNS)
         except OSError as exc:

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any, ClassVar, Union, get_args, get_origin, get_type_hints
 
 from arssp_hil.errors import UsageError, storage_error
+from arssp_hil.safe_files import create_fresh
 
 SCHEMA_VERSION = 3
 RECORD_NAME = "record.json"
@@ -380,7 +381,7 @@ def write_record(run_dir: Path, record: RunRecord) -> Path:
     tmp = path.with_suffix(".json.tmp")
     text = to_json(record)
     try:
-        with tmp.open("w", encoding="utf-8") as f:
+        with create_fresh(tmp, "w", encoding="utf-8") as f:  # never written through a planted link
             f.write(text)
             f.flush()
             os.fsync(f.fileno())

@@ -19,6 +19,9 @@ from pathlib import Path
 
 from arssp_hil import AXES
 from arssp_hil.errors import storage_error
+from arssp_hil.safe_files import create_new, read_regular_file
+
+MAX_CSV_BYTES = 16 << 30  # a cycle CSV read back: an hour at 10 kHz is a few GB
 
 CYCLE_COLUMNS = (
     ["t_s"]
@@ -40,7 +43,7 @@ class CycleRecorder:
         self.error = None
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = self.path.open("w", newline="")
+            self._file = create_new(self.path, "w", newline="")  # never through a planted file or link
             csv.writer(self._file).writerow(CYCLE_COLUMNS)
         except OSError as exc:
             raise storage_error(self.path, exc) from None
@@ -100,11 +103,11 @@ def read_cycles(path: Path) -> dict:
     The recorder ends every row with a line break, so a last row without one was cut short (the run
     was killed or the disk filled mid-write; its last value may be cut too) and is left out, provided
     what is there looks like the start of a row (no more fields than the header, numbers before the
-    cut). Any other malformed row is a ValueError naming its line."""
+    cut). Any other malformed row is a ValueError naming its line; a file that is not a regular file
+    of at most MAX_CSV_BYTES is a safe_files.BadFile (an OSError)."""
     import numpy as np
 
-    with Path(path).open(newline="") as f:
-        text = f.read()
+    text = read_regular_file(Path(path), MAX_CSV_BYTES).decode("utf-8", errors="replace")
     lines = list(csv.reader(text.splitlines()))
     if not lines:
         raise ValueError("empty file, no header")

@@ -20,6 +20,8 @@ import tempfile
 import threading
 from pathlib import Path
 
+from arssp_hil.safe_files import replace_text
+
 from .bench import VirtualBench
 
 
@@ -35,7 +37,7 @@ def serve(profile, seed: int = 0, clock: str = "wall") -> int:
     with VirtualBench(profile.data, seed, clock=clock) as bench:
         d = bench.describe()
         state = serve_state_path()
-        state.write_text(json.dumps({"pid": os.getpid(), "profile": profile.name, **d}))
+        replace_text(state, json.dumps({"pid": os.getpid(), "profile": profile.name, **d}))
         print(f"arssp-hil sim serve: profile {profile.name}, clock {clock}", flush=True)
         for role, where in d["can"].items():
             print(f"  CAN {role}: {where}", flush=True)
