@@ -20,6 +20,7 @@ from arssp_hil.profile import PROTOCOL_NAMES, builtin_names, load_profile
 from arssp_hil.text import excerpt
 
 EXIT_INTERNAL = 4
+MAX_PROBLEMS_SHOWN = 50  # a profile's problems printed; the rest counted
 EXIT_CLOSED_PIPE = 1  # as Python's documented recipe and rich's Console end on a closed pipe
 
 
@@ -295,8 +296,11 @@ def main(argv=None) -> int:
         sys.stdout.flush()  # here, where a closed pipe is caught, not at the interpreter's exit
         return code
     except ProfileError as exc:
-        for problem in exc.problems:
+        for problem in exc.problems[:MAX_PROBLEMS_SHOWN]:
             print(f"arssp-hil: profile error: {problem}", file=sys.stderr)
+        if len(exc.problems) > MAX_PROBLEMS_SHOWN:
+            print(f"arssp-hil: profile error: … and {len(exc.problems) - MAX_PROBLEMS_SHOWN} more problems",
+                  file=sys.stderr)
         return exc.exit_code
     except BenchError as exc:
         print(f"arssp-hil: {'error' if exc.exit_code == 2 else 'stopped'}: {exc}", file=sys.stderr)

@@ -130,3 +130,11 @@ def test_an_extends_loop_names_every_file_of_it(tmp_path):
     (tmp_path / "c.yaml").write_text("extends: c.yaml\nname: c\n")
     with pytest.raises(ProfileError, match=r"c\.yaml extends .*c\.yaml \(a loop\)"):
         load_profile(str(tmp_path / "c.yaml"))
+
+
+def test_a_profile_of_many_mistakes_prints_a_bounded_list(tmp_path, capsys):
+    path = tmp_path / "p.yaml"
+    path.write_text("extends: sim\nname: a\n" + "".join(f"typo{i}: 1\n" for i in range(500)))
+    assert main(["profiles", "validate", str(path)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 51 and lines[-1] == "arssp-hil: profile error: … and 450 more problems"
