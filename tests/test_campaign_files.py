@@ -163,3 +163,19 @@ def test_a_grid_takes_exponents_without_a_dot():
 
     _, runs = plan(load_profile("sim").data, ["controllers.smc.eta=[1e-1,2.0e-1]"], 1, seed=0)
     assert [r.params["controllers.smc.eta"] for r in runs] == [0.1, 0.2]
+
+
+def test_a_campaign_report_plots_a_measurement_no_run_could_compute(tmp_path):
+    from arssp_hil.campaign.report import render_campaign
+
+    measurement = {"name": "pitch_settling_time_s", "unit": "s", "low": None, "high": 1.0}
+    runs = [{"index": i, "seed": i, "params": {"controllers.pid.kp": float(i + 1)}, "exit_code": 1, "message": None,
+             "run_dir": f"runs/{i:05d}", "variants": [{"slug": "v", "label": "pid", "controller": "pid",
+                                                        "decoupling": "on", "measurements": [
+                                                            {**measurement, "value": value, "passed": False}]}]}
+            for i, value in enumerate([float("nan")] * 3)]
+    summary = {"campaign": {"protocol": "paper-sim", "profile": "sim", "seed": 0, "vary": ["controllers.pid.kp=[1,2,3]"]},
+               "total": 3, "completed": 3, "remaining": 0, "passed": 0, "runs": runs}
+    render_campaign(tmp_path, summary, "pitch_settling_time_s")
+    assert (tmp_path / "plots" / "hist_pitch_settling_time_s.png").stat().st_size > 0
+    assert (tmp_path / "report.md").is_file()

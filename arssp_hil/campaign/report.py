@@ -102,7 +102,7 @@ def _histogram(plots: Path, name: str, by_variant: dict) -> tuple[str, str]:
     labels = sorted(by_variant)
     fig, axes = plt.subplots(1, len(labels), figsize=(4 * len(labels), 3), sharex=True, squeeze=False)
     for ax, label in zip(axes[0], labels):
-        ax.hist([x for _, x, _ in by_variant[label]], bins=20)
+        ax.hist([x for _, x, _ in by_variant[label] if math.isfinite(x)], bins=20)  # NaN: no bin
         ax.set_title(label, fontsize=9)
         ax.set_xlabel(name, fontsize=8)
     axes[0][0].set_ylabel("runs")
