@@ -25,8 +25,9 @@ MAX_VALUES = 200_000  # values in a whole profile, each alias counted where it i
 KEY_CHARS = 40  # the most of a key a message quotes
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """yaml.SafeLoader refusing a mapping that holds a key twice (merge keys `<<` allowed)."""
+class _UniqueKeyLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """yaml's safe loader (libyaml's parser where installed) refusing a mapping that holds a key
+    twice (merge keys `<<` allowed)."""
 
     def construct_mapping(self, node, deep=False):
         if isinstance(node, yaml.MappingNode):

@@ -6,7 +6,7 @@ one of the bench's own names first. `replace_text(path, text)` writes a file
 whole through a fresh temporary beside it and renames it over `path` (a rename replaces a symbolic
 link, never writes through it). `read_regular_file(path, limit_bytes)` reads a regular file of at
 most `limit_bytes` (a FIFO, a device, a symbolic link or a larger file is refused with a
-`BadFile` naming it, before anything is read).
+`BadFile` saying why, before anything is read).
 """
 
 from __future__ import annotations
@@ -75,14 +75,14 @@ def read_regular_file(path: Path, limit_bytes: int, follow_links: bool = False) 
         fd = os.open(path, os.O_RDONLY | (0 if follow_links else _NOFOLLOW) | os.O_NONBLOCK | _CLOEXEC)
     except OSError as exc:
         if exc.errno == errno.ELOOP:
-            raise BadFile(f"{path}: a symbolic link, not a regular file") from None
+            raise BadFile("a symbolic link, not a regular file") from None
         raise
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
-            raise BadFile(f"{path}: not a regular file")
+            raise BadFile("not a regular file")
         if st.st_size > limit_bytes:
-            raise BadFile(f"{path}: {st.st_size} bytes, more than the {limit_bytes} allowed")
+            raise BadFile(f"{st.st_size} bytes, more than the {limit_bytes} allowed")
         chunks, left = [], limit_bytes + 1
         while left > 0:
             chunk = os.read(fd, min(left, 1 << 20))
@@ -91,7 +91,7 @@ def read_regular_file(path: Path, limit_bytes: int, follow_links: bool = False) 
             chunks.append(chunk)
             left -= len(chunk)
         if left <= 0:
-            raise BadFile(f"{path}: more than the {limit_bytes} bytes allowed")
+            raise BadFile(f"more than the {limit_bytes} bytes allowed")
         return b"".join(chunks)
     finally:
         os.close(fd)
