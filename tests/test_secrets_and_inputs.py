@@ -138,3 +138,20 @@ def test_a_profile_of_many_mistakes_prints_a_bounded_list(tmp_path, capsys):
     assert main(["profiles", "validate", str(path)]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 51 and lines[-1] == "arssp-hil: profile error: … and 450 more problems"
+
+
+@pytest.mark.postgres
+def test_a_password_of_url_characters_connects_unescaped_and_is_never_shown(pg_server, tmp_path, capsys):
+    from arssp_hil.results.database import ResultsDB
+
+    password = "se@cr:et/x?y"
+    pg_server.sql("postgres", "DROP ROLE IF EXISTS atsign", f"CREATE ROLE atsign LOGIN SUPERUSER PASSWORD '{password}'")
+    url = pg_server.url("atsign", password)
+    parsed = parse_db(url)
+    assert (parsed.username, parsed.password, parsed.database) == ("atsign", password, "arssp_test")
+    with ResultsDB.open(parsed) as db:  # the server took the password
+        assert db.name.startswith("postgresql://atsign:***@/arssp_test")
+    pg_server.sql("postgres", "ALTER ROLE atsign PASSWORD 'another'")
+    assert main(["runs", "list", "--db", url]) == 2  # refused now: the message names the database masked
+    err = capsys.readouterr().err
+    assert "atsign:***@" in err and "se@cr" not in err and "et/x" not in err

@@ -66,8 +66,8 @@ def parse_db(text: str, where: str = "--db") -> URL:
 
 
 def _parse_server_url(text: str, driver: str, quoted: str) -> URL:
-    """scheme://[user[:password]@][host][:port][/database][?query]; the userinfo ends at its last `@`
-    (a password may hold `@`, `/`, `:`), percent-escapes decoded as SQLAlchemy does."""
+    """scheme://[user[:password]@][host][:port][/database][?query]; the userinfo ends at the last `@`
+    (`_split_userinfo`), percent-escapes decoded as SQLAlchemy does."""
     userinfo, hostpart = _split_userinfo(text.partition("://")[2])
     user, colon, password = userinfo.partition(":") if userinfo is not None else ("", "", "")
     authority, _, query_text = hostpart.partition("?")
@@ -101,12 +101,9 @@ def _as_tuple(value) -> tuple:
 
 
 def _split_userinfo(rest: str) -> tuple[str | None, str]:
-    """(userinfo or None, the rest after it): the userinfo ends at the last `@` before the query, or
-    (a password holding `?`) at the last `@` of all."""
-    query_at = rest.find("?")
-    at = rest.rfind("@", 0, query_at if query_at >= 0 else len(rest))
-    if at < 0:
-        at = rest.rfind("@")
+    """(userinfo or None, the rest after it): the userinfo ends at the last `@` of all, so a password
+    may hold `@`, `:`, `/` and `?` unescaped (an `@` in the query is written %40)."""
+    at = rest.rfind("@")
     return (rest[:at], rest[at + 1:]) if at >= 0 else (None, rest)
 
 
