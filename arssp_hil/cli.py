@@ -2,21 +2,27 @@
 
 Exit codes: 0 all measurements within limits; 1 a measurement out of limits; 2 bad usage, bad profile
 or bad input (one message naming what is wrong, no traceback); 3 a device fault or safety stop.
-An unexpected internal error prints its traceback and exits 4 (a bug to report, not a bench verdict).
+An unexpected internal error prints its traceback and exits 4 (a bug to report, not a bench verdict);
+running out of memory or file descriptors is a message and exit 3, a closed output pipe (`| head`)
+a quiet end (exit 1: the output was cut).
 `arssp-hil` with no command prints the help and exits 0; `--version` prints `arssp-hil X.Y.Z`.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import traceback
 from pathlib import Path
 
-from arssp_hil.errors import BenchError, ProfileError, UsageError
+from arssp_hil.errors import BenchError, ProfileError, UsageError, resource_problem
 from arssp_hil.profile import PROTOCOL_NAMES, builtin_names, load_profile
+from arssp_hil.text import excerpt
 
 EXIT_INTERNAL = 4
+MAX_PROBLEMS_SHOWN = 50  # a profile's problems printed; the rest counted
+EXIT_CLOSED_PIPE = 1  # as Python's documented recipe and rich's Console end on a closed pipe
 
 # what each protocol does, and its bench time on the `sim` profile: the loop's cycles × period of a
 # measured lockstep run, one variant (`--decoupling compare` runs two; paper-sim runs the paper's three)
@@ -203,12 +209,17 @@ def cmd_run(args) -> int:
         if state.expired:
             print(f"arssp-hil: {calibration_warning(state)}", file=sys.stderr)
     indexer = RunIndexer.prepare(args.db, profile.data.get("results_db"))
-    ensure_compiled()   # before the run directory: a compile stopped by Ctrl-C leaves nothing behind
+    progress = make_progress(args.quiet)
+    try:
+        ensure_compiled(progress.line)  # before the run directory: a kernel that cannot load leaves none
+    except (ImportError, OSError, MemoryError) as exc:
+        progress.close()
+        raise UsageError(f"cannot load the plant model's compiled kernel ({excerpt(exc) or type(exc).__name__}): "
+                         "too little memory or too few file descriptors for this process (ulimit -v / -n)?") from None
     claim = RunDir.claim(args.out, args.protocol, args.force)
     with claim as out:
         indexer.try_open(out.parent)
         opts = replace(opts, out_dir=out)
-        progress = make_progress(args.quiet)
         refused = False
         try:
             record = run(opts, progress)
@@ -321,7 +332,9 @@ def cmd_profiles(args) -> int:
             print(f"{name:12s} {data.get('description', '')}")
         return 0
     if args.profiles_command == "show":
-        print(yaml.safe_dump(load_profile(args.name).data, sort_keys=False), end="")
+        from arssp_hil.results.url import masked_tree
+
+        print(yaml.safe_dump(masked_tree(load_profile(args.name).data), sort_keys=False), end="")
         return 0
     path = Path(args.path)
     if not path.is_file() and args.path not in builtin_names():
@@ -375,10 +388,15 @@ def main(argv=None) -> int:
             return 0
         args = parser.parse_args(argv)
         handler = COMMANDS.get(args.command) or args.func
-        return handler(args)
+        code = handler(args)
+        sys.stdout.flush()  # here, where a closed pipe is caught, not at the interpreter's exit
+        return code
     except ProfileError as exc:
-        for problem in exc.problems:
+        for problem in exc.problems[:MAX_PROBLEMS_SHOWN]:
             print(f"arssp-hil: profile error: {problem}", file=sys.stderr)
+        if len(exc.problems) > MAX_PROBLEMS_SHOWN:
+            print(f"arssp-hil: profile error: … and {len(exc.problems) - MAX_PROBLEMS_SHOWN} more problems",
+                  file=sys.stderr)
         return exc.exit_code
     except BenchError as exc:
         print(f"arssp-hil: {'error' if exc.exit_code == 2 else 'stopped'}: {exc}", file=sys.stderr)
@@ -386,9 +404,25 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("arssp-hil: stopped: interrupted", file=sys.stderr)
         return 3
-    except Exception:  # noqa: BLE001 - the last resort: a bug, shown in full
+    except BrokenPipeError:
+        return _closed_pipe()
+    except Exception as exc:  # noqa: BLE001 - the last resort: a bug, shown in full
+        if (problem := resource_problem(exc)) is not None:
+            print(f"arssp-hil: stopped: {problem}", file=sys.stderr)
+            return 3
         traceback.print_exc()
         return EXIT_INTERNAL
+
+
+def _closed_pipe() -> int:
+    """The reader of our output went away (`| head`): end quietly (Python's documented recipe: the
+    rest of the output to devnull, so the flush at exit cannot fail again)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    return EXIT_CLOSED_PIPE
 
 
 if __name__ == "__main__":

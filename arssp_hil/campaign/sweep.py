@@ -1,7 +1,7 @@
 """`arssp-hil sweep`: a campaign of runs over drawn parameters, resumable, on local workers or Dask.
 
-DIR holds `campaign.json` (the command that defines the campaign: rerunning another command into
-DIR is refused), `base-profile.yaml` (the unvaried profile, the controllers' model fixed),
+DIR holds `.lock` (held while the campaign runs: a second campaign into DIR is refused),
+`campaign.json` (the command that defines the campaign: rerunning another command into DIR is refused), `base-profile.yaml` (the unvaried profile, the controllers' model fixed),
 `profiles/`, `runs/` (one run directory per run), `logs/`, `summary.json` (rewritten as each run
 finishes) and `report.md` / `report.html` with `plots/`. A rerun skips the runs already complete and
 runs the rest. Exit 0 when every run passed, 1 when some run failed its limits, tripped or crashed
@@ -25,9 +25,14 @@ from arssp_hil.campaign.task import entry, is_complete, run_paths
 from arssp_hil.campaign.vary import apply_values
 from arssp_hil.errors import UsageError, storage_error
 from arssp_hil.profile import load_profile
+from arssp_hil.results.url import masked, masked_tree
+from arssp_hil.runtime.dirlock import LOCK_NAME, DirLock
 from arssp_hil.runtime.record import read_record
+from arssp_hil.safe_files import read_regular_file, replace_text
+from arssp_hil.text import excerpt, visible
 
 CAMPAIGN_FILE = "campaign.json"
+MAX_CAMPAIGN_FILE_BYTES = 1 << 20
 
 
 @dataclass
@@ -49,7 +54,7 @@ class SweepOptions:
 
     def command(self) -> dict:
         """What defines the campaign's results (not where or how fast they are computed)."""
-        return {"protocol": self.protocol, "profile": self.profile or "sim", "set": list(self.overrides),
+        return {"protocol": self.protocol, "profile": self.profile or "sim", "set": [masked(o) for o in self.overrides],
                 "controller": self.controller, "decoupling": self.decoupling, "bare": self.bare, "faults": list(self.faults),
                 "vary": list(self.vary), "runs": self.runs, "seed": self.seed}
 
@@ -67,19 +72,26 @@ def sweep(opts: SweepOptions, progress) -> int:
     profile = load_profile(opts.profile, opts.overrides)
     if not opts.bare and profile.data["backend"] == "external":
         _check_external(opts, profile.name)
-    base, runs = plan(profile.data, opts.vary, opts.runs, opts.seed)
+    base, runs = plan(profile.data, opts.vary, opts.runs, opts.seed, progress)
     metric = metric_name(opts.protocol, opts.metric)
     out = Path(opts.out)
-    _claim(out, opts.command())
-    _write(out / "base-profile.yaml", yaml.safe_dump(base, sort_keys=False))
+    lock = _claim(out, opts.command())
+    try:
+        return _run_campaign(opts, progress, out, base, runs, metric)
+    finally:
+        lock.release()
+
+
+def _run_campaign(opts: SweepOptions, progress, out: Path, base: dict, runs: list, metric: str) -> int:
+    _write(out / "base-profile.yaml", yaml.safe_dump(masked_tree(base), sort_keys=False))
     entries = {}
     for run in runs:
         if is_complete(out, run.index):
             entries[run.index] = entry(_task(opts, base, run, out), run_paths(out, run.index), _exit_code(out, run.index))
-    todo = [_task(opts, base, run, out) for run in runs if run.index not in entries]
+    todo = (_task(opts, base, run, out) for run in runs if run.index not in entries)
     total = len(runs)
     if entries:
-        progress.line(f"sweep: {len(entries)} of {total} runs already complete in {out}; running {len(todo)}")
+        progress.line(f"sweep: {len(entries)} of {total} runs already complete in {out}; running {total - len(entries)}")
     progress.start(f"sweep {opts.protocol}", total, unit="runs")
     failed = sum(1 for e in entries.values() if e["exit_code"] != 0)
 
@@ -123,33 +135,48 @@ def _check_external(opts: SweepOptions, name: str) -> None:
 
 def _task(opts: SweepOptions, base: dict, run, out: Path) -> dict:
     return {"index": run.index, "seed": run.seed, "params": run.params, "campaign_dir": str(out.resolve()),
-            "profile_yaml": yaml.safe_dump(apply_values(base, run.values), sort_keys=False),
-            "run_args": opts.run_args()}
+            "profile_yaml": yaml.safe_dump(masked_tree(apply_values(base, run.values)), sort_keys=False),
+            "results_db": base.get("results_db"), "run_args": opts.run_args()}
 
 
 def _exit_code(out: Path, index: int) -> int:
     return int(read_record(run_paths(out, index)["run"]).exit_code)
 
 
-def _claim(out: Path, command: dict) -> None:
-    """Create DIR for this campaign, or accept it when it holds the same campaign; else exit 2."""
-    path = out / CAMPAIGN_FILE
-    if path.exists():
-        try:
-            existing = json.loads(path.read_text())
-        except (OSError, ValueError) as exc:
-            raise UsageError(f"{path}: not a campaign file ({exc})") from None
-        if existing != command:
-            changed = sorted(k for k in set(existing) | set(command) if existing.get(k) != command.get(k))
-            raise UsageError(f"{out} holds another campaign (it differs in {', '.join(changed)}): use a new "
-                             "--out, or the same command to resume it")
-        return
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise UsageError(f"--out {out}: exists and is not a campaign directory")
+def _claim(out: Path, command: dict) -> DirLock:
+    """Lock DIR for this campaign (created if new), accepting it empty or holding the same campaign;
+    else exit 2. The lock is held until the campaign ends: a second campaign into DIR is refused."""
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {visible(out)}: exists and is not a campaign directory")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise UsageError(f"--out {out}: cannot create it ({exc.strerror})") from None
+        raise UsageError(f"--out {visible(out)}: cannot create it ({exc.strerror})") from None
+    lock = DirLock.acquire(out, "campaign directory")
+    try:
+        _check_campaign(out, lock.dir_fd, command)
+    except BaseException:
+        lock.release()
+        raise
+    return lock
+
+
+def _check_campaign(out: Path, dir_fd: int, command: dict) -> None:
+    path = out / CAMPAIGN_FILE
+    if CAMPAIGN_FILE in os.listdir(dir_fd):
+        try:
+            existing = json.loads(read_regular_file(path, MAX_CAMPAIGN_FILE_BYTES))
+        except (OSError, ValueError, RecursionError) as exc:
+            raise UsageError(f"{visible(path)}: not a campaign file ({excerpt(exc)})") from None
+        if not isinstance(existing, dict):
+            raise UsageError(f"{visible(path)}: not a campaign file (not a JSON object)")
+        if existing != command:
+            changed = sorted(k for k in set(existing) | set(command) if existing.get(k) != command.get(k))
+            raise UsageError(f"{visible(out)} holds another campaign (it differs in {excerpt(', '.join(changed))}): "
+                             "use a new --out, or the same command to resume it")
+        return
+    if any(name != LOCK_NAME for name in os.listdir(dir_fd)):
+        raise UsageError(f"--out {visible(out)}: exists and is not a campaign directory")
     _write(path, json.dumps(command, indent=2) + "\n")
 
 
@@ -163,9 +190,7 @@ def _write_summary(out: Path, opts: SweepOptions, entries: dict, total: int) -> 
 
 
 def _write(path: Path, text: str) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
     try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
+        replace_text(path, text)
     except OSError as exc:
         raise storage_error(path, exc) from None

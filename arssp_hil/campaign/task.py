@@ -3,24 +3,31 @@
 `run_one(task)` writes the run's profile, runs `arssp-hil run` in a process of its own (no python-can
 virtual channels, signal handlers or numba state shared between concurrent runs) into its own run
 directory, and returns the run's summary entry read back from its record. The task is a plain dict
-(picklable for Dask): `index`, `seed`, `params`, `profile_yaml` (the run's whole profile),
-`campaign_dir`, `run_args` (protocol and run options). The campaign directory must be one the
-executing machine sees at the same path (the local machine, or a file system shared with the
-cluster's workers).
+(picklable for Dask): `index`, `seed`, `params`, `profile_yaml` (the run's whole profile, its
+results database password masked), `results_db` (the profile's setting, or None), `campaign_dir`,
+`run_args` (protocol and run options). The campaign directory must be one the executing machine
+sees at the same path (the local machine, or a file system shared with the cluster's workers).
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 import signal
+import stat
 import subprocess
 import sys
 import threading
 from pathlib import Path
 
 from arssp_hil.errors import UsageError
+from arssp_hil.results.url import ENV_VAR
 from arssp_hil.runtime.record import read_record
+from arssp_hil.safe_files import create_new, read_regular_file, replace_text
+from arssp_hil.text import excerpt
 
+MAX_LOG_BYTES = 16 << 20  # a run's console log read back for its last line
+MAX_MESSAGE_CHARS = 500
 _running: set[subprocess.Popen] = set()  # this process's runs in flight, for a campaign Ctrl-C
 _lock = threading.Lock()
 
@@ -36,16 +43,16 @@ def run_one(task: dict) -> dict:
     paths = run_paths(Path(task["campaign_dir"]), task["index"])
     for key in ("profile", "log"):
         paths[key].parent.mkdir(parents=True, exist_ok=True)
-    paths["profile"].write_text(task["profile_yaml"])
-    if paths["run"].exists():
-        shutil.rmtree(paths["run"])  # an incomplete earlier attempt: this run starts again
+    replace_text(paths["profile"], task["profile_yaml"])
+    _remove(paths["run"])  # an incomplete earlier attempt: this run starts again
+    _remove(paths["log"])
     paths["run"].parent.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, "-m", "arssp_hil", "run", *task["run_args"], "--profile", str(paths["profile"]),
            "--seed", str(task["seed"]), "--out", str(paths["run"]), "--quiet"]
-    with paths["log"].open("w") as log:
+    with create_new(paths["log"]) as log:
         # cwd: a process started in a checkout would import its source tree before the installed package
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                cwd=task["campaign_dir"])
+                                cwd=task["campaign_dir"], env=_environment(task))
         with _lock:
             _running.add(proc)
         try:
@@ -54,6 +61,27 @@ def run_one(task: dict) -> dict:
             with _lock:
                 _running.discard(proc)
     return entry(task, paths, code)
+
+
+def _environment(task: dict) -> dict:
+    """The run's environment: the profile's results database passed as ARSSP_HIL_DB (unless already
+    set, which takes precedence over a profile anyway), since the written profile holds it masked."""
+    env = dict(os.environ)
+    if task.get("results_db") and ENV_VAR not in env:
+        env[ENV_VAR] = task["results_db"]
+    return env
+
+
+def _remove(path: Path) -> None:
+    """Remove the campaign's own `path` (this run's directory or log), a link as a link, never its target."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return
+    if stat.S_ISDIR(st.st_mode):
+        shutil.rmtree(path)
+    else:
+        os.unlink(path)
 
 
 def stop_running() -> None:
@@ -71,8 +99,12 @@ def entry(task: dict, paths: dict[str, Path], code: int) -> dict:
     try:
         record = read_record(paths["run"])
     except UsageError:
-        lines = [line for line in paths["log"].read_text(errors="replace").splitlines() if line.strip()]
-        out["message"] = lines[-1] if lines else f"exit {code}, no record"
+        try:
+            text = read_regular_file(paths["log"], MAX_LOG_BYTES).decode(errors="replace")
+        except OSError:
+            text = ""
+        lines = [line for line in text.splitlines() if line.strip()]
+        out["message"] = excerpt(lines[-1], MAX_MESSAGE_CHARS) if lines else f"exit {code}, no record"
         return out
     if record.faults:
         out["message"] = record.faults[0].message

@@ -14,7 +14,7 @@ import can
 
 from arssp_hil import AXES
 from arssp_hil.drivers.can_channel import bus_key
-from arssp_hil.errors import DeviceError, UsageError
+from arssp_hil.errors import DeviceError
 from arssp_hil.runtime.instruments import SERIAL_DEVICES, resolve_serial_port
 
 

@@ -23,6 +23,8 @@ import tempfile
 import threading
 from pathlib import Path
 
+from arssp_hil.safe_files import replace_text
+
 from .bench import VirtualBench
 
 
@@ -38,9 +40,7 @@ def serve(profile, seed: int = 0, clock: str = "wall", state_path: Path | None =
     with VirtualBench(profile.data, seed, clock=clock) as bench:
         d = bench.describe()
         state = state_path or serve_state_path()
-        tmp = state.with_name(f"{state.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps({"pid": os.getpid(), "profile": profile.name, "clock": clock, **d}))
-        os.replace(tmp, state)
+        replace_text(state, json.dumps({"pid": os.getpid(), "profile": profile.name, "clock": clock, **d}))
         print(f"arssp-hil sim serve: profile {profile.name}, clock {clock}", flush=True)
         for role, where in d["can"].items():
             print(f"  CAN {role}: {where}", flush=True)
