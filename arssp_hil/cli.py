@@ -183,32 +183,47 @@ def _check_run_args(args) -> None:
 
 
 def print_verdict(record, out: Path, quiet: bool = False) -> None:
-    """A table of the measurements per variant (not with `quiet`) and one verdict line."""
+    """The measurements (not with `quiet`): a compare run's one off→on table, else a table per
+    variant; then one verdict line with its reason (report/answer.py)."""
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
+    from arssp_hil.report import answer
+    from arssp_hil.text import visible
+
     console = Console(highlight=False, soft_wrap=True)
-    for variant in [] if quiet else record.variants:
-        table = Table(title=variant.label, title_justify="left")
-        for col in ("measurement", "value", "unit", "limits", ""):
-            table.add_column(col)
-        for m in variant.measurements:
-            limits = "" if m.low is None and m.high is None else f"[{m.low}, {m.high}]"
-            table.add_row(m.name, f"{m.value:.4g}", m.unit, limits, "ok" if m.passed else "FAIL")
-        if variant.measurements:
-            console.print(table)
+
+    def table(title, header, rows):
+        t = Table(title=escape(visible(title)), title_justify="left")
+        for col in header:
+            t.add_column(col)
+        for row in rows:
+            t.add_row(*(escape(visible(c)) for c in row))
+        console.print(t)
+
+    variants = [] if quiet else record.variants
+    if record.decoupling == "compare" and len(variants) == 2:
+        off, on = variants
+        table(f"{off.label} → {on.label}", answer.COMPARE_HEADER,
+              answer.compare_rows(off.measurements, on.measurements))
+    else:
+        for variant in (v for v in variants if v.measurements):
+            table(variant.label, ("measurement", "value", "unit", "limits", "verdict"),
+                  [(m.name, f"{m.value:.4g}", m.unit, answer.limits_text(m), answer.state(m))
+                   for m in variant.measurements])
     for claim in [] if quiet else record.claims or []:
         where = "" if claim.friction_scale is None else \
             f" at friction ×{claim.friction_scale:g} ({'counts' if claim.binding else 'reported'})"
         console.print(f"claim{where}: {claim.text}: {'holds' if claim.holds else 'does NOT hold'} ({claim.evidence})")
     if not quiet and record.claim_analysis is not None and record.claim_analysis.not_evaluated:
         console.print(f"claims not evaluated: {record.claim_analysis.not_evaluated}")
-    out_of_limits = [m.name for m in record.measurements if not m.passed]
-    failed = (f"{out_of_limits[0] if out_of_limits else 'a measurement'} is out of limits" if not record.faults
-              else record.faults[0].message.splitlines()[0])
-    verdict = {0: "PASS", 1: f"FAIL ({failed})", 3: "ABORTED (device fault or safety stop)"}
-    console.print(f"{record.protocol}: {verdict.get(record.exit_code, record.exit_code)} — "
-                  f"report: {out / 'report.html'}")
+    verdict = {0: "PASS", 1: "FAIL", 3: "ABORTED"}.get(record.exit_code, str(record.exit_code))
+    first = record.faults[0].message.splitlines()[0] if record.faults else None
+    labels = {v.slug: v.label for v in record.variants}
+    why = answer.reason(verdict, list(record.measurements), visible(first) if first else None,
+                        (lambda m: labels.get(m.variant)) if len(record.variants) > 1 else None)
+    console.print(escape(f"{record.protocol}: {verdict} ({visible(why)}) — report: {visible(out / 'report.html')}"))
 
 
 def cmd_report(args) -> int:

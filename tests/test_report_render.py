@@ -163,7 +163,7 @@ def test_each_protocol_renders_its_figures_and_reports(rendered, protocol):
         assert f"### {controller}, decoupling {'on' if decoupling else 'off'}" in md
     assert "| pitch_rms_error_deg | 0.03 | deg | [0, 0.02] | FAIL |" in md
     assert "| pitch_overshoot_pct | 4 | % | ≤ 10 | PASS |" in md
-    assert "| pitch_settling_time_s | 0.12 | s | — | PASS |" in md
+    assert "| pitch_settling_time_s | 0.12 | s | — | — |" in md
     assert "- decoupling cuts the coupling-induced error: holds" in md
     first_label = f"{VARIANTS[protocol][0][0]}, decoupling off"
     assert f"| {first_label} | 1 | {ROWS[protocol]} | 0 | 10.0 | 30.0 | 90.0 |" in md  # jitter in µs
@@ -254,7 +254,8 @@ def test_single_variant_run_lists_each_measurement_once(tmp_path):
     slug = "smc-cmac-decoupling-off"
     assert sorted(_junit_cases(run_dir)) == sorted(
         ("tracking." + slug, n) for n in ("pitch_rms_error_deg", "pitch_overshoot_pct", "pitch_settling_time_s"))
-    assert _md(run_dir).count("| pitch_overshoot_pct |") == 1
+    measurements = _md(run_dir).split("\n## Measurements\n")[1].split("\n## ")[0]
+    assert measurements.count("| pitch_overshoot_pct |") == 1
 
 
 def test_run_wide_measurement_of_a_compare_run(tmp_path):
@@ -374,3 +375,93 @@ def test_garbled_cycle_csv_is_a_usage_error_naming_it(tmp_path, content):
     csv_path.write_text(content)
     with pytest.raises(UsageError, match=re.escape(str(csv_path))):
         render(run_dir)
+
+
+HOSTILE = "<script>alert(1)</script>\n# injected *bold* [x](javascript:y) |"
+
+
+def _hostile_run(tmp_path):
+    run_dir = make_run(tmp_path, "pointing-accuracy", rows=300)
+
+    def hostile(record):
+        record.update(dut=HOSTILE, operator=HOSTILE, station={"id": HOSTILE, "location": HOSTILE})
+        record["variants"][0]["devices"] = {"turntable": {"maker": HOSTILE, "model": "T\x1b[2J", "serial": "1"}}
+
+    _edit_record(run_dir, hostile)
+    moved = run_dir.with_name("run <script>\n# heading")
+    run_dir.rename(moved)
+    return moved
+
+
+def test_user_and_device_text_is_inert_in_report_md(tmp_path):
+    run_dir = _hostile_run(tmp_path)
+    render(run_dir)
+    md = _md(run_dir)
+    assert "<script>" not in md and "&lt;script&gt;" in md
+    assert not any(line.startswith("# injected") or line.startswith("# heading") for line in md.splitlines())
+    assert "\x1b" not in md and "\\\\x1b" in md  # the escape shown, backslash escaped for Markdown
+    assert "\\*bold\\*" in md and "[x\\](javascript" in md
+    title = md.splitlines()[0]
+    assert title == "# arssp-hil pointing-accuracy — run &lt;script&gt;\\\\n# heading"
+    device_row = next(line for line in md.splitlines() if line.startswith("| turntable |"))
+    assert device_row.count(" | ") == 2  # the `|` in the maker escaped: still three cells
+
+
+def test_user_and_device_text_is_escaped_in_report_html(tmp_path):
+    run_dir = _hostile_run(tmp_path)
+    render(run_dir)
+    page = (run_dir / "report.html").read_text(encoding="utf-8")
+    assert "<script>" not in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
+    assert "\x1b" not in page and "\n# injected" not in page
+
+
+def test_measurement_without_limits_says_dash_and_unsettled_says_so(tmp_path):
+    run_dir = make_run(tmp_path, "tracking", rows=300, failing=False)
+
+    def unsettled(record):
+        on = record["variants"][1]
+        for m in record["measurements"] + [m for v in record["variants"] for m in v["measurements"]]:
+            if m["name"] == "pitch_settling_time_s" and m["variant"] in (on["label"], on["slug"]):
+                m.update(value=None, passed=False)
+        record.update(passed=False, exit_code=1)
+
+    _edit_record(run_dir, unsettled)
+    render(run_dir)
+    md = _md(run_dir)
+    verdict = next(line for line in md.splitlines() if line.startswith("**Verdict"))
+    assert verdict.startswith("**Verdict: FAIL** — pitch_settling_time_s did not settle")
+    assert "outside limits" not in verdict
+    result = md.split("\n## Result\n")[1].split("\n## ")[0]
+    assert "| pitch_settling_time_s | 0.12 | — | s | — | — | did not settle |" in result  # off → on
+    assert "| pitch_settling_time_s | 0.12 | s | — | — |" in md  # the settled variant: no limits, no verdict
+    assert "| ok |" not in md and "out of limits" not in md
+
+
+def test_report_leads_with_the_verdict_and_deciding_measurements(tmp_path):
+    run_dir = make_run(tmp_path, "paper-sim", rows=300)
+    render(run_dir)
+    md = _md(run_dir)
+    lines = md.splitlines()
+    assert lines[2].startswith("**Verdict: FAIL** — pitch_rms_error_deg = 0.03 deg outside limits [0, 0.02]")
+    result = md.split("\n## Result\n")[1].split("\n## ")[0]
+    rows = [line for line in result.splitlines() if line.startswith("| pitch")]
+    assert rows[0].startswith("| pitch_rms_error_deg |") and rows[0].endswith("| FAIL |")  # failing first
+    assert all("settling_time" not in r for r in rows)  # no limits, settled: not deciding
+    assert "![" in result  # the main figure on the first screen
+    assert md.index("## Result") < md.index("## Measurements") < md.index("## Run\n") < md.index("## Instruments")
+
+
+def test_compare_run_leads_with_one_off_on_table_in_report_and_console(tmp_path, capsys):
+    from arssp_hil.cli import print_verdict
+    from arssp_hil.runtime.record import read_record
+
+    run_dir = make_run(tmp_path, "pointing-accuracy", rows=300)
+    render(run_dir)
+    result = _md(run_dir).split("\n## Result\n")[1].split("\n## ")[0]
+    assert "| measurement | off | on | unit | change | limits | verdict |" in result
+    assert "| pitch_overshoot_pct | 4 | 0.8 | % | -3.2 (-80 %) | ≤ 10 | PASS |" in result
+    print_verdict(read_record(run_dir), run_dir)
+    out = capsys.readouterr().out
+    assert out.count("┏") == 1 and "cmac-pid, decoupling off → cmac-pid, decoupling on" in out
+    assert "-3.2 (-80 %)" in out and " ok " not in out
+    assert out.splitlines()[-1].startswith("pointing-accuracy: FAIL (pitch_rms_error_deg = 0.03 deg outside limits")

@@ -76,7 +76,7 @@ def render_campaign(out: Path, summary: dict, metric: str) -> None:
         verdict = "PASS" if summary["passed"] == summary["total"] else "FAIL"
     banner = (f"INCOMPLETE: {summary['remaining']} of {summary['total']} runs remain; rerun the same "
               "command to finish them." if summary["remaining"] else None)
-    doc = Document(f"arssp-hil sweep {c['protocol']} — {out.name}", verdict, banner, sections)
+    doc = Document(f"arssp-hil sweep {c['protocol']} — {out.name}", verdict, "", banner, sections)
     (out / "report.md").write_text(to_markdown(doc))
     (out / "report.html").write_text(to_html(doc, out))
 

@@ -9,7 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from arssp_hil.report.plots import TIMING_KEYS, Plot, timing_rows
+from arssp_hil.report import answer
+from arssp_hil.report.plots import TIMING_KEYS, Plot, main_plot, timing_rows
 from arssp_hil.report.record import Run, coupling_errors
 from arssp_hil.runtime.record import Calibration, Measurement, RunRecord, Software, Station, VariantRecord
 from arssp_hil.units import rad_to_arcsec, rad_to_deg
@@ -48,13 +49,17 @@ class Section:
 class Document:
     title: str
     verdict: str
+    reason: str
     banner: str | None
     sections: list[Section]
 
 
 def build_document(run: Run, cycles: dict[str, dict | None], plots: list[Plot]) -> Document:
-    """Everything the report says about `run`, in order."""
-    sections = [_facts(run), _instruments(run.record)]
+    """Everything the report says about `run`, in order: the answer first (the verdict's reason, the
+    measurements that decided it or a compare run's off→on table, the main figure), then the
+    details, the run's facts and instruments last."""
+    main = main_plot(plots)
+    sections = [_result(run, main)]
     sections += _measurements(run, cycles)
     if run.protocol == "pointing-accuracy":
         sections += _pointing_steps(run)
@@ -70,14 +75,79 @@ def build_document(run: Run, cycles: dict[str, dict | None], plots: list[Plot]) 
         sections.append(Section("Notes", [Bullets(list(run.record.notes))]))
     sections.append(_faults(run))
     sections.append(_loop(run))
-    if plots:
-        sections.append(Section("Figures", [Image(p.title, p.rel_path) for p in plots]))
+    others = [p for p in plots if p is not main]
+    if others:
+        sections.append(Section("Figures", [Image(p.title, p.rel_path) for p in others]))
+    sections += [_facts(run), _instruments(run.record)]
     return Document(
         title=f"arssp-hil {run.protocol} — {run.run_dir.name}",
         verdict=run.verdict,
+        reason=verdict_reason(run),
         banner=_banner(run, cycles),
         sections=sections,
     )
+
+
+def counted_measurements(run: Run) -> list[Measurement]:
+    """The measurements the verdict counts: all but those of a variant that does not count (a
+    compare run's baseline)."""
+    counts = {v.slug: v.counts for v in run.variants}
+    return [m for m in run.measurements if counts.get(m.variant, True)]
+
+
+def verdict_reason(run: Run) -> str:
+    """The verdict's one-line reason (`answer.reason`)."""
+    labels = {v.slug: v.label for v in run.variants}
+    first = run.faults[0] if run.faults else None
+    fault = f"{first.kind}: {first.message}" if first else None
+    many = len(run.variants) > 1
+    return answer.reason(run.verdict, counted_measurements(run), fault,
+                         (lambda m: labels.get(m.variant, m.variant)) if many else None)
+
+
+def _compare_pair(run: Run) -> tuple[VariantRecord, VariantRecord] | None:
+    """A compare run's (baseline, counted) variants, else None."""
+    if run.record.decoupling != "compare" or len(run.variants) != 2:
+        return None
+    return run.variants[0], run.variants[1]
+
+
+def _result(run: Run, main: Plot | None) -> Section:
+    """The first screen: the deciding measurements (or the off→on table) and the main figure."""
+    blocks: list = []
+    pair = _compare_pair(run)
+    if pair is not None:
+        off, on = pair
+        rows = answer.compare_rows(run.variant_measurements(off), run.variant_measurements(on))
+        blocks.append(Paragraph(f"{off.label} → {on.label}; the verdict judges {on.label}."))
+        blocks.append(Table(answer.COMPARE_HEADER, rows) if rows else Paragraph("No measurements recorded."))
+        others = [m for m in run.run_wide_measurements() if m.name not in run.claim_measurement_names]
+        if others:
+            blocks.append(_deciding_table(run, others, all_rows=True))
+    else:
+        counted = counted_measurements(run)
+        shown = answer.deciding(counted)
+        if shown:
+            blocks.append(_deciding_table(run, shown))
+        elif counted:
+            blocks.append(Paragraph(f"No measurement has limits; all {len(counted)} are listed under Measurements."))
+        else:
+            blocks.append(Paragraph("No measurements recorded."))
+    expired = [c for c in run.record.calibration if c.expired]
+    if expired:
+        blocks.append(Paragraph(_expired_text(expired)))
+    if main is not None:
+        blocks.append(Image(main.title, main.rel_path))
+    return Section("Result", blocks)
+
+
+def _deciding_table(run: Run, ms: list[Measurement], all_rows: bool = False) -> Table:
+    labels = {v.slug: v.label for v in run.variants}
+    with_variant = len({m.variant for m in ms}) > 1
+    header = ["measurement"] + (["variant"] if with_variant else []) + ["value", "unit", "limits", "verdict"]
+    rows = [[m.name] + ([fmt(labels.get(m.variant, m.variant))] if with_variant else [])
+            + [answer.fmt_number(m.value), m.unit, limits_text(m), answer.state(m)] for m in ms]
+    return Table(header, rows)
 
 
 def fmt(value) -> str:
@@ -91,14 +161,7 @@ def fmt(value) -> str:
     return str(value)
 
 
-def limits_text(m: Measurement) -> str:
-    if m.low is not None and m.high is not None:
-        return f"[{fmt(m.low)}, {fmt(m.high)}]"
-    if m.low is not None:
-        return f"≥ {fmt(m.low)}"
-    if m.high is not None:
-        return f"≤ {fmt(m.high)}"
-    return "—"
+limits_text = answer.limits_text
 
 
 def _banner(run: Run, cycles: dict[str, dict | None]) -> str | None:
@@ -207,9 +270,13 @@ def _instruments(rec: RunRecord) -> Section:
     blocks = [Table(["device", "identity", "calibration due"], rows)]
     expired = [c for c in due.values() if c.expired]
     if expired:
-        blocks.append(Paragraph("WARNING: " + "; ".join(
-            f"{c.instrument} calibration expired (due {c.due}, run on {c.checked})" for c in expired)))
+        blocks.append(Paragraph(_expired_text(expired)))
     return Section("Instruments", blocks)
+
+
+def _expired_text(expired: list[Calibration]) -> str:
+    return "WARNING: " + "; ".join(f"{c.instrument} calibration expired (due {c.due}, run on {c.checked})"
+                                   for c in expired)
 
 
 def _due_text(state: Calibration | None) -> str:
@@ -219,9 +286,8 @@ def _due_text(state: Calibration | None) -> str:
 
 
 def _measurement_table(measurements: list[Measurement]) -> Table:
-    return Table(["measurement", "value", "unit", "limits", "pass"],
-                 [[m.name, fmt(m.value), m.unit, limits_text(m), "PASS" if m.passed else "FAIL"]
-                  for m in measurements])
+    return Table(["measurement", "value", "unit", "limits", "verdict"],
+                 [[m.name, fmt(m.value), m.unit, limits_text(m), answer.state(m)] for m in measurements])
 
 
 def _data_line(variant: VariantRecord, data: dict | None) -> Paragraph:

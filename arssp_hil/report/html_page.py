@@ -1,18 +1,24 @@
-"""report.html: the Document as one self-contained page (inline CSS, PNGs as base64 data: URIs)."""
+"""report.html: the Document as one self-contained page (inline CSS, PNGs as base64 data: URIs).
+
+Every text of the document passes through `text.html` (control characters shown, HTML escaped)."""
 
 from __future__ import annotations
 
 import base64
-from html import escape
 from pathlib import Path
 
 from arssp_hil.report.document import Bullets, Document, Image, Paragraph, Table
+from arssp_hil.text import html as escape
 
 CSS = """
-body { font-family: system-ui, sans-serif; max-width: 60em; margin: 2em auto; padding: 0 1em;
-       color: #222; line-height: 1.4; }
-table { border-collapse: collapse; margin: 0.5em 0; }
-th, td { border: 1px solid #ccc; padding: 0.2em 0.6em; text-align: left; vertical-align: top; }
+body { font-family: system-ui, sans-serif; max-width: 72em; margin: 1em auto; padding: 0 1em;
+       color: #222; line-height: 1.35; }
+h1 { font-size: 1.35em; margin: 0.3em 0; } h2 { font-size: 1.2em; margin: 1em 0 0.3em; }
+h3 { font-size: 1.05em; margin: 0.8em 0 0.3em; }
+.answer { font-size: 1.1em; margin: 0.4em 0; }
+table { border-collapse: collapse; margin: 0.4em 0; font-size: 0.9em; }
+th, td { border: 1px solid #ccc; padding: 0.1em 0.5em; text-align: left; vertical-align: top; }
+td.bad { color: #c62828; font-weight: bold; } td.good { color: #2e7d32; }
 th { background: #f2f2f2; }
 .verdict { display: inline-block; padding: 0.2em 0.8em; font-weight: bold; color: #fff; }
 .PASS { background: #2e7d32; } .FAIL { background: #c62828; } .ABORTED { background: #6a1b9a; }
@@ -28,12 +34,21 @@ def to_html(doc: Document, run_dir: Path) -> str:
              f"<h1>{escape(doc.title)}</h1>"]
     if doc.banner:
         parts.append(f'<p class="banner">{escape(doc.banner)}</p>')
-    parts.append(f'<p>Verdict: <span class="verdict {escape(doc.verdict)}">{escape(doc.verdict)}</span></p>')
+    parts.append(f'<p class="answer">Verdict: <span class="verdict {escape(doc.verdict)}">{escape(doc.verdict)}</span> '
+                 f'{escape(doc.reason)}</p>')
     for section in doc.sections:
         parts.append(f"<h{section.level}>{escape(section.heading)}</h{section.level}>")
         parts += [_block(block, run_dir) for block in section.blocks]
     parts += ["</body>", "</html>"]
     return "\n".join(parts) + "\n"
+
+
+BAD, GOOD = {"FAIL", "NO", "did not settle", "no value"}, {"PASS"}  # verdict cells, coloured
+
+
+def _cell(text: str) -> str:
+    kind = " class=\"bad\"" if text in BAD else " class=\"good\"" if text in GOOD else ""
+    return f"<td{kind}>{escape(text)}</td>"
 
 
 def _block(block, run_dir: Path) -> str:
@@ -43,8 +58,7 @@ def _block(block, run_dir: Path) -> str:
         return "<ul>" + "".join(f"<li>{escape(i)}</li>" for i in block.items) + "</ul>"
     if isinstance(block, Table):
         head = "".join(f"<th>{escape(c)}</th>" for c in block.header)
-        body = "".join("<tr>" + "".join(f"<td>{escape(c)}</td>" for c in row) + "</tr>"
-                       for row in block.rows)
+        body = "".join("<tr>" + "".join(_cell(c) for c in row) + "</tr>" for row in block.rows)
         return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
     if isinstance(block, Image):
         data = base64.b64encode((run_dir / block.rel_path).read_bytes()).decode("ascii")

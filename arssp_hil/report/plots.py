@@ -65,6 +65,19 @@ def render_plots(run: Run, cycles: dict[str, dict | None]) -> list[Plot]:
     return plots
 
 
+MAIN_FIGURES = ("claims_friction.png", "pitch_error_coupling.png")  # paper-sim's, in preference
+
+
+def main_plot(plots: list[Plot]) -> Plot | None:
+    """The figure a report leads with: paper-sim's claims (else its coupling error), any other
+    protocol's first figure; never the loop timing."""
+    by_name = {p.rel_path.rsplit("/", 1)[-1]: p for p in plots}
+    for name in MAIN_FIGURES:
+        if name in by_name:
+            return by_name[name]
+    return next((p for p in plots if not p.rel_path.endswith("/loop_timing.png")), None)
+
+
 def timing_rows(run: Run) -> list[tuple[str, LoopStats]]:
     """(label, loop) pairs with jitter figures: per variant, else the run-wide loop."""
     rows = [(v.label, v.loop) for v in run.variants if v.loop is not None]
