@@ -1,10 +1,13 @@
 """A campaign's report (`DIR/report.md`, `DIR/report.html`, `DIR/plots/`) from its summary alone.
 
-Pass rate and spread per measurement and variant; a histogram per measurement with the variants
-(e.g. decoupling off and on) side by side; the worst runs by the main measurement (`--metric`,
-default the protocol's first declared measurement; larger is worse: every declared measurement is an
-error, a time or an overshoot) with their parameters and links to their own reports; a scatter of
-each varied parameter against the main measurement.
+The verdict with its reason first; then each failed run with what failed (measurement, value,
+limits, or the fault), its parameters and a link to its report; the pass rate per variant (runs in
+which every measurement of it passed) and per measurement (a value that is not finite counts as a
+failure), with the spread of the finite values; the worst runs, failed ones first, then by the main
+measurement (`--metric`, default the protocol's first declared measurement; larger is worse, but for
+an attenuation: `catalog.higher_is_better`); a histogram per measurement with the
+variants side by side (whole-number counts) and a scatter of each varied parameter against the main
+measurement.
 """
 
 from __future__ import annotations
@@ -17,9 +20,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from arssp_hil.errors import UsageError  # noqa: E402
 from arssp_hil.protocols import catalog  # noqa: E402
+
 from arssp_hil.report.document import Document, Image, Paragraph, Section, Table, fmt  # noqa: E402
 from arssp_hil.report.html_page import to_html  # noqa: E402
 from arssp_hil.report.markdown import to_markdown  # noqa: E402
@@ -38,16 +43,30 @@ def metric_name(protocol: str, metric: str | None) -> str:
     return metric
 
 
-def _values(summary: dict) -> dict[tuple[str, str], list[tuple[int, float, bool]]]:
-    """(measurement, variant label) -> [(run index, value, passed)] over the runs."""
+RUN_WIDE = "run-wide"  # the variant label of a run's measurements of no variant (paper-sim's claims)
+
+
+def _variants(run: dict) -> list[tuple[str, list[dict]]]:
+    """(variant label, measurements) of one run's summary entry, its run-wide measurements last."""
+    out = [(v["label"], v["measurements"]) for v in run["variants"]]
+    if run.get("run_measurements"):
+        out.append((RUN_WIDE, run["run_measurements"]))
+    return out
+
+
+def _values(summary: dict) -> dict[tuple[str, str], list[tuple[int, float | None, bool]]]:
+    """(measurement, variant label) -> [(run index, value or None when not finite, passed)]."""
     out: dict[tuple[str, str], list] = {}
     for run in summary["runs"]:
-        for variant in run["variants"]:
-            for m in variant["measurements"]:
-                if m.get("value") is not None:
-                    out.setdefault((m["name"], variant["label"]), []).append(
-                        (run["index"], float(m["value"]), bool(m.get("passed"))))
+        for label, measurements in _variants(run):
+            for m in measurements:
+                value = None if m.get("value") is None else float(m["value"])
+                out.setdefault((m["name"], label), []).append((run["index"], value, bool(m.get("passed"))))
     return out
+
+
+def _rate(passed: int, total: int) -> str:
+    return f"{100 * passed / total:.1f} % ({passed} of {total})" if total else "—"
 
 
 def render_campaign(out: Path, summary: dict, metric: str) -> None:
@@ -56,19 +75,16 @@ def render_campaign(out: Path, summary: dict, metric: str) -> None:
     plots.mkdir(exist_ok=True)
     images = [_histogram(plots, name, {label: v for (n, label), v in values.items() if n == name})
               for name in sorted({n for n, _ in values})]
-    images += _scatters(plots, summary, values, metric)
+    images = [i for i in images if i is not None] + _scatters(plots, summary, values, metric)
     c = summary["campaign"]
+    failed_runs = [r for r in summary["runs"] if r["exit_code"] != 0]
     facts = [["protocol", c["protocol"]], ["profile", c["profile"]], ["seed", str(c["seed"])],
              ["varied", "; ".join(c["vary"]) or "—"], ["runs", f"{summary['completed']} of {summary['total']} "
                                                         f"completed, {summary['passed']} passed"]]
-    rows = [[name, label, str(len(v)), f"{100 * sum(p for *_, p in v) / len(v):.1f} %",
-             fmt(float(np.mean([x for _, x, _ in v]))), fmt(min(x for _, x, _ in v)), fmt(max(x for _, x, _ in v))]
-            for (name, label), v in sorted(values.items())]
-    sections = [Section("Campaign", [Table(["field", "value"], facts)]),
-                Section("Pass rate per measurement", [Table(
-                    ["measurement", "variant", "runs", "pass rate", "mean", "min", "max"], rows)
-                    if rows else Paragraph("No measurements recorded.")]),
+    sections = [_failed(failed_runs), _per_variant(summary),
+                Section("Pass rate per measurement", [_per_measurement(values, _limited(summary))]),
                 _worst(summary, metric),
+                Section("Campaign", [Table(["field", "value"], facts)]),
                 Section("Figures", [Image(title, rel) for title, rel in images])]
     if summary["remaining"]:
         verdict = "ABORTED"
@@ -76,33 +92,107 @@ def render_campaign(out: Path, summary: dict, metric: str) -> None:
         verdict = "PASS" if summary["passed"] == summary["total"] else "FAIL"
     banner = (f"INCOMPLETE: {summary['remaining']} of {summary['total']} runs remain; rerun the same "
               "command to finish them." if summary["remaining"] else None)
-    doc = Document(f"arssp-hil sweep {c['protocol']} — {out.name}", verdict, "", banner, sections)
+    doc = Document(f"arssp-hil sweep {c['protocol']} — {out.name}", verdict, _reason(summary, failed_runs),
+                   banner, sections)
     (out / "report.md").write_text(to_markdown(doc))
     (out / "report.html").write_text(to_html(doc, out))
 
 
+def _reason(summary: dict, failed_runs: list[dict]) -> str:
+    done = f"{summary['passed']} of {summary['completed']} completed runs passed"
+    if not failed_runs:
+        return done
+    first = failed_runs[0]
+    return f"{done}; run {first['index']}: {first.get('message') or 'exit ' + str(first['exit_code'])}"
+
+
+def _failed(failed_runs: list[dict]) -> Section:
+    """Each failed run: what failed (measurement, value, limits, or the fault), its parameters, its report."""
+    rows = []
+    for run in failed_runs:
+        failed = run.get("failed") or []
+        what = "; ".join(f"{f['why']}" + (f" ({f['variant']})" if f.get("variant") else "") for f in failed)
+        rows.append([str(run["index"]), str(run["exit_code"]), what or (run.get("message") or "—"),
+                     _params(run), f"{run['run_dir']}/report.html"])
+    if not rows:
+        return Section("Failed runs", [Paragraph("None: every completed run passed.")])
+    return Section("Failed runs", [Table(["run", "exit", "what failed", "parameters", "report"], rows)])
+
+
+def _per_variant(summary: dict) -> Section:
+    """Per variant: the runs in which every measurement of it passed; and every run's exit code."""
+    tally: dict[str, list[int]] = {}
+    for run in summary["runs"]:
+        for label, measurements in _variants(run):
+            t = tally.setdefault(label, [0, 0])
+            t[0] += all(m.get("passed") for m in measurements)
+            t[1] += 1
+    rows = [[label, _rate(p, n)] for label, (p, n) in tally.items()]
+    rows.append(["whole run (exit code 0)", _rate(summary["passed"], summary["completed"])])
+    return Section("Pass rate per variant", [Table(["variant", "runs passing"], rows)])
+
+
+def _per_measurement(values: dict, limited: set[str]) -> Table | Paragraph:
+    """Per measurement and variant: the pass rate (— for one without limits that always had a value),
+    the runs without a value, and the finite values' mean, min and max."""
+    rows = []
+    for (name, label), v in sorted(values.items()):
+        finite = [x for _, x, _ in v if x is not None and math.isfinite(x)]
+        passed = sum(p for *_, p in v)
+        rate = _rate(passed, len(v)) if name in limited or passed < len(v) else "— (no limits)"
+        rows.append([name, label, rate,
+                     str(len(v) - len(finite)) if len(finite) < len(v) else "0",
+                     fmt(float(np.mean(finite))) if finite else "—", fmt(min(finite)) if finite else "—",
+                     fmt(max(finite)) if finite else "—"])
+    if not rows:
+        return Paragraph("No measurements recorded.")
+    return Table(["measurement", "variant", "pass rate", "no value", "mean", "min", "max"], rows)
+
+
+def _limited(summary: dict) -> set[str]:
+    """The measurements that had limits in some run."""
+    return {m["name"] for run in summary["runs"] for _, ms in _variants(run) for m in ms
+            if m.get("low") is not None or m.get("high") is not None}
+
+
+def _params(run: dict) -> str:
+    return ", ".join(f"{k}={fmt(v)}" for k, v in run["params"].items()) or "—"
+
+
 def _worst(summary: dict, metric: str) -> Section:
+    """The failed runs first, then the worst `metric` (the highest; the lowest where higher is better);
+    a run without its value ranks as the worst."""
+    sign = -1.0 if catalog.higher_is_better(summary["campaign"]["protocol"], metric) else 1.0
     scored = []
     for run in summary["runs"]:
-        vals = [m["value"] for v in run["variants"] for m in v["measurements"]
-                if m["name"] == metric and m.get("value") is not None]
-        scored.append((max(vals) if vals else math.inf, run))  # no value (tripped, crashed) is worst
-    scored.sort(key=lambda pair: (-pair[0], pair[1]["index"]))
+        vals = [m["value"] for _, ms in _variants(run) for m in ms if m["name"] == metric]
+        finite = [v for v in vals if v is not None and math.isfinite(v)]
+        badness = max(sign * v for v in finite) if finite and len(finite) == len(vals) else math.inf
+        value = sign * badness if math.isfinite(badness) else math.nan
+        scored.append((run["exit_code"] == 0, -badness, run["index"], value, run))
+    scored.sort(key=lambda t: t[:3])
     rows = [[str(run["index"]), fmt(value) if math.isfinite(value) else "—", str(run["exit_code"]),
-             ", ".join(f"{k}={fmt(v)}" for k, v in run["params"].items()) or "—",
-             f"{run['run_dir']}/report.html", run.get("message") or ""]
-            for value, run in scored[:WORST_RUNS]]
-    return Section(f"Worst runs by {metric}", [Table(["run", metric, "exit", "parameters", "report", "message"], rows)
-                                               if rows else Paragraph("No runs completed.")])
+             _params(run), f"{run['run_dir']}/report.html", run.get("message") or ""]
+            for *_, value, run in scored[:WORST_RUNS]]
+    return Section(f"Worst runs by {metric} (failed runs first)",
+                   [Table(["run", metric, "exit", "parameters", "report", "message"], rows)
+                    if rows else Paragraph("No runs completed.")])
 
 
-def _histogram(plots: Path, name: str, by_variant: dict) -> tuple[str, str]:
-    labels = sorted(by_variant)
-    fig, axes = plt.subplots(1, len(labels), figsize=(4 * len(labels), 3), sharex=True, squeeze=False)
+def _histogram(plots: Path, name: str, by_variant: dict) -> tuple[str, str] | None:
+    """The variants' finite values side by side: whole-number counts, at most 5 value ticks."""
+    labels = [label for label in sorted(by_variant) if any(x is not None for _, x, _ in by_variant[label])]
+    if not labels:
+        return None
+    fig, axes = plt.subplots(1, len(labels), figsize=(min(4 * len(labels), 12), 3.2), sharex=True,
+                             squeeze=False)
     for ax, label in zip(axes[0], labels):
-        ax.hist([x for _, x, _ in by_variant[label]], bins=20)
+        ax.hist([x for _, x, _ in by_variant[label] if x is not None], bins=min(20, max(5, len(by_variant[label]))))
         ax.set_title(label, fontsize=9)
         ax.set_xlabel(name, fontsize=8)
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=5))
+        ax.tick_params(axis="x", labelsize=7, labelrotation=30)
     axes[0][0].set_ylabel("runs")
     fig.tight_layout()
     rel = f"plots/hist_{name}.png"
@@ -121,8 +211,8 @@ def _scatters(plots: Path, summary: dict, values: dict, metric: str) -> list[tup
         for (name, label), v in sorted(values.items()):
             if name != metric:
                 continue
-            xs = [_scalar(by_index[i][param]) for i, _, _ in v if param in by_index[i]]
-            ys = [x for i, x, _ in v if param in by_index[i]]
+            xs = [_scalar(by_index[i][param]) for i, x, _ in v if param in by_index[i] and x is not None]
+            ys = [x for i, x, _ in v if param in by_index[i] and x is not None]
             ax.scatter(xs, ys, s=12, label=label)
         ax.set_xlabel(param, fontsize=8)
         ax.set_ylabel(metric, fontsize=8)

@@ -11,6 +11,7 @@ cluster's workers).
 
 from __future__ import annotations
 
+import math
 import shutil
 import signal
 import subprocess
@@ -19,7 +20,9 @@ import threading
 from pathlib import Path
 
 from arssp_hil.errors import UsageError
+from arssp_hil.report import answer
 from arssp_hil.runtime.record import read_record
+from arssp_hil.text import visible
 
 _running: set[subprocess.Popen] = set()  # this process's runs in flight, for a campaign Ctrl-C
 _lock = threading.Lock()
@@ -64,23 +67,40 @@ def stop_running() -> None:
 
 
 def entry(task: dict, paths: dict[str, Path], code: int) -> dict:
-    """{index, seed, params, exit_code, message, run_dir, variants: [{slug, label, controller,
-    decoupling, measurements}]} from the run's record (a run that left no record: its log's last line)."""
+    """{index, seed, params, exit_code, message, failed, run_dir, variants: [{slug, label, controller,
+    decoupling, counts, measurements}], run_measurements} from the run's record (a run that left no
+    record: its log's last line). `failed`: each counted measurement that failed, with its variant's
+    label and why (`report/answer.why_failed`); `message`: the first fault, else the first failure,
+    else `passed`; a value that is not finite is null."""
     out = {"index": task["index"], "seed": task["seed"], "params": task["params"], "exit_code": code,
-           "message": None, "run_dir": str(Path("runs") / paths["run"].name), "variants": []}
+           "message": None, "failed": [], "run_dir": str(Path("runs") / paths["run"].name), "variants": [],
+           "run_measurements": []}
     try:
         record = read_record(paths["run"])
     except UsageError:
         lines = [line for line in paths["log"].read_text(errors="replace").splitlines() if line.strip()]
-        out["message"] = lines[-1] if lines else f"exit {code}, no record"
+        out["message"] = visible(lines[-1]) if lines else f"exit {code}, no record"
         return out
+    labels = {v.slug: v.label for v in record.variants}
+    failing = [m for m in record.measurements if not m.passed]
+    out["failed"] = [{**_measurement(m), "variant": labels.get(m.variant), "why": answer.why_failed(m)}
+                     for m in failing]
     if record.faults:
-        out["message"] = record.faults[0].message
+        out["message"] = visible(record.faults[0].message)
+    elif failing:
+        out["message"] = answer.why_failed(failing[0]) + (f" and {len(failing) - 1} more" if len(failing) > 1 else "")
+    else:
+        out["message"] = "passed" if code == 0 else f"exit {code}"
     out["variants"] = [{"slug": v.slug, "label": v.label, "controller": v.controller, "decoupling": v.decoupling,
-                        "measurements": [{"name": m.name, "value": m.value, "unit": m.unit, "low": m.low,
-                                          "high": m.high, "passed": m.passed} for m in v.measurements]}
+                        "counts": v.counts, "measurements": [_measurement(m) for m in v.measurements]}
                        for v in record.variants]
+    out["run_measurements"] = [_measurement(m) for m in record.measurements if m.variant not in labels]
     return out
+
+
+def _measurement(m) -> dict:
+    return {"name": m.name, "value": m.value if math.isfinite(m.value) else None, "unit": m.unit,
+            "low": m.low, "high": m.high, "passed": m.passed}
 
 
 def is_complete(campaign_dir: Path, index: int) -> bool:

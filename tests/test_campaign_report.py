@@ -1,0 +1,65 @@
+"""The campaign report from a summary: failed runs named with what failed, pass rates that count
+failures, failed runs first among the worst, histograms with whole-number counts."""
+
+from __future__ import annotations
+
+import math
+
+from arssp_hil.campaign.report import render_campaign
+
+
+def _m(name, value, low=None, high=None):
+    passed = value is not None and math.isfinite(value) and (low is None or value >= low) and (high is None or value <= high)
+    return {"name": name, "value": value, "unit": "%", "low": low, "high": high, "passed": passed}
+
+
+def _run(index, reduction, overshoot, exit_code):
+    failed = [] if exit_code == 0 else [{**_m("decoupling_coupling_reduction_pct", reduction, 50.0, 100.0),
+                                         "variant": None,
+                                         "why": f"decoupling_coupling_reduction_pct = {reduction:g} % outside limits [50, 100]"}]
+    return {"index": index, "seed": index, "params": {"plant.motors.pitch.k_t": 0.1 * (index + 1)},
+            "exit_code": exit_code, "message": failed[0]["why"] if failed else "passed", "failed": failed,
+            "run_dir": f"runs/{index:05d}",
+            "variants": [{"slug": "pid", "label": "pid, decoupling on", "controller": "pid", "decoupling": True,
+                          "counts": True, "measurements": [_m("pitch_overshoot_pct", overshoot)]}],
+            "run_measurements": [_m("decoupling_coupling_reduction_pct", reduction, 50.0, 100.0)]}
+
+
+def _summary():
+    runs = [_run(0, 80.0, 9.0, 0), _run(1, 20.0, 1.0, 1), _run(2, 70.0, 5.0, 0), _run(3, 30.0, None, 1)]
+    return {"campaign": {"protocol": "paper-sim", "profile": "sim", "seed": 1, "vary": ["plant.motors.pitch.k_t=0.1..0.4"]},
+            "total": 4, "completed": 4, "remaining": 0, "passed": 2, "runs": runs}
+
+
+def test_campaign_report_names_failures_and_counts_them(tmp_path):
+    render_campaign(tmp_path, _summary(), "pitch_overshoot_pct")
+    md = (tmp_path / "report.md").read_text()
+    lines = md.splitlines()
+    assert lines[2].startswith("**Verdict: FAIL** — 2 of 4 completed runs passed; run 1: "
+                               "decoupling_coupling_reduction_pct = 20 % outside limits [50, 100]")
+    assert "None" not in md
+    failed = md.split("## Failed runs")[1].split("\n## ")[0]
+    assert "| 1 | 1 | decoupling_coupling_reduction_pct = 20 % outside limits [50, 100] |" in failed
+    assert "| 3 | 1 | decoupling_coupling_reduction_pct = 30 % outside limits [50, 100] |" in failed
+    assert "| decoupling_coupling_reduction_pct | run-wide | 50.0 % (2 of 4) | 0 |" in md
+    assert "| pitch_overshoot_pct | pid, decoupling on | 75.0 % (3 of 4) | 1 |" in md  # no value: a failure
+    assert "| whole run (exit code 0) | 50.0 % (2 of 4) |" in md
+    worst = md.split("## Worst runs")[1].split("\n## ")[0]
+    order = [line.split(" | ")[0] for line in worst.splitlines() if line.startswith("| ") and line[2].isdigit()]
+    assert order == ["| 3", "| 1", "| 0", "| 2"]  # failed first (no value worst), then by the metric
+
+
+def test_campaign_histograms_count_whole_runs(tmp_path, monkeypatch):
+    import matplotlib.figure
+
+    seen = []
+    save = matplotlib.figure.Figure.savefig
+
+    def spy(fig, *args, **kwargs):
+        seen.append([ax.get_yticks() for ax in fig.axes])
+        return save(fig, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", spy)
+    render_campaign(tmp_path, _summary(), "pitch_overshoot_pct")
+    assert seen and all(float(t).is_integer() for fig in seen[:2] for ticks in fig for t in ticks)
+    assert (tmp_path / "plots" / "hist_pitch_overshoot_pct.png").exists()
