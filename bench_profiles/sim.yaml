@@ -208,11 +208,11 @@ protocols:
     settle_cycles: 1             # periods run first and not fitted (the sine's start, the transient)
     limits:                      # per frequency band, low ≤ f < high; below -140 dB is no reading (docs/protocols.md)
       - band_hz: [0.0, 0.5]
-        limits: {pitch_isolation_db: [-140.0, -55.0], roll_isolation_db: [-140.0, -55.0]}
+        limits: {pitch_attenuation_db: [55.0, 140.0], roll_attenuation_db: [55.0, 140.0]}
       - band_hz: [0.5, 2.0]
-        limits: {pitch_isolation_db: [-140.0, -42.0], roll_isolation_db: [-140.0, -42.0]}
+        limits: {pitch_attenuation_db: [42.0, 140.0], roll_attenuation_db: [42.0, 140.0]}
       - band_hz: [2.0, 5.0]
-        limits: {pitch_isolation_db: [-140.0, -30.0], roll_isolation_db: [-140.0, -30.0]}
+        limits: {pitch_attenuation_db: [30.0, 140.0], roll_attenuation_db: [30.0, 140.0]}
 
 imaging:                       # the aerial camera, for `arssp-hil sharpness --from-run`
   focal_length_m: 0.1

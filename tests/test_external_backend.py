@@ -97,5 +97,5 @@ def test_isolation_on_external_devices_agrees_with_the_in_process_bench(devices,
     assert [(p["axis"], p["frequency_hz"]) for p in pe] == [("pitch", 2.0), ("pitch", 4.0)]
     for a, b in zip(pe, po, strict=True):
         assert a["base_amplitude_rad"] == pytest.approx(b["base_amplitude_rad"], rel=1e-3)
-        assert a["isolation_db"] == pytest.approx(b["isolation_db"], abs=0.5)
-        assert a["isolation_db"] < -30.0
+        assert a["attenuation_db"] == pytest.approx(b["attenuation_db"], abs=0.5)
+        assert a["attenuation_db"] > 30.0

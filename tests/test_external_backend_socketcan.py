@@ -128,7 +128,7 @@ def test_isolation_external_agrees_with_in_process(served, tmp_path):
     assert [(p["axis"], p["frequency_hz"]) for p in pe] == [("pitch", 2.0), ("pitch", 4.0)]
     for a, b in zip(pe, po, strict=True):
         assert a["base_amplitude_rad"] == pytest.approx(b["base_amplitude_rad"], rel=1e-3)
-        assert a["isolation_db"] == pytest.approx(b["isolation_db"], abs=0.5)
+        assert a["attenuation_db"] == pytest.approx(b["attenuation_db"], abs=0.5)
 
 
 IDENTIFY = ["identify", "--set", "protocols.identify.axes=[pitch]", "--set", "protocols.identify.multisine_s=1.0",

@@ -58,14 +58,16 @@ def test_isolation_on_the_bare_model(bare_run):
         assert [low["frequency_hz"], high["frequency_hz"]] == [0.5, 2.0]
         for p in (low, high):  # the table drives the amplitude asked for; the platform holds the boresight
             assert p["base_amplitude_rad"] == pytest.approx(AMPLITUDE_RAD, rel=0.02)
-            assert p["isolation_db"] == pytest.approx(20 * math.log10(p["residual_amplitude_rad"]
-                                                                      / p["base_amplitude_rad"]))
-            assert p["isolation_db"] < -30.0
+            assert p["attenuation_db"] == pytest.approx(20 * math.log10(p["base_amplitude_rad"]
+                                                                        / p["residual_amplitude_rad"]))
+            assert p["attenuation_db"] > 30.0  # the residual over 30 dB below the base motion
         # (not "isolation falls with frequency" here: decoupled, both residuals are the sensors' noise,
         # 0.06–0.09″ — measured pitch 0.5 Hz 4.4e-7 rad, 2 Hz 3.0e-7 rad; the compare test checks it off)
     names = {m["name"] for m in variant["measurements"]}
-    assert names == {f"{a}_isolation_{f}hz_db" for a in ("pitch", "roll") for f in ("0.5", "2")} | {
-        "pitch_isolation_worst_db", "roll_isolation_worst_db"}
+    assert names == {f"{a}_attenuation_{f}hz_db" for a in ("pitch", "roll") for f in ("0.5", "2")} | {
+        "pitch_attenuation_worst_db", "roll_attenuation_worst_db"}
+    worst = {m["name"]: m["value"] for m in variant["measurements"]}["pitch_attenuation_worst_db"]
+    assert worst == min(p["attenuation_db"] for p in _points(variant, "pitch"))
     assert all(catalog.declared("isolation", n) for n in names)
     assert (out / "plots" / "isolation_pitch.png").is_file() and (out / "plots" / "isolation_roll.png").is_file()
     assert "Isolation — smc-cmac, decoupling on" in (out / "report.md").read_text()
@@ -79,16 +81,16 @@ def test_isolation_compare_in_process_and_the_record_round_trips(tmp_path):
     assert [off["decoupling"], on["decoupling"]] == [False, True]
     for variant in (off, on):
         assert [p["axis"] for p in variant["isolation"]] == ["roll", "roll"]
-        assert all(p["isolation_db"] < -30.0 for p in variant["isolation"])
-    low, high = off["isolation"]                  # undecoupled, isolation falls with frequency
+        assert all(p["attenuation_db"] > 30.0 for p in variant["isolation"])
+    low, high = off["isolation"]                  # undecoupled, attenuation falls with frequency
     assert high["residual_amplitude_rad"] > low["residual_amplitude_rad"]
-    assert on["isolation"][1]["isolation_db"] < off["isolation"][1]["isolation_db"] - 10.0  # 2 Hz: decoupling gains
+    assert on["isolation"][1]["attenuation_db"] > off["isolation"][1]["attenuation_db"] + 10.0  # 2 Hz: decoupling gains
     typed = read_record(out)
     point = typed.variants[1].isolation[0]
     assert isinstance(point, IsolationPoint) and point.frequency_hz == 0.5
     assert from_json(to_json(typed)) == typed
     assert (out / "plots" / "isolation_roll.png").is_file() and not (out / "plots" / "isolation_pitch.png").exists()
-    assert any(n.startswith("roll_isolation_2hz_db: decoupling off") for n in record["notes"])
+    assert any(n.startswith("roll_attenuation_2hz_db: decoupling off") for n in record["notes"])
     # the bare model is the same bench: the same run on it measures the same (within 1e-6, as
     # tests/test_bare_vs_stack.py states; measured identical). Not against the module's bare run of
     # both axes: there roll's sines follow pitch's, and at -58…-82 dB the residual (0.06–0.9″) is at
@@ -97,21 +99,21 @@ def test_isolation_compare_in_process_and_the_record_round_trips(tmp_path):
     _, bare = run(tmp_path, "bare-roll", "isolation", "--bare", "--decoupling", "on", *SHORT,
                   "--set", "protocols.isolation.axes=[roll]")
     for full, alone in zip(on["isolation"], bare["variants"][0]["isolation"], strict=True):
-        assert full["isolation_db"] == pytest.approx(alone["isolation_db"], rel=1e-6)
+        assert full["attenuation_db"] == pytest.approx(alone["attenuation_db"], rel=1e-6)
         assert full["residual_amplitude_rad"] == pytest.approx(alone["residual_amplitude_rad"], rel=1e-6)
 
 
 def test_band_limits_fail_the_run(tmp_path):
-    bands = ("protocols.isolation.limits=[{band_hz: [0.0, 1.0], limits: {pitch_isolation_db: [-200, -30]}},"
-             " {band_hz: [1.0, 5.0], limits: {pitch_isolation_db: [-200, -80]}}]")
+    bands = ("protocols.isolation.limits=[{band_hz: [0.0, 1.0], limits: {pitch_attenuation_db: [30, 200]}},"
+             " {band_hz: [1.0, 5.0], limits: {pitch_attenuation_db: [80, 200]}}]")
     out, record = run(tmp_path, "lim", "isolation", "--bare", "--decoupling", "on", *SHORT,
                       "--set", "protocols.isolation.axes=[pitch]", "--set", bands)
     assert record["exit_code"] == 1 and not record["passed"]
     by_name = {m["name"]: m for m in record["measurements"]}
-    assert by_name["pitch_isolation_0.5hz_db"]["passed"] and by_name["pitch_isolation_0.5hz_db"]["high"] == -30
-    assert not by_name["pitch_isolation_2hz_db"]["passed"] and by_name["pitch_isolation_2hz_db"]["high"] == -80
+    assert by_name["pitch_attenuation_0.5hz_db"]["passed"] and by_name["pitch_attenuation_0.5hz_db"]["low"] == 30
+    assert not by_name["pitch_attenuation_2hz_db"]["passed"] and by_name["pitch_attenuation_2hz_db"]["low"] == 80
     failures = [c.get("name") for c in ET.parse(out / "junit.xml").iter("testcase") if c.find("failure") is not None]
-    assert failures == ["pitch_isolation_2hz_db"]
+    assert failures == ["pitch_attenuation_2hz_db"]
 
 
 @pytest.mark.parametrize("setting, message", [
@@ -124,8 +126,10 @@ def test_band_limits_fail_the_run(tmp_path):
     ("protocols.isolation.frequencies_hz=[1.0, 1.0]", "protocols.isolation.frequencies_hz: each frequency once"),
     ("protocols.isolation.frequencies_hz=[2.0, 1.0]", "protocols.isolation.frequencies_hz: expected increasing"),
     ("protocols.isolation.frequencies_hz=[0.001]", "protocols.isolation: 6000 s of sines"),
-    ("protocols.isolation.limits=[{band_hz: [0, 1], limits: {pich_isolation_db: [-200, -30]}}]",
-     "protocols.isolation.limits[0].limits.pich_isolation_db: isolation takes no band limit of that name"),
+    ("protocols.isolation.limits=[{band_hz: [0, 1], limits: {pich_attenuation_db: [30, 200]}}]",
+     "protocols.isolation.limits[0].limits.pich_attenuation_db: isolation takes no band limit of that name"),
+    ("protocols.isolation.limits=[{band_hz: [0, 1], limits: {pitch_isolation_db: [-200, -30]}}]",
+     "protocols.isolation.limits[0].limits.pitch_isolation_db: isolation takes no band limit of that name"),
     ("protocols.isolation.limits=[{band_hz: [0, 2], limits: {}}, {band_hz: [1, 3], limits: {}}]",
      "protocols.isolation.limits: frequency bands overlap"),
 ])
@@ -142,20 +146,40 @@ def test_a_cut_off_run_is_judged_on_the_axes_whose_points_all_completed(tmp_path
     from arssp_hil.runtime.record import IsolationBand, IsolationPlan, RunRecord, VariantRecord, write_record
 
     def point(axis, f, db):
-        return IsolationPoint(axis, f, AMPLITUDE_RAD, AMPLITUDE_RAD * 10 ** (db / 20), db)
+        return IsolationPoint(axis, f, AMPLITUDE_RAD, AMPLITUDE_RAD * 10 ** (-db / 20), db)
     variant = VariantRecord(label="smc-cmac, decoupling on", slug="smc-cmac-decoupling-on", controller="smc-cmac",
-                            decoupling=True, isolation=[point("pitch", 0.5, -55.0), point("pitch", 2.0, -35.0),
-                                                        point("roll", 0.5, -54.0)])  # roll's 2 Hz never ran
-    plan = IsolationPlan(["pitch", "roll"], [0.5, 2.0], [IsolationBand((0.0, 1.0), {"pitch_isolation_db": (-100.0, -50.0)}),
-                                                         IsolationBand((1.0, 5.0), {"pitch_isolation_db": (-100.0, -40.0)})])
+                            decoupling=True, isolation=[point("pitch", 0.5, 55.0), point("pitch", 2.0, 35.0),
+                                                        point("roll", 0.5, 54.0)])  # roll's 2 Hz never ran
+    plan = IsolationPlan(["pitch", "roll"], [0.5, 2.0], [IsolationBand((0.0, 1.0), {"pitch_attenuation_db": (50.0, 100.0)}),
+                                                         IsolationBand((1.0, 5.0), {"pitch_attenuation_db": (40.0, 100.0)})])
     record = RunRecord(protocol="isolation", started="2026-01-01T00:00:00Z", exit_code=3, variants=[variant],
                        isolation_plan=plan)
     write_record(tmp_path, record)
     assert read_record(tmp_path) == record
     run = load_run(tmp_path)
     assert [(m.name, m.passed) for m in run.rebuilt] == [
-        ("pitch_isolation_0.5hz_db", True), ("pitch_isolation_2hz_db", False), ("pitch_isolation_worst_db", True)]
+        ("pitch_attenuation_0.5hz_db", True), ("pitch_attenuation_2hz_db", False), ("pitch_attenuation_worst_db", True)]
     assert main(["report", str(tmp_path)]) == 3
     capsys.readouterr()
     banner = next(line for line in (tmp_path / "report.md").read_text().splitlines() if line.startswith("> **"))
-    assert "3 frequency points completed" in banner and "pitch_isolation_2hz_db" in banner
+    assert "3 frequency points completed" in banner and "pitch_attenuation_2hz_db" in banner
+
+
+def test_a_schema_3_record_reads_its_isolation_as_attenuation(tmp_path):
+    """An older record's `isolation_db` (residual / base, negative) and its band limits read converted."""
+    import json
+
+    from arssp_hil.runtime.record import IsolationBand, IsolationPlan, RunRecord, VariantRecord
+
+    variant = VariantRecord(label="v", slug="v", controller="smc-cmac", decoupling=True,
+                            isolation=[IsolationPoint("pitch", 0.5, AMPLITUDE_RAD, AMPLITUDE_RAD * 1e-4, 80.0)])
+    plan = IsolationPlan(["pitch"], [0.5], [IsolationBand((0.0, 1.0), {"pitch_attenuation_db": (50.0, 140.0)})])
+    raw = json.loads(to_json(RunRecord(protocol="isolation", variants=[variant], isolation_plan=plan)))
+    raw["schema_version"] = 3
+    point = raw["variants"][0]["isolation"][0]
+    point["isolation_db"] = -point.pop("attenuation_db")
+    raw["isolation_plan"]["bands"][0]["limits"] = {"pitch_isolation_db": [-140.0, -50.0]}
+    (tmp_path / "record.json").write_text(json.dumps(raw))
+    old = read_record(tmp_path)
+    assert old.variants[0].isolation[0].attenuation_db == 80.0
+    assert old.isolation_plan.bands[0].limits == {"pitch_attenuation_db": (50.0, 140.0)}

@@ -119,7 +119,7 @@ MALFORMED = [
     (_set(("variants", 0, "steps", 0, "samples"), 9.5), "variants[0].steps[0].samples: expected a whole number"),
     (_set(("variants", 0, "segments", 0, "t1_s"), "end"), "variants[0].segments[0].t1_s: expected a number"),
     (_set(("coupling_window_s",), [0.45]), "coupling_window_s: expected a list of 2, got 1 items"),
-    (_set(("exit_cod",), 0), "exit_cod: not a field of a schema 3 record"),
+    (_set(("exit_cod",), 0), "exit_cod: not a field of a schema 4 record"),
     (_delete(("claims", 0, "friction_scale")), "claims[0].friction_scale: missing (a required field)"),
     (_set(("claims", 0, "holds"), False), "claims[0].holds: recorded false, but its measurement passed its limits"),
     (_set(("claims", 0, "values", "cmac-pid-decoupling-on"), "small"), 'claims[0].values.cmac-pid-decoupling-on: '

@@ -26,10 +26,12 @@ MEASUREMENTS = {
                  ("{axis}_R_ohm", "Ω"), ("{axis}_viscous_Nm_s_rad", "N·m·s/rad"), ("{axis}_coulomb_Nm", "N·m"),
                  ("{axis}_breakaway_Nm", "N·m"), ("{axis}_torque_fit_rms_pct", "%"),
                  ("{axis}_torque_validation_rms_pct", "%"), ("{axis}_voltage_validation_rms_pct", "%")),
-    "isolation": (("{axis}_isolation_worst_db", "dB"), ("{axis}_isolation_{hz}hz_db", "dB")),
+    "isolation": (("{axis}_attenuation_worst_db", "dB"), ("{axis}_attenuation_{hz}hz_db", "dB")),
 }
-BAND_LIMITS = {"isolation": (("{axis}_isolation_db", "dB"),)}  # limits given per frequency band: the
+BAND_LIMITS = {"isolation": (("{axis}_attenuation_db", "dB"),)}  # limits given per frequency band: the
 # quantity without its frequency (`protocols.isolation.limits[i].limits`)
+HIGHER_IS_BETTER = {"isolation": ("{axis}_attenuation_worst_db", "{axis}_attenuation_{hz}hz_db")}  # all else:
+# lower is better (errors, times, overshoots)
 FREQUENCY = r"\d+(?:\.\d+)?(?:e[+-]?\d+)?"  # `{hz}` in a name: the frequency as Python's `{:g}` writes it
 AXES_MEASURED = ("pitch", "roll")  # the axes a per-axis measurement can name
 PROTOCOL_AXES = {"identify": ("roll", "pitch", "azimuth")}  # protocols measuring other axes than those
@@ -48,6 +50,12 @@ def declared(protocol: str, name: str) -> bool:
 def band_declared(protocol: str, name: str) -> bool:
     """Whether `name` is a quantity `protocol` takes limits on per frequency band."""
     return _matches(BAND_LIMITS.get(protocol, ()), protocol, name)
+
+
+def higher_is_better(protocol: str, name: str) -> bool:
+    """Whether a larger value of `name` is better (an attenuation); every other measurement is an
+    error, a time or an overshoot."""
+    return _matches(((p, "") for p in HIGHER_IS_BETTER.get(protocol, ())), protocol, name)
 
 
 def _matches(patterns, protocol: str, name: str) -> bool:

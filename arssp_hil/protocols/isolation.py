@@ -4,8 +4,9 @@ The turntable drives a sine of `amplitude_deg` on one of its axes (its own SINE 
 after another, first on each axis of `axes`, while the platform holds the camera still in inertial
 space (as in pointing-accuracy: every axis controls its frame's inertial angle to 0). Per frequency
 the boresight residual's amplitude (autocollimator: X for pitch, Y for roll) is compared with the
-base motion's (the turntable's reported angle of that axis): isolation = 20·log10(residual / base)
-in dB; the more negative, the better the platform isolates the camera from the base.
+base motion's (the turntable's reported angle of that axis): the attenuation 20·log10(base / residual)
+in dB, positive when the residual is below the base motion; the higher, the better the platform
+isolates the camera from the base (78.9 dB: the residual 78.9 dB below the base motion).
 
 Amplitude estimation (`metrics.sine_amplitude`): after `settle_cycles` whole periods (the sine's
 start-up and the platform's transient), `cycles_per_point` whole periods are fitted by least squares
@@ -18,9 +19,9 @@ Between frequencies the axis returns to 0 in POS mode. A frequency the turntable
 the amplitude (peak angle, rate or acceleration beyond its limits in drivers/turntable_commands.yaml)
 is refused before anything starts (exit 2, naming the frequency and the limit).
 
-Measurements: per axis and frequency `<axis>_isolation_<f>hz_db`, with the limits of the profile's
-frequency band holding f (`limits: [{band_hz: [low, high], limits: {<axis>_isolation_db: [lo, hi]}}]`,
-a band holds low ≤ f < high); per axis `<axis>_isolation_worst_db`, the highest isolation over the
+Measurements: per axis and frequency `<axis>_attenuation_<f>hz_db`, with the limits of the profile's
+frequency band holding f (`limits: [{band_hz: [low, high], limits: {<axis>_attenuation_db: [lo, hi]}}]`,
+a band holds low ≤ f < high); per axis `<axis>_attenuation_worst_db`, the lowest attenuation over the
 frequencies (no limits: the band limits judge each point). The variant's `isolation` rows hold
 every point (`runtime/record.py` `IsolationPoint`).
 """
@@ -105,8 +106,8 @@ def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
                 point = _measure_point(loop, tt, ac, axis, frequency_hz, cfg)
                 points.append(point)
                 session.checkpoint()
-                progress.update(len(points), f"{axis} {frequency_hz:6.3g} Hz  isolation "
-                                             f"{point.isolation_db:+7.1f} dB  t {loop.t_s:6.1f} s")
+                progress.update(len(points), f"{axis} {frequency_hz:6.3g} Hz  attenuation "
+                                             f"{point.attenuation_db:6.1f} dB  t {loop.t_s:6.1f} s")
         progress.finish()
     result.measurements = evaluate(points, cfg["axes"], _bands(cfg))
 
@@ -125,9 +126,9 @@ def _measure_point(loop, tt, ac, axis, frequency_hz, cfg) -> IsolationPoint:
     move_axis(loop, tt, axis, 0.0, deg_to_rad(RETURN_RATE_DEG_S), loop.dt_s)
     base = metrics.sine_amplitude(*trace.base(), frequency_hz)
     residual = metrics.sine_amplitude(*trace.residual(), frequency_hz)
-    isolation_db = 20.0 * math.log10(residual / base) if base > 0 and residual > 0 else math.nan
+    attenuation_db = 20.0 * math.log10(base / residual) if base > 0 and residual > 0 else math.nan
     return IsolationPoint(axis=axis, frequency_hz=float(frequency_hz), base_amplitude_rad=base,
-                          residual_amplitude_rad=residual, isolation_db=isolation_db)
+                          residual_amplitude_rad=residual, attenuation_db=attenuation_db)
 
 
 class _Trace:
@@ -196,7 +197,7 @@ def band_limits(bands: list[IsolationBand], frequency_hz: float) -> dict:
 
 
 def point_name(axis: str, frequency_hz: float) -> str:
-    return f"{axis}_isolation_{frequency_hz:g}hz_db"
+    return f"{axis}_attenuation_{frequency_hz:g}hz_db"
 
 
 def _bands(cfg: dict) -> list[IsolationBand]:
@@ -204,21 +205,21 @@ def _bands(cfg: dict) -> list[IsolationBand]:
 
 
 def evaluate(points: list[IsolationPoint], axes, bands: list[IsolationBand]):
-    """Per point of `axes` its isolation with its band's limits; per axis the worst (highest) isolation."""
+    """Per point of `axes` its attenuation with its band's limits; per axis the worst (lowest) attenuation."""
     out = []
     for axis in axes:
         mine = [p for p in points if p.axis == axis]
         for p in mine:
-            limits = band_limits(bands, p.frequency_hz).get(f"{axis}_isolation_db")
-            out.append(measure(point_name(axis, p.frequency_hz), p.isolation_db, "dB",
+            limits = band_limits(bands, p.frequency_hz).get(f"{axis}_attenuation_db")
+            out.append(measure(point_name(axis, p.frequency_hz), p.attenuation_db, "dB",
                                {point_name(axis, p.frequency_hz): limits} if limits else None))
-        values = [p.isolation_db for p in mine]
-        worst = max(values) if values and all(math.isfinite(v) for v in values) else math.nan
-        out.append(measure(f"{axis}_isolation_worst_db", worst, "dB"))
+        values = [p.attenuation_db for p in mine]
+        worst = min(values) if values and all(math.isfinite(v) for v in values) else math.nan
+        out.append(measure(f"{axis}_attenuation_worst_db", worst, "dB"))
     return out
 
 
 def summarize(record: RunRecord) -> None:
-    """With before/after variants, note how decoupling changed each point's isolation."""
+    """With before/after variants, note how decoupling changed each point's attenuation."""
     compare_notes(record, "hz_db", "{:.1f} dB")
 

@@ -334,15 +334,15 @@ def _pointing_steps(run: Run) -> list[Section]:
 
 
 def _isolation_points(run: Run) -> list[Section]:
-    """Per variant every frequency point: base and residual amplitude, isolation."""
+    """Per variant every frequency point: base and residual amplitude, attenuation."""
     sections = []
     for variant in run.variants:
         if not variant.isolation:
             continue
         rows = [[p.axis, fmt(p.frequency_hz), fmt(rad_to_deg(p.base_amplitude_rad)),
-                 fmt(rad_to_arcsec(p.residual_amplitude_rad)), fmt(p.isolation_db)] for p in variant.isolation]
+                 fmt(rad_to_arcsec(p.residual_amplitude_rad)), fmt(p.attenuation_db)] for p in variant.isolation]
         sections.append(Section(f"Isolation — {variant.label}", [Table(
-            ["axis", "frequency (Hz)", "base amplitude (deg)", "residual amplitude (arcsec)", "isolation (dB)"],
+            ["axis", "frequency (Hz)", "base amplitude (deg)", "residual amplitude (arcsec)", "attenuation (dB)"],
             rows)], level=3))
     return sections
 

@@ -201,7 +201,8 @@ def _pointing(out: Path, variants: list[VariantRecord]) -> list[Plot]:
 
 
 def _isolation(out: Path, variants: list[VariantRecord]) -> list[Plot]:
-    """Bode-style: isolation (dB) against frequency (log) per driven axis, a curve per variant."""
+    """Bode-style: attenuation 20·log10(base / residual) (dB) against frequency (log) per driven axis,
+    a curve per variant (higher is better)."""
     axes_seen = [a for a in ("pitch", "roll") if any(p.axis == a for v in variants for p in v.isolation or [])]
     plots = []
     for axis in axes_seen:
@@ -212,12 +213,12 @@ def _isolation(out: Path, variants: list[VariantRecord]) -> list[Plot]:
         for variant in variants:
             points = sorted((p for p in variant.isolation or [] if p.axis == axis), key=lambda p: p.frequency_hz)
             if points:
-                ax.semilogx([p.frequency_hz for p in points], [p.isolation_db for p in points], marker="o",
+                ax.semilogx([p.frequency_hz for p in points], [p.attenuation_db for p in points], marker="o",
                             label=variant.label)
         ax.set_xticks(frequencies)  # a tick at each measured frequency, in plain numbers (no mathtext)
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
         ax.xaxis.set_minor_formatter(NullFormatter())
-        ax.set(title=title, xlabel="base motion frequency (Hz)", ylabel="isolation 20·log10(residual / base) (dB)")
+        ax.set(title=title, xlabel="base motion frequency (Hz)", ylabel="attenuation 20·log10(base / residual) (dB)")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(loc="best")
         plots.append(_save(fig, out, f"isolation_{axis}.png", title))

@@ -15,6 +15,9 @@ Adding a field: a dataclass field with a default and `metadata=since(N)`, and SC
 raised to N; records older than N read it as the default. Schema 2 (issue #16): a paper-sim claim
 is judged at a friction scale and carries its measurement (`Claim`), and `claim_analysis` says how.
 Schema 3: a pointing step carries its error's decomposition (`holding_arcsec`, `estimate_drift_arcsec`).
+Schema 4: isolation's quantity is the attenuation 20·log10(base / residual) (`attenuation_db`, band
+limits on `<axis>_attenuation_db`); an older record's `isolation_db` = 20·log10(residual / base) and
+its band limits read converted (`_isolation_as_attenuation`), its measurements as recorded.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from typing import Any, ClassVar, Union, get_args, get_origin, get_type_hints
 
 from arssp_hil.errors import UsageError, storage_error
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 RECORD_NAME = "record.json"
 
 
@@ -183,13 +186,13 @@ class PointingPlan:
 @dataclass(slots=True)
 class IsolationPoint:
     """isolation: one frequency on one axis — the fitted base and boresight-residual amplitudes (rad)
-    and isolation_db = 20·log10(residual / base)."""
+    and attenuation_db = 20·log10(base / residual), positive when the residual is below the base."""
 
     axis: str
     frequency_hz: float
     base_amplitude_rad: float
     residual_amplitude_rad: float
-    isolation_db: float
+    attenuation_db: float
 
 
 @dataclass(slots=True)
@@ -456,6 +459,8 @@ def _object(cls, raw, where: str, version: int):
         raise RecordError(f"{where or 'record'}: expected an object, got {_show(raw)}")
     if version == 0 and cls is LoopStats and not raw:
         return None  # schema 0 wrote {} for loop statistics not yet known
+    if version < 4 and cls in (IsolationPoint, IsolationBand):
+        raw = _isolation_as_attenuation(raw)
     known = {f.name: f for f in fields(cls)}
     derived = getattr(cls, "DERIVED", ())
     if version > 0:
@@ -486,6 +491,28 @@ def _object(cls, raw, where: str, version: int):
         if version == 0 and not obj.label:
             obj.label = obj.slug
     return obj
+
+
+def _isolation_as_attenuation(raw: dict) -> dict:
+    """A schema < 4 isolation point or band in schema 4's terms: `isolation_db` (residual / base) as
+    `attenuation_db` (its negative), a band's `<axis>_isolation_db: [lo, hi]` as
+    `<axis>_attenuation_db: [-hi, -lo]`."""
+    out = dict(raw)
+    if "isolation_db" in out:
+        value = out.pop("isolation_db")
+        out["attenuation_db"] = -value if isinstance(value, (int, float)) and not isinstance(value, bool) else value
+    limits = out.get("limits")
+    if isinstance(limits, dict):
+        out["limits"] = {k.replace("_isolation_db", "_attenuation_db"): _flipped(v) if k.endswith("_isolation_db") else v
+                         for k, v in limits.items()}
+    return out
+
+
+def _flipped(pair):
+    if not (isinstance(pair, list) and len(pair) == 2):
+        return pair
+    return [None if v is None else -v if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+            for v in reversed(pair)]
 
 
 @functools.cache
