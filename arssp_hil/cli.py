@@ -223,7 +223,7 @@ def print_verdict(record, out: Path, quiet: bool = False) -> None:
     labels = {v.slug: v.label for v in record.variants}
     why = answer.reason(verdict, list(record.measurements), visible(first) if first else None,
                         (lambda m: labels.get(m.variant)) if len(record.variants) > 1 else None)
-    console.print(escape(f"{record.protocol}: {verdict} ({visible(why)}) — report: {visible(out / 'report.html')}"))
+    console.print(escape(f"{record.protocol}: {verdict} — {visible(why)} — report: {visible(out / 'report.html')}"))
 
 
 def cmd_report(args) -> int:

@@ -464,4 +464,4 @@ def test_compare_run_leads_with_one_off_on_table_in_report_and_console(tmp_path,
     out = capsys.readouterr().out
     assert out.count("┏") == 1 and "cmac-pid, decoupling off → cmac-pid, decoupling on" in out
     assert "-3.2 (-80 %)" in out and " ok " not in out
-    assert out.splitlines()[-1].startswith("pointing-accuracy: FAIL (pitch_rms_error_deg = 0.03 deg outside limits")
+    assert out.splitlines()[-1].startswith("pointing-accuracy: FAIL — pitch_rms_error_deg = 0.03 deg outside limits")

@@ -52,7 +52,7 @@ def why_failed(m: Measurement) -> str:
     """`name = value unit outside limits [low, high]`, or why the value is missing."""
     s = state(m)
     if s == DID_NOT_SETTLE:
-        return f"{m.name} did not settle (never within the settling band to the end)"
+        return f"{m.name} did not settle (not within its settling band by the end of the window measured)"
     if s == NO_VALUE:
         return f"{m.name} has no value (not measured or not finite)"
     return f"{m.name} = {fmt_number(m.value)} {m.unit} outside limits {limits_text(m)}"
@@ -78,7 +78,9 @@ def reason(verdict: str, counted: list[Measurement], first_fault: str | None, va
         return f"the run ended with a failure: {first_fault}" if first_fault else "the run did not pass"
     if not judged:
         return f"no measurement has limits; {len(counted)} reported"
-    return f"all {judged} measurements with limits within them ({len(counted) - judged} reported without limits)"
+    unjudged = len(counted) - judged
+    return f"all {judged} measurements with limits within them" + (f"; {unjudged} reported without limits"
+                                                                      if unjudged else "")
 
 
 def change_text(off: float, on: float) -> str:
