@@ -79,8 +79,8 @@ def reason(verdict: str, counted: list[Measurement], first_fault: str | None, va
     if not judged:
         return f"no measurement has limits; {len(counted)} reported"
     unjudged = len(counted) - judged
-    return f"all {judged} measurements with limits within them" + (f"; {unjudged} reported without limits"
-                                                                      if unjudged else "")
+    return f"{judged} of {judged} measurements with limits within them" + (
+        f"; {unjudged} reported without limits" if unjudged else "")
 
 
 def change_text(off: float, on: float) -> str:
@@ -89,7 +89,8 @@ def change_text(off: float, on: float) -> str:
         return "—"
     text = f"{on - off:+.3g}"
     if off != 0:
-        text += f" ({100 * (on - off) / abs(off):+.0f} %)"
+        pct = 100 * (on - off) / abs(off)
+        text += f" ({pct:+.0f} %)" if abs(pct) >= 1 else f" ({pct:+.1g} %)"
     return text
 
 

@@ -127,10 +127,8 @@ def _result(run: Run, main: Plot | None) -> Section:
     else:
         counted = counted_measurements(run)
         shown = answer.deciding(counted)
-        if shown:
-            blocks.append(_deciding_table(run, shown))
-        elif counted:
-            blocks.append(Paragraph(f"No measurement has limits; all {len(counted)} are listed under Measurements."))
+        if shown or counted:
+            blocks.append(_deciding_table(run, shown or counted))  # none with limits: all, as reported
         else:
             blocks.append(Paragraph("No measurements recorded."))
     expired = [c for c in run.record.calibration if c.expired]
