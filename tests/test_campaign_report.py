@@ -63,3 +63,31 @@ def test_campaign_histograms_count_whole_runs(tmp_path, monkeypatch):
     render_campaign(tmp_path, _summary(), "pitch_overshoot_pct")
     assert seen and all(float(t).is_integer() for fig in seen[:2] for ticks in fig for t in ticks)
     assert (tmp_path / "plots" / "hist_pitch_overshoot_pct.png").exists()
+
+
+def test_a_summary_entry_names_the_failing_measurement_and_never_says_none(tmp_path):
+    import json
+
+    from arssp_hil.campaign.task import entry
+    from test_report_render import _edit_record, make_run
+
+    run_dir = make_run(tmp_path, "tracking", rows=300)  # its first variant fails pitch_rms_error_deg
+
+    def unsettled(record):
+        for m in record["measurements"]:
+            if m["name"] == "pitch_settling_time_s":
+                m.update(value=None, passed=False)
+
+    _edit_record(run_dir, unsettled)
+    task = {"index": 0, "seed": 1, "params": {}}
+    out = entry(task, {"run": run_dir, "log": tmp_path / "log.txt"}, 1)
+    json.dumps(out, allow_nan=False)  # a value that is not finite is null, never NaN
+    assert out["message"] == "pitch_rms_error_deg = 0.03 deg outside limits [0, 0.02] and 2 more"
+    failed = {(f["name"], f["variant"]) for f in out["failed"]}
+    assert failed == {("pitch_rms_error_deg", "smc-cmac, decoupling off"),
+                      ("pitch_settling_time_s", "smc-cmac, decoupling off"),
+                      ("pitch_settling_time_s", "smc-cmac, decoupling on")}
+    assert all(f["why"] for f in out["failed"])
+    (tmp_path / "log.txt").write_text("arssp-hil: error: something\n")
+    out = entry(task, {"run": tmp_path / "none", "log": tmp_path / "log.txt"}, 2)
+    assert out["message"] == "arssp-hil: error: something" and out["failed"] == []

@@ -81,7 +81,8 @@ def entry(task: dict, paths: dict[str, Path], code: int) -> dict:
         lines = [line for line in paths["log"].read_text(errors="replace").splitlines() if line.strip()]
         out["message"] = visible(lines[-1]) if lines else f"exit {code}, no record"
         return out
-    labels = {v.slug: v.label for v in record.variants}
+    # a measurement's variant: its slug, or in a schema 0 record its label
+    labels = {v.slug: v.label for v in record.variants} | {v.label: v.label for v in record.variants}
     failing = [m for m in record.measurements if not m.passed]
     out["failed"] = [{**_measurement(m), "variant": labels.get(m.variant), "why": answer.why_failed(m)}
                      for m in failing]
