@@ -42,14 +42,15 @@ def plot_trend(rows, name: str, path: Path, title_extra: str = "") -> Path:
         limited = [r for r in rows if getattr(r, key) is not None]
         if not limited:
             continue
-        ax.step([r.started for r in limited], [getattr(r, key) for r in limited], where="post",
-                color="black", ls=style, lw=1, label=f"{key} limit")
-        for limit in sorted({getattr(r, key) for r in limited}):
-            if not low_view <= limit <= high_view:
-                above = limit > high_view
-                ax.annotate(f"{key} limit {limit:g} {'↑' if above else '↓'} (off scale)",
-                            xy=(0.99, 0.98 if above else 0.02), xycoords="axes fraction", ha="right",
-                            va="top" if above else "bottom", fontsize=8,
+        if any(low_view <= getattr(r, key) <= high_view for r in limited):  # else only the edge note
+            ax.step([r.started for r in limited], [getattr(r, key) for r in limited], where="post",
+                    color="black", ls=style, lw=1, label=f"{key} limit")
+        for above in (False, True):  # the limits off scale below, above: one note at the edge, low left, high right
+            off = sorted({v for v in (getattr(r, key) for r in limited) if (v > high_view if above else v < low_view)})
+            if off:
+                ax.annotate(f"{key} limit {', '.join(f'{v:g}' for v in off)} {'↑' if above else '↓'} (off scale)",
+                            xy=(0.99 if key == "high" else 0.01, 0.98 if above else 0.02), xycoords="axes fraction",
+                            ha="right" if key == "high" else "left", va="top" if above else "bottom", fontsize=8,
                             bbox={"boxstyle": "round", "fc": "white", "ec": "0.5"})
     ax.set_ylim(low_view, high_view)
     ax.set_xlim(*time_view([r.started for r in rows]))
