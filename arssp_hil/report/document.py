@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass, field
 
 from arssp_hil.report import answer
-from arssp_hil.report.plots import TIMING_KEYS, Plot, main_plot, timing_rows
+from arssp_hil.report.plots import TIMING_KEYS, Plot, main_plots, timing_rows
 from arssp_hil.report.record import Run, coupling_errors
 from arssp_hil.runtime.record import Calibration, Measurement, RunRecord, Software, Station, VariantRecord
 from arssp_hil.units import rad_to_arcsec, rad_to_deg
@@ -38,6 +38,13 @@ class Image:
     rel_path: str
 
 
+@dataclass(frozen=True)
+class Figures:
+    """Images shown side by side where the page is wide enough."""
+
+    images: list[Image]
+
+
 @dataclass
 class Section:
     heading: str
@@ -58,7 +65,7 @@ def build_document(run: Run, cycles: dict[str, dict | None], plots: list[Plot]) 
     """Everything the report says about `run`, in order: the answer first (the verdict's reason, the
     measurements that decided it or a compare run's off→on table, the main figure), then the
     details, the run's facts and instruments last."""
-    main = main_plot(plots)
+    main = main_plots(plots)
     sections = [_result(run, main)]
     sections += _measurements(run, cycles)
     if run.protocol == "pointing-accuracy":
@@ -75,7 +82,7 @@ def build_document(run: Run, cycles: dict[str, dict | None], plots: list[Plot]) 
         sections.append(Section("Notes", [Bullets(list(run.record.notes))]))
     sections.append(_faults(run))
     sections.append(_loop(run))
-    others = [p for p in plots if p is not main]
+    others = [p for p in plots if p not in main]
     if others:
         sections.append(Section("Figures", [Image(p.title, p.rel_path) for p in others]))
     sections += [_facts(run), _instruments(run.record)]
@@ -112,8 +119,8 @@ def _compare_pair(run: Run) -> tuple[VariantRecord, VariantRecord] | None:
     return run.variants[0], run.variants[1]
 
 
-def _result(run: Run, main: Plot | None) -> Section:
-    """The first screen: the deciding measurements (or the off→on table) and the main figure."""
+def _result(run: Run, main: list[Plot]) -> Section:
+    """The first screen: the deciding measurements (or the off→on table) and the main figures."""
     blocks: list = []
     pair = _compare_pair(run)
     if pair is not None:
@@ -134,8 +141,8 @@ def _result(run: Run, main: Plot | None) -> Section:
     expired = [c for c in run.record.calibration if c.expired]
     if expired:
         blocks.append(Paragraph(_expired_text(expired)))
-    if main is not None:
-        blocks.append(Image(main.title, main.rel_path))
+    if main:
+        blocks.append(Figures([Image(p.title, p.rel_path) for p in main]))
     return Section("Result", blocks)
 
 

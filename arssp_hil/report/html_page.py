@@ -7,7 +7,7 @@ from __future__ import annotations
 import base64
 from pathlib import Path
 
-from arssp_hil.report.document import Bullets, Document, Image, Paragraph, Table
+from arssp_hil.report.document import Bullets, Document, Figures, Image, Paragraph, Table
 from arssp_hil.text import html as escape
 
 CSS = """
@@ -24,6 +24,7 @@ th { background: #f2f2f2; }
 .PASS { background: #2e7d32; } .FAIL { background: #c62828; } .ABORTED { background: #6a1b9a; }
 .banner { border-left: 0.4em solid #6a1b9a; background: #f3e5f5; padding: 0.5em 1em; font-weight: bold; }
 figure { margin: 1em 0; } img { max-width: 100%; } figcaption { color: #555; font-size: 0.9em; }
+.figures { display: flex; flex-wrap: wrap; gap: 1em; } .figures figure { flex: 1 1 30em; margin: 0.5em 0; }
 """
 
 
@@ -64,4 +65,6 @@ def _block(block, run_dir: Path) -> str:
         data = base64.b64encode((run_dir / block.rel_path).read_bytes()).decode("ascii")
         return (f'<figure><img alt="{escape(block.title)}" src="data:image/png;base64,{data}">'
                 f"<figcaption>{escape(block.title)} ({escape(block.rel_path)})</figcaption></figure>")
+    if isinstance(block, Figures):
+        return '<div class="figures">' + "".join(_block(image, run_dir) for image in block.images) + "</div>"
     raise TypeError(f"unknown report block {type(block).__name__}")

@@ -5,7 +5,7 @@ messages as well as the report's own words) passes through `text.markdown`: one 
 
 from __future__ import annotations
 
-from arssp_hil.report.document import Bullets, Document, Image, Paragraph, Table
+from arssp_hil.report.document import Bullets, Document, Figures, Image, Paragraph, Table
 from arssp_hil.text import markdown as md
 
 
@@ -31,4 +31,6 @@ def _block(block) -> list[str]:
         return ["| " + " | ".join(row) + " |" for row in rows]
     if isinstance(block, Image):
         return [f"![{md(block.title)}]({block.rel_path})"]
+    if isinstance(block, Figures):
+        return [line for image in block.images for line in _block(image) + [""]][:-1]
     raise TypeError(f"unknown report block {type(block).__name__}")

@@ -66,16 +66,21 @@ def render_plots(run: Run, cycles: dict[str, dict | None]) -> list[Plot]:
 
 
 MAIN_FIGURES = ("claims_friction.png", "pitch_error_coupling.png")  # paper-sim's, in preference
+MAIN_PER_AXIS = 2  # a per-axis protocol leads with its first two axes' figures, side by side
 
 
-def main_plot(plots: list[Plot]) -> Plot | None:
-    """The figure a report leads with: paper-sim's claims (else its coupling error), any other
-    protocol's first figure; never the loop timing."""
+def main_plots(plots: list[Plot]) -> list[Plot]:
+    """The figures a report leads with: paper-sim's claims (else its coupling error); any other
+    protocol's first figure and the next of the same kind (its other axis); never the loop timing."""
     by_name = {p.rel_path.rsplit("/", 1)[-1]: p for p in plots}
     for name in MAIN_FIGURES:
         if name in by_name:
-            return by_name[name]
-    return next((p for p in plots if not p.rel_path.endswith("/loop_timing.png")), None)
+            return [by_name[name]]
+    figures = [p for p in plots if not p.rel_path.endswith("/loop_timing.png")]
+    if not figures:
+        return []
+    kind = figures[0].rel_path.rsplit("/", 1)[-1].split("_")[0]
+    return [p for p in figures if p.rel_path.rsplit("/", 1)[-1].split("_")[0] == kind][:MAIN_PER_AXIS]
 
 
 def timing_rows(run: Run) -> list[tuple[str, LoopStats]]:
