@@ -435,6 +435,9 @@ def test_measurement_without_limits_says_dash_and_unsettled_says_so(tmp_path):
     assert "| pitch_settling_time_s | 0.12 | — | s | — | — | did not settle |" in result  # off → on
     assert "| pitch_settling_time_s | 0.12 | s | — | — |" in md  # the settled variant: no limits, no verdict
     assert "| ok |" not in md and "out of limits" not in md
+    messages = [f.get("message") for f in ET.parse(run_dir / "junit.xml").iter("failure")]
+    assert any(m.startswith("pitch_settling_time_s did not settle") for m in messages)
+    assert not any("settling" in m and "outside limits" in m for m in messages)
 
 
 def test_report_leads_with_the_verdict_and_deciding_measurements(tmp_path):

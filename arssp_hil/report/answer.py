@@ -55,7 +55,7 @@ def why_failed(m: Measurement) -> str:
         return f"{m.name} did not settle (not within its settling band by the end of the window measured)"
     if s == NO_VALUE:
         return f"{m.name} has no value (not measured or not finite)"
-    return f"{m.name} = {fmt_number(m.value)} {m.unit} outside limits {limits_text(m)}"
+    return f"{m.name} = {f'{fmt_number(m.value)} {m.unit}'.strip()} outside limits {limits_text(m)}"
 
 
 def deciding(measurements: list[Measurement]) -> list[Measurement]:

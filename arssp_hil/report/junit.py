@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
-from arssp_hil.report.document import fmt, limits_text
+from arssp_hil.report.answer import why_failed
+from arssp_hil.report.document import fmt
 from arssp_hil.report.record import Run
 
 
@@ -66,4 +67,4 @@ def to_junit(run: Run) -> bytes:
 
 
 def _out_of_limits(m) -> str:
-    return f"{m.name} = {f'{fmt(m.value)} {m.unit}'.strip()} outside limits {limits_text(m)}"
+    return why_failed(m)
