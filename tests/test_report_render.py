@@ -468,3 +468,15 @@ def test_compare_run_leads_with_one_off_on_table_in_report_and_console(tmp_path,
     assert out.count("┏") == 1 and "cmac-pid, decoupling off → cmac-pid, decoupling on" in out
     assert "-3.2 (-80 %)" in out and " ok " not in out
     assert out.splitlines()[-1].startswith("pointing-accuracy: FAIL — pitch_rms_error_deg = 0.03 deg outside limits")
+
+
+def test_report_html_opens_with_the_verdict_then_the_result_and_its_figures(tmp_path):
+    run_dir = make_run(tmp_path, "pointing-accuracy", rows=300)
+    render(run_dir)
+    page = (run_dir / "report.html").read_text(encoding="utf-8")
+    order = [page.index(s) for s in ('class="answer"', "<h2>Result</h2>", 'class="figures"',
+                                     "<h2>Measurements</h2>", "<h2>Run</h2>", "<h2>Instruments</h2>")]
+    assert order == sorted(order)
+    lead = page[page.index('class="figures"'):page.index("<h2>Measurements</h2>")]
+    assert lead.count("<img") == 2 and "plots/pointing_pitch.png" in lead and "plots/pointing_roll.png" in lead
+    assert '<td class="bad">FAIL</td>' in page
