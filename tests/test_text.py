@@ -18,3 +18,15 @@ def test_excerpt_is_bounded_and_says_the_length():
     assert len(out) < 120 and out.endswith("(10000 characters)")
     assert excerpt("\x1b" * 50, limit=20).startswith("\\x1b")
     assert len(excerpt("\x1b" * 50, limit=20).split("…")[0]) <= 20
+
+
+def test_markdown_is_inert_and_one_line():
+    from arssp_hil.text import html, markdown
+
+    assert markdown("<script>x</script>") == "&lt;script&gt;x&lt;/script&gt;"
+    assert markdown("a\n# b") == "a\\\\n# b"  # the newline shown: no heading can start
+    assert markdown("*a* `b` |c| ~d~ [e](f)") == "\\*a\\* \\`b\\` \\|c\\| \\~d\\~ [e\\](f)"
+    assert markdown("pitch_rms_deg _x_") == "pitch_rms_deg \\_x\\_"  # inside a word `_` is no emphasis
+    assert markdown("# h", opens_line=True) == "\\# h" and markdown("1. x", opens_line=True) == "1\\. x"
+    assert markdown("# h") == "# h"  # inside a line nothing opens a heading
+    assert html("<b>\"&\x1b") == "&lt;b&gt;&quot;&amp;\\x1b"
