@@ -192,12 +192,13 @@ def print_verdict(record, out: Path, quiet: bool = False) -> None:
     from arssp_hil.report import answer
     from arssp_hil.text import visible
 
-    console = Console(highlight=False, soft_wrap=True)
+    # not a terminal (a log, a pipe): wide enough for the off→on table, names never cut
+    console = Console(highlight=False, soft_wrap=True, width=None if sys.stdout.isatty() else 132)
 
     def table(title, header, rows):
         t = Table(title=escape(visible(title)), title_justify="left")
-        for col in header:
-            t.add_column(col)
+        for k, col in enumerate(header):
+            t.add_column(col, no_wrap=k == 0)
         for row in rows:
             t.add_row(*(escape(visible(c)) for c in row))
         console.print(t)
@@ -206,7 +207,7 @@ def print_verdict(record, out: Path, quiet: bool = False) -> None:
     if record.decoupling == "compare" and len(variants) == 2:
         off, on = variants
         table(f"{off.label} → {on.label}", answer.COMPARE_HEADER,
-              answer.compare_rows(off.measurements, on.measurements))
+              answer.compare_rows(off.measurements, on.measurements, digits=4))
     else:
         for variant in (v for v in variants if v.measurements):
             table(variant.label, ("measurement", "value", "unit", "limits", "verdict"),

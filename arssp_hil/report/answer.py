@@ -31,11 +31,11 @@ def state(m: Measurement) -> str:
     return "PASS" if m.passed else "FAIL"
 
 
-def fmt_number(value: float | None) -> str:
-    """6 significant digits; None and non-finite → — (the state says why)."""
+def fmt_number(value: float | None, digits: int = 6) -> str:
+    """`digits` significant digits; None and non-finite → — (the state says why)."""
     if value is None or not math.isfinite(value):
         return "—"
-    return f"{value:.6g}"
+    return f"{value:.{digits}g}"
 
 
 def limits_text(m: Measurement) -> str:
@@ -94,15 +94,16 @@ def change_text(off: float, on: float) -> str:
     return text
 
 
-def compare_rows(off: list[Measurement], on: list[Measurement]) -> list[list[str]]:
-    """measurement, off, on, change, limits, verdict (of the counted `on`): failing first, then those
-    with limits, then the rest, each in the order measured."""
+def compare_rows(off: list[Measurement], on: list[Measurement], digits: int = 6) -> list[list[str]]:
+    """measurement, off, on, unit, change, limits, verdict (of the counted `on`), values to `digits`
+    significant digits: failing first, then those with limits, then the rest, each in the order
+    measured."""
     by_name = {m.name: m for m in off}
     ordered = deciding(on) + [m for m in on if m.passed and not has_limits(m)]
     rows = []
     for m in ordered:
         before = by_name.get(m.name)
-        rows.append([m.name, fmt_number(before.value) if before else "—", fmt_number(m.value), m.unit,
+        rows.append([m.name, fmt_number(before.value, digits) if before else "—", fmt_number(m.value, digits), m.unit,
                      change_text(before.value, m.value) if before else "—", limits_text(m), state(m)])
     return rows
 
