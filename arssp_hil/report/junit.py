@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
-from arssp_hil.report.document import fmt, limits_text
+from arssp_hil.report.answer import why_failed
+from arssp_hil.report.document import fmt
 from arssp_hil.report.record import Run
 from arssp_hil.text import visible
 
@@ -81,4 +82,4 @@ def _escape(root: ET.Element) -> None:
 
 
 def _out_of_limits(m) -> str:
-    return f"{m.name} = {f'{fmt(m.value)} {m.unit}'.strip()} outside limits {limits_text(m)}"
+    return why_failed(m)

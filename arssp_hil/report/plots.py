@@ -67,6 +67,24 @@ def render_plots(run: Run, cycles: dict[str, dict | None]) -> list[Plot]:
     return plots
 
 
+MAIN_FIGURES = ("claims_friction.png", "pitch_error_coupling.png")  # paper-sim's, in preference
+MAIN_PER_AXIS = 2  # a per-axis protocol leads with its first two axes' figures, side by side
+
+
+def main_plots(plots: list[Plot]) -> list[Plot]:
+    """The figures a report leads with: paper-sim's claims (else its coupling error); any other
+    protocol's first figure and the next of the same kind (its other axis); never the loop timing."""
+    by_name = {p.rel_path.rsplit("/", 1)[-1]: p for p in plots}
+    for name in MAIN_FIGURES:
+        if name in by_name:
+            return [by_name[name]]
+    figures = [p for p in plots if not p.rel_path.endswith("/loop_timing.png")]
+    if not figures:
+        return []
+    kind = figures[0].rel_path.rsplit("/", 1)[-1].split("_")[0]
+    return [p for p in figures if p.rel_path.rsplit("/", 1)[-1].split("_")[0] == kind][:MAIN_PER_AXIS]
+
+
 def timing_rows(run: Run) -> list[tuple[str, LoopStats]]:
     """(label, loop) pairs with jitter figures: per variant, else the run-wide loop."""
     rows = [(v.label, v.loop) for v in run.variants if v.loop is not None]
@@ -192,7 +210,8 @@ def _pointing(out: Path, variants: list[VariantRecord]) -> list[Plot]:
 
 
 def _isolation(out: Path, variants: list[VariantRecord]) -> list[Plot]:
-    """Bode-style: isolation (dB) against frequency (log) per driven axis, a curve per variant."""
+    """Bode-style: attenuation 20·log10(base / residual) (dB) against frequency (log) per driven axis,
+    a curve per variant (higher is better)."""
     axes_seen = [a for a in ("pitch", "roll") if any(p.axis == a for v in variants for p in v.isolation or [])]
     plots = []
     for axis in axes_seen:
@@ -203,12 +222,12 @@ def _isolation(out: Path, variants: list[VariantRecord]) -> list[Plot]:
         for variant in variants:
             points = sorted((p for p in variant.isolation or [] if p.axis == axis), key=lambda p: p.frequency_hz)
             if points:
-                ax.semilogx([p.frequency_hz for p in points], [p.isolation_db for p in points], marker="o",
+                ax.semilogx([p.frequency_hz for p in points], [p.attenuation_db for p in points], marker="o",
                             label=variant.label)
         ax.set_xticks(frequencies)  # a tick at each measured frequency, in plain numbers (no mathtext)
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
         ax.xaxis.set_minor_formatter(NullFormatter())
-        ax.set(title=title, xlabel="base motion frequency (Hz)", ylabel="isolation 20·log10(residual / base) (dB)")
+        ax.set(title=title, xlabel="base motion frequency (Hz)", ylabel="attenuation 20·log10(base / residual) (dB)")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(loc="best")
         plots.append(_save(fig, out, f"isolation_{axis}.png", title))
