@@ -188,6 +188,7 @@ def cmd_run(args) -> int:
     from arssp_hil.runtime.calibration import warning as calibration_warning
     from arssp_hil.runtime.faults import check_applicable, schedule_from
     from arssp_hil.runtime.provenance import check_label, login_name
+    from arssp_hil.runtime.record import RECORD_NAME
     from arssp_hil.runtime.rundir import RunDir
 
     protocol_module(args.protocol)
@@ -228,8 +229,8 @@ def cmd_run(args) -> int:
             raise
         finally:
             progress.close()
-            if refused:
-                claim.discard()
+            if refused or not (out / RECORD_NAME).exists():  # stopped before its record: no run
+                claim.discard()   # the directory goes only if it is empty and this claim made it
             else:
                 indexer.index(out)
         try:

@@ -124,6 +124,25 @@ def test_a_refusal_inside_the_runner_removes_its_fresh_directory(capsys, tmp_pat
     assert (tmp_path / "kept").is_dir() and list((tmp_path / "kept").iterdir()) == []
 
 
+def test_a_stop_before_the_record_leaves_no_directory_and_no_false_advice(capsys, tmp_path, monkeypatch):
+    """Ctrl-C while the run starts up, before its first record: no run directory, no index entry, and
+    no advice to index a directory that holds no run."""
+    from arssp_hil.protocols import runner
+
+    def interrupted(opts, progress):
+        assert opts.out_dir.is_dir()
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "run", interrupted)
+    monkeypatch.setenv("ARSSP_HIL_JIT", "0")
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["run", "tracking", "--out", "early", "--can-log", "none"]) == 3
+    err = capsys.readouterr().err
+    assert err == "arssp-hil: stopped: interrupted\n", err
+    assert not (tmp_path / "early").exists()
+    assert _indexed_runs(tmp_path / "index.sqlite") == 0
+
+
 def test_discard_removes_only_an_empty_directory_the_claim_made(tmp_path):
     fresh = RunDir.claim(str(tmp_path / "fresh"), "tracking")
     fresh.discard()
