@@ -24,6 +24,8 @@ from arssp_hil import AXES
 from arssp_hil.control.axis import CONTROLLER_NAMES
 from arssp_hil.control.knowledge import MODEL_ERROR_KEYS
 from arssp_hil.control.estimator import GYRO_OUTPUTS
+from arssp_hil.drivers.can_cia402 import MODES
+from arssp_hil.drivers.can_object_map import DEFAULT_MODE, OBJECT_MAPS
 from arssp_hil.drivers.serial_port import port_problem
 from arssp_hil.errors import ProfileError
 from arssp_hil.protocols import catalog
@@ -279,6 +281,11 @@ _CAN_CHANNEL = {"interface": Str(), "channel": Str(), "bitrate": Num(low=10_000,
 _SERIAL = {"port": Port(), "baudrate": Num(positive=True, integer=True), "timeout_s": Num(positive=True),
            "framing": Opt(Str())}
 
+# a drive's object map (drivers/can_object_map.py), the limit it writes to 0x6072, its CSP position unit
+_DRIVE_OBJECTS = {"object_map": Opt(Str(tuple(OBJECT_MAPS))),
+                  "max_torque_permille": Opt(Num(low=1, high=0xFFFF, integer=True)),
+                  "position_counts_per_rev": Opt(Num(positive=True, high=2**40, integer=True))}
+
 _MODEL = {"inertia_kg_m2": _per_axis(Vec(3, Num(positive=True))), "motors": _per_axis(_MOTOR),
           "friction": _per_axis(_FRICTION)}
 
@@ -320,6 +327,13 @@ SCHEMA = {
             "rpdo_timeout_ms": Num(positive=True), "current_limit_A": Num(positive=True),
             "boot_timeout_s": Num(positive=True),
             "mode": Opt(Str(("voltage", "cst"))),
+            **_DRIVE_OBJECTS,
+            "sdo_timeout_s": Opt(Num(positive=True, high=60.0)),
+            "enable_timeout_s": Opt(Num(positive=True, high=60.0)),
+            "mode_timeout_s": Opt(Num(positive=True, high=60.0)),
+            "abort_connection_option": Opt(Num(low=1, high=3, integer=True)),  # 0x6007
+            "quick_stop_option": Opt(Num(low=0, high=8, integer=True)),        # 0x605A
+            "per_axis": Opt({axis: Opt(_DRIVE_OBJECTS) for axis in AXES}),
         },
         "sensor_boards": {"board_ids": _per_axis(Num(low=0, high=15, integer=True)),
                           "frame_deadline_ms": Num(positive=True), "calibration_due": Opt(Date())},
@@ -489,6 +503,7 @@ def _check_consistency(tree, problems):
     ids = tree["devices"]["amplifiers"]["node_ids"]
     if len(set(ids.values())) != len(ids):
         problems.append(f"devices.amplifiers.node_ids: node IDs must differ, got {ids}")
+    _check_drive_modes(tree["devices"]["amplifiers"], problems)
     boards = tree["devices"]["sensor_boards"]["board_ids"]
     if len(set(boards.values())) != len(boards):
         problems.append(f"devices.sensor_boards.board_ids: board IDs must differ, got {boards}")
@@ -511,6 +526,16 @@ def _check_consistency(tree, problems):
         cmac = tree["controllers"][name]["cmac"]
         if cmac["generalization"] > cmac["levels"]:
             problems.append(f"controllers.{name}.cmac.generalization: must not exceed levels ({cmac['levels']})")
+
+
+def _check_drive_modes(amps, problems):
+    """Each drive's object map has the profile's mode (the voltage mode is arssp-twin's)."""
+    for axis in AXES:
+        name = {**amps, **amps.get("per_axis", {}).get(axis, {})}.get("object_map", "cia402")
+        mode = amps.get("mode", DEFAULT_MODE[name])
+        if MODES[mode] not in OBJECT_MAPS[name].modes:
+            problems.append(f"devices.amplifiers.mode: {mode} is not a mode of {axis}'s object map "
+                            f"{name} (it has {', '.join(m for m in MODES if MODES[m] in OBJECT_MAPS[name].modes)})")
 
 
 def _check_paper_claims(paper, problems):

@@ -57,7 +57,18 @@ devices:
     rpdo_timeout_ms: 20
     current_limit_A: 8.0                        # below the motor's continuous rating
     boot_timeout_s: 5.0
-    mode: voltage                               # cst for a drive without a voltage mode (see sim.yaml)
+    # Standard CiA 402 drives (drivers/README.md, "Object maps"): cyclic synchronous torque, the limits
+    # written to 0x6072 (‰ of the drive's rated torque 0x6076) and 0x6073 (current_limit_A in ‰ of
+    # 0x6075), the timeouts below suiting drives that release a brake or commutate on enabling.
+    object_map: cia402
+    mode: cst
+    max_torque_permille: 1000                   # lower it for the first motion (docs: bring-up)
+    sdo_timeout_s: 0.5
+    enable_timeout_s: 2.0                       # each CiA 402 transition, confirmed by 0x6041
+    mode_timeout_s: 1.0                         # 0x6061 polled until it shows 0x6060
+    abort_connection_option: 3                  # 0x6007: quick stop on a lost bench heartbeat / RPDO
+    quick_stop_option: 2                        # 0x605A: quick stop ramp, then SWITCH ON DISABLED
+    # position_counts_per_rev: 1048576          # CSP unit; default: read 0x608F (× 0x6091) from the drive
   sensor_boards:
     board_ids: {roll: 1, pitch: 2, azimuth: 3}
     frame_deadline_ms: 0.9

@@ -119,6 +119,10 @@ devices:
     # Axes a protocol moves as prescribed motion (paper-sim's roll and azimuth) run cyclic synchronous
     # position (8) whatever this says.
     mode: voltage
+    # Which objects the bench writes and maps (drivers/README.md, "Object maps"): cia402 (default:
+    # standard CiA 301/402 objects only) or arssp-twin (this project's drive, the twins: the voltage
+    # mode and its manufacturer objects 0x2000-0x2010). Per drive: per_axis: {roll: {object_map: …}}.
+    object_map: arssp-twin
   sensor_boards:
     board_ids: {roll: 1, pitch: 2, azimuth: 3}
     frame_deadline_ms: 0.9       # all of a cycle's frames must be in within this after SYNC

@@ -1,20 +1,24 @@
 """Bench-side driver of one CiA 402 axis amplifier (`amplifier.eds`) on the actuators channel.
 
 Start-up (`boot`, `configure`, `enable`) uses NMT and SDO through a canopen `RemoteNode`.
-`configure` writes the RPDO1/TPDO1 mapping of the driver's mode of operation (`PDO_MAPPINGS`) by
-the CiA 301 procedure and reads every entry back; the cyclic traffic does not touch the OD: RPDO1
-is packed and TPDO1 unpacked with `struct.Struct`s precomputed from that mapping, one preallocated
-`can.Message` per node. Modes: manufacturer voltage (-1), cyclic synchronous torque (10, the demand
-in ‰ of the drive's motor rated torque 0x6076, clipped to ±rated and counted) and cyclic
-synchronous position (8, target position + velocity offset in µrad and µrad/s, no controlword in
-the PDO: the state machine is driven by SDO).
+What `configure` writes and maps is the drive's object map (`can_object_map`: standard CiA 402, or
+the twins' manufacturer extension): the RPDO1/TPDO1 mapping of the driver's mode of operation by the
+CiA 301 procedure, every entry read back (a COB-ID's bit 30, which a device may fix, not compared);
+the cyclic traffic does not touch the OD: RPDO1 is packed and TPDO1 unpacked with `struct.Struct`s
+precomputed from that mapping, one preallocated `can.Message` per node. Modes: manufacturer voltage
+(-1, arssp-twin map only), cyclic synchronous torque (10, the demand in ‰ of the drive's motor rated
+torque 0x6076, clipped to ±0x6072 and counted) and cyclic synchronous position (8, target position +
+velocity offset in the drive's position unit, no controlword in the PDO: the state machine is driven
+by SDO).
 
 EMCY frames become typed `AmplifierFault`s (by error code, with the node ID) appended to `faults`
 by whichever thread reads the bus; the caller decides when to raise them (`BenchCan.collect` does).
 An amplifier that does not boot or answer SDO raises `DeviceTimeout` naming its node ID within
 `BOOT_TIMEOUT_S` / `SDO_TIMEOUT_S`; an SDO abort or a mapping that reads back other than written
 raises `DeviceError` naming node and object; state changes are confirmed by reading the statusword
-back within `STATE_TIMEOUT_S`. The timeouts are class constants, overridable per instance.
+back within `STATE_TIMEOUT_S`, the mode by polling 0x6061 within `MODE_TIMEOUT_S`. The timeouts
+are the drive's `DriveSettings` (profile keys), `BOOT_TIMEOUT_S` a class constant, all overridable
+per instance.
 SDO, NMT and boot are acyclic traffic: canopen's every send first hands the channel back to its
 reader (`CanopenNetwork`), since in the cyclic phase the control loop reads the bus only in `collect`.
 """
@@ -34,9 +38,9 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 from arssp_hil.errors import DeviceError, DeviceTimeout, ProtocolViolation, SafetyTrip, UsageError
 
 from . import can_cia402 as cia402
-from . import files
 from .can_channel import CanChannel
 from .can_errors import AmplifierFault, TxBufferFull, amplifier_fault
+from .can_object_map import ARSSP_TWIN, SYNC_COUNTER_OVERFLOW, DriveSettings, ObjectMap, mode_of, object_dictionary
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +48,7 @@ NMT_RESET_COMMUNICATION = 0x82
 NMT_START = 0x01
 NMT_PRE_OPERATIONAL = 0x80
 PDO_INVALID = 0x80000000       # COB-ID bit 31: the PDO does not exist (CiA 301)
+COB_ID_COMPARED = 0xBFFFFFFF   # COB-ID read-back: all but bit 30 (no RTR), which a device may force
 SYNCHRONOUS = 1                # transmission type: on every SYNC
 POSITION_UNIT = 0xFA100000     # 0x60A8: prefix 10^-6, radian (CiA 303-2 unit 0x10)
 VELOCITY_UNIT = 0xFA100300     # 0x60A9: prefix 10^-6, radian per second (unit 0x03)
@@ -51,20 +56,8 @@ RATED_PERMILLE = 1000          # 0x6071 full scale: ±1000 ‰ = ±0x6076
 _INT32 = 2**31 - 1
 SDO_ABORT_NO_OBJECT = 0x06020000  # "object does not exist in the object dictionary" (CiA 301)
 
-# mode of operation -> (RPDO1 objects, TPDO1 objects), each mapped whole (sub-index 0)
 ZERO_DEMAND = {cia402.MODE_VOLTAGE: 0x2000, cia402.MODE_CYCLIC_SYNC_TORQUE: 0x6071}  # target objects
-
-PDO_MAPPINGS = {
-    cia402.MODE_VOLTAGE: ((0x6040, 0x2000), (0x6041, 0x2001)),            # controlword, mV
-    cia402.MODE_CYCLIC_SYNC_TORQUE: ((0x6040, 0x6071), (0x6041, 0x2001)),  # controlword, ‰
-    cia402.MODE_CYCLIC_SYNC_POSITION: ((0x607A, 0x60B1), (0x6041, 0x2001)),  # µrad, µrad/s
-}
-
-
-@functools.cache
-def eds() -> canopen.ObjectDictionary:
-    """The amplifier EDS as parsed for node 1 (data types and defaults; COB-IDs are per node)."""
-    return canopen.import_od(str(files.path("amplifier.eds")), 1)
+PDO_MAPPINGS = ARSSP_TWIN.pdo  # the twins' mode -> (RPDO1 objects, TPDO1 objects)
 
 
 def mapping_entry(od: canopen.ObjectDictionary, index: int) -> int:
@@ -78,38 +71,50 @@ def pdo_struct(od: canopen.ObjectDictionary, objects) -> struct.Struct:
                                        for i in objects))
 
 
-def mode_pdo_bytes(mode: int) -> tuple[int, int]:
-    """(RPDO1 bytes, TPDO1 bytes) of the mapping `mode` uses."""
-    rpdo, tpdo = PDO_MAPPINGS[mode]
-    return pdo_struct(eds(), rpdo).size, pdo_struct(eds(), tpdo).size
+def mode_pdo_bytes(mode: int, object_map: ObjectMap = ARSSP_TWIN) -> tuple[int, int]:
+    """(RPDO1 bytes, TPDO1 bytes) of the mapping `mode` uses on `object_map`."""
+    rpdo, tpdo = object_map.pdo[mode]
+    od = _bench_od(1)
+    return pdo_struct(od, rpdo).size, pdo_struct(od, tpdo).size
+
+
+@functools.cache
+def _bench_od(node_id: int) -> canopen.ObjectDictionary:
+    return object_dictionary(node_id)
 
 
 class AmplifierDriver:
     """One amplifier: node `node_id` driving `axis` in `mode` (a `cia402.MODE_*`), on `network`
-    (a `CanopenNetwork`)."""
+    (a `CanopenNetwork`), with `settings` (object map, timeouts, limits; default
+    `DriveSettings.for_mode(mode)`)."""
 
     BOOT_TIMEOUT_S = 2.0
-    SDO_TIMEOUT_S = 0.3
-    STATE_TIMEOUT_S = 0.5
 
     def __init__(self, network: canopen.Network, channel: CanChannel, node_id: int, axis: str,
-                 mode: int = cia402.MODE_VOLTAGE):
-        if mode not in PDO_MAPPINGS:
-            raise UsageError(f"amplifier node {node_id} ({axis}): mode of operation {mode} is not one "
-                             f"of {sorted(PDO_MAPPINGS)}")
+                 mode: int = cia402.MODE_VOLTAGE, settings: DriveSettings | None = None):
+        self.settings = settings or DriveSettings.for_mode(mode)
+        self.object_map = self.settings.object_map
+        mode_of(self.object_map, mode, f"amplifier node {node_id} ({axis})")
         self.node_id, self.axis, self.channel, self.mode = node_id, axis, channel, mode
-        od = canopen.import_od(str(files.path("amplifier.eds")), node_id)
+        self.SDO_TIMEOUT_S = self.settings.sdo_timeout_s
+        self.STATE_TIMEOUT_S = self.settings.enable_timeout_s
+        self.MODE_TIMEOUT_S = self.settings.mode_timeout_s
+        od = object_dictionary(node_id)
         self.node = canopen.RemoteNode(node_id, od)
         network.add_node(self.node)
         self.rpdo_cob_id = od[0x1400][1].default & 0x7FF
         self.tpdo_cob_id = od[0x1800][1].default & 0x7FF
-        self.rpdo_objects, self.tpdo_objects = PDO_MAPPINGS[mode]
+        self.rpdo_objects, self.tpdo_objects = self.object_map.pdo[mode]
         self._rpdo_struct = pdo_struct(od, self.rpdo_objects)
         self.tpdo_struct = pdo_struct(od, self.tpdo_objects)
         self._rpdo_msg = can.Message(arbitration_id=self.rpdo_cob_id, is_extended_id=False,
                                      data=bytes(self._rpdo_struct.size))
         self.cyclic_controlword = cia402.CW_ENABLE_OPERATION
         self.rated_torque_Nm: float | None = None  # 0x6076, read by `configure` in CST
+        self.counts_per_rad = 1e6  # CSP position unit per rad, set by `configure`
+        self.current_A_per_unit = 1e-3  # TPDO1 current unit (mA; ‰ of 0x6075 on cia402)
+        self.feedback = None  # TPDO1's third value: torque actual N·m (CST) or position rad (CSP)
+        self._feedback_scale = 1.0
         self.torque_clips = 0
         self.faults: list[AmplifierFault] = []
         self._booted = threading.Event()
@@ -152,6 +157,16 @@ class AmplifierDriver:
         """Read one object by SDO (start-up and diagnostics only)."""
         return self._sdo(index, subindex)
 
+    def read_optional(self, index: int, subindex: int | None = None):
+        """Read one object, None when the drive answers that it does not exist (abort 0x06020000)."""
+        try:
+            return self._sdo(index, subindex)
+        except DeviceError as exc:
+            abort = exc.__cause__
+            if not (isinstance(abort, SdoAbortedError) and abort.code == SDO_ABORT_NO_OBJECT):
+                raise
+            return None
+
     def statusword(self) -> int:
         return int(self._sdo(0x6041))
 
@@ -170,13 +185,8 @@ class AmplifierDriver:
         for name, (index, sub) in self.IDENTITY.items():
             out[name] = int(self._sdo(index, sub))
         for name, (index, sub) in self.OPTIONAL_IDENTITY.items():
-            try:
-                out[name] = str(self._sdo(index, sub))
-            except DeviceError as exc:
-                abort = exc.__cause__
-                if not (isinstance(abort, SdoAbortedError) and abort.code == SDO_ABORT_NO_OBJECT):
-                    raise
-                out[name] = None
+            value = self.read_optional(index, sub)
+            out[name] = None if value is None else str(value)
         return out
 
     # --- start-up and shut-down ---------------------------------------------------------------
@@ -194,50 +204,108 @@ class AmplifierDriver:
 
     def configure(self, *, heartbeat_ms: int, bench_node_id: int, bench_heartbeat_ms: int,
                   rpdo_timeout_ms: int, voltage_limit_V: float, current_limit_A: float) -> None:
-        """SDO configuration: heartbeat producer/consumer, RPDO timeout, limits, the PDO mapping of
-        the driver's mode (written and read back), the mode's units, the mode of operation.
+        """SDO configuration by the drive's object map: heartbeat producer/consumer, the
+        communication and limit objects (`_configure_standard` or `_configure_manufacturer`), the
+        PDO mapping of the driver's mode (written and read back), the mode's units, the mode of
+        operation (0x6061 polled until it shows it).
 
         The consumer timeout (0x1016:1) is twice the bench's heartbeat period.
         """
         self._sdo(0x1017, value=int(heartbeat_ms))
         self._sdo(0x1016, 1, (int(bench_node_id) << 16) | (2 * int(bench_heartbeat_ms)))
-        self._sdo(0x2010, value=int(rpdo_timeout_ms))
-        self._sdo(0x2002, value=int(round(voltage_limit_V * 1000)))
-        self._sdo(0x2003, value=int(round(current_limit_A * 1000)))
-        self._map_pdo(0x1400, 0x1600, self.rpdo_cob_id, self.rpdo_objects)
+        rpdo_extra = {}
+        if self.object_map.manufacturer:
+            self._sdo(0x2010, value=int(rpdo_timeout_ms))
+            self._sdo(0x2002, value=int(round(voltage_limit_V * 1000)))
+            self._sdo(0x2003, value=int(round(current_limit_A * 1000)))
+        else:
+            self._configure_standard(current_limit_A)
+            rpdo_extra = {5: int(rpdo_timeout_ms)}  # RPDO deadline monitoring (event timer, ms)
+        self._map_pdo(0x1400, 0x1600, self.rpdo_cob_id, self.rpdo_objects, rpdo_extra)
         self._map_pdo(0x1800, 0x1A00, self.tpdo_cob_id, self.tpdo_objects)
         if self.mode == cia402.MODE_CYCLIC_SYNC_TORQUE:
-            rated_mNm = int(self._sdo(0x6076))
-            if rated_mNm <= 0:
-                raise DeviceError(f"amplifier node {self.node_id} ({self.axis}): motor rated torque "
-                                  f"0x6076 is {rated_mNm} mN·m; cyclic synchronous torque needs > 0")
-            self.rated_torque_Nm = rated_mNm * 1e-3
+            self.rated_torque_Nm = self._positive(0x6076, "motor rated torque", "mN·m") * 1e-3
+            self._feedback_scale = self.rated_torque_Nm / RATED_PERMILLE
         if self.mode == cia402.MODE_CYCLIC_SYNC_POSITION:
+            self._configure_position()
+        self._sdo(0x6060, value=int(self.mode))
+        self._wait_mode()
+
+    def _configure_standard(self, current_limit_A: float) -> None:
+        """The standard objects: SYNC counter overflow 0x1019 (written while 0x1006 = 0, as CiA 301
+        requires) matched to the bench's SYNC, 0x1006 the bench's period, 0x6007 and 0x605A, the
+        limits 0x6072 (‰ of 0x6076) and 0x6073 (`current_limit_A` in ‰ of 0x6075, read)."""
+        s = self.settings
+        self._sdo(0x1006, value=0)
+        self._sdo(0x1019, value=SYNC_COUNTER_OVERFLOW)
+        self._sdo(0x1006, value=int(s.cycle_period_us))
+        self._sdo(0x6007, value=int(s.abort_connection_option))
+        self._sdo(0x605A, value=int(s.quick_stop_option))
+        rated_current_mA = self._positive(0x6075, "motor rated current", "mA")
+        self.current_A_per_unit = rated_current_mA * 1e-6
+        self._sdo(0x6072, value=int(s.max_torque_permille))
+        self._sdo(0x6073, value=min(0xFFFF, int(round(current_limit_A * 1e6 / rated_current_mA))))
+
+    def _configure_position(self) -> None:
+        """CSP units: µrad and µrad/s on the arssp-twin map (0x60A8/0x60A9 checked), else the
+        drive's position counts (`DriveSettings.counts_per_rad`) and counts per second."""
+        if self.object_map.manufacturer:
             for index, unit, name in ((0x60A8, POSITION_UNIT, "µrad"), (0x60A9, VELOCITY_UNIT, "µrad/s")):
                 shown = int(self._sdo(index))
                 if shown != unit:
                     raise DeviceError(f"amplifier node {self.node_id} ({self.axis}): 0x{index:04X} "
                                       f"is 0x{shown:08X}, the bench sends {name} (0x{unit:08X})")
-        self._sdo(0x6060, value=int(self.mode))
-        shown = int(self._sdo(0x6061))
-        if shown != self.mode:
-            raise DeviceError(f"amplifier node {self.node_id} ({self.axis}): mode of operation "
-                              f"{self.mode} requested, 0x6061 shows {shown}")
+            return
 
-    def _map_pdo(self, comm_index: int, map_index: int, cob_id: int, objects) -> None:
+        def read(index, sub, optional=False):
+            value = self.read_optional(index, sub) if optional else self._sdo(index, sub)
+            if value is not None and int(value) <= 0:
+                raise DeviceError(f"amplifier node {self.node_id} ({self.axis}): 0x{index:04X}:{sub} "
+                                  f"is {value}; the position scaling needs > 0")
+            return None if value is None else int(value)
+
+        self.counts_per_rad = self.settings.counts_per_rad(read)
+        self._feedback_scale = 1.0 / self.counts_per_rad
+
+    def _positive(self, index: int, name: str, unit: str) -> int:
+        value = int(self._sdo(index))
+        if value <= 0:
+            raise DeviceError(f"amplifier node {self.node_id} ({self.axis}): {name} 0x{index:04X} "
+                              f"is {value} {unit}; mode {self.mode} needs > 0")
+        return value
+
+    def _wait_mode(self) -> None:
+        """Poll 0x6061 until it shows the mode written to 0x6060 (`MODE_TIMEOUT_S`)."""
+        deadline = time.monotonic() + self.MODE_TIMEOUT_S
+        while True:
+            shown = int(self._sdo(0x6061))
+            if shown == self.mode:
+                return
+            if time.monotonic() > deadline:
+                raise DeviceError(f"amplifier node {self.node_id} ({self.axis}): mode of operation "
+                                  f"{self.mode} requested, 0x6061 shows {shown} after "
+                                  f"{self.MODE_TIMEOUT_S} s")
+            time.sleep(0.002)
+
+    def _map_pdo(self, comm_index: int, map_index: int, cob_id: int, objects, extra=None) -> None:
         """CiA 301 mapping procedure by SDO — invalidate the PDO (COB-ID bit 31), sub0 = 0, the
-        entries, sub0 = n, synchronous transmission, re-validate — then every entry read back."""
+        entries, sub0 = n, synchronous transmission (and the `extra` communication sub-indices),
+        re-validate — then every entry read back (the COB-ID without bit 30)."""
         entries = [mapping_entry(self.node.object_dictionary, index) for index in objects]
-        final = {(comm_index, 1): cob_id, (comm_index, 2): SYNCHRONOUS, (map_index, 0): len(entries),
+        comm = {2: SYNCHRONOUS, **(extra or {})}
+        final = {(comm_index, 1): cob_id, **{(comm_index, sub): v for sub, v in comm.items()},
+                 (map_index, 0): len(entries),
                  **{(map_index, sub): entry for sub, entry in enumerate(entries, 1)}}
         steps = [((comm_index, 1), cob_id | PDO_INVALID), ((map_index, 0), 0),
                  *(((map_index, sub), entry) for sub, entry in enumerate(entries, 1)),
-                 ((map_index, 0), len(entries)), ((comm_index, 2), SYNCHRONOUS), ((comm_index, 1), cob_id)]
+                 ((map_index, 0), len(entries)), *(((comm_index, sub), v) for sub, v in comm.items()),
+                 ((comm_index, 1), cob_id)]
         for (index, subindex), value in steps:
             self._sdo(index, subindex, value)
         for (index, subindex), value in final.items():
             shown = int(self._sdo(index, subindex))
-            if shown != value:
+            mask = COB_ID_COMPARED if (index, subindex) == (comm_index, 1) else 0xFFFFFFFF
+            if shown & mask != value & mask:
                 raise DeviceError(f"amplifier node {self.node_id} ({self.axis}): 0x{index:04X}:{subindex} "
                                   f"reads back 0x{shown:08X} after 0x{value:08X} was written (PDO "
                                   f"mapping not taken)")
@@ -324,31 +392,39 @@ class AmplifierDriver:
 
     def rpdo_torque(self, torque_Nm: float) -> can.Message:
         """CST: RPDO1 with the cyclic controlword and the motor torque demand `torque_Nm` in ‰ of
-        the rated torque, clipped to ±rated (each clipped demand counts in `torque_clips`)."""
+        the rated torque, clipped to ±0x6072 (`max_torque_permille`; each clipped demand counts in
+        `torque_clips`)."""
         self._need(cia402.MODE_CYCLIC_SYNC_TORQUE)
         permille = int(round(torque_Nm / self.rated_torque_Nm * RATED_PERMILLE))
-        if abs(permille) > RATED_PERMILLE:
+        limit = self.settings.max_torque_permille
+        if abs(permille) > limit:
             self.torque_clips += 1
-            permille = RATED_PERMILLE if permille > 0 else -RATED_PERMILLE
+            permille = limit if permille > 0 else -limit
         msg = self._rpdo_msg
         msg.data = bytearray(self._rpdo_struct.pack(self.cyclic_controlword, permille))
         return msg
 
     def rpdo_position(self, position_rad: float, velocity_rad_s: float) -> can.Message:
-        """CSP: RPDO1 with the target position and velocity offset (rounded to µrad, µrad/s)."""
+        """CSP: RPDO1 with the target position and velocity offset, rounded to the drive's position
+        unit (`counts_per_rad`: µrad on the arssp-twin map) and that unit per second."""
         self._need(cia402.MODE_CYCLIC_SYNC_POSITION)
-        position_urad, velocity_urad_s = int(round(position_rad * 1e6)), int(round(velocity_rad_s * 1e6))
-        if abs(position_urad) > _INT32 or abs(velocity_urad_s) > _INT32:
+        scale = self.counts_per_rad
+        position, velocity = int(round(position_rad * scale)), int(round(velocity_rad_s * scale))
+        if abs(position) > _INT32 or abs(velocity) > _INT32:
             raise SafetyTrip(f"amplifier node {self.node_id} ({self.axis}): CSP target {position_rad} rad, "
-                             f"{velocity_rad_s} rad/s is beyond the drive's INTEGER32 µrad range")
+                             f"{velocity_rad_s} rad/s is beyond the drive's INTEGER32 position range")
         msg = self._rpdo_msg
-        msg.data = bytearray(self._rpdo_struct.pack(position_urad, velocity_urad_s))
+        msg.data = bytearray(self._rpdo_struct.pack(position, velocity))
         return msg
 
     def decode_tpdo(self, data: bytes) -> tuple[int, float]:
-        """TPDO1 → (statusword, actual current A); ProtocolViolation for a frame of another length."""
+        """TPDO1 → (statusword, actual current A), a third value (torque actual N·m in CST,
+        position actual rad in CSP) kept in `feedback`; ProtocolViolation for a frame of another
+        length."""
         if len(data) != self.tpdo_struct.size:
             raise ProtocolViolation(f"amplifier node {self.node_id} ({self.axis}): TPDO1 of "
                                     f"{len(data)} bytes, expected {self.tpdo_struct.size}")
-        statusword, current_A = self.tpdo_struct.unpack(data)
-        return statusword, current_A * 1e-3
+        statusword, current, *more = self.tpdo_struct.unpack(data)
+        if more:
+            self.feedback = more[0] * self._feedback_scale
+        return statusword, current * self.current_A_per_unit

@@ -57,6 +57,7 @@ from .can_channel import CanChannel, CanopenNetwork, CanRecorder, bus_key, profi
 from .can_errors import AmplifierFault, TxBufferFull
 from .can_heartbeat import HeartbeatProducer
 from .can_load import check_bus_load
+from .can_object_map import DEFAULT_MODE, DriveSettings
 from .can_sensor_boards import SYNC_COB_ID, BoardSample, SensorBoardDriver
 
 log = logging.getLogger(__name__)
@@ -101,9 +102,11 @@ class BenchCan:
             raise UsageError(f"BenchCan csp_axes: unknown axes {unknown}; known: {', '.join(AXES)}")
         dev = data["devices"]
         self._amp_cfg = dev["amplifiers"]
-        mode = cia402.MODES[self._amp_cfg.get("mode", "voltage")]
-        self.modes = tuple(cia402.MODE_CYCLIC_SYNC_POSITION if axis in csp_axes else mode for axis in AXES)
-        self.loads = check_bus_load(data, [mode_pdo_bytes(m) for m in self.modes])
+        self.drive_settings = [DriveSettings.from_profile(data, axis) for axis in AXES]
+        self.modes = tuple(cia402.MODE_CYCLIC_SYNC_POSITION if axis in csp_axes else cia402.MODES[
+            self._amp_cfg.get("mode", DEFAULT_MODE[s.object_map.name])] for axis, s in zip(AXES, self.drive_settings))
+        self.loads = check_bus_load(data, [mode_pdo_bytes(m, s.object_map)
+                                           for m, s in zip(self.modes, self.drive_settings)])
         self._csp = [i for i, m in enumerate(self.modes) if m == cia402.MODE_CYCLIC_SYNC_POSITION]
         self._cst = cia402.MODE_CYCLIC_SYNC_TORQUE in self.modes
         self._motors = ([AxisNominal.from_profile(data, axis) for axis in AXES]
@@ -150,7 +153,7 @@ class BenchCan:
         self.amplifiers = []
         for i, axis in enumerate(AXES):
             amp = AmplifierDriver(network, self.actuators, int(self._amp_cfg["node_ids"][axis]), axis,
-                                  self.modes[i])
+                                  self.modes[i], self.drive_settings[i])
             amp.BOOT_TIMEOUT_S = float(self._amp_cfg.get("boot_timeout_s", amp.BOOT_TIMEOUT_S))
             self.actuators.subscribe(amp.tpdo_cob_id, partial(self._on_tpdo, i))
             self.amplifiers.append(amp)
