@@ -1,0 +1,126 @@
+"""The standard CiA 402 object map against the independent drive (tests/peers/cia402_drive.py) in
+another process over udp_multicast: what the bench wrote is read from the drives' own state file,
+and the drives' quirks a real drive has (forced TPDO COB-ID bit 30, slow enable, mode display lag)
+are accepted; the profile's object map keys and their checks."""
+
+import math
+
+import numpy as np
+import pytest
+
+from arssp_hil import AXES
+from arssp_hil.drivers.can_bench import BenchCan
+from arssp_hil.drivers.can_object_map import ARSSP_TWIN, CIA402, DriveSettings
+from arssp_hil.errors import DeviceTimeout, ProfileError
+from arssp_hil.profile import load_profile
+from peers.process import DrivePeer
+from peers.udp import unique_group
+
+ENABLED = "OPERATION ENABLED"
+
+
+def standard_profile(peer, *overrides) -> dict:
+    """vcan with the actuators on the peer's group, the standard map in CST, the sensors on a group
+    of their own (no boards: every cycle misses their frames)."""
+    group, port = unique_group()
+    return load_profile("vcan", [
+        "devices.amplifiers.mode=cst", "devices.amplifiers.object_map=cia402",
+        "devices.amplifiers.rpdo_timeout_ms=200",  # the RPDO deadline 0x1400:5, above a loaded host's stalls
+        "devices.can.actuators.interface=udp_multicast", f"devices.can.actuators.channel={peer.group}",
+        f"devices.can.actuators.bus_kwargs={{port: {peer.port}}}",
+        "devices.can.sensors.interface=udp_multicast", f"devices.can.sensors.channel={group}",
+        f"devices.can.sensors.bus_kwargs={{port: {port}}}", *overrides]).data
+
+
+def torque_demanded(state) -> bool:
+    return state is not None and all(d["state"] == ENABLED and d["target_torque_permille"]
+                                     for d in state["drives"].values())
+
+
+def run_and_read(peer, data, cycles: int = 20, max_cycles: int = 2000):
+    """Start the bench on `data` and run it at 2 V for at least `cycles` cycles, until the peer's
+    state file shows every drive enabled with a torque demand (read while the bench runs); then
+    disable and close, and wait for the drives to leave OPERATION ENABLED and NMT operational.
+    (The drives' state while running, the last sample, the bench.)"""
+    bench = BenchCan(data, heartbeat_clock="wall")
+    bench.open()
+    running = None
+    try:
+        bench.start()
+        for n in range(max_cycles):
+            cycle = bench.sync()
+            sample = bench.collect(cycle, 0.005)
+            bench.send_voltages(np.full(3, 2.0))
+            if n >= cycles and n % 10 == 0 and torque_demanded(state := peer.state()):
+                running = state
+                break
+        bench.disable()
+    finally:
+        bench.close()
+    assert running is not None, f"no torque demand reached the drives in {max_cycles} cycles"
+    peer.wait_for(lambda s: all(d["state"] != ENABLED and d["nmt"] != "OPERATIONAL"
+                                for d in s["drives"].values()), "every drive stopped", 2.0)
+    return running, sample, bench
+
+
+def test_standard_drives_run_cst_with_the_profiles_limits_and_standard_feedback(tmp_path):
+    with DrivePeer(tmp_path, nodes=(1, 2, 3)) as peer:
+        data = standard_profile(peer, "devices.amplifiers.max_torque_permille=400",
+                                "devices.amplifiers.abort_connection_option=1")
+        running, sample, bench = run_and_read(peer, data)
+        peer.stop()
+    for node, drive in running["drives"].items():
+        assert drive["mode_display"] == 10, node
+        assert drive["max_torque_permille"] == 400, node
+        assert drive["abort_connection_option"] == 1, node
+        assert 0 < abs(drive["target_torque_permille"]) <= 400, node
+    assert "amplifier:roll" not in sample.missing
+    assert np.all(np.isfinite(sample.current_A))
+    for amp in bench.amplifiers:  # 0x6077 ‰ of 0x6076 (the peer: 500 mN·m) in N·m
+        assert amp.rated_torque_Nm == pytest.approx(0.5)
+        assert amp.feedback is not None and math.isfinite(amp.feedback)
+
+
+@pytest.mark.parametrize("quirk", ["tpdo-no-rtr", "slow-enable=0.8", "mode-lag=0.05"])
+def test_a_drive_quirk_a_real_drive_has_is_accepted(tmp_path, quirk):
+    with DrivePeer(tmp_path, nodes=(1, 2, 3), quirks=(f"2:{quirk}",)) as peer:
+        running, sample, _ = run_and_read(peer, standard_profile(peer))
+        peer.stop()
+    assert all(d["state"] == ENABLED for d in running["drives"].values())
+    assert "amplifier:pitch" not in sample.missing
+
+
+def test_the_enable_timeout_is_the_profiles(tmp_path):
+    with DrivePeer(tmp_path, nodes=(1, 2, 3), quirks=("2:slow-enable=0.8",)) as peer:
+        bench = BenchCan(standard_profile(peer, "devices.amplifiers.enable_timeout_s=0.3"),
+                         heartbeat_clock="wall")
+        bench.open()
+        try:
+            with pytest.raises(DeviceTimeout, match=r"node 2 \(pitch\).*OPERATION ENABLED within 0.3 s"):
+                bench.start()
+        finally:
+            bench.close()
+
+
+def test_profile_object_maps_per_drive_and_their_defaults():
+    data = load_profile("lab", ["devices.amplifiers.per_axis={azimuth: {object_map: arssp-twin}}",
+                                "devices.amplifiers.position_counts_per_rev=4096"]).data
+    roll, azimuth = (DriveSettings.from_profile(data, axis) for axis in ("roll", "azimuth"))
+    assert (roll.object_map, azimuth.object_map) == (CIA402, ARSSP_TWIN)
+    assert roll.enable_timeout_s == 2.0 and roll.mode_timeout_s == 1.0
+    assert roll.cycle_period_us == 1000 and roll.counts_per_rad(None) == pytest.approx(4096 / (2 * math.pi))
+    assert [DriveSettings.from_profile(load_profile("sim").data, a).object_map for a in AXES] == [ARSSP_TWIN] * 3
+
+
+def test_the_standard_map_has_no_voltage_mode():
+    with pytest.raises(ProfileError, match="voltage is not a mode of roll's object map cia402"):
+        load_profile("lab", ["devices.amplifiers.mode=voltage"])
+
+
+def test_the_drive_position_unit_is_read_from_0x608f_and_0x6091():
+    values = {(0x608F, 1): 1 << 20, (0x608F, 2): 1, (0x6091, 1): 3, (0x6091, 2): 1}
+    read = lambda index, sub, optional=False: values.get((index, sub))  # noqa: E731
+    assert DriveSettings().counts_per_rad(read) == pytest.approx(3 * (1 << 20) / (2 * math.pi))
+    del values[(0x6091, 1)], values[(0x6091, 2)]
+    assert DriveSettings().counts_per_rad(read) == pytest.approx((1 << 20) / (2 * math.pi))
+    assert DriveSettings(object_map=ARSSP_TWIN).counts_per_rad(read) == 1e6
