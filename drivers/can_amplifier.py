@@ -40,7 +40,8 @@ from arssp_hil.errors import DeviceError, DeviceTimeout, ProtocolViolation, Safe
 from . import can_cia402 as cia402
 from .can_channel import CanChannel
 from .can_errors import AmplifierFault, TxBufferFull, amplifier_fault
-from .can_object_map import ARSSP_TWIN, SYNC_COUNTER_OVERFLOW, DriveSettings, ObjectMap, mode_of, object_dictionary
+from .can_object_map import (ARSSP_TWIN, SYNC_COUNTER_OVERFLOW, DriveSettings, ObjectMap, mode_of, object_dictionary,
+                             objects_used)
 
 log = logging.getLogger(__name__)
 
@@ -166,6 +167,30 @@ class AmplifierDriver:
             if not (isinstance(abort, SdoAbortedError) and abort.code == SDO_ABORT_NO_OBJECT):
                 raise
             return None
+
+    def check_objects(self, modes=()) -> list[str]:
+        """Dry run: upload every object the bench would write, read or map in its mode and in
+        `modes` (`can_object_map.objects_used`) without writing any; one line per object the drive
+        lacks, refuses to upload, or gives in another size than its data type."""
+        problems = []
+        for index, sub in dict.fromkeys(o for m in (self.mode, *modes) if m in self.object_map.pdo
+                                        for o in objects_used(self.settings, m)):
+            where = f"0x{index:04X}:{sub}"
+            entry = self.node.object_dictionary[index]
+            entry = entry if isinstance(entry, ODVariable) else entry[sub]
+            size = ODVariable.STRUCT_TYPES[entry.data_type].size
+            self.node.sdo.RESPONSE_TIMEOUT = self.SDO_TIMEOUT_S
+            try:
+                raw = self.node.sdo.upload(index, sub)
+            except SdoAbortedError as exc:
+                problems.append(f"{where} ({entry.name}): {exc}")
+                continue
+            except SdoCommunicationError as exc:
+                problems.append(f"{where} ({entry.name}): no SDO answer within {self.SDO_TIMEOUT_S} s ({exc})")
+                continue
+            if len(raw) != size:
+                problems.append(f"{where} ({entry.name}): {len(raw)} bytes, expected {size}")
+        return problems
 
     def statusword(self) -> int:
         return int(self._sdo(0x6041))

@@ -152,3 +152,27 @@ def mode_of(object_map: ObjectMap, mode: int, where: str) -> int:
         raise UsageError(f"{where}: mode of operation {mode} is not one of the {object_map.name} "
                          f"object map's {sorted(object_map.pdo)}")
     return mode
+
+
+def objects_used(settings: DriveSettings, mode: int) -> list[tuple[int, int]]:
+    """Every (index, sub-index) the bench writes, reads or maps on a drive running `mode` with
+    `settings` (configuration, mapping, the mapped objects, the state machine), in that order."""
+    object_map = settings.object_map
+    rpdo, tpdo = object_map.pdo[mode]
+    used = [(0x1000, 0), (0x1017, 0), (0x1016, 1)]
+    if object_map.manufacturer:
+        used += [(0x2010, 0), (0x2002, 0), (0x2003, 0)]
+    else:
+        used += [(0x1006, 0), (0x1019, 0), (0x6007, 0), (0x605A, 0), (0x6075, 0), (0x6072, 0),
+                 (0x6073, 0), (0x1400, 5)]
+    for comm, mapping, objects in ((0x1400, 0x1600, rpdo), (0x1800, 0x1A00, tpdo)):
+        used += [(comm, 1), (comm, 2), *((mapping, sub) for sub in range(len(objects) + 1))]
+        used += [(index, 0) for index in objects]
+    if mode == CST:
+        used.append((0x6076, 0))
+    if mode == CSP and object_map.manufacturer:
+        used += [(0x60A8, 0), (0x60A9, 0)]
+    elif mode == CSP and settings.position_counts_per_rev is None:
+        used += [(0x608F, 1), (0x608F, 2)]
+    used += [(0x6040, 0), (0x6041, 0), (0x6060, 0), (0x6061, 0)]
+    return list(dict.fromkeys(used))

@@ -12,7 +12,8 @@ from arssp_hil import AXES
 from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.drivers.can_object_map import ARSSP_TWIN, CIA402, DriveSettings
 from arssp_hil.errors import DeviceTimeout, ProfileError
-from arssp_hil.profile import load_profile
+from arssp_hil.profile import Profile, load_profile
+from arssp_hil.runtime.devices import check_devices
 from peers.process import DrivePeer
 from peers.udp import unique_group
 
@@ -124,3 +125,30 @@ def test_the_drive_position_unit_is_read_from_0x608f_and_0x6091():
     del values[(0x6091, 1)], values[(0x6091, 2)]
     assert DriveSettings().counts_per_rad(read) == pytest.approx((1 << 20) / (2 * math.pi))
     assert DriveSettings(object_map=ARSSP_TWIN).counts_per_rad(read) == 1e6
+
+
+@pytest.mark.parametrize("object_map", ["cia402", "arssp-twin"])
+def test_devices_check_dry_run_names_every_object_a_drive_lacks(tmp_path, capsys, monkeypatch, object_map):
+    monkeypatch.setenv("COLUMNS", "2000")  # one table row per line
+    with DrivePeer(tmp_path, nodes=(1, 2, 3)) as peer:
+        data = standard_profile(peer, f"devices.amplifiers.object_map={object_map}",
+                                f"devices.turntable.port={tmp_path / 'no-table'}",
+                                f"devices.autocollimator.port={tmp_path / 'no-ac'}")
+        if object_map == "arssp-twin":
+            data["devices"]["amplifiers"]["mode"] = "voltage"
+        assert check_devices(Profile("peer", "test", data)) == 3  # no boards, no serial devices
+        end = peer.stop()
+    out = capsys.readouterr().out
+    rows = [line for line in out.splitlines() if "amplifier node" in line]
+    assert len(rows) == 3
+    for row in rows:
+        if object_map == "cia402":
+            assert "object map cia402 complete" in row and "INCOMPLETE" not in row
+        else:  # the manufacturer objects and the twins' µrad unit, all named in one row
+            assert "INCOMPLETE" in row
+            for index in ("0x2010:0", "0x2002:0", "0x2003:0", "0x2000:0", "0x2001:0", "0x60A8:0", "0x60A9:0"):
+                assert index in row
+            assert "0x6040:0" not in row and "0x1016:1" not in row
+    for node, drive in end["drives"].items():  # a dry run: nothing enabled, no mode set
+        assert drive["state"] == "SWITCH ON DISABLED" and drive["mode_display"] == 0, node
+        assert drive["heartbeat_consumers"] == [0, 0, 0, 0], node

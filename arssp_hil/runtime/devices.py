@@ -3,11 +3,13 @@
 On a virtual profile the twins are started in this process first, so the check exercises the same
 drivers and wire protocols as on the rig. CAN: each amplifier is booted (NMT reset communication,
 boot-up, device type by SDO), its identity (0x1018, 0x1008, 0x100A), NMT and CiA 402 states and
-error register are read; the sensor boards are asked for their identity frames and sampled with one
+error register are read, and a dry run uploads every object a run would write, read or map on it (its
+object map, in its mode and in cyclic synchronous position; `AmplifierDriver.check_objects`) without
+writing or enabling: an amplifier lacking any is an `INCOMPLETE` row naming them all; the sensor boards are asked for their identity frames and sampled with one
 SYNC. Serial: the turntable and the autocollimator are identified.
 On an external profile every CAN channel and serial port is looked for first; a missing one is a
 `missing` row naming it (and, for a channel, the node and board IDs it should carry).
-Exit 0 when every device answered, 3 when one did not (each row says why).
+Exit 0 when every device answered with everything a run needs, 3 when one did not (each row says why).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from rich.table import Table
 
 from arssp_hil import AXES
 from arssp_hil.drivers.can_bench import BenchCan
+from arssp_hil.drivers.can_cia402 import MODE_CYCLIC_SYNC_POSITION
 from arssp_hil.drivers.serial_autocollimator import AutocollimatorDriver
 from arssp_hil.drivers.serial_turntable import TurntableDriver
 from arssp_hil.errors import BenchError
@@ -57,10 +60,16 @@ def _can_rows(bench: BenchCan, data: dict) -> list[tuple[str, str, str]]:
         try:
             amp.boot()
             identity = amp.identity()
-            rows.append(("ok", where, f"NMT {amp.node.nmt.state}, CiA 402 {amp.state()}, "
-                                      f"error register 0x{int(amp.read(0x1001)):02X}; "
-                                      f"{identity['device_name'] or 'device name —'}, serial "
-                                      f"0x{identity['serial']:08X}, software {identity['software_version'] or '—'}"))
+            state = (f"NMT {amp.node.nmt.state}, CiA 402 {amp.state()}, "
+                     f"error register 0x{int(amp.read(0x1001)):02X}; "
+                     f"{identity['device_name'] or 'device name —'}, serial "
+                     f"0x{identity['serial']:08X}, software {identity['software_version'] or '—'}")
+            lacking = amp.check_objects((MODE_CYCLIC_SYNC_POSITION,))
+            if lacking:
+                rows.append(("INCOMPLETE", where, f"{state}; object map {amp.object_map.name} needs "
+                                                  f"{len(lacking)} more: {'; '.join(lacking)}"))
+            else:
+                rows.append(("ok", where, f"{state}; object map {amp.object_map.name} complete"))
         except BenchError as exc:
             rows.append(("NO ANSWER", where, str(exc)))
     identities = bench.boards.identities()
