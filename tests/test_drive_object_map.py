@@ -152,3 +152,30 @@ def test_devices_check_dry_run_names_every_object_a_drive_lacks(tmp_path, capsys
     for node, drive in end["drives"].items():  # a dry run: nothing enabled, no mode set
         assert drive["state"] == "SWITCH ON DISABLED" and drive["mode_display"] == 0, node
         assert drive["heartbeat_consumers"] == [0, 0, 0, 0], node
+
+
+def test_csp_targets_reach_a_standard_drive_in_its_own_position_unit(tmp_path):
+    """The peer counts 2^20 per revolution (0x608F), not µrad: a 0.01 rad target lands at 0.01 rad."""
+    with DrivePeer(tmp_path, nodes=(1, 2, 3)) as peer:
+        bench = BenchCan(standard_profile(peer), heartbeat_clock="wall", csp_axes=("roll",))
+        bench.open()
+        try:
+            bench.start()
+            targets = (np.array([0.01, 0.0, 0.0]), np.zeros(3))
+            roll, settled = bench.amplifiers[0], 0
+            for _ in range(4000):  # until 0x6064 (TPDO1) has held the target for 100 cycles
+                cycle = bench.sync()
+                bench.collect(cycle, 0.002)
+                bench.send_voltages(np.zeros(3), targets)
+                settled = settled + 1 if abs(roll.feedback - 0.01) < 1e-4 else 0
+                if settled == 100:
+                    break
+            held = peer.wait_for(lambda s: s["drives"]["1"]["state"] == ENABLED, "roll enabled", 2.0)
+            bench.disable()
+        finally:
+            bench.close()
+        peer.stop()
+    assert roll.counts_per_rad == pytest.approx((1 << 20) / (2 * math.pi))
+    assert held["drives"]["1"]["mode_display"] == 8
+    assert held["drives"]["1"]["position_rad"] == pytest.approx(0.01, abs=1e-4)
+    assert roll.feedback == pytest.approx(0.01, abs=1e-4)  # 0x6064 in TPDO1, in rad
