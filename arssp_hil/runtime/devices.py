@@ -66,8 +66,9 @@ def _can_rows(bench: BenchCan, data: dict) -> list[tuple[str, str, str]]:
                      f"0x{identity['serial']:08X}, software {identity['software_version'] or '—'}")
             lacking = amp.check_objects((MODE_CYCLIC_SYNC_POSITION,))
             if lacking:
-                rows.append(("INCOMPLETE", where, f"{state}; object map {amp.object_map.name} needs "
-                                                  f"{len(lacking)} more: {'; '.join(lacking)}"))
+                rows.append(("INCOMPLETE", where, f"{state}; {len(lacking)} objects a run on object map "
+                                                  f"{amp.object_map.name} needs, missing or wrong: "
+                                                  f"{'; '.join(lacking)}"))
             else:
                 rows.append(("ok", where, f"{state}; object map {amp.object_map.name} complete"))
         except BenchError as exc:
