@@ -4,7 +4,9 @@ and the drives' quirks a real drive has (forced TPDO COB-ID bit 30, slow enable,
 are accepted; the profile's object map keys and their checks."""
 
 import math
+import struct
 
+import can
 import numpy as np
 import pytest
 
@@ -14,7 +16,7 @@ from arssp_hil.drivers.can_object_map import ARSSP_TWIN, CIA402, DriveSettings
 from arssp_hil.errors import DeviceTimeout, ProfileError
 from arssp_hil.profile import Profile, load_profile
 from arssp_hil.runtime.devices import check_devices
-from peers.process import DrivePeer
+from peers.process import DrivePeer, sdo
 from peers.udp import unique_group
 
 ENABLED = "OPERATION ENABLED"
@@ -69,7 +71,14 @@ def test_standard_drives_run_cst_with_the_profiles_limits_and_standard_feedback(
         data = standard_profile(peer, "devices.amplifiers.max_torque_permille=400",
                                 "devices.amplifiers.abort_connection_option=1")
         running, sample, bench = run_and_read(peer, data)
+        with can.Bus(interface="udp_multicast", channel=peer.group, port=peer.port) as bus:
+            written = {(index, sub): struct.unpack_from("<I", sdo(bus, 2, index, sub), 4)[0]
+                       for index, sub in ((0x1019, 0), (0x1006, 0), (0x605A, 0), (0x6073, 0), (0x1400, 5))}
         peer.stop()
+    # SYNC counter 1..240, the 1 ms period, ramp then SWITCH ON DISABLED, 12 A of the peer's 5 A
+    # rated current, the RPDO deadline
+    assert written == {(0x1019, 0): 240, (0x1006, 0): 1000, (0x605A, 0): 2, (0x6073, 0): 2400,
+                       (0x1400, 5): 200}
     for node, drive in running["drives"].items():
         assert drive["mode_display"] == 10, node
         assert drive["max_torque_permille"] == 400, node
@@ -179,3 +188,11 @@ def test_csp_targets_reach_a_standard_drive_in_its_own_position_unit(tmp_path):
     assert held["drives"]["1"]["mode_display"] == 8
     assert held["drives"]["1"]["position_rad"] == pytest.approx(0.01, abs=1e-4)
     assert roll.feedback == pytest.approx(0.01, abs=1e-4)  # 0x6064 in TPDO1, in rad
+
+
+@pytest.mark.parametrize("key, value", [("abort_connection_option", 0), ("quick_stop_option", 9),
+                                        ("max_torque_permille", 0), ("object_map", "epos4"),
+                                        ("enable_timeout_s", -1)])
+def test_drive_keys_out_of_range_are_refused_naming_the_key(key, value):
+    with pytest.raises(ProfileError, match=f"devices.amplifiers.{key}"):
+        load_profile("lab", [f"devices.amplifiers.{key}={value}"])
