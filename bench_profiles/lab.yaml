@@ -2,7 +2,7 @@
 # `arssp-hil profiles validate my-lab.yaml` before the first run.
 #
 # Wiring: two CAN buses at 1 Mbit/s, each with 120 Ω termination at both ends.
-#   actuators: the three amplifiers (CANopen CiA 301/402, EDS in arssp_hil/drivers/amplifier.eds)
+#   actuators: the three amplifiers (CANopen CiA 301/402, standard objects: arssp_hil/drivers/README.md)
 #   sensors:   the three gyro/encoder boards (frames in arssp_hil/drivers/sensor_boards.dbc)
 # Serial: the two-axis motion-simulation turntable and the NORMAT5000 autocollimator (protocols in
 # arssp_hil/drivers/SERIAL.md).

@@ -17,8 +17,8 @@ An amplifier that does not boot or answer SDO raises `DeviceTimeout` naming its 
 `BOOT_TIMEOUT_S` / `SDO_TIMEOUT_S`; an SDO abort or a mapping that reads back other than written
 raises `DeviceError` naming node and object; state changes are confirmed by reading the statusword
 back within `STATE_TIMEOUT_S`, the mode by polling 0x6061 within `MODE_TIMEOUT_S`. The timeouts
-are the drive's `DriveSettings` (profile keys), `BOOT_TIMEOUT_S` a class constant, all overridable
-per instance.
+are class constants, each instance taking its `DriveSettings`' (profile keys) but `BOOT_TIMEOUT_S`;
+all are overridable per instance.
 SDO, NMT and boot are acyclic traffic: canopen's every send first hands the channel back to its
 reader (`CanopenNetwork`), since in the cyclic phase the control loop reads the bus only in `collect`.
 """
@@ -90,6 +90,9 @@ class AmplifierDriver:
     `DriveSettings.for_mode(mode)`)."""
 
     BOOT_TIMEOUT_S = 2.0
+    SDO_TIMEOUT_S = DriveSettings.sdo_timeout_s  # the defaults; an instance takes its settings'
+    STATE_TIMEOUT_S = DriveSettings.enable_timeout_s
+    MODE_TIMEOUT_S = DriveSettings.mode_timeout_s
 
     def __init__(self, network: canopen.Network, channel: CanChannel, node_id: int, axis: str,
                  mode: int = cia402.MODE_VOLTAGE, settings: DriveSettings | None = None):
