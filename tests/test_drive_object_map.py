@@ -7,13 +7,16 @@ import math
 import struct
 
 import can
+import canopen
 import numpy as np
 import pytest
 
 from arssp_hil import AXES
+from arssp_hil.drivers import can_cia402 as cia402
+from arssp_hil.drivers.can_amplifier import AmplifierDriver
 from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.drivers.can_object_map import ARSSP_TWIN, CIA402, DriveSettings
-from arssp_hil.errors import DeviceTimeout, ProfileError
+from arssp_hil.errors import DeviceError, DeviceTimeout, ProfileError
 from arssp_hil.profile import Profile, load_profile
 from arssp_hil.runtime.devices import check_devices
 from peers.process import DrivePeer, sdo
@@ -196,3 +199,25 @@ def test_csp_targets_reach_a_standard_drive_in_its_own_position_unit(tmp_path):
 def test_drive_keys_out_of_range_are_refused_naming_the_key(key, value):
     with pytest.raises(ProfileError, match=f"devices.amplifiers.{key}"):
         load_profile("lab", [f"devices.amplifiers.{key}={value}"])
+
+
+@pytest.mark.parametrize("forced, accepted", [(1 << 30, True), (1 << 29, False), (1 << 31, False), (0x2, False)])
+def test_pdo_read_back_ignores_only_the_cob_id_bit_a_device_may_fix(forced, accepted):
+    """A device forcing COB-ID bit 30 (RTR not allowed) is accepted; one showing a 29-bit frame, an
+    invalid PDO or another identifier is refused, naming the object."""
+    amp = AmplifierDriver(canopen.Network(), None, 1, "roll", cia402.MODE_CYCLIC_SYNC_TORQUE)
+    store = {}
+
+    def fake_sdo(index, subindex=None, value=None):
+        if value is None:
+            return store[(index, subindex)]
+        store[(index, subindex)] = value | forced if (index, subindex) == (0x1800, 1) else value
+        return value
+
+    amp._sdo = fake_sdo
+    amp._map_pdo(0x1400, 0x1600, amp.rpdo_cob_id, amp.rpdo_objects)
+    if accepted:
+        amp._map_pdo(0x1800, 0x1A00, amp.tpdo_cob_id, amp.tpdo_objects)
+    else:
+        with pytest.raises(DeviceError, match=r"node 1 \(roll\): 0x1800:1 reads back"):
+            amp._map_pdo(0x1800, 0x1A00, amp.tpdo_cob_id, amp.tpdo_objects)
