@@ -62,15 +62,21 @@ CIA402 = ObjectMap("cia402", {
 OBJECT_MAPS = {m.name: m for m in (CIA402, ARSSP_TWIN)}
 DEFAULT_MODE = {"cia402": "cst", "arssp-twin": "voltage"}
 
-# Standard objects the cia402 map uses that amplifier.eds does not describe: (index, sub) → type, access
+# Standard objects the cia402 map uses that amplifier.eds does not describe: (index, sub) → type, access, name
 STANDARD_OBJECTS = {
-    (0x605A, 0): (dt.INTEGER16, "rw"), (0x6064, 0): (dt.INTEGER32, "ro"),
-    (0x6072, 0): (dt.UNSIGNED16, "rw"), (0x6073, 0): (dt.UNSIGNED16, "rw"),
-    (0x6075, 0): (dt.UNSIGNED32, "rw"), (0x6077, 0): (dt.INTEGER16, "ro"),
-    (0x6078, 0): (dt.INTEGER16, "ro"), (0x608F, 1): (dt.UNSIGNED32, "rw"),
-    (0x608F, 2): (dt.UNSIGNED32, "rw"), (0x6091, 1): (dt.UNSIGNED32, "rw"),
-    (0x6091, 2): (dt.UNSIGNED32, "rw"), (0x1400, 5): (dt.UNSIGNED16, "rw"),
-    (0x1A00, 3): (dt.UNSIGNED32, "rw"),  # TPDO1's third entry
+    (0x605A, 0): (dt.INTEGER16, "rw", "Quick stop option code"),
+    (0x6064, 0): (dt.INTEGER32, "ro", "Position actual value"),
+    (0x6072, 0): (dt.UNSIGNED16, "rw", "Max torque"),
+    (0x6073, 0): (dt.UNSIGNED16, "rw", "Max current"),
+    (0x6075, 0): (dt.UNSIGNED32, "rw", "Motor rated current"),
+    (0x6077, 0): (dt.INTEGER16, "ro", "Torque actual value"),
+    (0x6078, 0): (dt.INTEGER16, "ro", "Current actual value"),
+    (0x608F, 1): (dt.UNSIGNED32, "rw", "Position encoder resolution: encoder increments"),
+    (0x608F, 2): (dt.UNSIGNED32, "rw", "Position encoder resolution: motor revolutions"),
+    (0x6091, 1): (dt.UNSIGNED32, "rw", "Gear ratio: motor revolutions"),
+    (0x6091, 2): (dt.UNSIGNED32, "rw", "Gear ratio: shaft revolutions"),
+    (0x1400, 5): (dt.UNSIGNED16, "rw", "RPDO1 event timer (deadline)"),
+    (0x1A00, 3): (dt.UNSIGNED32, "rw", "TPDO1 mapping entry 3"),
 }
 
 
@@ -78,17 +84,17 @@ def object_dictionary(node_id: int) -> canopen.ObjectDictionary:
     """The bench's view of a drive's dictionary (types for the SDO client): amplifier.eds plus the
     standard objects of `STANDARD_OBJECTS` it lacks."""
     od = canopen.import_od(str(files.path("amplifier.eds")), node_id)
-    for (index, sub), (data_type, access) in STANDARD_OBJECTS.items():
+    for (index, sub), (data_type, access, name) in STANDARD_OBJECTS.items():
         if sub == 0:
             if index not in od:
-                od.add_object(_variable(f"0x{index:04X}", index, 0, data_type, access))
+                od.add_object(_variable(name, index, 0, data_type, access))
             continue
         if index not in od:
-            record = ODRecord(f"0x{index:04X}", index)
-            record.add_member(_variable("number of entries", index, 0, dt.UNSIGNED8, "ro"))
+            record = ODRecord(name.partition(":")[0], index)
+            record.add_member(_variable("Number of entries", index, 0, dt.UNSIGNED8, "ro"))
             od.add_object(record)
         if sub not in od[index]:
-            od[index].add_member(_variable(f"0x{index:04X}:{sub}", index, sub, data_type, access))
+            od[index].add_member(_variable(name, index, sub, data_type, access))
     return od
 
 

@@ -47,15 +47,18 @@ def run_and_read(peer, data, cycles: int = 20, max_cycles: int = 2000):
     """Start the bench on `data` and run it at 2 V for at least `cycles` cycles, until the peer's
     state file shows every drive enabled with a torque demand (read while the bench runs); then
     disable and close, and wait for the drives to leave OPERATION ENABLED and NMT operational.
-    (The drives' state while running, the last sample, the bench.)"""
+    (The drives' state while running, the number of cycles each axis's TPDO1 came in, the bench.)"""
     bench = BenchCan(data, heartbeat_clock="wall")
     bench.open()
-    running = None
+    running, tpdos = None, dict.fromkeys(AXES, 0)
     try:
         bench.start()
         for n in range(max_cycles):
             cycle = bench.sync()
             sample = bench.collect(cycle, 0.005)
+            for axis in AXES:
+                tpdos[axis] += f"amplifier:{axis}" not in sample.missing and math.isfinite(
+                    sample.current_A[AXES.index(axis)])
             bench.send_voltages(np.full(3, 2.0))
             if n >= cycles and n % 10 == 0 and torque_demanded(state := peer.state()):
                 running = state
@@ -66,14 +69,14 @@ def run_and_read(peer, data, cycles: int = 20, max_cycles: int = 2000):
     assert running is not None, f"no torque demand reached the drives in {max_cycles} cycles"
     peer.wait_for(lambda s: all(d["state"] != ENABLED and d["nmt"] != "OPERATIONAL"
                                 for d in s["drives"].values()), "every drive stopped", 2.0)
-    return running, sample, bench
+    return running, tpdos, bench
 
 
 def test_standard_drives_run_cst_with_the_profiles_limits_and_standard_feedback(tmp_path):
     with DrivePeer(tmp_path, nodes=(1, 2, 3)) as peer:
         data = standard_profile(peer, "devices.amplifiers.max_torque_permille=400",
                                 "devices.amplifiers.abort_connection_option=1")
-        running, sample, bench = run_and_read(peer, data)
+        running, tpdos, bench = run_and_read(peer, data)
         with can.Bus(interface="udp_multicast", channel=peer.group, port=peer.port) as bus:
             written = {(index, sub): struct.unpack_from("<I", sdo(bus, 2, index, sub), 4)[0]
                        for index, sub in ((0x1019, 0), (0x1006, 0), (0x605A, 0), (0x6073, 0), (0x1400, 5))}
@@ -87,8 +90,7 @@ def test_standard_drives_run_cst_with_the_profiles_limits_and_standard_feedback(
         assert drive["max_torque_permille"] == 400, node
         assert drive["abort_connection_option"] == 1, node
         assert 0 < abs(drive["target_torque_permille"]) <= 400, node
-    assert "amplifier:roll" not in sample.missing
-    assert np.all(np.isfinite(sample.current_A))
+    assert all(tpdos.values()), tpdos
     for amp in bench.amplifiers:  # 0x6077 ‰ of 0x6076 (the peer: 500 mN·m) in N·m
         assert amp.rated_torque_Nm == pytest.approx(0.5)
         assert amp.feedback is not None and math.isfinite(amp.feedback)
@@ -97,10 +99,10 @@ def test_standard_drives_run_cst_with_the_profiles_limits_and_standard_feedback(
 @pytest.mark.parametrize("quirk", ["tpdo-no-rtr", "slow-enable=0.8", "mode-lag=0.05"])
 def test_a_drive_quirk_a_real_drive_has_is_accepted(tmp_path, quirk):
     with DrivePeer(tmp_path, nodes=(1, 2, 3), quirks=(f"2:{quirk}",)) as peer:
-        running, sample, _ = run_and_read(peer, standard_profile(peer))
+        running, tpdos, _ = run_and_read(peer, standard_profile(peer))
         peer.stop()
     assert all(d["state"] == ENABLED for d in running["drives"].values())
-    assert "amplifier:pitch" not in sample.missing
+    assert tpdos["pitch"] > 0
 
 
 def test_the_enable_timeout_is_the_profiles(tmp_path):
@@ -221,3 +223,19 @@ def test_pdo_read_back_ignores_only_the_cob_id_bit_a_device_may_fix(forced, acce
     else:
         with pytest.raises(DeviceError, match=r"node 1 \(roll\): 0x1800:1 reads back"):
             amp._map_pdo(0x1800, 0x1A00, amp.tpdo_cob_id, amp.tpdo_objects)
+
+
+def test_devices_check_names_the_standard_objects_a_drive_lacks(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "2000")
+    quirks = ("2:no-object=0x605A", "2:no-object=0x1019", "2:no-object=0x608F")
+    with DrivePeer(tmp_path, nodes=(1, 2, 3), quirks=quirks) as peer:
+        data = standard_profile(peer, f"devices.turntable.port={tmp_path / 'no-table'}",
+                                f"devices.autocollimator.port={tmp_path / 'no-ac'}")
+        assert check_devices(Profile("peer", "test", data)) == 3
+        peer.stop()
+    rows = {line.split("amplifier node ")[1][0]: line for line in capsys.readouterr().out.splitlines()
+            if "amplifier node" in line}
+    assert "complete" in rows["1"] and "complete" in rows["3"]
+    assert "INCOMPLETE" in rows["2"] and "4 objects" in rows["2"]
+    for where in ("0x605A:0 (Quick stop option code)", "0x1019:0", "0x608F:1", "0x608F:2"):
+        assert where in rows["2"]

@@ -111,14 +111,19 @@ class Quirks:
     emcy_after_s: float | None = None  # output overcurrent: EMCY 0x2310, FAULT
     power_loss_after_s: float | None = None  # goes silent: no frame in or out
     dead_heartbeat: bool = False      # never produces a heartbeat (boot-up still sent)
+    missing: tuple = ()               # object indices left out of the dictionary (no-object=0x605A)
 
     FLAGS = {"slow-enable": "slow_enable_s", "mode-lag": "mode_lag_s", "tpdo-no-rtr": "tpdo_no_rtr",
              "sto-after": "sto_after_s", "emcy-after": "emcy_after_s",
-             "power-loss-after": "power_loss_after_s", "dead-heartbeat": "dead_heartbeat"}
+             "power-loss-after": "power_loss_after_s", "dead-heartbeat": "dead_heartbeat",
+             "no-object": "missing"}
 
     def set(self, text: str) -> None:
-        """Apply one CLI quirk, `name` or `name=seconds` (names in `FLAGS`)."""
+        """Apply one CLI quirk, `name`, `name=seconds` or `no-object=INDEX` (names in `FLAGS`)."""
         name, _, value = text.partition("=")
+        if name == "no-object":
+            self.missing += (int(value, 0),)
+            return
         if name not in self.FLAGS:
             raise ValueError(f"unknown quirk {name!r} (one of {', '.join(self.FLAGS)})")
         attr = self.FLAGS[name]
@@ -232,7 +237,7 @@ class Drive:
         var(0x608F, "u32", "rw", 1, sub=2)
         var(0x60B1, "i32", "rw", 0, True)
         var(0x6502, "u32", "ro", 1 << 7 | 1 << 9)  # CSP, CST
-        return od
+        return {key: entry for key, entry in od.items() if key[0] not in self.quirks.missing}
 
     @staticmethod
     def _mapping(od, index, entries) -> None:
