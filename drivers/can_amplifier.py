@@ -40,8 +40,8 @@ from arssp_hil.errors import DeviceError, DeviceTimeout, ProtocolViolation, Safe
 from . import can_cia402 as cia402
 from .can_channel import CanChannel
 from .can_errors import AmplifierFault, TxBufferFull, amplifier_fault
-from .can_object_map import (ARSSP_TWIN, SYNC_COUNTER_OVERFLOW, DriveSettings, ObjectMap, mode_of, object_dictionary,
-                             objects_used)
+from .can_object_map import (ARSSP_TWIN, SYNC_COUNTER_OVERFLOW, DriveSettings, ObjectMap, mode_of,
+                             object_dictionary, objects_used)
 
 log = logging.getLogger(__name__)
 

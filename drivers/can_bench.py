@@ -19,7 +19,8 @@ a script's own SDO — first hands the channel back to a reader (`CanopenNetwork
 takes it again.
 
 Modes per axis: the axes named in `csp_axes` run cyclic synchronous position (their RPDO carries
-the target for the end of the coming period), the others the profile's `devices.amplifiers.mode`:
+the target for the end of the coming period), the others the profile's `devices.amplifiers.mode`
+(default by each drive's object map, `can_object_map`):
 `voltage` (the law's voltage as is) or `cst` (the voltage turned into the motor torque the static
 motor law gives at the axis rate measured by the encoders, `motor_torque_Nm`, in ‰ of the drive's
 rated torque).
@@ -103,8 +104,10 @@ class BenchCan:
         dev = data["devices"]
         self._amp_cfg = dev["amplifiers"]
         self.drive_settings = [DriveSettings.from_profile(data, axis) for axis in AXES]
-        self.modes = tuple(cia402.MODE_CYCLIC_SYNC_POSITION if axis in csp_axes else cia402.MODES[
-            self._amp_cfg.get("mode", DEFAULT_MODE[s.object_map.name])] for axis, s in zip(AXES, self.drive_settings))
+        self.modes = tuple(
+            cia402.MODE_CYCLIC_SYNC_POSITION if axis in csp_axes
+            else cia402.MODES[self._amp_cfg.get("mode", DEFAULT_MODE[s.object_map.name])]
+            for axis, s in zip(AXES, self.drive_settings))
         self.loads = check_bus_load(data, [mode_pdo_bytes(m, s.object_map)
                                            for m, s in zip(self.modes, self.drive_settings)])
         self._csp = [i for i, m in enumerate(self.modes) if m == cia402.MODE_CYCLIC_SYNC_POSITION]

@@ -3,10 +3,11 @@
 On a virtual profile the twins are started in this process first, so the check exercises the same
 drivers and wire protocols as on the rig. CAN: each amplifier is booted (NMT reset communication,
 boot-up, device type by SDO), its identity (0x1018, 0x1008, 0x100A), NMT and CiA 402 states and
-error register are read, and a dry run uploads every object a run would write, read or map on it (its
-object map, in its mode and in cyclic synchronous position; `AmplifierDriver.check_objects`) without
-writing or enabling: an amplifier lacking any is an `INCOMPLETE` row naming them all; the sensor boards are asked for their identity frames and sampled with one
-SYNC. Serial: the turntable and the autocollimator are identified.
+error register are read, and a dry run uploads every object a run would write, read or map on it
+(its object map, in its mode and in cyclic synchronous position; `AmplifierDriver.check_objects`)
+without writing or enabling: an amplifier lacking any is an `INCOMPLETE` row naming them all. The
+sensor boards are asked for their identity frames and sampled with one SYNC. Serial: the turntable
+and the autocollimator are identified.
 On an external profile every CAN channel and serial port is looked for first; a missing one is a
 `missing` row naming it (and, for a channel, the node and board IDs it should carry).
 Exit 0 when every device answered with everything a run needs, 3 when one did not (each row says why).
