@@ -174,26 +174,33 @@ class AmplifierDriver:
     def check_objects(self, modes=()) -> list[str]:
         """Dry run: upload every object the bench would write, read or map in its mode and in
         `modes` (`can_object_map.objects_used`) without writing any; one line per object the drive
-        lacks, refuses to upload, or gives in another size than its data type."""
+        lacks, refuses to upload, or gives in another size than its data type (those only another
+        mode needs say which)."""
+        needed = {}  # (index, sub) -> the first mode that needs it
+        for mode in (self.mode, *modes):
+            if mode in self.object_map.pdo:
+                for key in objects_used(self.settings, mode):
+                    needed.setdefault(key, mode)
         problems = []
-        for index, sub in dict.fromkeys(o for m in (self.mode, *modes) if m in self.object_map.pdo
-                                        for o in objects_used(self.settings, m)):
-            where = f"0x{index:04X}:{sub}"
+        for (index, sub), mode in needed.items():
             entry = self.node.object_dictionary[index]
             entry = entry if isinstance(entry, ODVariable) else entry[sub]
-            size = ODVariable.STRUCT_TYPES[entry.data_type].size
-            self.node.sdo.RESPONSE_TIMEOUT = self.SDO_TIMEOUT_S
-            try:
-                raw = self.node.sdo.upload(index, sub)
-            except SdoAbortedError as exc:
-                problems.append(f"{where} ({entry.name}): {exc}")
-                continue
-            except SdoCommunicationError as exc:
-                problems.append(f"{where} ({entry.name}): no SDO answer within {self.SDO_TIMEOUT_S} s ({exc})")
-                continue
-            if len(raw) != size:
-                problems.append(f"{where} ({entry.name}): {len(raw)} bytes, expected {size}")
+            problem = self._upload_problem(index, sub, ODVariable.STRUCT_TYPES[entry.data_type].size)
+            if problem:
+                only = "" if mode == self.mode else f", needed only in mode {mode}"
+                problems.append(f"0x{index:04X}:{sub} ({entry.name}{only}): {problem}")
         return problems
+
+    def _upload_problem(self, index: int, sub: int, size: int) -> str | None:
+        """Why object `index`:`sub` does not upload as `size` bytes (None: it does)."""
+        self.node.sdo.RESPONSE_TIMEOUT = self.SDO_TIMEOUT_S
+        try:
+            raw = self.node.sdo.upload(index, sub)
+        except SdoAbortedError as exc:
+            return str(exc)
+        except SdoCommunicationError as exc:
+            return f"no SDO answer within {self.SDO_TIMEOUT_S} s ({exc})"
+        return None if len(raw) == size else f"{len(raw)} bytes, expected {size}"
 
     def statusword(self) -> int:
         return int(self._sdo(0x6041))

@@ -237,5 +237,6 @@ def test_devices_check_names_the_standard_objects_a_drive_lacks(tmp_path, capsys
             if "amplifier node" in line}
     assert "complete" in rows["1"] and "complete" in rows["3"]
     assert "INCOMPLETE" in rows["2"] and "4 objects" in rows["2"]
+    assert "0x608F:1 (Position encoder resolution: encoder increments, needed only in mode 8)" in rows["2"]
     for where in ("0x605A:0 (Quick stop option code)", "0x1019:0", "0x608F:1", "0x608F:2"):
         assert where in rows["2"]
