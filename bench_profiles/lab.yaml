@@ -68,7 +68,8 @@ devices:
     mode_timeout_s: 1.0                         # 0x6061 polled until it shows 0x6060
     abort_connection_option: 3                  # 0x6007: quick stop on a lost bench heartbeat / RPDO
     quick_stop_option: 2                        # 0x605A: quick stop ramp, then SWITCH ON DISABLED
-    # position_counts_per_rev: 1048576          # CSP unit; default: read 0x608F (× 0x6091) from the drive
+    # position_counts_per_rev: 1048576          # CSP unit, counts per axis revolution; default: read
+    #                                           # 0x608F (× the gear ratio 0x6091) from the drive
   sensor_boards:
     board_ids: {roll: 1, pitch: 2, azimuth: 3}
     frame_deadline_ms: 0.9

@@ -116,7 +116,7 @@ class DriveSettings:
     max_torque_permille: int = 1000     # 0x6072, ‰ of the rated torque 0x6076
     abort_connection_option: int = 3    # 0x6007: quick stop on a lost connection
     quick_stop_option: int = 2          # 0x605A: quick stop ramp, then SWITCH ON DISABLED
-    position_counts_per_rev: int | None = None  # CSP position unit; None: read 0x608F/0x6091
+    position_counts_per_rev: int | None = None  # CSP unit, per axis revolution; None: 0x608F × 0x6091
 
     @classmethod
     def for_mode(cls, mode: int) -> "DriveSettings":
