@@ -117,6 +117,19 @@ def test_the_enable_timeout_is_the_profiles(tmp_path):
             bench.close()
 
 
+def test_the_mode_display_timeout_is_the_profiles(tmp_path):
+    with DrivePeer(tmp_path, nodes=(1, 2, 3), quirks=("3:mode-lag=0.5",)) as peer:
+        bench = BenchCan(standard_profile(peer, "devices.amplifiers.mode_timeout_s=0.1"),
+                         heartbeat_clock="wall")
+        bench.open()
+        try:
+            with pytest.raises(DeviceError, match=r"node 3 \(azimuth\): mode of operation 10 requested, "
+                                                  r"0x6061 shows 0 after 0.1 s"):
+                bench.start()
+        finally:
+            bench.close()
+
+
 def test_profile_object_maps_per_drive_and_their_defaults():
     data = load_profile("lab", ["devices.amplifiers.per_axis={azimuth: {object_map: arssp-twin}}",
                                 "devices.amplifiers.position_counts_per_rev=4096"]).data
