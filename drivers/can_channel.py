@@ -26,6 +26,9 @@ set vcanN txqueuelen 1000`).
 
 import errno
 import logging
+import os
+import socket
+import sys
 import threading
 import time
 from collections import deque
@@ -46,6 +49,25 @@ def bus_key(cfg: dict) -> tuple:
     """What makes two profile channels (`devices.can.<role>`) one bus: interface, channel and the
     python-can bus keywords (`bus_kwargs`, e.g. udp_multicast's port)."""
     return cfg["interface"], str(cfg["channel"]), tuple(sorted(cfg.get("bus_kwargs", {}).items()))
+
+
+# Linux's IP_MULTICAST_ALL / IPV6_MULTICAST_ALL (linux/in.h, linux/in6.h): with 1, the default, a
+# socket receives the datagrams of every group any socket on the host joined on its port
+_MULTICAST_ALL = ((socket.IPPROTO_IP, getattr(socket, "IP_MULTICAST_ALL", 49)),
+                  (socket.IPPROTO_IPV6, getattr(socket, "IPV6_MULTICAST_ALL", 29)))
+
+
+def hear_only_own_group(bus: can.BusABC) -> None:
+    """A python-can udp_multicast bus receives only its own group's frames, not those of another
+    group that shares its UDP port (Linux; elsewhere a no-op)."""
+    if not sys.platform.startswith("linux"):
+        return
+    sock = socket.socket(fileno=os.dup(bus.fileno()))
+    try:
+        level, option = _MULTICAST_ALL[0] if sock.family == socket.AF_INET else _MULTICAST_ALL[1]
+        sock.setsockopt(level, option, 0)
+    finally:
+        sock.close()
 
 
 def profile_channel(name: str, cfg: dict, **kwargs) -> "CanChannel":
@@ -253,6 +275,8 @@ class CanChannel:
         except (can.CanError, OSError, ValueError, TypeError, ImportError) as exc:  # TypeError: a bus_kwargs key
             raise CanBusError(f"CAN channel {self.name} ({self.interface}:{self.channel}): "
                               f"cannot open: {exc}") from exc
+        if self.interface == "udp_multicast":
+            hear_only_own_group(self.bus)
         self.synchronous = bool(getattr(self.bus, "SYNCHRONOUS", False))  # the in-process rig's bus
         self._serve()
         return self

@@ -111,6 +111,8 @@ class SafeState:
                     log.error("safe state: %s", exc)
                     if isinstance(exc, DeviceTimeout) and isinstance(exc.__cause__, SdoCommunicationError):
                         dead[id(amp)] = f"node {amp.node_id}: no SDO answer within {amp.SDO_TIMEOUT_S} s"
+                except Exception:  # noqa: BLE001 - a bug in one step must not keep the others from stopping
+                    log.exception("safe state: node %s (%s)", amp.node_id, amp.axis)
 
 
         each(lambda amp: amp.zero_pending_rpdo(cia402.CW_DISABLE_VOLTAGE))
@@ -120,7 +122,7 @@ class SafeState:
         for amp in self.drives:
             try:
                 amp.nmt(NMT_PRE_OPERATIONAL)
-            except BenchError as exc:
+            except Exception as exc:  # noqa: BLE001 - every drive is asked, whatever one of them raised
                 log.error("safe state: %s", exc)
         ends = []
         for amp in self.drives:
@@ -135,7 +137,7 @@ class SafeState:
             return DriveEnd(amp.axis, amp.node_id, None, dead)
         try:
             statusword = amp.statusword()
-        except BenchError as exc:
+        except Exception as exc:  # noqa: BLE001 - not read is not confirmed, whatever the reason
             return DriveEnd(amp.axis, amp.node_id, None, f"statusword 0x6041 not read: {exc}")
         state = cia402.state_of(statusword)
         problem = None if state in STOPPED_STATES else f"statusword 0x{statusword:04X} {state}"

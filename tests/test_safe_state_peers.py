@@ -54,14 +54,14 @@ def test_a_killed_bench_leaves_the_drives_to_stop_themselves(tmp_path):
 
 @pytest.mark.slow
 def test_a_start_up_failing_part_way_leaves_no_peer_drive_enabled(tmp_path):
-    with DrivePeer(tmp_path, nodes=NODES, quirks=["2:slow-enable=0.8"]) as peer:
+    with DrivePeer(tmp_path, nodes=NODES, quirks=["2:slow-enable=3.0"]) as peer:   # beyond the 2 s enable timeout
         bench = PeerBench(peer.group, peer.port, NODES, heartbeat_ms=50)
         try:
             with pytest.raises(DeviceTimeout, match=r"amplifier node 2 \(pitch\): controlword 0x000F"):
                 bench.start()
             enabled = peer.state()
             report = bench.safe_state.stop()
-            time.sleep(1.0)                   # beyond the 0.8 s enable: nothing completes it later
+            time.sleep(1.5)                   # beyond the 3.0 s enable: nothing completes it later
             end = peer.wait_for(lambda s: s is not None, "the peer's state")
         finally:
             bench.close()
