@@ -40,9 +40,13 @@ class PeerBench:
         self._beating: threading.Thread | None = None
 
     def _beat(self) -> None:
+        """One heartbeat at once, then every `heartbeat_ms`: a consumer starts monitoring at the first
+        heartbeat it hears (CiA 301), so it must hear one before any drive is enabled."""
         msg = can.Message(arbitration_id=0x700 + BENCH_NODE_ID, data=b"\x05", is_extended_id=False)
-        while not self._stop.wait(self.heartbeat_ms * 1e-3):
+        while True:
             self.channel.send(msg)
+            if self._stop.wait(self.heartbeat_ms * 1e-3):
+                return
 
     def start(self) -> None:
         for amp in self.amps:
@@ -53,6 +57,7 @@ class PeerBench:
             amp.write(0x6060, cia402.MODE_CYCLIC_SYNC_TORQUE)
         self._beating = threading.Thread(target=self._beat, daemon=True)
         self._beating.start()
+        time.sleep(2 * self.heartbeat_ms * 1e-3)   # the first heartbeats out before NMT start
         for amp in self.amps:
             amp.nmt(NMT_START)
         for amp in self.amps:
