@@ -173,6 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
     from arssp_hil.results.cli import register_cli as register_runs
 
     register_runs(sub)
+    from arssp_hil.rig.cli import register_cli as register_rig
+
+    register_rig(sub, _seed)
     return parser
 
 

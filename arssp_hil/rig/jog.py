@@ -1,0 +1,186 @@
+"""`arssp-hil rig jog AXIS`: the first motion on a rig, one axis at a time, with its sign checks.
+
+The backend opens as a run's does (`open_backend`: the same start-up, heartbeat consumers armed,
+drives enabled last) and every exit leaves the drives in the safe state (`Backend.safe_stop`, then
+`close`). Open loop: AXIS gets `torque_limit_pct` % of its `voltage_limit_V` (on a CST drive the
+torque that voltage gives, `BenchCan.send_voltages`) for a quarter of the time, then nothing, then
+the negative of it, then nothing; the other axes get zero demand throughout. A pulse ends early
+once the axis has travelled `TRAVEL_FRACTION` of its nearer angle limit.
+
+Per pulse, on the encoder rate (angle change over the pulse / its duration) and the axis's gyro
+(mean over the pulse; the base rate, ~0 on a still base, is not subtracted):
+(a) the encoder rate has the command's sign; (b) the gyro rate has the encoder rate's sign. The
+turntable axis against the platform axis is not checked (the jog does not move the table).
+A mismatch, or an axis that does not move, is `SignMismatch` (exit 3) naming what to flip.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from arssp_hil import AXES
+from arssp_hil.errors import SafetyTrip, UsageError
+from arssp_hil.protocols.runner import RunOptions
+from arssp_hil.runtime.backend import open_backend
+from arssp_hil.runtime.pacing import default_pacing, make_pacer
+
+TRAVEL_FRACTION = 0.25  # a pulse stops once the axis has moved this fraction of its nearer limit
+MIN_TRAVEL_RAD = 1e-4  # less than this over a pulse (≈ 21″) is "did not move"
+GYRO_SEEN_FRACTION = 0.2  # a gyro rate below this fraction of the encoder rate does not see the motion
+MAX_SECONDS = 60.0
+MIN_CYCLES_PER_PULSE = 10
+
+# No profile key holds a sensor's sign: these are the keys a fix would need (named in the message).
+ENCODER_SIGN_KEY = "devices.sensor_boards.encoder_sign.{axis}"
+GYRO_SIGN_KEY = "devices.sensor_boards.gyro_sign.{axis}"
+
+
+class SignMismatch(SafetyTrip):
+    """A jog found a sign convention wrong, or the axis did not move."""
+
+
+class OperatorStop(SafetyTrip):
+    """SIGTERM or SIGHUP during a jog."""
+
+
+@dataclass(frozen=True)
+class Pulse:
+    """One pulse's result: the command (V), the encoder and gyro rates (rad/s), the verdict."""
+
+    axis: str
+    command_V: float
+    encoder_rate_rad_s: float
+    gyro_rate_rad_s: float
+    verdict: str
+
+
+def check_args(axis: str, torque_limit_pct: float, seconds: float, dt_s: float) -> None:
+    """UsageError (exit 2) for an unknown axis, a percentage outside (0, 100], or a duration too
+    short for four phases of `MIN_CYCLES_PER_PULSE` cycles or longer than `MAX_SECONDS`."""
+    if axis not in AXES:
+        raise UsageError(f"unknown axis {axis!r}; known: {', '.join(AXES)}")
+    if not (math.isfinite(torque_limit_pct) and 0.0 < torque_limit_pct <= 100.0):
+        raise UsageError(f"--torque-limit {torque_limit_pct:g}: must be a percentage in (0, 100]")
+    shortest = 4 * MIN_CYCLES_PER_PULSE * dt_s
+    if not (math.isfinite(seconds) and shortest <= seconds <= MAX_SECONDS):
+        raise UsageError(f"--seconds {seconds:g}: must be between {shortest:g} and {MAX_SECONDS:g}")
+
+
+def judge(axis: str, command_V: float, encoder_rate: float, gyro_rate: float, duration_s: float) -> str:
+    """`ok` or the one-line reason a pulse fails (what to flip, and where)."""
+    if abs(encoder_rate) * duration_s < MIN_TRAVEL_RAD:
+        return (f"{axis} did not move (encoder {math.degrees(encoder_rate):+.4f} °/s at "
+                f"{command_V:+.4g} V): check the drive is enabled and raise --torque-limit")
+    encoder_agrees = np.sign(encoder_rate) == np.sign(command_V)
+    gyro_seen = abs(gyro_rate) >= GYRO_SEEN_FRACTION * abs(encoder_rate)
+    gyro_agrees = gyro_seen and np.sign(gyro_rate) == np.sign(encoder_rate)
+    gyro_with_command = gyro_seen and np.sign(gyro_rate) == np.sign(command_V)
+    if encoder_agrees and gyro_agrees:
+        return "ok"
+    if encoder_agrees and not gyro_seen:
+        return (f"{axis} gyro does not see the motion ({math.degrees(gyro_rate):+.4f} °/s against the "
+                f"encoder's {math.degrees(encoder_rate):+.4f} °/s): check the board's axis and mounting")
+    if encoder_agrees:
+        return (f"{axis} gyro sign is reversed against its encoder: flip the gyro's sign (the profile "
+                f"has no key for it: {GYRO_SIGN_KEY.format(axis=axis)} is missing; reverse it at the board)")
+    if gyro_with_command:
+        return (f"{axis} encoder sign is reversed (the gyro agrees with the command, the encoder does "
+                f"not): flip the encoder's sign (the profile has no key for it: "
+                f"{ENCODER_SIGN_KEY.format(axis=axis)} is missing; reverse the count direction at the board)")
+    return (f"{axis} turns against its command (encoder and gyro agree with each other, not with the "
+            f"command): flip the motor's direction at the drive (polarity 0x607E or two motor phases; "
+            f"the profile has no motor sign key)")
+
+
+def _phases(n_cycles: int) -> list[int]:
+    """The command's sign per cycle: +1 for the first quarter, 0, −1 for the third, 0."""
+    q = n_cycles // 4
+    return [1] * q + [0] * q + [-1] * q + [0] * (n_cycles - 3 * q)
+
+
+def _raise_stop(signum, _frame):
+    raise OperatorStop(f"{signal.Signals(signum).name} received (operator stop)")
+
+
+def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int = 0) -> list[Pulse]:
+    """Jog `axis` on `profile`'s devices; the two pulses' results. SignMismatch (exit 3) after the
+    safe stop when any pulse fails; the drives end in the safe state on every exit."""
+    data = profile.data
+    dt_s = float(data["sample_time_s"])
+    check_args(axis, torque_limit_pct, seconds, dt_s)
+    j = AXES.index(axis)
+    u_V = torque_limit_pct / 100.0 * float(data["axes"][axis]["voltage_limit_V"])
+    max_travel_rad = TRAVEL_FRACTION * min(abs(math.radians(v)) for v in data["axes"][axis]["limits_deg"])
+    opts = RunOptions(protocol="jog", profile=profile, out_dir=Path("."), pacing=default_pacing(data),
+                      seed=seed, can_log="none")
+    signs = _phases(int(round(seconds / dt_s)))
+    windows = {1: [], -1: []}  # per pulse sign: (encoder, gyro) per cycle it was commanded
+    old = {sig: signal.signal(sig, _raise_stop) for sig in (signal.SIGTERM, signal.SIGHUP)}
+    try:
+        backend = open_backend(opts, "jog")
+        try:
+            pacer = make_pacer(opts.pacing, dt_s)
+            pacer.start()
+            try:
+                start = None
+                for sign in signs:
+                    pacer.wait()
+                    sample = backend.io.collect(backend.io.sync())
+                    theta, rate = float(sample.encoder_rad[j]), float(sample.gyro_rad_s[j])
+                    u = np.zeros(3)
+                    if sign:
+                        window = windows[sign]
+                        start = theta if not window else start
+                        if abs(theta - start) < max_travel_rad:
+                            window.append((theta, rate))
+                            u[j] = sign * u_V
+                    backend.io.send_voltages(u)
+            finally:
+                pacer.stop()
+                try:
+                    backend.safe_stop()
+                finally:
+                    if (summary := backend.stopped_summary()) is not None:
+                        print(summary, file=sys.stderr)
+        finally:
+            backend.close()
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+    pulses = [_result(axis, sign * u_V, windows[sign], dt_s) for sign in (1, -1)]
+    failed = [p.verdict for p in pulses if p.verdict != "ok"]
+    if failed:
+        raise SignMismatch(failed[0])
+    return pulses
+
+
+def _result(axis: str, command_V: float, window, dt_s: float) -> Pulse:
+    """A pulse's rates from its cycles' (encoder, gyro) samples, and its verdict."""
+    if len(window) < 2:
+        return Pulse(axis, command_V, 0.0, 0.0, f"{axis}: the pulse ended before two samples")
+    enc = np.array([w[0] for w in window])
+    gyro = np.array([w[1] for w in window])
+    duration_s = (len(enc) - 1) * dt_s
+    encoder_rate = float(enc[-1] - enc[0]) / duration_s
+    gyro_rate = float(gyro[1:].mean())
+    return Pulse(axis, command_V, encoder_rate, gyro_rate,
+                 judge(axis, command_V, encoder_rate, gyro_rate, duration_s))
+
+
+def table(pulses: list[Pulse], torque_limit_pct: float) -> str:
+    """The console table: axis, commanded, encoder rate, gyro rate (°/s), verdict."""
+    rows = [("axis", "commanded", "encoder rate", "gyro rate", "verdict")]
+    for p in pulses:
+        rows.append((p.axis, f"{math.copysign(torque_limit_pct, p.command_V):+g} % ({p.command_V:+.3f} V)",
+                     f"{math.degrees(p.encoder_rate_rad_s):+.3f} °/s",
+                     f"{math.degrees(p.gyro_rate_rad_s):+.3f} °/s", p.verdict))
+    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+    lines.append("turntable axis against platform axis: not checked (the jog does not move the table)")
+    return "\n".join(lines)
