@@ -54,7 +54,7 @@ def test_jog_passes_on_each_axis_and_leaves_the_drives_disabled(axis, twins, cap
     rows = [line.split() for line in out.splitlines() if line.startswith(axis)]
     assert [row[-1] for row in rows] == ["ok", "ok"]
     assert rows[0][1].startswith("+") and rows[1][1].startswith("-")
-    assert "not checked" in out
+    assert "not checked" in out and "pacing lockstep: 400 SYNCs" in out
     assert_disabled(twins)
 
 

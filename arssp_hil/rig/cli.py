@@ -19,6 +19,8 @@ def register_cli(sub, seed_type) -> None:
     jog.add_argument("--profile", default=None, help="built-in profile name or YAML path (default: sim)")
     jog.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a profile field (repeatable)")
+    jog.add_argument("--pacing", choices=("lockstep", "realtime"), default=None,
+                     help="default: as a run on this profile (realtime for wall-clock external devices)")
     jog.add_argument("--seed", type=seed_type, default=0, help="seed of the virtual bench's noise")
     jog.set_defaults(func=cmd_jog)
 
@@ -28,6 +30,6 @@ def cmd_jog(args) -> int:
     from arssp_hil.rig.jog import jog, table
 
     profile = load_profile(args.profile, args.overrides)
-    pulses = jog(profile, args.axis, args.torque_limit, args.seconds, seed=args.seed)
-    print(table(pulses, args.torque_limit))
+    result = jog(profile, args.axis, args.torque_limit, args.seconds, seed=args.seed, pacing=args.pacing)
+    print(table(result, args.torque_limit))
     return 0

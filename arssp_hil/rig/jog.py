@@ -108,16 +108,27 @@ def _raise_stop(signum, _frame):
     raise OperatorStop(f"{signal.Signals(signum).name} received (operator stop)")
 
 
-def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int = 0) -> list[Pulse]:
-    """Jog `axis` on `profile`'s devices; the two pulses' results. SignMismatch (exit 3) after the
-    safe stop when any pulse fails; the drives end in the safe state on every exit."""
+@dataclass(frozen=True)
+class JogResult:
+    """The two pulses, the pacing used and the pacer's statistics (`pacing.JitterStats.as_dict`)."""
+
+    pulses: list
+    pacing: str
+    loop: dict
+
+
+def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int = 0,
+        pacing: str | None = None) -> JogResult:
+    """Jog `axis` on `profile`'s devices (`pacing` None: the profile's default). SignMismatch
+    (exit 3) after the safe stop when any pulse fails; the drives end in the safe state on every
+    exit."""
     data = profile.data
     dt_s = float(data["sample_time_s"])
     check_args(axis, torque_limit_pct, seconds, dt_s)
     j = AXES.index(axis)
     u_V = torque_limit_pct / 100.0 * float(data["axes"][axis]["voltage_limit_V"])
     max_travel_rad = TRAVEL_FRACTION * min(abs(math.radians(v)) for v in data["axes"][axis]["limits_deg"])
-    opts = RunOptions(protocol="jog", profile=profile, out_dir=Path("."), pacing=default_pacing(data),
+    opts = RunOptions(protocol="jog", profile=profile, out_dir=Path("."), pacing=pacing or default_pacing(data),
                       seed=seed, can_log="none")
     signs = _phases(int(round(seconds / dt_s)))
     windows = {1: [], -1: []}  # per pulse sign: (encoder, gyro) per cycle it was commanded
@@ -143,6 +154,7 @@ def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int =
                     backend.io.send_voltages(u)
             finally:
                 pacer.stop()
+                loop = pacer.stats()
                 try:
                     backend.safe_stop()
                 finally:
@@ -157,7 +169,7 @@ def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int =
     failed = [p.verdict for p in pulses if p.verdict != "ok"]
     if failed:
         raise SignMismatch(failed[0])
-    return pulses
+    return JogResult(pulses, opts.pacing, loop)
 
 
 def _result(axis: str, command_V: float, window, dt_s: float) -> Pulse:
@@ -173,8 +185,10 @@ def _result(axis: str, command_V: float, window, dt_s: float) -> Pulse:
                  judge(axis, command_V, encoder_rate, gyro_rate, duration_s))
 
 
-def table(pulses: list[Pulse], torque_limit_pct: float) -> str:
-    """The console table: axis, commanded, encoder rate, gyro rate (°/s), verdict."""
+def table(result: JogResult, torque_limit_pct: float) -> str:
+    """The console table: axis, commanded, encoder rate, gyro rate (°/s), verdict; then the loop's
+    pacing and measured SYNC-to-SYNC period."""
+    pulses, loop = result.pulses, result.loop
     rows = [("axis", "commanded", "encoder rate", "gyro rate", "verdict")]
     for p in pulses:
         rows.append((p.axis, f"{math.copysign(torque_limit_pct, p.command_V):+g} % ({p.command_V:+.3f} V)",
@@ -183,4 +197,9 @@ def table(pulses: list[Pulse], torque_limit_pct: float) -> str:
     widths = [max(len(r[i]) for r in rows) for i in range(5)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
     lines.append("turntable axis against platform axis: not checked (the jog does not move the table)")
+    if loop.get("period_mean_s") is not None:
+        misses = f", {loop['deadline_misses']} deadline misses" if result.pacing == "realtime" else ""
+        lines.append(f"pacing {result.pacing}: {loop['syncs_paced']} SYNCs, SYNC-to-SYNC period mean "
+                     f"{loop['period_mean_s'] * 1e3:.3f} ms, std {loop['period_std_s'] * 1e3:.3f} ms, max "
+                     f"{loop['period_max_s'] * 1e3:.3f} ms{misses}")
     return "\n".join(lines)
