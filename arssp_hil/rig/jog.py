@@ -7,7 +7,8 @@ torque that voltage gives, `BenchCan.send_voltages`) for a quarter of the time, 
 the negative of it, then nothing; the other axes get zero demand throughout. A pulse ends early
 once the axis has travelled `TRAVEL_FRACTION` of its nearer angle limit.
 
-Per pulse, on the encoder rate (angle change over the pulse / its duration) and the axis's gyro
+Per pulse, on the encoder rate (angle change over the pulse / its duration: cycles × period in
+lockstep, the monotonic clock in realtime, where the devices keep wall time) and the axis's gyro
 (mean over the pulse; the base rate, ~0 on a still base, is not subtracted):
 (a) the encoder rate has the command's sign; (b) the gyro rate has the encoder rate's sign. The
 turntable axis against the platform axis is not checked (the jog does not move the table).
@@ -19,6 +20,7 @@ from __future__ import annotations
 import math
 import signal
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -131,7 +133,8 @@ def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int =
     opts = RunOptions(protocol="jog", profile=profile, out_dir=Path("."), pacing=pacing or default_pacing(data),
                       seed=seed, can_log="none")
     signs = _phases(int(round(seconds / dt_s)))
-    windows = {1: [], -1: []}  # per pulse sign: (encoder, gyro) per cycle it was commanded
+    windows = {1: [], -1: []}  # per pulse sign: (t_s, encoder, gyro) per cycle it was commanded
+    realtime = opts.pacing == "realtime"  # the devices' time is the wall clock's, else cycles × dt
     old = {sig: signal.signal(sig, _raise_stop) for sig in (signal.SIGTERM, signal.SIGHUP)}
     try:
         backend = open_backend(opts, "jog")
@@ -140,8 +143,9 @@ def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int =
             pacer.start()
             try:
                 start = None
-                for sign in signs:
+                for k, sign in enumerate(signs):
                     pacer.wait()
+                    t_s = time.monotonic() if realtime else k * dt_s
                     sample = backend.io.collect(backend.io.sync())
                     theta, rate = float(sample.encoder_rad[j]), float(sample.gyro_rad_s[j])
                     u = np.zeros(3)
@@ -149,7 +153,7 @@ def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int =
                         window = windows[sign]
                         start = theta if not window else start
                         if abs(theta - start) < max_travel_rad:
-                            window.append((theta, rate))
+                            window.append((t_s, theta, rate))
                             u[j] = sign * u_V
                     backend.io.send_voltages(u)
             finally:
@@ -165,20 +169,19 @@ def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int =
     finally:
         for sig, handler in old.items():
             signal.signal(sig, handler)
-    pulses = [_result(axis, sign * u_V, windows[sign], dt_s) for sign in (1, -1)]
+    pulses = [_result(axis, sign * u_V, windows[sign]) for sign in (1, -1)]
     failed = [p.verdict for p in pulses if p.verdict != "ok"]
     if failed:
         raise SignMismatch(failed[0])
     return JogResult(pulses, opts.pacing, loop)
 
 
-def _result(axis: str, command_V: float, window, dt_s: float) -> Pulse:
-    """A pulse's rates from its cycles' (encoder, gyro) samples, and its verdict."""
+def _result(axis: str, command_V: float, window) -> Pulse:
+    """A pulse's rates from its cycles' (t_s, encoder, gyro) samples, and its verdict."""
     if len(window) < 2:
         return Pulse(axis, command_V, 0.0, 0.0, f"{axis}: the pulse ended before two samples")
-    enc = np.array([w[0] for w in window])
-    gyro = np.array([w[1] for w in window])
-    duration_s = (len(enc) - 1) * dt_s
+    t_s, enc, gyro = (np.array(column) for column in zip(*window))
+    duration_s = float(t_s[-1] - t_s[0])
     encoder_rate = float(enc[-1] - enc[0]) / duration_s
     gyro_rate = float(gyro[1:].mean())
     return Pulse(axis, command_V, encoder_rate, gyro_rate,
