@@ -94,3 +94,22 @@ def test_bad_jog_arguments_are_one_line_and_exit_2(args, named, twins, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and named in err[0]
     assert twins == []
+
+
+def test_an_error_mid_jog_leaves_the_drives_disabled(twins, capsys, monkeypatch):
+    from arssp_hil.errors import DeviceFault
+    from arssp_hil.runtime.backend import CanIO
+
+    send = CanIO.send_voltages
+    sent = []
+
+    def failing(self, u_V, targets=None):
+        sent.append(u_V[1])
+        if len(sent) == 50:
+            raise DeviceFault("pitch drive: injected mid-jog")
+        send(self, u_V, targets)
+    monkeypatch.setattr(CanIO, "send_voltages", failing)
+    assert main(["rig", "jog", "pitch", *JOG]) == 3
+    assert sent[-1] > 0  # it failed while the pulse was commanded
+    assert "injected mid-jog" in capsys.readouterr().err
+    assert_disabled(twins)
