@@ -113,3 +113,26 @@ def test_an_error_mid_jog_leaves_the_drives_disabled(twins, capsys, monkeypatch)
     assert sent[-1] > 0  # it failed while the pulse was commanded
     assert "injected mid-jog" in capsys.readouterr().err
     assert_disabled(twins)
+
+
+def test_sigterm_mid_jog_stops_it_with_the_drives_disabled(twins, capsys, monkeypatch):
+    import os
+    import signal
+
+    from arssp_hil.runtime.backend import CanIO
+
+    send = CanIO.send_voltages
+    calls = []
+    before = signal.getsignal(signal.SIGTERM)
+
+    def terminating(self, u_V, targets=None):
+        calls.append(u_V[1])
+        if len(calls) == 50:
+            os.kill(os.getpid(), signal.SIGTERM)
+        send(self, u_V, targets)
+    monkeypatch.setattr(CanIO, "send_voltages", terminating)
+    assert main(["rig", "jog", "pitch", *JOG]) == 3
+    assert len(calls) < 100  # stopped at the signal, not at the jog's end
+    assert "SIGTERM received" in capsys.readouterr().err
+    assert_disabled(twins)
+    assert signal.getsignal(signal.SIGTERM) is before  # the jog's handler is gone again
