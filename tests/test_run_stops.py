@@ -1,4 +1,4 @@
-"""Runs stopped from outside (issue #13): SIGINT, SIGTERM and SIGHUP stop the bench (drives disabled) and keep
+"""Runs stopped from outside: SIGINT, SIGTERM and SIGHUP stop the bench (drives disabled) and keep
 every finished β step; after SIGKILL `report` rebuilds what the files kept and says the run was cut
 off. The run is a real subprocess; the test waits on the record (rewritten as each step completes),
 never on the wall clock."""
