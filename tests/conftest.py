@@ -1,7 +1,9 @@
 """Shared fixtures. `can_profile` runs a CAN test once per bus interface (python-can's back-to-back
 pattern): the in-process rig's synchronous `arssp_rig` and python-can `virtual` (receive threads, as
-on a real bus) always, SocketCAN vcan0/vcan1 where /sys/class/net/vcan0 exists
-(marked `socketcan`; tools/vcan-vm runs them inside a VM)."""
+on a real bus) always, SocketCAN vcan0/vcan1 (or the xdist worker's own pair) where
+/sys/class/net/vcan0 exists (marked `socketcan`; tools/vcan-vm runs them inside a VM). The hooks
+choose the tests a plain `pytest` runs (tests/selection.py) and keep tests that share a bus or a
+module fixture on one xdist worker."""
 
 import copy
 import importlib.util
@@ -12,6 +14,8 @@ import uuid
 from pathlib import Path
 
 import pytest
+
+import selection
 
 CHECKOUT = Path(__file__).resolve().parent.parent
 
@@ -38,6 +42,19 @@ from arssp_hil.profile import load_profile  # noqa: E402
 
 HAVE_VCAN = Path("/sys/class/net/vcan0").exists() and Path("/sys/class/net/vcan1").exists()
 
+
+def _worker_vcan_pair() -> tuple[str, str] | None:
+    """Under pytest-xdist, worker gwK's own vcan pair vcan(10+2K)/vcan(11+2K) (tools/vcan-vm makes one
+    per CPU), when every worker has its pair; None otherwise, and the SocketCAN tests share vcan0/vcan1."""
+    worker, count = os.environ.get("PYTEST_XDIST_WORKER", ""), int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "0"))
+    names = [(f"vcan{10 + 2 * k}", f"vcan{11 + 2 * k}") for k in range(count)]
+    if not worker.startswith("gw") or not all(Path(f"/sys/class/net/{n}").exists() for p in names for n in p):
+        return None
+    return names[int(worker[2:])]
+
+
+WORKER_VCAN = _worker_vcan_pair()
+
 CAN_INTERFACES = [
     "arssp_rig",
     "virtual",
@@ -63,9 +80,36 @@ def can_profile(can_interface) -> dict:
         cans["actuators"] = {"interface": can_interface, "channel": f"act-{tag}", "bitrate": 1_000_000}
         cans["sensors"] = {"interface": can_interface, "channel": f"sen-{tag}", "bitrate": 1_000_000}
     else:
-        cans["actuators"] = {"interface": "socketcan", "channel": "vcan0", "bitrate": 1_000_000}
-        cans["sensors"] = {"interface": "socketcan", "channel": "vcan1", "bitrate": 1_000_000}
+        actuators, sensors = WORKER_VCAN or ("vcan0", "vcan1")
+        cans["actuators"] = {"interface": "socketcan", "channel": actuators, "bitrate": 1_000_000}
+        cans["sensors"] = {"interface": "socketcan", "channel": sensors, "bitrate": 1_000_000}
     return data
+
+
+def pytest_addoption(parser):
+    selection.add_options(parser)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    selection.deselect_slow(config, items)
+    # xdist groups (one worker each): SocketCAN tests that name vcan0/vcan1 themselves (all of them,
+    # without per-worker pairs), since two at once would hear each other's frames; and a module's tests
+    # that share a module-scoped fixture, which would otherwise be built once per worker.
+    for item in items:
+        if item.get_closest_marker("socketcan") and (WORKER_VCAN is None or "can_interface" not in item.fixturenames):
+            item.add_marker(pytest.mark.xdist_group("vcan0"))
+        elif selection.shares_a_module_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(f"module:{item.module.__name__}"))
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error):
+    selection.worker_done(node.config, node)
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    selection.summarise(terminalreporter, config)
 
 
 @pytest.fixture
