@@ -112,6 +112,19 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     selection.summarise(terminalreporter, config)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def private_runtime_dir(tmp_path_factory):
+    """XDG_RUNTIME_DIR private to this test process: a `sim serve` a test starts publishes its state
+    file there, out of reach of other workers' tests and of a `sim serve` running outside the tests."""
+    before = os.environ.get("XDG_RUNTIME_DIR")
+    os.environ["XDG_RUNTIME_DIR"] = str(tmp_path_factory.mktemp("xdg-runtime"))
+    yield
+    if before is None:
+        os.environ.pop("XDG_RUNTIME_DIR", None)
+    else:
+        os.environ["XDG_RUNTIME_DIR"] = before
+
+
 @pytest.fixture
 def no_can_threads_left():
     """Fails the test if it leaves a python-can Notifier thread running."""

@@ -24,8 +24,8 @@ def _paper_sim(tmp_path, profile, controller, errors=()):
 
 @pytest.mark.parametrize("profile, errors", [
     ("paper-2023", ()),                       # diverged: pitch −10.11° at t = 0.517 s, safety stop
-    ("paper-2023", ("k_t=1.2", "k_e=1.2", "friction=1.2")),
-    ("paper-2023", ("inertia=0.8", "friction=0.8")),
+    pytest.param("paper-2023", ("k_t=1.2", "k_e=1.2", "friction=1.2"), marks=pytest.mark.slow),
+    pytest.param("paper-2023", ("inertia=0.8", "friction=0.8"), marks=pytest.mark.slow),
     ("sim", ("inertia=1.2", "k_t=0.8", "k_e=0.8")),
 ])
 def test_smc_cmac_without_decoupling_is_as_stable_as_plain_smc(tmp_path, profile, errors):

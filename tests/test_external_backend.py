@@ -84,6 +84,7 @@ ISOLATION_VM = ["isolation", "--set", "protocols.isolation.axes=[pitch]", "--set
                 "--set", "protocols.isolation.cycles_per_point=2"]  # the VM's configuration: two frequencies, two cycles
 
 
+@pytest.mark.slow
 def test_isolation_on_external_devices_agrees_with_the_in_process_bench(devices, tmp_path):
     """Only the drivers see the devices: the base amplitude from the turntable's reported angle, the
     residual from the autocollimator's lines, stamped with the cycle that read them. Decoupling off:

@@ -296,6 +296,7 @@ def test_importing_the_package_does_not_import_numba_with_jit_on():
     assert out.split() == ["False"]
 
 
+@pytest.mark.slow
 def test_first_run_compiles_and_says_so_then_the_cache_serves(tmp_path):
     """Cold cache (NUMBA_CACHE_DIR empty): ensure_compiled reports a compile; a second process
     finds the kernel in the cache and reports nothing."""

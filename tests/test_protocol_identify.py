@@ -103,6 +103,7 @@ def test_identify_an_axis_that_cannot_move_is_refused_naming_it(tmp_path, capsys
     assert "pitch: the encoder never moved" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_identify_a_saturated_excitation_is_refused(tmp_path):
     # the prior's R is 4× too low: the excitation it plans needs more than the 3 V limit's clip
     problems = _bad(tmp_path, "sat", "--bare", "--set", "axes.pitch.voltage_limit_V=3",

@@ -71,6 +71,7 @@ def test_isolation_on_the_bare_model(bare_run):
     assert "Isolation — smc-cmac, decoupling on" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_isolation_compare_in_process_and_the_record_round_trips(tmp_path):
     out, record = run(tmp_path, "cmp", "isolation", "--decoupling", "compare", *SHORT,
                       "--set", "protocols.isolation.axes=[roll]")

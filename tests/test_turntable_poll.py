@@ -415,6 +415,7 @@ STEP_TOLERANCE_ARCSEC = 0.2  # each step's gyro random walk over its moves (≈ 
 # shift of the moves by a few cycles against the 50-cycle still-base intervals draws anew
 
 
+@pytest.mark.slow
 def test_isolation_and_pointing_in_process_are_the_same_as_with_blocking_reads(tmp_path):
     _, iso = run(tmp_path, "iso", "isolation", "--decoupling", "on", "--set", "protocols.isolation.axes=[pitch]",
                  "--set", "protocols.isolation.frequencies_hz=[0.5, 2.0]")
