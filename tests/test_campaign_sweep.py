@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from arssp_hil.campaign import task as campaign_task
 from arssp_hil.cli import main
 
 SHORT = ["paper-sim", "--bare", "--controller", "smc-cmac", "--decoupling", "on",
@@ -102,3 +103,38 @@ def test_ctrl_c_stops_the_campaign_keeps_what_finished_and_a_rerun_finishes_it(t
     assert f"{s['remaining']} of 6 runs remain" in text
     assert main(cmd[3:]) == 0
     assert summary(out)["completed"] == 6
+
+
+def test_a_run_whose_end_the_campaign_never_saw_runs_again_on_resume(tmp_path):
+    out = tmp_path / "c"
+    cmd = ["sweep", *SHORT, "--vary", "plant.motors.pitch.k_t=±20%", "--runs", "2", "--workers", "1", "--quiet",
+           "--out", str(out)]
+    assert main(cmd) == 0
+    # run 1 as a Ctrl-C can leave it: its process stopped after the record's last write, before its
+    # report, and the campaign stopped before it took the run's end into its summary
+    s = summary(out)
+    s["runs"] = s["runs"][:1]
+    (out / "summary.json").write_text(json.dumps(s))
+    record_path = out / "runs" / "00001" / "record.json"
+    record = json.loads(record_path.read_text())
+    record["exit_code"] = 3
+    record_path.write_text(json.dumps(record))
+    (out / "runs" / "00001" / "report.html").unlink()
+    kept = (out / "runs" / "00000" / "record.json").stat().st_mtime_ns
+    assert main(cmd) == 0
+    assert (out / "runs" / "00000" / "record.json").stat().st_mtime_ns == kept
+    assert json.loads(record_path.read_text())["exit_code"] == 0
+    assert (out / "runs" / "00001" / "report.html").exists()
+    assert [r["exit_code"] for r in summary(out)["runs"]] == [0, 0]
+
+
+def test_once_a_campaign_is_stopping_no_run_process_starts(tmp_path):
+    task = {"index": 0, "seed": 1, "params": {}, "campaign_dir": str(tmp_path), "profile_yaml": "",
+            "results_db": None, "run_args": ["paper-sim"]}
+    campaign_task.stop_running()
+    try:
+        with pytest.raises(campaign_task.RunStopped):
+            campaign_task.run_one(task)
+    finally:
+        campaign_task.start_running()
+    assert list(tmp_path.iterdir()) == []

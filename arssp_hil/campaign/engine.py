@@ -9,7 +9,7 @@ import os
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from typing import Callable, Iterable
 
-from arssp_hil.campaign.task import run_one, stop_running
+from arssp_hil.campaign.task import run_one, start_running, stop_running
 from arssp_hil.errors import UsageError
 
 QUEUED_PER_WORKER = 2  # local tasks built ahead of the workers
@@ -23,8 +23,9 @@ def default_workers() -> int:
 def run_local(tasks: Iterable[dict], workers: int, on_done: Callable[[dict], None]) -> None:
     """At most `workers` runs at a time, the tasks taken from `tasks` as runs finish (never more
     than QUEUED_PER_WORKER × workers built at once). On Ctrl-C the runs in flight are asked to stop
-    (they quick-stop and keep their data), the queued ones are never started, and KeyboardInterrupt
+    (they quick-stop and keep their data), no further run process starts, and KeyboardInterrupt
     goes on."""
+    start_running()
     pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="campaign")
     tasks = iter(tasks)
     pending = {pool.submit(run_one, task) for task in itertools.islice(tasks, QUEUED_PER_WORKER * workers)}

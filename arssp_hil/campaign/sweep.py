@@ -3,9 +3,12 @@
 DIR holds `.lock` (held while the campaign runs: a second campaign into DIR is refused),
 `campaign.json` (the command that defines the campaign: rerunning another command into DIR is refused), `base-profile.yaml` (the unvaried profile, the controllers' model fixed),
 `profiles/`, `runs/` (one run directory per run), `logs/`, `summary.json` (rewritten as each run
-finishes) and `report.md` / `report.html` with `plots/`. A rerun skips the runs already complete and
-runs the rest. Exit 0 when every run passed, 1 when some run failed its limits, tripped or crashed
-(each is in the summary with its exit code and message), 3 when the campaign was interrupted.
+finishes) and `report.md` / `report.html` with `plots/`. A rerun skips the runs already complete (in
+the summary with the exit code their finished record states) and runs the rest: a run the campaign
+never saw end as its record says (stopped by Ctrl-C, its process stopped part way through its
+record, report or index) runs again. Exit 0 when every run passed, 1 when some run failed its
+limits, tripped or crashed (each is in the summary with its exit code and message), 3 when the
+campaign was interrupted.
 """
 
 from __future__ import annotations
@@ -33,6 +36,8 @@ from arssp_hil.text import excerpt, visible
 
 CAMPAIGN_FILE = "campaign.json"
 MAX_CAMPAIGN_FILE_BYTES = 1 << 20
+SUMMARY_FILE = "summary.json"
+MAX_SUMMARY_BYTES = 256 << 20
 
 
 @dataclass
@@ -85,9 +90,10 @@ def sweep(opts: SweepOptions, progress) -> int:
 def _run_campaign(opts: SweepOptions, progress, out: Path, base: dict, runs: list, metric: str) -> int:
     _write(out / "base-profile.yaml", yaml.safe_dump(masked_tree(base), sort_keys=False))
     entries = {}
+    ended = _ended_runs(out)
     for run in runs:
-        if is_complete(out, run.index):
-            entries[run.index] = entry(_task(opts, base, run, out), run_paths(out, run.index), _exit_code(out, run.index))
+        if run.index in ended and is_complete(out, run.index) and ended[run.index] == _exit_code(out, run.index):
+            entries[run.index] = entry(_task(opts, base, run, out), run_paths(out, run.index), ended[run.index])
     todo = (_task(opts, base, run, out) for run in runs if run.index not in entries)
     total = len(runs)
     if entries:
@@ -139,6 +145,17 @@ def _task(opts: SweepOptions, base: dict, run, out: Path) -> dict:
             "results_db": base.get("results_db"), "run_args": opts.run_args()}
 
 
+def _ended_runs(out: Path) -> dict[int, int]:
+    """{index: process exit code} of the runs an earlier sweep into `out` saw end (its summary's
+    entries); none when there is no summary or it cannot be read (every run then runs again)."""
+    try:
+        summary = json.loads(read_regular_file(out / SUMMARY_FILE, MAX_SUMMARY_BYTES))
+        return {r["index"]: r["exit_code"] for r in summary["runs"]
+                if type(r["index"]) is int and type(r["exit_code"]) is int}
+    except (OSError, ValueError, RecursionError, LookupError, TypeError):
+        return {}
+
+
 def _exit_code(out: Path, index: int) -> int:
     return int(read_record(run_paths(out, index)["run"]).exit_code)
 
@@ -185,7 +202,7 @@ def _write_summary(out: Path, opts: SweepOptions, entries: dict, total: int) -> 
     summary = {"campaign": opts.command(), "total": total, "completed": len(runs),
                "remaining": total - len(runs), "passed": sum(1 for r in runs if r["exit_code"] == 0),
                "runs": runs}
-    _write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    _write(out / SUMMARY_FILE, json.dumps(summary, indent=2) + "\n")
     return summary
 
 

@@ -31,7 +31,12 @@ from arssp_hil.text import excerpt, visible
 MAX_LOG_BYTES = 16 << 20  # a run's console log read back for its last line
 MAX_MESSAGE_CHARS = 500
 _running: set[subprocess.Popen] = set()  # this process's runs in flight, for a campaign Ctrl-C
+_stopping = False  # set by a campaign Ctrl-C: no further run process starts
 _lock = threading.Lock()
+
+
+class RunStopped(Exception):
+    """The campaign was asked to stop before this run's process started."""
 
 
 def run_paths(campaign_dir: Path, index: int) -> dict[str, Path]:
@@ -41,8 +46,10 @@ def run_paths(campaign_dir: Path, index: int) -> dict[str, Path]:
 
 
 def run_one(task: dict) -> dict:
-    """Run one campaign run; returns its summary entry (see `entry`)."""
+    """Run one campaign run; returns its summary entry (see `entry`). RunStopped, with nothing
+    touched or started, once `stop_running` has been called in this process."""
     paths = run_paths(Path(task["campaign_dir"]), task["index"])
+    _refuse_if_stopping(task)
     for key in ("profile", "log"):
         paths[key].parent.mkdir(parents=True, exist_ok=True)
     replace_text(paths["profile"], task["profile_yaml"])
@@ -53,9 +60,10 @@ def run_one(task: dict) -> dict:
            "--seed", str(task["seed"]), "--out", str(paths["run"]), "--quiet"]
     with create_new(paths["log"]) as log:
         # cwd: a process started in a checkout would import its source tree before the installed package
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                cwd=task["campaign_dir"], env=_environment(task))
-        with _lock:
+        with _lock:  # started and registered at once: a stop request reaches every run started
+            _refuse_if_stopping(task)
+            proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                    cwd=task["campaign_dir"], env=_environment(task))
             _running.add(proc)
         try:
             code = proc.wait()
@@ -86,11 +94,26 @@ def _remove(path: Path) -> None:
         os.unlink(path)
 
 
+def _refuse_if_stopping(task: dict) -> None:
+    if _stopping:
+        raise RunStopped(f"run {task['index']}: the campaign is stopping")
+
+
 def stop_running() -> None:
-    """Ask every run in flight in this process to stop (SIGINT: it quick-stops and keeps its data)."""
+    """Ask every run in flight in this process to stop (SIGINT: it quick-stops and keeps its data);
+    no further run starts until `start_running`."""
+    global _stopping
     with _lock:
+        _stopping = True
         for proc in _running:
             proc.send_signal(signal.SIGINT)
+
+
+def start_running() -> None:
+    """Let runs start in this process (a campaign beginning)."""
+    global _stopping
+    with _lock:
+        _stopping = False
 
 
 def entry(task: dict, paths: dict[str, Path], code: int) -> dict:
