@@ -51,8 +51,11 @@ def served(tmp_path_factory):
 
 def start(env, out, profile, args):
     """`arssp-hil run` in a process of its own; `finish` it for (exit code, record, stderr)."""
-    proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "run", *args, "--profile", profile, "--quiet",
-                             "--out", str(out)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    # the served devices count SYNCs (`sim serve --clock sync`): the bench's profile says so too,
+    # so both sides run lockstep
+    clock = ["--set", "devices.clock=sync"] if profile == "vcan" else []
+    proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "run", *args, "--profile", profile, *clock,
+                             "--quiet", "--out", str(out)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True)
     return proc, out
 
