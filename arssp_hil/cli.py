@@ -215,7 +215,7 @@ def cmd_run(args) -> int:
     indexer = RunIndexer.prepare(args.db, profile.data.get("results_db"))
     progress = make_progress(args.quiet)
     try:
-        ensure_compiled(progress.line)  # before the run directory: a kernel that cannot load leaves none
+        ensure_compiled()  # before the run directory (a kernel that cannot load leaves none); says so on stderr
     except (ImportError, OSError, MemoryError) as exc:
         progress.close()
         raise UsageError(f"cannot load the plant model's compiled kernel ({excerpt(exc) or type(exc).__name__}): "

@@ -60,7 +60,7 @@ def test_silent_amplifier_trips_on_missing_tpdos(tmp_path):
     assert variant["amplifier_end_states"]["roll"] == variant["amplifier_end_states"]["pitch"] == "SWITCH ON DISABLED"
     assert any("node 3" in e for e in variant["stop_errors"])
     assert variant["motors_stopped"] == ("motors stopped: roll, pitch; azimuth did NOT confirm "
-                                         "(node 3: no SDO answer within 0.3 s)")
+                                         "(node 3: no SDO answer within 0.5 s)")
 
 
 @pytest.mark.slow
