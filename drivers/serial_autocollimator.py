@@ -295,7 +295,7 @@ class AutocollimatorDriver:
                     self._handle(line, time.monotonic())
                 skipping = False
             if len(pending) > self.format.max_line_bytes:
-                pending.clear()
+                del pending[:len(pending) - _partial_terminator(pending, self._end)]
                 if not skipping:
                     with self._cond:
                         self.counters["garbage"] += 1
@@ -365,3 +365,12 @@ class AutocollimatorDriver:
             self._recent_bad.clear()
             log.error("%s", self.read_error)
         self._cond.notify_all()
+
+
+def _partial_terminator(pending: bytearray, end: bytes) -> int:
+    """How many of `pending`'s last bytes begin the terminator `end` (a CR whose LF is still on
+    the wire): they stay when an overlong run is dropped, or that line's end would be lost."""
+    for k in range(min(len(end) - 1, len(pending)), 0, -1):
+        if pending.endswith(end[:k]):
+            return k
+    return 0

@@ -250,6 +250,17 @@ stream_item = st.one_of(
 )
 
 
+def test_an_overlong_run_cut_between_its_cr_and_lf_still_ends_at_that_terminator(scripted):
+    """The run is dropped while its CR has come and its LF not yet: the CR is kept, so the line
+    after it is its own line (one more garbage count), not the tail of the dropped run."""
+    port, driver = scripted.get()
+    settle(driver)
+    before = driver.counters["garbage"]
+    port.feed([b"X" * (MAX_LINE + 10) + b"\r", b"\n\x90junk\r\n"])
+    assert port.wait_idle(driver._thread)
+    assert driver.counters["garbage"] - before == 2
+
+
 @PURE
 @given(data=st.data(), items=st.lists(stream_item, max_size=12))
 @pytest.mark.slow
