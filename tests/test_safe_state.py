@@ -168,13 +168,16 @@ def _until_tripped(bench, cycles):
         bench.send_voltages([0.0, 0.0, 0.0])
 
 
+# these count cycles exactly: on the rig bus only, where the drives keep time in SYNCs
+ON_THE_RIG = pytest.mark.parametrize("can_interface", ["arssp_rig"])
+
+
 @pytest.fixture
 def rig_profile(can_profile):
-    if can_profile["devices"]["can"]["actuators"]["interface"] != "arssp_rig":
-        pytest.skip("counts cycles exactly: the rig bus, where the drives keep time in SYNCs")
     return can_profile
 
 
+@ON_THE_RIG
 def test_a_drive_heartbeat_missing_beyond_its_consumer_time_trips(rig_profile):
     with running(rig_profile, 150) as (rig, bench):   # pitch's heartbeat came at cycle 100
         rig.amplifiers["pitch"].node.nmt.stop_heartbeat()
@@ -183,6 +186,7 @@ def test_a_drive_heartbeat_missing_beyond_its_consumer_time_trips(rig_profile):
         assert bench.cycle == 301  # 2 × heartbeat_ms (200 cycles) after the last one, plus one
 
 
+@ON_THE_RIG
 def test_a_drive_leaving_nmt_operational_trips_at_its_next_heartbeat(rig_profile):
     rig_profile["devices"]["amplifiers"]["rpdo_timeout_ms"] = 1000   # not its RPDO timeout first
     with running(rig_profile, 50) as (rig, bench):
@@ -193,6 +197,7 @@ def test_a_drive_leaving_nmt_operational_trips_at_its_next_heartbeat(rig_profile
         assert bench.cycle == 100
 
 
+@ON_THE_RIG
 def test_a_warning_bit_in_the_statusword_trips(rig_profile, monkeypatch):
     with running(rig_profile, 5) as (rig, bench):
         warned = rig.amplifiers["azimuth"]
