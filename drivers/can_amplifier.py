@@ -318,18 +318,23 @@ class AmplifierDriver:
                               f"is {value} {unit}; mode {self.mode} needs > 0")
         return value
 
+    def _poll(self, read, wanted, timeout_s: float, pause_s: float):
+        """Read (`read()`, by SDO) until it gives `wanted` or `timeout_s` has passed (start-up's
+        acyclic phase only); the last value read."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            value = read()
+            if value == wanted or time.monotonic() > deadline:
+                return value
+            time.sleep(pause_s)
+
     def _wait_mode(self) -> None:
         """Poll 0x6061 until it shows the mode written to 0x6060 (`MODE_TIMEOUT_S`)."""
-        deadline = time.monotonic() + self.MODE_TIMEOUT_S
-        while True:
-            shown = int(self._sdo(0x6061))
-            if shown == self.mode:
-                return
-            if time.monotonic() > deadline:
-                raise DeviceError(f"amplifier node {self.node_id} ({self.axis}): mode of operation "
-                                  f"{self.mode} requested, 0x6061 shows {shown} after "
-                                  f"{self.MODE_TIMEOUT_S} s")
-            time.sleep(0.002)
+        shown = self._poll(lambda: int(self._sdo(0x6061)), self.mode, self.MODE_TIMEOUT_S, 0.002)
+        if shown != self.mode:
+            raise DeviceError(f"amplifier node {self.node_id} ({self.axis}): mode of operation "
+                              f"{self.mode} requested, 0x6061 shows {shown} after "
+                              f"{self.MODE_TIMEOUT_S} s")
 
     def _map_pdo(self, comm_index: int, map_index: int, cob_id: int, objects, extra=None) -> None:
         """CiA 301 mapping procedure by SDO — invalidate the PDO (COB-ID bit 31), sub0 = 0, the
@@ -360,16 +365,11 @@ class AmplifierDriver:
 
     def _command(self, controlword: int, target: str) -> None:
         self._sdo(0x6040, value=controlword)
-        deadline = time.monotonic() + self.STATE_TIMEOUT_S
-        while True:
-            state = self.state()
-            if state == target:
-                return
-            if time.monotonic() > deadline:
-                raise DeviceTimeout(f"amplifier node {self.node_id} ({self.axis}): controlword "
-                                    f"0x{controlword:04X} did not reach {target} within "
-                                    f"{self.STATE_TIMEOUT_S} s (state {state})")
-            time.sleep(0.001)
+        state = self._poll(self.state, target, self.STATE_TIMEOUT_S, 0.001)
+        if state != target:
+            raise DeviceTimeout(f"amplifier node {self.node_id} ({self.axis}): controlword "
+                                f"0x{controlword:04X} did not reach {target} within "
+                                f"{self.STATE_TIMEOUT_S} s (state {state})")
 
     def fault_reset(self) -> None:
         """Rising edge on controlword bit 7: FAULT → SWITCH ON DISABLED."""
