@@ -77,27 +77,30 @@ class DriveWatch:
 
     def _check_statusword(self, amp, statusword: int) -> None:
         state = cia402.state_of(statusword)
-        where = f"{amp.axis} drive (node {amp.node_id})"
         if state != cia402.OPERATION_ENABLED:
-            raise DriveStateFault(amp.node_id, amp.axis, f"{where}: {state} (statusword 0x{statusword:04X}, "
+            raise DriveStateFault(amp.node_id, amp.axis, f"{_where(amp)}: {state} (statusword 0x{statusword:04X}, "
                                                          f"0x6041){_WHY.get(state, '')}")
         if statusword & SW_WARNING:
-            raise DriveStateFault(amp.node_id, amp.axis, f"{where}: warning bit 7 set in OPERATION ENABLED "
+            raise DriveStateFault(amp.node_id, amp.axis, f"{_where(amp)}: warning bit 7 set in OPERATION ENABLED "
                                                          f"(statusword 0x{statusword:04X}, 0x6041)")
 
     def _check_heartbeat(self, i: int, amp, synchronous: bool) -> None:
-        where = f"{amp.axis} drive (node {amp.node_id})"
         if amp.heartbeats != self._seen[i]:
             self._seen[i], self._since[i], self._heard_s[i] = amp.heartbeats, 0, amp.heartbeat_at_s
             state = amp.heartbeat_state
             if state is not None and state != NMT_OPERATIONAL:
                 raise DriveStateFault(amp.node_id, amp.axis, (
-                    f"{where}: NMT {NMT_NAMES.get(state, f'state 0x{state:02X}')} (heartbeat "
+                    f"{_where(amp)}: NMT {NMT_NAMES.get(state, f'state 0x{state:02X}')} (heartbeat "
                     f"0x{0x700 + amp.node_id:03X} [0x{state:02X}]) — it left OPERATIONAL"))
             return
         self._since[i] += 1
         if self._since[i] > self.consumer_cycles and (
                 synchronous or time.monotonic() - self._heard_s[i] > self.consumer_s):
             raise DriveStateFault(amp.node_id, amp.axis, (
-                f"{where}: no heartbeat (0x{0x700 + amp.node_id:03X}) for {self._since[i]} cycles, beyond "
+                f"{_where(amp)}: no heartbeat (0x{0x700 + amp.node_id:03X}) for {self._since[i]} cycles, beyond "
                 f"its consumer time {self.consumer_s * 1e3:.0f} ms (twice heartbeat_ms, 0x1017)"))
+
+
+def _where(amp) -> str:
+    """The drive as a message names it (built only when a check fails)."""
+    return f"{amp.axis} drive (node {amp.node_id})"
