@@ -17,13 +17,17 @@ import secrets
 import stat
 from pathlib import Path
 
-_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
-_CLOEXEC = getattr(os, "O_CLOEXEC", 0)
-CREATE_FLAGS = os.O_WRONLY | os.O_CREAT | os.O_EXCL | _NOFOLLOW | _CLOEXEC
+NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+CLOEXEC = getattr(os, "O_CLOEXEC", 0)
+CREATE_FLAGS = os.O_WRONLY | os.O_CREAT | os.O_EXCL | NOFOLLOW | CLOEXEC
 
 
 class BadFile(OSError):
     """A file the bench will not read: not a regular file, or larger than allowed."""
+
+
+class TooLarge(BadFile):
+    """A regular file larger than the reader allows."""
 
 
 def create_new(path: Path, mode: str = "w", **open_kwargs):
@@ -72,7 +76,7 @@ def read_regular_file(path: Path, limit_bytes: int, follow_links: bool = False) 
     unless `follow_links` (then the file it names); else BadFile. O_NONBLOCK: opening a FIFO returns
     at once instead of waiting for a writer."""
     try:
-        fd = os.open(path, os.O_RDONLY | (0 if follow_links else _NOFOLLOW) | os.O_NONBLOCK | _CLOEXEC)
+        fd = os.open(path, os.O_RDONLY | (0 if follow_links else NOFOLLOW) | os.O_NONBLOCK | CLOEXEC)
     except OSError as exc:
         if exc.errno == errno.ELOOP:
             raise BadFile("a symbolic link, not a regular file") from None
@@ -82,7 +86,7 @@ def read_regular_file(path: Path, limit_bytes: int, follow_links: bool = False) 
         if not stat.S_ISREG(st.st_mode):
             raise BadFile("not a regular file")
         if st.st_size > limit_bytes:
-            raise BadFile(f"{st.st_size} bytes, more than the {limit_bytes} allowed")
+            raise TooLarge(f"{st.st_size} bytes, more than the {limit_bytes} allowed")
         chunks, left = [], limit_bytes + 1
         while left > 0:
             chunk = os.read(fd, min(left, 1 << 20))
@@ -91,7 +95,7 @@ def read_regular_file(path: Path, limit_bytes: int, follow_links: bool = False) 
             chunks.append(chunk)
             left -= len(chunk)
         if left <= 0:
-            raise BadFile(f"more than the {limit_bytes} bytes allowed")
+            raise TooLarge(f"more than the {limit_bytes} bytes allowed")
         return b"".join(chunks)
     finally:
         os.close(fd)

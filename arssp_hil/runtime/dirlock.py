@@ -21,11 +21,10 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from arssp_hil.errors import UsageError
+from arssp_hil.safe_files import CLOEXEC as _CLOEXEC, NOFOLLOW as _NOFOLLOW
 from arssp_hil.text import excerpt, visible
 
 LOCK_NAME = ".lock"
-_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
-_CLOEXEC = getattr(os, "O_CLOEXEC", 0)
 _HOLDER = re.compile(r"pid \d+ on .{0,255} since \S{1,40}\n?")
 
 

@@ -31,7 +31,6 @@ import json
 import math
 import os
 import re
-import stat
 import types
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from datetime import datetime, timezone
@@ -41,7 +40,7 @@ from typing import Any, ClassVar, Union, get_args, get_origin, get_type_hints
 
 from arssp_hil.errors import UsageError, storage_error
 from arssp_hil.text import excerpt, visible
-from arssp_hil.safe_files import create_fresh
+from arssp_hil.safe_files import BadFile, TooLarge, create_fresh, read_regular_file
 
 SCHEMA_VERSION = 4
 RECORD_NAME = "record.json"
@@ -396,14 +395,12 @@ def read_record(run_dir) -> RunRecord:
 def _read_bounded(path: Path) -> bytes:
     """The bytes of `path` if it is a regular file of at most MAX_RECORD_BYTES (a FIFO or a device is
     refused without blocking on it); RecordError otherwise."""
-    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
-    with os.fdopen(fd, "rb") as f:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise RecordError("not a regular file")
-        data = f.read(MAX_RECORD_BYTES + 1)
-    if len(data) > MAX_RECORD_BYTES:
-        raise RecordError(f"larger than a record may be ({MAX_RECORD_BYTES // 2**20} MiB)")
-    return data
+    try:
+        return read_regular_file(path, MAX_RECORD_BYTES, follow_links=True)
+    except TooLarge:
+        raise RecordError(f"larger than a record may be ({MAX_RECORD_BYTES // 2**20} MiB)") from None
+    except BadFile as exc:
+        raise RecordError(str(exc)) from None
 
 
 def write_record(run_dir: Path, record: RunRecord) -> Path:
