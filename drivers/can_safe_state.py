@@ -88,7 +88,7 @@ class SafeState:
         """Register `amp` before the bench first talks to it (idempotent)."""
         if amp not in self.drives:
             self.drives.append(amp)
-            self.report = None
+        self.report = None   # touched again (a start-up after a stop): it must be stopped again
 
     @property
     def pending(self) -> bool:
@@ -100,10 +100,11 @@ class SafeState:
         if self.report is not None:
             return self.report
         dead: dict[int, str] = {}  # id(amp) -> why it is not asked again
+        interrupted: list[BaseException] = []  # a second Ctrl-C or a signal: raised once all is done
 
-        def each(action, drives=None):
+        def each(action, drives=None, even_dead=False):
             for amp in self.drives if drives is None else drives:
-                if id(amp) in dead:
+                if id(amp) in dead and not even_dead:
                     continue
                 try:
                     action(amp)
@@ -113,22 +114,21 @@ class SafeState:
                         dead[id(amp)] = f"node {amp.node_id}: no SDO answer within {amp.SDO_TIMEOUT_S} s"
                 except Exception:  # noqa: BLE001 - a bug in one step must not keep the others from stopping
                     log.exception("safe state: node %s (%s)", amp.node_id, amp.axis)
-
+                except BaseException as exc:  # noqa: BLE001 - KeyboardInterrupt, SystemExit: finish first
+                    interrupted.append(exc)
 
         each(lambda amp: amp.zero_pending_rpdo(cia402.CW_DISABLE_VOLTAGE))
         each(lambda amp: amp.write(ZERO_DEMAND[amp.mode], 0),
              [amp for amp in self.drives if amp.mode in ZERO_DEMAND])
         each(AmplifierDriver.disable)
-        for amp in self.drives:
-            try:
-                amp.nmt(NMT_PRE_OPERATIONAL)
-            except Exception as exc:  # noqa: BLE001 - every drive is asked, whatever one of them raised
-                log.error("safe state: %s", exc)
+        each(lambda amp: amp.nmt(NMT_PRE_OPERATIONAL), even_dead=True)   # unconfirmed: every drive is told
         ends = []
         for amp in self.drives:
             ends.append(self._read_back(amp, dead.get(id(amp))))
         self.report = SafeStopReport(ends)
         log.info("safe state: %s", self.report.summary())
+        if interrupted:
+            raise interrupted[0]
         return self.report
 
     @staticmethod

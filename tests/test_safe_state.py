@@ -8,11 +8,13 @@ import json
 
 import pytest
 
+from arssp_hil import AXES
 from arssp_hil.cli import main
 from arssp_hil.control.law import ControlLaw
 from arssp_hil.drivers import can_cia402 as cia402
 from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.drivers.can_errors import DriveStateFault
+from arssp_hil.drivers.can_safe_state import SafeState
 from arssp_hil.model.base_motion import Still
 from arssp_hil.model.plant import Plant, PlantParams
 from arssp_hil.sim.bench import VirtualBench
@@ -207,3 +209,52 @@ def test_a_warning_bit_in_the_statusword_trips(rig_profile, monkeypatch):
         with pytest.raises(DriveStateFault, match=r"azimuth drive \(node 3\): warning bit 7 set in OPERATION "
                                                   r"ENABLED \(statusword 0x02B7, 0x6041\)"):
             _until_tripped(bench, 1)
+
+
+class _Drive:
+    """Just enough of an AmplifierDriver for SafeState: it records what it was told."""
+
+    mode, SDO_TIMEOUT_S = cia402.MODE_VOLTAGE, 0.5
+
+    def __init__(self, node_id, interrupt_on_nmt=False):
+        self.node_id, self.axis, self.told = node_id, AXES[node_id - 1], []
+        self.interrupt_on_nmt = interrupt_on_nmt
+
+    def zero_pending_rpdo(self, controlword):
+        self.told.append("zero rpdo")
+
+    def write(self, index, value, subindex=None):
+        self.told.append(f"0x{index:04X}={value}")
+
+    def state(self):
+        return cia402.SWITCH_ON_DISABLED
+
+    def nmt(self, command):
+        self.told.append("nmt")
+        if self.interrupt_on_nmt:
+            raise KeyboardInterrupt
+
+    def statusword(self):
+        return 0x0250
+
+
+def test_a_drive_touched_again_after_a_stop_is_stopped_again():
+    safe, drive = SafeState(), _Drive(1)
+    safe.touch(drive)
+    safe.stop()
+    drive.told.clear()
+    safe.touch(drive)          # a second start-up on the same drivers
+    assert safe.pending
+    safe.stop()
+    assert "nmt" in drive.told and "zero rpdo" in drive.told
+
+
+def test_a_second_ctrl_c_during_the_stop_still_stops_every_drive():
+    safe = SafeState()
+    drives = [_Drive(1, interrupt_on_nmt=True), _Drive(2), _Drive(3)]
+    for d in drives:
+        safe.touch(d)
+    with pytest.raises(KeyboardInterrupt):
+        safe.stop()
+    assert all(d.told.count("nmt") == 1 and "zero rpdo" in d.told for d in drives)
+    assert safe.report is not None and safe.report.summary() == "motors stopped: roll, pitch, azimuth"

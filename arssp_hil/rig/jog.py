@@ -139,16 +139,18 @@ def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int =
     try:
         backend = open_backend(opts, "jog")
         try:
-            pacer = make_pacer(opts.pacing, dt_s)
-            pacer.start()
+            pacer = None
             try:
+                pacer = make_pacer(opts.pacing, dt_s)
+                pacer.start()
                 start = None
+                u = np.zeros(3)
                 for k, sign in enumerate(signs):
                     pacer.wait()
                     t_s = time.monotonic() if realtime else k * dt_s
                     sample = backend.io.collect(backend.io.sync())
                     theta, rate = float(sample.encoder_rad[j]), float(sample.gyro_rad_s[j])
-                    u = np.zeros(3)
+                    u[j] = 0.0
                     if sign:
                         window = windows[sign]
                         start = theta if not window else start
@@ -157,13 +159,14 @@ def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int =
                             u[j] = sign * u_V
                     backend.io.send_voltages(u)
             finally:
-                pacer.stop()
-                loop = pacer.stats()
                 try:
-                    backend.safe_stop()
+                    backend.safe_stop()   # first: nothing after this may keep the drives enabled
                 finally:
                     if (summary := backend.stopped_summary()) is not None:
                         print(summary, file=sys.stderr)
+                    if pacer is not None:
+                        pacer.stop()
+            loop = pacer.stats()
         finally:
             backend.close()
     finally:
