@@ -258,3 +258,13 @@ def test_a_second_ctrl_c_during_the_stop_still_stops_every_drive():
         safe.stop()
     assert all(d.told.count("nmt") == 1 and "zero rpdo" in d.told for d in drives)
     assert safe.report is not None and safe.report.summary() == "motors stopped: roll, pitch, azimuth"
+
+
+def test_only_wall_clocked_devices_get_the_others_zeroed_while_external_lockstep_waits():
+    """SYNC-clocked devices do not move while the bench waits: zeroing there would let the wall
+    clock decide a lockstep run's data."""
+    from arssp_hil.runtime.backend import CanIO
+
+    assert CanIO(None, 10.0, strict=True, zero_others=True)._zero_after_s == CanIO.ZERO_AFTER_S
+    assert CanIO(None, 10.0, strict=True, zero_others=False)._zero_after_s is None
+    assert CanIO(None, None, strict=False, zero_others=True)._zero_after_s is None

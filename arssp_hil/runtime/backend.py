@@ -61,17 +61,21 @@ class CanIO:
 
     `frame_timeout_s`: how long `collect` waits for a cycle's frames (None: the profile's
     `frame_deadline_ms`; 0: only the frames already queued). `strict`: a frame still missing then
-    raises `DeviceTimeout` instead of being held, and a drive's TPDO missing for `ZERO_AFTER_S`
-    first zeroes the other drives' demand (none holds its last torque through the wait).
+    raises `DeviceTimeout` instead of being held; with `zero_others` (devices on the wall clock,
+    which go on moving while the bench waits) a drive's TPDO missing for `ZERO_AFTER_S` first
+    zeroes the other drives' demand, so none holds its last torque through the wait. SYNC-clocked
+    devices do not advance while no SYNC comes: nothing is zeroed there, and the wall clock
+    decides nothing of a lockstep run's data.
     """
 
     ZERO_AFTER_S = 0.1  # strict: a drive's TPDO missing this long zeroes the others' demand
 
-    def __init__(self, bench: BenchCan, frame_timeout_s: float | None, strict: bool = False):
+    def __init__(self, bench: BenchCan, frame_timeout_s: float | None, strict: bool = False,
+                 zero_others: bool = False):
         self.bench = bench
         self.frame_timeout_s = frame_timeout_s
         self.strict = strict
-        self._zero_after_s = self.ZERO_AFTER_S if strict else None
+        self._zero_after_s = self.ZERO_AFTER_S if strict and zero_others else None
         self._last_encoder = np.zeros(3)
         self._last_gyro = np.zeros(3)
 
@@ -142,7 +146,8 @@ class Backend:
             exc.safe_stop_report = self.stop_report
             raise
         self.io = CanIO(self.can, self._lockstep_frame_timeout() if lockstep else None,
-                        strict=strict and lockstep)
+                        strict=strict and lockstep,
+                        zero_others=external and devices_clock(opts.profile.data) == "wall")
 
     def _lockstep_frame_timeout(self) -> float | None:
         """How long lockstep's `collect` waits for a cycle's frames (None: `frame_deadline_ms`)."""
