@@ -344,8 +344,10 @@ SCHEMA = {
         "clock": Opt(Str(("wall", "sync"))),  # external devices: wall time (default) or one period per SYNC
         "amplifiers": {
             "node_ids": _per_axis(Num(low=1, high=127, integer=True)),
-            "heartbeat_ms": Num(positive=True), "bench_heartbeat_ms": Num(positive=True),
-            "rpdo_timeout_ms": Num(positive=True), "current_limit_A": Num(positive=True),
+            # 0x1017 and 0x1400:5 are UNSIGNED16 ms; the consumer time 0x1016 is twice the bench's
+            "heartbeat_ms": Num(low=1, high=0xFFFF, integer=True),
+            "bench_heartbeat_ms": Num(low=1, high=0xFFFF // 2, integer=True),
+            "rpdo_timeout_ms": Num(low=1, high=0xFFFF, integer=True), "current_limit_A": Num(positive=True),
             "boot_timeout_s": Num(positive=True),
             "mode": Opt(Str(("voltage", "cst"))),
             **_DRIVE_OBJECTS,
@@ -361,7 +363,7 @@ SCHEMA = {
         "turntable": {**_SERIAL, **_SERIAL_LINE, "retries": Num(low=0, high=10, integer=True),
                       "calibration_due": Opt(Date()), "still_tolerance_arcsec": Opt(Num(low=0)),
                       "remote_arming": Opt(Bool()), "commands": Opt(Str()), "echo": Opt(Bool()),
-                      "late_reply_s": Opt(Num(positive=True))},
+                      "late_reply_s": Opt(Num(positive=True, high=60.0))},
         "autocollimator": {**_SERIAL, **_SERIAL_LINE, "line_format": Str(), "calibration_due": Opt(Date())},
     },
     "require_calibration": Opt(Bool()),

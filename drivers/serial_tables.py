@@ -150,8 +150,15 @@ class TurntableTable:
         self.terminator = data["terminator"]
         self.command_terminator = data.get("command_terminator", self.terminator)  # bench → device
         self.reply_terminator = data.get("reply_terminator", self.terminator)      # device → bench
-        self.echo = bool(data.get("echo", False))  # the device sends each line back before its reply
+        self.echo = data.get("echo", False)  # the device sends each line back before its reply
         self.max_line_bytes = int(data["max_line_bytes"])
+        for key in ("terminator", "command_terminator", "reply_terminator"):
+            if getattr(self, key) not in TERMINATORS.values():
+                raise ValueError(f"{key}: {excerpt(getattr(self, key))}; expected CR, LF or CRLF")
+        if not isinstance(self.echo, bool):
+            raise ValueError(f"echo: {excerpt(self.echo)}; expected true or false")
+        if not 1 <= self.max_line_bytes <= MAX_TABLE_BYTES:
+            raise ValueError(f"max_line_bytes: {self.max_line_bytes}; expected 1 … {MAX_TABLE_BYTES}")
         self.framing = parse_framing(data["framing"], TURNTABLE_FILE)
         self.axis_names = {int(number): name for number, name in data["axes"].items()}
         self.axis_numbers = {name: number for number, name in self.axis_names.items()}

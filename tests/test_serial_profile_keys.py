@@ -19,6 +19,10 @@ from arssp_hil.profile import load_profile
     ("devices.turntable.echo=maybe", "devices.turntable.echo: expected true or false"),
     ("devices.turntable.late_reply_s=0", "devices.turntable.late_reply_s: expected a number > 0"),
     ("devices.turntable.commands=/no/such/table.yaml", "devices.turntable.commands: "),
+    ("devices.turntable.late_reply_s=1e9", "devices.turntable.late_reply_s: "),
+    ("devices.amplifiers.heartbeat_ms=0.5", "devices.amplifiers.heartbeat_ms: "),
+    ("devices.amplifiers.bench_heartbeat_ms=40000", "devices.amplifiers.bench_heartbeat_ms: "),
+    ("devices.amplifiers.rpdo_timeout_ms=70000", "devices.amplifiers.rpdo_timeout_ms: "),
 ])
 def test_a_bad_line_key_is_named_when_the_profile_loads(assignment, words):
     with pytest.raises(ProfileError) as info:
@@ -47,3 +51,22 @@ def test_the_profiles_table_reaches_the_profile_checks(tmp_path):
         load_profile("sim", ["devices.turntable.still_tolerance_arcsec=100"])
     with pytest.raises(ProfileError, match="still_tolerance_arcsec: must be below 180″"):
         load_profile("sim", [f"devices.turntable.commands={path}", "devices.turntable.still_tolerance_arcsec=200"])
+
+
+@pytest.mark.parametrize("key, value, words", [
+    ("terminator", "", "terminator: ; expected CR, LF or CRLF"),
+    ("reply_terminator", "\u00e9", "reply_terminator: é; expected CR, LF or CRLF"),
+    ("echo", "false", "echo: false; expected true or false"),
+    ("max_line_bytes", 0, "max_line_bytes: 0; expected 1"),
+])
+def test_a_command_table_with_a_bad_line_setting_is_refused(tmp_path, key, value, words):
+    from arssp_hil.drivers import files
+    from arssp_hil.errors import UsageError
+
+    data = yaml.safe_load(files.path("turntable_commands.yaml").read_text())
+    data[key] = value
+    table = tmp_path / f"table-{key}.yaml"
+    table.write_text(yaml.safe_dump(data))
+    with pytest.raises(UsageError) as info:
+        turntable_table({"commands": str(table)})
+    assert words in str(info.value)
