@@ -472,7 +472,7 @@ def _identity(path: Path) -> str:
 
 def _beside(path: Path, parent: str) -> str:
     """`extends: PARENT` of the file at `path`: a built-in name, an absolute path, or a path relative
-    to that file's directory (then to the working directory, where older profiles meant it)."""
+    to that file's directory, else to the working directory."""
     if parent in builtin_names() or Path(parent).is_absolute():
         return parent
     beside = path.parent / parent

@@ -1,4 +1,4 @@
-"""`--bare` is the same bench as the full virtual stack (issue #16 part 7, docs/control.md "Bare model
+"""`--bare` is the same bench as the full virtual stack (docs/control.md "Bare model
 and full stack"): the bare model reads its sensors through the CAN rig's own board model (noise,
 bias, DBC quantization), applies the RPDO's mV and reports the TPDO's mA, with the stack's timing, so
 every protocol measures the same. Stated tolerance: each measurement within 1e-6 relative (plus a

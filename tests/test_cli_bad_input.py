@@ -1,4 +1,4 @@
-"""Bad input found by a hostile tester (issue #13): each refused with one message (exit 2), or done right."""
+"""Bad input found by a hostile tester: each refused with one message (exit 2), or done right."""
 
 from __future__ import annotations
 

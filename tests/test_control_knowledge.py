@@ -1,4 +1,4 @@
-"""What the controllers know of the plant (issue #11): `model:` apart from `plant:`, `model_error:`,
+"""What the controllers know of the plant: `model:` apart from `plant:`, `model_error:`,
 and the record saying which."""
 
 import json

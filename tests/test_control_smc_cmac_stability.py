@@ -1,4 +1,4 @@
-"""SMC-CMAC cannot run away (issue #11): the CMAC learns the SMC's switching correction only, so with
+"""SMC-CMAC cannot run away: the CMAC learns the SMC's switching correction only, so with
 decoupling off (back-EMF cancelled by the SMC's own model) it is as stable as plain SMC, at nominal
 parameters and with the controllers' model 20 % off."""
 

@@ -1,5 +1,4 @@
-"""Pointing's decoupler must not carry the frames along with the base (issue #16 part 3,
-docs/control.md "The inertial decoupler"). The paper's decoupler is joint-space: its bias torque
+"""Pointing's decoupler must not carry the frames along with the base (docs/control.md "The inertial decoupler"). The paper's decoupler is joint-space: its bias torque
 h(θ, θ', ω_b, ω_b') holds the base acceleration's share, the torque that would carry a frame along
 with the base, which a frame held still in inertial space does not need — on the continuous turntable
 twin it raised pointing's dynamic residual. The inertial decoupler takes off each frame's carried

@@ -1,4 +1,4 @@
-"""Every protocol on the external backend (SPEC §5, issue #15): `arssp-hil sim serve --profile vcan`
+"""Every protocol on the external backend (SPEC §5): `arssp-hil sim serve --profile vcan`
 in one process, `arssp-hil run … --profile vcan` in another, over SocketCAN vcan0/vcan1 and ptys —
 and the same run on the in-process bench (`sim` profile), which it must agree with.
 

@@ -1,7 +1,7 @@
 """In-process lockstep: a command with no reply (the autocollimator's continuous mode) takes effect
 before the next period, however late the twin's thread gets to it — so the stream's phase, and every
-reading a pointing step averages, is the bench's, not the host's (issue #16: pointing-accuracy's
-decoupling-on variant gave other numbers on a loaded host)."""
+reading a pointing step averages, is the bench's, not the host's (on a loaded host
+the same seed gives the same numbers)."""
 
 import time
 

@@ -1,4 +1,4 @@
-"""paper-sim's claims (issue #16 parts 1–2): the coupling-induced error from counterfactual runs, judged
+"""paper-sim's claims: the coupling-induced error from counterfactual runs, judged
 at friction scales, each claim a measurement with limits that can fail the run and a junit testcase."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """`run isolation`: turntable sines over frequency, the boresight residual against the base motion in dB
-(issue #16 part 5), on the bare model and the in-process bench, with short configurations."""
+on the bare model and the in-process bench, with short configurations."""
 
 from __future__ import annotations
 

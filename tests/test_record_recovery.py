@@ -1,4 +1,4 @@
-"""Reading a run back (issue #13): only files inside RUN_DIR, torn last rows, CSV errors by line; the
+"""Reading a run back: only files inside RUN_DIR, torn last rows, CSV errors by line; the
 cycle CSV is the csv module's own bytes."""
 
 from __future__ import annotations

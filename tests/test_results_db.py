@@ -1,4 +1,4 @@
-"""The results database (issue #14 parts 4-5): indexing run directories, `arssp-hil runs`, migrations
+"""The results database: indexing run directories, `arssp-hil runs`, migrations
 and a database that fails around `arssp-hil run`. Every database test runs on SQLite and on the
 PostgreSQL server the session starts (`db_url`)."""
 

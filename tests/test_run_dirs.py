@@ -1,4 +1,4 @@
-"""Run directories (issue #13): unique per run, never shared, never silently overwritten."""
+"""Run directories: unique per run, never shared, never silently overwritten."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The typed run record (issue #13 part 2): one serializer for the runtime and the report — round trip,
+"""The typed run record: one serializer for the runtime and the report — round trip,
 malformed records named by field (exit 2), records from before `schema_version`, and cut-off runs."""
 
 from __future__ import annotations

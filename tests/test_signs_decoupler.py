@@ -1,5 +1,5 @@
-"""The decoupler supplies, on every axis, the coupling torque Lagrange's equations predict (issue #16
-part 4: a flipped sign, swapped index or wrong term in control/decoupler.py fails here).
+"""The decoupler supplies, on every axis, the coupling torque Lagrange's equations predict (a
+flipped sign, swapped index or wrong term in control/decoupler.py fails here).
 
 Under uniform acceleration the decoupler's backward-difference derivatives are exact once its
 filters settle, so its coupling torque τ_c,i = T_i − M_ii θ''_i can be held to the Lagrangian

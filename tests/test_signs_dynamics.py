@@ -1,4 +1,4 @@
-"""The Newton–Euler recursion against Lagrange's equations (issue #16 part 4: a flipped sign, swapped
+"""The Newton–Euler recursion against Lagrange's equations (a flipped sign, swapped
 inertia or dropped term in model/dynamics.py fails here).
 
 Lagrange's side (tests/lagrangian.py) uses only the kinetic energy, and the kinetic energy itself is

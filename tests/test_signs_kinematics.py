@@ -1,4 +1,4 @@
-"""The kinematics against rotations built independently (issue #16 part 4: a flipped sign or swapped
+"""The kinematics against rotations built independently (a flipped sign or swapped
 component in model/kinematics.py fails here).
 
 The frames' attitudes are built from Rodrigues' formula (tests/attitude.py), not from kinematics.c_*,

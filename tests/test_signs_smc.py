@@ -1,4 +1,4 @@
-"""The SMC's sliding variable obeys its reaching law on the nominal plant (issue #16 part 4: a flipped
+"""The SMC's sliding variable obeys its reaching law on the nominal plant (a flipped
 sign or wrong term in control/smc.py — the A term included — fails here).
 
 The plant is written out from the motor law, T = n k_t (u − k_e n θ')/R − b_m θ', θ'' = T/J, not taken

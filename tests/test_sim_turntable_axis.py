@@ -1,4 +1,4 @@
-"""The turntable twin's axis moves continuously (issue #16 part 3): the rate linear within each
+"""The turntable twin's axis moves continuously: the rate linear within each
 substep, the angle its exact integral, within the rate and acceleration limits, landing exactly on
 its demand; and the plant's base samples that motion at any moment of the period."""
 

@@ -1,4 +1,4 @@
-"""The still-base decision with a real table's hold jitter (issue #16 part 6, docs/control.md "Pointing
+"""The still-base decision with a real table's hold jitter (docs/control.md "Pointing
 drift"): the turntable twin's reported angle dithers at rest by ±1 count, as a real encoder's does;
 the base counts as still when no axis reports moving at either end of a poll interval and the
 reported angles changed by at most `devices.turntable.still_tolerance_arcsec`. Exact equality

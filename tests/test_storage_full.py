@@ -1,4 +1,4 @@
-"""A full disk or an unwritable output (issue #13): exit 3 once the run has started (2 before), one
+"""A full disk or an unwritable output: exit 3 once the run has started (2 before), one
 message naming the path, the motors stopped and the message saying so, no temp file left.
 
 The disk fills for real in a subprocess: RLIMIT_FSIZE (EFBIG at the limit; works wherever Python

@@ -12,8 +12,7 @@
   period's mean rate (`mean`) gives the period's turn as mean × dt, exactly, whatever the frame did
   within the period; a board that samples the rate at the SYNC (`sample`) is integrated by the
   trapezoid rule from the gyros at rest before the first period, which misses motion between two
-  samples — a joint that sticks mid-period while the base still turns (docs/control.md, issue #16
-  part 3). The encoders at t = 0 are not read; the bench
+  samples — a joint that sticks mid-period while the base still turns (docs/control.md). The encoders at t = 0 are not read; the bench
   starts at rest, so near t = 0 each joint moves as θ₀ + ½ α t², and the first two readings give
   θ₀ = (4 θ₁ − θ₂) / 3 (θ₁ when nothing moved; exact for a constant acceleration from rest): the
   origin is taken as θ₁ in the first period and corrected by (θ₁ − θ₂) / 3 in the second. Taking

@@ -1,4 +1,4 @@
-"""What the controllers know of the plant (SPEC §5 "Controller knowledge", issue #11).
+"""What the controllers know of the plant (SPEC §5 "Controller knowledge").
 
 Every controller, the decoupler, friction compensation and the CST torque conversion take their
 inertias, motor constants and friction from `controller_model(data)`, never from `plant:`, which is

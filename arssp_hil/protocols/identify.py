@@ -1,4 +1,4 @@
-"""`identify`: system identification of each axis on the bench (issue #11, parts 3–4).
+"""`identify`: system identification of each axis on the bench.
 
 The axes are excited one at a time (`identify_excitation`) by the protocol's own law — PD around the
 excitation reference with the prior model's feedforward, clipped to `voltage_fraction` of each

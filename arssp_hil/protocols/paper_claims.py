@@ -1,4 +1,4 @@
-"""paper-sim's claims, measured apart from everything else so that they can fail (issue #16).
+"""paper-sim's claims, measured apart from everything else so that they can fail.
 
 The coupling-induced pitch error of a variant is its pitch error with roll and azimuth moving minus,
 sample by sample, the same run with them held still: a counterfactual run of the same profile, seed

@@ -1,4 +1,4 @@
-"""The results database (issue #14 part 4): run directories indexed into SQLite or PostgreSQL.
+"""The results database: run directories indexed into SQLite or PostgreSQL.
 
 The run directory stays the source of truth; the index is a copy that `arssp-hil runs index DIR…`
 can always rebuild. `url.py` says which database, `schema.py` its tables and migrations,

@@ -111,7 +111,7 @@ class _Fitter:
 
 def _devices(variant: VariantRecord) -> list[dict]:
     """A variant's devices: the amplifiers' modes and end states, the instruments' end state, and each
-    device's identity as it reported it at start-up (`devices`, issue #14 part 2)."""
+    device's identity as it reported it at start-up (`devices`)."""
     modes = variant.amplifier_modes or {}
     states = variant.amplifier_end_states or {}
     ids = variant.devices or {}

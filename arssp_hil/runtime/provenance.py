@@ -1,4 +1,4 @@
-"""Who ran what on which software: the run's provenance for its record (issue #14, part 1).
+"""Who ran what on which software: the run's provenance for its record.
 
 - `software()`: this package's version, and in a git checkout its commit and whether the tree had
   uncommitted changes (`dirty`); Python's version and the versions of the libraries a result depends

@@ -16,7 +16,7 @@ The runner rewrites the record atomically (`write_record`) as each variant start
 completes, at the end and on abort.
 
 Adding a field: a dataclass field with a default and `metadata=since(N)`, and SCHEMA_VERSION
-raised to N; records older than N read it as the default. Schema 2 (issue #16): a paper-sim claim
+raised to N; records older than N read it as the default. Schema 2: a paper-sim claim
 is judged at a friction scale and carries its measurement (`Claim`), and `claim_analysis` says how.
 Schema 3: a pointing step carries its error's decomposition (`holding_arcsec`, `estimate_drift_arcsec`).
 Schema 4: isolation's quantity is the attenuation 20·log10(base / residual) (`attenuation_db`, band
