@@ -236,6 +236,7 @@ def cmd_run(args) -> int:
                 claim.discard()   # the directory goes only if it is empty and this claim made it
             else:
                 indexer.index(out)
+                _say_where_indexed(indexer)
         try:
             render(out)
         except BenchError as exc:
@@ -252,6 +253,21 @@ def cmd_run(args) -> int:
               file=sys.stderr)
         return 3
     return record.exit_code
+
+
+def _say_where_indexed(indexer) -> None:
+    """Name the SQLite index a run went into when `arssp-hil runs` would not read it by default (a
+    run `--out` elsewhere is indexed beside its directory; `runs` reads runs/index.sqlite here)."""
+    from arssp_hil.results.cli import RUNS_ROOT
+    from arssp_hil.results.url import DEFAULT_NAME
+    from arssp_hil.text import visible
+
+    if indexer.problem is not None or indexer.setting is not None or indexer.url is None:
+        return
+    where = Path(indexer.url.database)
+    if where.resolve() != (RUNS_ROOT / DEFAULT_NAME).resolve():
+        shown = visible(str(where))
+        print(f"arssp-hil: indexed in {shown}: `arssp-hil runs list --db {shown}` lists it", file=sys.stderr)
 
 
 def _resolve_pacing(args, data: dict) -> None:

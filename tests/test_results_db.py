@@ -171,12 +171,28 @@ def test_run_indexes_itself_at_its_end(db_url, tmp_path, capsys):
     assert "600 cycles" in shown
 
 
-def test_default_index_is_beside_the_run_directory(tmp_path, monkeypatch):
+def test_default_index_is_beside_the_run_directory(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("ARSSP_HIL_DB", raising=False)
     out = tmp_path / "runs" / "r1"
     main([*RUN, "--out", str(out)])
     with ResultsDB.open(parse_db(str(tmp_path / "runs" / "index.sqlite")), create=False) as db:
         assert [r.name for r in db.list_runs()] == ["r1"]
+    # `runs list` here would read ./runs/index.sqlite: the run says where it went and how to list it
+    index = tmp_path / "runs" / "index.sqlite"
+    assert f"indexed in {index}: `arssp-hil runs list --db {index}`" in capsys.readouterr().err
+    capsys.readouterr()
+    assert main(["runs", "list", "--db", str(index)]) == 0
+    assert "r1" in capsys.readouterr().out
+
+
+def test_a_run_in_the_default_folder_says_nothing_of_its_index(tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv("ARSSP_HIL_DB", raising=False)
+    monkeypatch.chdir(tmp_path)
+    main([*RUN])
+    assert "indexed in" not in capsys.readouterr().err
+    capsys.readouterr()
+    assert main(["runs", "list"]) == 0
+    assert "paper-sim" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("setting, message", [
