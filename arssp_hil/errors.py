@@ -47,6 +47,10 @@ class SafetyTrip(BenchError):
     """The safety supervisor stopped the run (limit, voltage, deadline, interlock, signal)."""
 
 
+class OperatorStop(SafetyTrip):
+    """The operator stopped the run: a stop signal (SIGINT, SIGTERM, SIGHUP). Safe stop, exit 3."""
+
+
 class StorageError(BenchError):
     """The run's output could not be written once the run had started (disk full, output gone
     unwritable): the message names the path; motors stopped, what was written stays (exit 3)."""

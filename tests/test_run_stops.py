@@ -51,7 +51,7 @@ def test_a_stop_signal_disables_the_drives_and_keeps_the_finished_steps(tmp_path
     record = json.loads((out / "record.json").read_text())
     (variant,) = record["variants"]
     assert record["exit_code"] == 3 and record["finished"] is not None
-    assert [f["kind"] for f in record["faults"]] == ["SafetyTrip"]
+    assert [f["kind"] for f in record["faults"]] == ["OperatorStop"]
     assert len(variant["steps"]) >= 2 and all(STEP_KEYS <= set(s) for s in variant["steps"])
     assert [s["beta_deg"] for s in variant["steps"][:2]] == [-1.0, 0.0]
     assert variant["completed"] is False

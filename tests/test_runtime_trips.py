@@ -155,3 +155,19 @@ def test_signal_through_the_stack_leaves_the_amplifiers_disabled(tmp_path, sig):
     variant = assert_stopped_with_data(out, record, [sig.name])
     assert set(variant["amplifier_end_states"].values()) == {"SWITCH ON DISABLED"}
     assert variant["cycles_recorded"] >= 300  # the wait saw 300 rows on disk; the stop may come at the next cycle
+
+
+def test_an_operator_stop_is_named_as_such_not_as_a_hazard():
+    from arssp_hil.errors import OperatorStop, SafetyTrip
+    from arssp_hil.profile import load_profile
+    from arssp_hil.runtime.supervisor import Supervisor
+
+    supervisor = Supervisor(load_profile("sim").data)
+    supervisor.check_sample(0.1, [0.0, 0.0, 0.0], [])
+    supervisor.request_stop("SIGINT received (operator stop)")
+    with pytest.raises(OperatorStop, match="SIGINT received") as stop:
+        supervisor.check_sample(0.2, [0.0, 0.0, 0.0], [])
+    assert isinstance(stop.value, SafetyTrip)  # still a safe stop, exit 3
+    with pytest.raises(SafetyTrip) as trip:    # a hazard keeps its own name
+        Supervisor(load_profile("sim").data).check_sample(0.2, [1.0, 0.0, 0.0], [])
+    assert type(trip.value) is SafetyTrip

@@ -3,7 +3,8 @@
 Trips (each raises `SafetyTrip` with one line saying what happened): an axis outside its profile
 angle limits, a voltage command that is not finite or beyond its limit, an axis driven hard that does
 not move (stuck encoder or jammed axis), sensor frames missing for more than `max_missing_cycles`
-consecutive cycles, the turntable interlock opening, and SIGINT/SIGTERM (`request_stop`). An
+consecutive cycles, the turntable interlock opening; and the operator's stop (SIGINT, SIGTERM,
+SIGHUP: `request_stop`), raised as `OperatorStop`, a `SafetyTrip` of its own name. An
 amplifier's EMCY and its own state are not checked here: `BenchCan.collect` raises them in the same
 cycle, an EMCY as a typed `AmplifierFault`, a statusword out of OPERATION ENABLED, a warning bit or
 a heartbeat that lapsed or left NMT OPERATIONAL as `DriveStateFault` (drivers/can_drive_watch.py);
@@ -19,7 +20,7 @@ import math
 import numpy as np
 
 from arssp_hil import AXES
-from arssp_hil.errors import SafetyTrip
+from arssp_hil.errors import OperatorStop, SafetyTrip
 from arssp_hil.units import deg_to_rad, rad_to_deg
 
 
@@ -42,12 +43,12 @@ class Supervisor:
         self._u_limit_V = (self.u_max_V * (1 + 1e-9)).tolist()
 
     def request_stop(self, reason: str) -> None:
-        """Ask the loop to stop at the next check (safe to call from a signal handler)."""
+        """The operator's stop: the next check raises `OperatorStop` (safe to call from a signal handler)."""
         self._stop_reason = reason
 
     def check_sample(self, t_s: float, encoder_rad, missing) -> None:
         if self._stop_reason:
-            raise SafetyTrip(f"stopped at t = {t_s:.3f} s: {self._stop_reason}")
+            raise OperatorStop(f"stopped at t = {t_s:.3f} s: {self._stop_reason}")
         if missing:
             self.missing_run += 1
             if self.missing_run > self.max_missing_cycles:
