@@ -193,6 +193,7 @@ def cmd_run(args) -> int:
     from arssp_hil.runtime.provenance import check_label, login_name
     from arssp_hil.runtime.record import RECORD_NAME
     from arssp_hil.runtime.rundir import RunDir
+    from arssp_hil.runtime.supervisor import unchecked_axes
 
     protocol_module(args.protocol)
     _check_run_args(args)
@@ -212,6 +213,8 @@ def cmd_run(args) -> int:
     for state in check_calibration(profile.data, args.require_calibration):
         if state.expired:
             print(f"arssp-hil: {calibration_warning(state)}", file=sys.stderr)
+    for line in unchecked_axes(profile.data):
+        print(f"arssp-hil: warning: {line}", file=sys.stderr)
     indexer = RunIndexer.prepare(args.db, profile.data.get("results_db"))
     progress = make_progress(args.quiet)
     try:

@@ -171,3 +171,34 @@ def test_an_operator_stop_is_named_as_such_not_as_a_hazard():
     with pytest.raises(SafetyTrip) as trip:    # a hazard keeps its own name
         Supervisor(load_profile("sim").data).check_sample(0.2, [1.0, 0.0, 0.0], [])
     assert type(trip.value) is SafetyTrip
+
+
+def test_a_voltage_limit_too_low_to_free_an_axis_is_not_called_a_jam(tmp_path, capsys):
+    """sim's pitch needs 0.083 V to break free in the model: at a 0.1 V limit the run says so up front
+    and ends with what the data show, never "stuck encoder or jammed axis"."""
+    out = tmp_path / "run"
+    main(["run", "paper-sim", "--bare", "--quiet", "--controller", "smc", "--decoupling", "on",
+          "--set", "axes.pitch.voltage_limit_V=0.1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert "warning: axes.pitch.voltage_limit_V 0.1 V is below 0.167 V" in err
+    assert "stuck-axis check is off for it" in err
+    record = json.loads((out / "record.json").read_text())
+    assert not any("stuck encoder" in f["message"] for f in record["faults"])
+
+
+def test_the_stuck_axis_check_needs_a_voltage_that_breaks_the_joint_free():
+    """A low limit (above twice the model's breakaway voltage, 0.083 V on sim's pitch) held without
+    motion is friction at work, not a jammed axis; held at twice the breakaway voltage it is."""
+    from arssp_hil.errors import SafetyTrip
+    from arssp_hil.profile import load_profile
+    from arssp_hil.runtime.supervisor import Supervisor, breakaway_voltages_V
+
+    data = load_profile("sim", ["axes.pitch.voltage_limit_V=0.2"]).data
+    breakaway_V = breakaway_voltages_V(data)[1]
+    assert abs(breakaway_V - 2.0 * 0.06 / (12.0 * 0.12)) < 1e-12
+    supervisor = Supervisor(data)
+    for k in range(2 * Supervisor.STUCK_CYCLES):  # half the limit, below twice the breakaway voltage
+        supervisor.check_motion(k * 1e-3, [0.0, 0.0, 0.0], [0.0, 0.1, 0.0])
+    with pytest.raises(SafetyTrip, match="pitch axis: stuck encoder or jammed axis"):
+        for k in range(Supervisor.STUCK_CYCLES):
+            supervisor.check_motion(k * 1e-3, [0.0, 0.0, 0.0], [0.0, 2.0 * breakaway_V, 0.0])

@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from arssp_hil import AXES
+from arssp_hil.control.knowledge import controller_model
 from arssp_hil.errors import OperatorStop, SafetyTrip
 from arssp_hil.units import deg_to_rad, rad_to_deg
 
@@ -37,7 +38,9 @@ class Supervisor:
         self._stop_reason: str | None = None
         self._stuck_cycles = [0, 0, 0]
         self._stuck_ref_rad = [0.0, 0.0, 0.0]
-        self._driven_V = (self.STUCK_VOLTAGE_FRACTION * self.u_max_V).tolist()
+        breakaway_V = np.array(breakaway_voltages_V(data))
+        self._driven_V = np.maximum(self.STUCK_VOLTAGE_FRACTION * self.u_max_V,
+                                    STUCK_BREAKAWAY_MARGIN * breakaway_V).tolist()
         # the per-cycle checks compare Python floats (numpy scalars cost more than the comparisons)
         self._low, self._high = self.low_rad.tolist(), self.high_rad.tolist()
         self._u_limit_V = (self.u_max_V * (1 + 1e-9)).tolist()
@@ -75,9 +78,10 @@ class Supervisor:
     STUCK_MOTION_RAD = 1e-7
 
     def check_motion(self, t_s: float, encoder_rad, u_V) -> None:
-        """A stuck encoder or a jammed axis: an axis commanded at ≥ half its voltage limit for
-        `STUCK_CYCLES` cycles whose encoder has not moved by `STUCK_MOTION_RAD` cannot be real (half
-        the limit is far above the friction breakaway on every profile), so the run is stopped."""
+        """A stuck encoder or a jammed axis: an axis commanded for `STUCK_CYCLES` cycles at ≥ half its
+        voltage limit and ≥ `STUCK_BREAKAWAY_MARGIN` × the voltage that breaks it free in the
+        controllers' model, whose encoder has not moved by `STUCK_MOTION_RAD`, cannot be real, so
+        the run is stopped. Where the limit is below that voltage the check is off (`unchecked_axes`)."""
         cycles, ref = self._stuck_cycles, self._stuck_ref_rad
         for i, (u, angle) in enumerate(zip(np.asarray(u_V).tolist(), np.asarray(encoder_rad).tolist())):
             if abs(u) >= self._driven_V[i] and abs(angle - ref[i]) < self.STUCK_MOTION_RAD:
@@ -91,3 +95,28 @@ class Supervisor:
     def check_interlock(self, t_s: float, closed: bool) -> None:
         if not closed:
             raise SafetyTrip(f"turntable interlock opened at t = {t_s:.3f} s")
+
+
+STUCK_BREAKAWAY_MARGIN = 2.0  # an axis driven this many times its breakaway voltage must move
+
+
+def breakaway_voltages_V(data: dict) -> list[float]:
+    """Per axis, the voltage at rest that gives the model's breakaway torque at the axis,
+    R F_m / (n k_t) (no back-EMF at rest): what the controllers believe frees the joint."""
+    model = controller_model(data)
+    return [float(model["motors"][a]["R_ohm"]) * float(model["friction"][a]["F_m_Nm"])
+            / (float(model["motors"][a]["n"]) * float(model["motors"][a]["k_t"])) for a in AXES]
+
+
+def unchecked_axes(data: dict) -> list[str]:
+    """One line per axis whose voltage limit is below `STUCK_BREAKAWAY_MARGIN` × its breakaway
+    voltage: the stuck-axis check cannot tell friction from a jam there, so it is off for it (and
+    the axis may not move at all)."""
+    lines = []
+    for axis, breakaway_V in zip(AXES, breakaway_voltages_V(data)):
+        limit_V, needed_V = data["axes"][axis]["voltage_limit_V"], STUCK_BREAKAWAY_MARGIN * breakaway_V
+        if limit_V < needed_V:
+            lines.append(f"axes.{axis}.voltage_limit_V {limit_V:g} V is below {needed_V:.3g} V, twice the "
+                         f"{breakaway_V:.3g} V that frees {axis} in the controllers' model (R·F_m/(n·k_t)): "
+                         f"{axis} may not move, and the stuck-axis check is off for it")
+    return lines
