@@ -1,0 +1,28 @@
+"""Bench profiles: the YAML files of `bench_profiles/` found, merged, overridden and validated.
+
+- vocabulary.py: the node types a schema is built of (Num, Str, Vec, Opt, …) and the walk that checks
+  a tree against them;
+- schema.py: `schema()`, every key a profile has;
+- protocol_sections.py: the `protocols:` section's schema fragments and rules;
+- rules.py: `validate`, the schema and the rules between fields;
+- loader.py: `load_profile` and the `Profile` it returns (`extends`, merge, `--set`).
+
+`SCHEMA` is `schema()`, built when asked for.
+"""
+
+from __future__ import annotations
+
+from arssp_hil.control.axis import CONTROLLER_NAMES
+from arssp_hil.profile.loader import Profile, builtin_names, load_profile, yaml_value
+from arssp_hil.profile.protocol_sections import PROTOCOL_NAMES
+from arssp_hil.profile.rules import validate
+from arssp_hil.profile.schema import schema
+
+__all__ = ["CONTROLLER_NAMES", "PROTOCOL_NAMES", "Profile", "SCHEMA", "builtin_names", "load_profile", "schema",
+           "validate", "yaml_value"]
+
+
+def __getattr__(name):
+    if name == "SCHEMA":
+        return schema()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
