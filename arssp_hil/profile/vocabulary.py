@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from arssp_hil import AXES
 from arssp_hil.drivers.serial_port import port_problem
 from arssp_hil.profile_limits import KEY_CHARS
+from arssp_hil.runtime.provenance import MAX_LABEL, label_problem
 from arssp_hil.text import excerpt
 
 SHOWN_CHARS = 60  # the most of a bad value a message quotes
@@ -67,14 +68,13 @@ class Line:
     """One printable line of 1 to `max_chars` characters: a label the record, the reports and the
     console show (no line break, no control character)."""
 
-    max_chars: int = 64
+    max_chars: int = MAX_LABEL
 
     def check(self, value, path, problems):
         if not isinstance(value, str):
             problems.append(f"{path}: expected a string, got {show_value(value)}")
-        elif not value.strip() or len(value) > self.max_chars or not value.isprintable():
-            problems.append(f"{path}: expected one printable line of 1 to {self.max_chars} characters, "
-                            f"got \"{excerpt(value)}\"")
+        elif problem := label_problem(value, self.max_chars):
+            problems.append(f"{path}: {problem}")
 
 
 @dataclass(frozen=True)

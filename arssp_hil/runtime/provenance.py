@@ -6,8 +6,9 @@
 - `resolved_profile()` / `write_resolved_profile()`: the profile exactly as the run used it — every `extends` merged and
   every `--set` applied — as `RUN_DIR/profile.yaml`, loadable with `--profile RUN_DIR/profile.yaml`
   to run it again, and the sha256 of that file for the record.
-- `check_label()`: `--dut` and `--operator` are free text, but one printable line of at most 64
-  characters (they go into file names of reports and into the results database).
+- `check_label()` / `label_problem()`: `--dut`, `--operator` and the profile's `station` labels are
+  free text, but one printable line of at most 64 characters (they go into file names of reports and
+  into the results database).
 """
 
 from __future__ import annotations
@@ -24,7 +25,6 @@ import yaml
 
 from arssp_hil import __version__
 from arssp_hil.errors import UsageError, storage_error
-from arssp_hil.results.url import masked_tree
 from arssp_hil.runtime.record import GitCommit, Software
 from arssp_hil.safe_files import create_new
 from arssp_hil.text import excerpt
@@ -63,6 +63,8 @@ def _git(folder: Path) -> GitCommit | None:
 def resolved_profile(data: dict) -> tuple[bytes, str]:
     """The run's resolved profile as the bytes of `profile.yaml`, and their sha256 (hex); a results
     database password is masked (`***`), never written."""
+    from arssp_hil.results.url import masked_tree  # sqlalchemy: imported by a run, not by every profile load
+
     tree = {key: value for key, value in masked_tree(data).items() if key != "extends"}  # merged in
     text = ("# The profile of this run, fully resolved (extends merged, every --set applied).\n"
             "# Run it again with: arssp-hil run PROTOCOL --profile THIS_FILE\n"
@@ -83,12 +85,16 @@ def write_resolved_profile(out_dir: Path, raw: bytes) -> None:
 
 def check_label(flag: str, value: str | None) -> str | None:
     """`value` if it is one printable line of 1..MAX_LABEL characters; else a UsageError naming `flag`."""
-    if value is None:
-        return None
-    if not value.strip() or len(value) > MAX_LABEL or not value.isprintable():
-        raise UsageError(f"{flag}: expected one printable line of 1 to {MAX_LABEL} characters, "
-                         f"got {excerpt(value)}")
+    if value is not None and (problem := label_problem(value)):
+        raise UsageError(f"{flag}: {problem}")
     return value
+
+
+def label_problem(value: str, max_chars: int = MAX_LABEL) -> str | None:
+    """What is wrong with `value` as a label (one printable line of 1..`max_chars` characters), or None."""
+    if not value.strip() or len(value) > max_chars or not value.isprintable():
+        return f"expected one printable line of 1 to {max_chars} characters, got \"{excerpt(value)}\""
+    return None
 
 
 def login_name() -> str | None:
