@@ -6,6 +6,7 @@
 - protocol_sections.py: the `protocols:` section's schema fragments and rules;
 - rules.py: `validate`, the schema and the rules between fields;
 - loader.py: `load_profile` and the `Profile` it returns (`extends`, merge, `--set`).
+- keys.py: every key path of the schema with its type and allowed values (docs/profiles.md).
 
 `SCHEMA` is `schema()`, built when asked for.
 """
