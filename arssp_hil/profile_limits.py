@@ -1,4 +1,4 @@
-"""Reading a profile file within limits: what `profile.py` loads before it merges and validates.
+"""Reading a profile file within limits: what the profile loader reads before it merges and validates.
 
 A profile file is a regular file of at most MAX_PROFILE_BYTES, parsed by a YAML loader that refuses
 a key given twice in one mapping (naming the key and both lines) instead of keeping the last. The
