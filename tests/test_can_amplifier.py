@@ -20,7 +20,7 @@ from arssp_hil.drivers.can_errors import CommunicationFault, OvercurrentFault
 from arssp_hil.errors import DeviceError, DeviceTimeout
 from arssp_hil.model.base_motion import Still
 from arssp_hil.model.plant import Plant, PlantParams
-from arssp_hil.sim.can_amplifier import HermiteSegment
+from arssp_hil.sim.hermite_segment import HermiteSegment
 from arssp_hil.sim.can_rig import CanRig
 
 pytestmark = pytest.mark.usefixtures("no_can_threads_left")
