@@ -9,8 +9,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from arssp_hil.units import deg_to_rad
 
 
@@ -86,11 +84,6 @@ class Piecewise:
 
 def zero(_t_s: float):
     return 0.0, 0.0, 0.0
-
-
-def evaluate(refs, t_s: float) -> np.ndarray:
-    """Stack three axis references at time t into a (3, 3) array, rows [θ, θ', θ''] per axis."""
-    return np.array([ref(t_s) for ref in refs], dtype=float)
 
 
 PAPER_STEP_TIME_S = 0.25  # paper-sim's pitch step: at 0.25 s, to 1°

@@ -10,7 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from arssp_hil.protocols.references import evaluate
+
+def evaluate(refs, t_s: float) -> np.ndarray:
+    """Stack three axis references (callables t → (θ, θ', θ'')) at time t into a (3, 3) array, rows
+    [θ, θ', θ''] per axis."""
+    return np.array([ref(t_s) for ref in refs], dtype=float)
 
 
 class ControlLoop:
