@@ -371,7 +371,7 @@ def cmd_profiles(args) -> int:
             print(f"{name:12s} {data.get('description', '')}")
         return 0
     if args.profiles_command == "show":
-        from arssp_hil.results.url import masked_tree
+        from arssp_hil.password_mask import masked_tree
 
         print(yaml.safe_dump(masked_tree(load_profile(args.name).data), sort_keys=False), end="")
         return 0

@@ -8,7 +8,8 @@ import pytest
 from arssp_hil.cli import main
 from arssp_hil.errors import ProfileError
 from arssp_hil.profile import load_profile
-from arssp_hil.results.url import masked, parse_db, redact, shown
+from arssp_hil.password_mask import masked
+from arssp_hil.results.url import parse_db, redact, shown
 
 SHORT = ["run", "paper-sim", "--bare", "--quiet", "--controller", "pid", "--decoupling", "on",
          "--set", "protocols.paper-sim.duration_s=0.8", "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.8]"]

@@ -27,8 +27,8 @@ from arssp_hil.campaign.report import metric_name, render_campaign
 from arssp_hil.campaign.task import entry, is_complete, run_paths
 from arssp_hil.campaign.vary import apply_values
 from arssp_hil.errors import UsageError, storage_error
+from arssp_hil.password_mask import masked, masked_tree
 from arssp_hil.profile import load_profile
-from arssp_hil.results.url import masked, masked_tree
 from arssp_hil.runtime.dirlock import LOCK_NAME, DirLock
 from arssp_hil.runtime.record import read_record
 from arssp_hil.safe_files import read_regular_file, replace_text

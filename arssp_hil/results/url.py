@@ -2,8 +2,8 @@
 `index.sqlite` in the runs folder. A plain path is an SQLite file; a URL is `sqlite:///PATH` or
 `postgresql://…` (driven by psycopg 3). Anything else is a UsageError naming where it came from,
 raised before anything moves. A password is never shown: `masked(text)` hides it in a setting as
-given (parsable or not), `shown(url)` in a parsed URL, `redact` in a driver's message, `masked_tree`
-in a profile written to disk or printed."""
+given (parsable or not, `password_mask.py`), `shown(url)` in a parsed URL, `redact` in a driver's
+message."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from sqlalchemy.engine import URL, make_url
 from sqlalchemy.exc import ArgumentError
 
 from arssp_hil.errors import UsageError
+from arssp_hil.password_mask import masked, split_userinfo
 from arssp_hil.text import excerpt
 
 ENV_VAR = "ARSSP_HIL_DB"
@@ -67,8 +68,8 @@ def parse_db(text: str, where: str = "--db") -> URL:
 
 def _parse_server_url(text: str, driver: str, quoted: str) -> URL:
     """scheme://[user[:password]@][host][:port][/database][?query]; the userinfo ends at the last `@`
-    (`_split_userinfo`), percent-escapes decoded as SQLAlchemy does."""
-    userinfo, hostpart = _split_userinfo(text.partition("://")[2])
+    (`split_userinfo`), percent-escapes decoded as SQLAlchemy does."""
+    userinfo, hostpart = split_userinfo(text.partition("://")[2])
     user, colon, password = userinfo.partition(":") if userinfo is not None else ("", "", "")
     authority, _, query_text = hostpart.partition("?")
     authority, slash, database = authority.partition("/")
@@ -100,25 +101,6 @@ def _as_tuple(value) -> tuple:
     return value if isinstance(value, tuple) else (value,)
 
 
-def _split_userinfo(rest: str) -> tuple[str | None, str]:
-    """(userinfo or None, the rest after it): the userinfo ends at the last `@` of all, so a password
-    may hold `@`, `:`, `/` and `?` unescaped (an `@` in the query is written %40)."""
-    at = rest.rfind("@")
-    return (rest[:at], rest[at + 1:]) if at >= 0 else (None, rest)
-
-
-def masked(text: str) -> str:
-    """`text` (a database URL as given, parsable or not) with the password between `user:` and the
-    userinfo's last `@` replaced by `***`; text without one unchanged."""
-    scheme, sep, rest = str(text).partition("://")
-    if not sep:
-        return str(text)
-    userinfo, hostpart = _split_userinfo(rest)
-    if userinfo is None or ":" not in userinfo:
-        return str(text)
-    return f"{scheme}://{userinfo.partition(':')[0]}:***@{hostpart}"
-
-
 def redact(message: str, url: URL | None) -> str:
     """`message` (e.g. a driver's error) with `url`'s password, wherever it appears, replaced by `***`."""
     password = getattr(url, "password", None)
@@ -127,13 +109,6 @@ def redact(message: str, url: URL | None) -> str:
     for form in {str(password), quote(str(password), safe="")}:
         message = message.replace(form, "***")
     return message
-
-
-def masked_tree(tree: dict) -> dict:
-    """A copy of profile `tree` with `results_db:`'s password masked (what is written or shown of it)."""
-    if isinstance(tree.get("results_db"), str):
-        return {**tree, "results_db": masked(tree["results_db"])}
-    return tree
 
 
 def resolve(setting: tuple[str, str] | None, runs_root: Path) -> URL:

@@ -25,6 +25,7 @@ import yaml
 
 from arssp_hil import __version__
 from arssp_hil.errors import UsageError, storage_error
+from arssp_hil.password_mask import masked_tree
 from arssp_hil.runtime.record import GitCommit, Software
 from arssp_hil.safe_files import create_new
 from arssp_hil.text import excerpt
@@ -63,8 +64,6 @@ def _git(folder: Path) -> GitCommit | None:
 def resolved_profile(data: dict) -> tuple[bytes, str]:
     """The run's resolved profile as the bytes of `profile.yaml`, and their sha256 (hex); a results
     database password is masked (`***`), never written."""
-    from arssp_hil.results.url import masked_tree  # sqlalchemy: imported by a run, not by every profile load
-
     tree = {key: value for key, value in masked_tree(data).items() if key != "extends"}  # merged in
     text = ("# The profile of this run, fully resolved (extends merged, every --set applied).\n"
             "# Run it again with: arssp-hil run PROTOCOL --profile THIS_FILE\n"
