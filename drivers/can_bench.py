@@ -23,7 +23,7 @@ the target for the end of the coming period), the others the profile's `devices.
 (default by each drive's object map, `can_object_map`):
 `voltage` (the law's voltage as is) or `cst` (the voltage turned into the motor torque the static
 motor law gives at the axis rate measured by the encoders, `motor_torque_Nm`, in ‰ of the drive's
-rated torque).
+rated torque; the motor constants are the caller's, `motors`: the controllers' model of the motors).
 
 Faults: EMCY frames are collected wherever they are read; `collect` raises the first not yet raised
 as a typed `AmplifierFault` (naming node and axis), then what the drive watch finds in the cycle's
@@ -47,13 +47,12 @@ import logging
 import math
 import time
 from functools import partial
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import can
 import numpy as np
 
 from arssp_hil import AXES
-from arssp_hil.control.nominal import AxisNominal
 from arssp_hil.errors import BenchError, ProtocolViolation, SafetyTrip, UsageError
 
 from . import can_cia402 as cia402
@@ -84,7 +83,16 @@ class CycleSample(NamedTuple):  # a NamedTuple: built every cycle, 3x cheaper th
     flags: tuple[str, ...]
 
 
-def motor_torque_Nm(motor: AxisNominal, u_V: float, rate_rad_s: float) -> float:
+class MotorConstants(Protocol):
+    """An axis's motor and gear as the CST conversion needs them (e.g. the controllers' `AxisNominal`)."""
+
+    n: float
+    k_t: float
+    k_e: float
+    R_ohm: float
+
+
+def motor_torque_Nm(motor: MotorConstants, u_V: float, rate_rad_s: float) -> float:
     """The motor torque voltage `u_V` gives at axis rate `rate_rad_s` by the static motor law
     (SPEC §2, L = 0): k_t (u − k_e n θ')/R — the CST demand equivalent to that voltage."""
     return motor.k_t * (u_V - motor.k_e * motor.n * rate_rad_s) / motor.R_ohm
@@ -98,11 +106,12 @@ def sync_counter(cycle: int) -> int:
 class BenchCan:
     """Both CAN channels of the bench, built from profile `data` (its `devices` section); the
     amplifiers of `csp_axes` (axis names) run cyclic synchronous position, the others the
-    profile's `devices.amplifiers.mode`."""
+    profile's `devices.amplifiers.mode`; `motors` (three `MotorConstants` in axis order) turn the
+    voltages of CST axes into torques, required when there are any."""
 
     BENCH_NODE_ID = 0x7F
 
-    def __init__(self, data: dict, *, log_path=None, log_format: str = "candump", csp_axes=(),
+    def __init__(self, data: dict, *, motors=None, log_path=None, log_format: str = "candump", csp_axes=(),
                  bench_time_log: bool = False, heartbeat_clock: str = "sync"):
         unknown = sorted(set(csp_axes) - set(AXES))
         if unknown:
@@ -118,8 +127,10 @@ class BenchCan:
                                            for m, s in zip(self.modes, self.drive_settings)])
         self._csp = [i for i, m in enumerate(self.modes) if m == cia402.MODE_CYCLIC_SYNC_POSITION]
         self._cst = cia402.MODE_CYCLIC_SYNC_TORQUE in self.modes
-        self._motors = ([AxisNominal.from_profile(data, axis) for axis in AXES]
-                        if cia402.MODE_CYCLIC_SYNC_TORQUE in self.modes else [])
+        if self._cst and motors is None:
+            cst = ", ".join(axis for axis, m in zip(AXES, self.modes) if m == cia402.MODE_CYCLIC_SYNC_TORQUE)
+            raise UsageError(f"BenchCan: {cst} run in CST: pass motors=(the three axes' MotorConstants)")
+        self._motors = list(motors) if self._cst else []
         self.dt_s = float(data["sample_time_s"])
         self._can_cfg = dev["can"]
         self._board_ids = {axis: int(dev["sensor_boards"]["board_ids"][axis]) for axis in AXES}

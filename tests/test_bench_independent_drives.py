@@ -5,6 +5,7 @@ own end state, read from the peer's state file after the bench has closed the bu
 import numpy as np
 import pytest
 
+from arssp_hil.control.nominal import axis_nominals
 from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.errors import BenchError
 from arssp_hil.profile import load_profile
@@ -24,7 +25,7 @@ def bench_on(peer) -> BenchCan:
         f"devices.can.actuators.bus_kwargs={{port: {peer.port}}}",
         "devices.can.sensors.interface=udp_multicast", f"devices.can.sensors.channel={group}",
         f"devices.can.sensors.bus_kwargs={{port: {port}}}"]).data
-    return BenchCan(data, heartbeat_clock="wall")
+    return BenchCan(data, motors=axis_nominals(data), heartbeat_clock="wall")
 
 
 def short_run(bench: BenchCan, cycles: int = 50) -> None:

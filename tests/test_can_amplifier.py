@@ -13,6 +13,7 @@ import pytest
 from canopen.profiles.p402 import BaseNode402
 from canopen.sdo import SdoAbortedError
 
+from arssp_hil.control.nominal import axis_nominals
 from arssp_hil.drivers import can_cia402 as cia402
 from arssp_hil.drivers import files
 from arssp_hil.drivers.can_bench import BenchCan
@@ -254,7 +255,7 @@ def test_start_writes_each_mode_s_pdo_mapping_reads_it_back_and_sends_pdos_of_th
         can_profile, rig):
     can_profile["devices"]["amplifiers"]["mode"] = "cst"
     cfg = can_profile["devices"]["can"]["actuators"]
-    with BenchCan(can_profile, csp_axes=("azimuth",)) as bench:
+    with BenchCan(can_profile, motors=axis_nominals(can_profile), csp_axes=("azimuth",)) as bench:
         bench.start()
         roll, _, azimuth = bench.amplifiers
         assert _mapping(roll, 0x1600) == [2, 0x60400010, 0x60710010]    # controlword, torque ‰
@@ -290,7 +291,7 @@ def test_a_drive_that_refuses_the_mapping_stops_start_up_naming_node_and_object(
 def test_a_drive_that_keeps_another_mapping_is_caught_on_read_back(can_profile, rig):
     can_profile["devices"]["amplifiers"]["mode"] = "cst"
     rig.amplifiers["pitch"].pdo_mapping = "ignores-writes"      # acknowledges, keeps the EDS one
-    with BenchCan(can_profile) as bench:
+    with BenchCan(can_profile, motors=axis_nominals(can_profile)) as bench:
         with pytest.raises(DeviceError, match=r"amplifier node 2 \(pitch\): 0x1600:2 reads back "
                                               r"0x20000020 after 0x60710010 was written"):
             bench.start()
@@ -355,7 +356,7 @@ def _voltages(k):
 def _open_loop(profile, cycles, check=None):
     """Encoder angles of `cycles` cycles of `_voltages`; `check(rig, plant, bench, k)` after each."""
     plant = Plant(PlantParams.from_profile(profile), Still())
-    with CanRig(profile, plant) as rig, BenchCan(profile) as bench:
+    with CanRig(profile, plant) as rig, BenchCan(profile, motors=axis_nominals(profile)) as bench:
         bench.start()
         angles = []
         for k in range(cycles):
@@ -393,7 +394,7 @@ def test_cst_reproduces_voltage_mode_up_to_the_permille_step(can_profile):
 def test_cst_clips_to_the_rated_torque_the_drive_reports_and_counts_it(can_profile, rig):
     can_profile["devices"]["amplifiers"]["mode"] = "cst"
     rig.amplifiers["pitch"].node.sdo[0x6076].raw = 500      # this drive's motor: 0.5 N·m rated
-    with BenchCan(can_profile) as bench:
+    with BenchCan(can_profile, motors=axis_nominals(can_profile)) as bench:
         bench.start()
         assert [amp.rated_torque_Nm for amp in bench.amplifiers] == [1.0, 0.5, 1.0]
         run(bench, 1, u_V=(24.0, -24.0, 1.0))

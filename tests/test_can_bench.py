@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from arssp_hil import AXES
+from arssp_hil.control.nominal import axis_nominals
 from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.errors import ProfileError, SafetyTrip, UsageError
 from arssp_hil.profile import load_profile
@@ -130,10 +131,18 @@ def test_the_bus_load_counts_the_pdos_of_each_axis_s_mode(quiet):
     voltage = BenchCan(quiet).loads["actuators"]
     two_csp = BenchCan(quiet, csp_axes=("roll", "azimuth")).loads["actuators"]
     quiet["devices"]["amplifiers"]["mode"] = "cst"
-    cst = BenchCan(quiet).loads["actuators"]
+    cst = BenchCan(quiet, motors=axis_nominals(quiet)).loads["actuators"]
     assert cst < voltage < two_csp < 0.8       # RPDO1 of 4, 6 and 8 bytes
     with pytest.raises(ProfileError, match=r"devices\.can\.actuators: bus load 82%.*lengthen sample_time_s"):
         BenchCan(quiet, csp_axes=AXES)
+
+
+def test_cst_axes_refuse_a_bench_without_the_callers_motor_constants(quiet):
+    quiet["devices"]["amplifiers"]["mode"] = "cst"
+    with pytest.raises(UsageError, match=r"roll, pitch, azimuth run in CST: pass motors="):
+        BenchCan(quiet)
+    with pytest.raises(UsageError, match=r"BenchCan: pitch, azimuth run in CST"):
+        BenchCan(quiet, csp_axes=("roll",))
 
 
 def test_the_amplifier_mode_is_validated_with_one_message_naming_the_field():

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from arssp_hil import AXES
+from arssp_hil.control.nominal import axis_nominals
 from arssp_hil.drivers import can_cia402 as cia402
 from arssp_hil.drivers.can_amplifier import AmplifierDriver
 from arssp_hil.drivers.can_bench import BenchCan
@@ -38,6 +39,12 @@ def standard_profile(peer, *overrides) -> dict:
         f"devices.can.sensors.bus_kwargs={{port: {port}}}", *overrides]).data
 
 
+def wall_clock_bench(data: dict, **options) -> BenchCan:
+    """A BenchCan on `data` with the heartbeat on the wall clock, its CST torques by the profile's
+    controller model."""
+    return BenchCan(data, motors=axis_nominals(data), heartbeat_clock="wall", **options)
+
+
 def torque_demanded(state) -> bool:
     return state is not None and all(d["state"] == ENABLED and d["target_torque_permille"]
                                      for d in state["drives"].values())
@@ -48,7 +55,7 @@ def run_and_read(peer, data, cycles: int = 20, max_cycles: int = 2000):
     state file shows every drive enabled with a torque demand (read while the bench runs); then
     disable and close, and wait for the drives to leave OPERATION ENABLED and NMT operational.
     (The drives' state while running, the number of cycles each axis's TPDO1 came in, the bench.)"""
-    bench = BenchCan(data, heartbeat_clock="wall")
+    bench = wall_clock_bench(data)
     bench.open()
     running, tpdos = None, dict.fromkeys(AXES, 0)
     try:
@@ -107,8 +114,7 @@ def test_a_drive_quirk_a_real_drive_has_is_accepted(tmp_path, quirk):
 
 def test_the_enable_timeout_is_the_profiles(tmp_path):
     with DrivePeer(tmp_path, nodes=(1, 2, 3), quirks=("2:slow-enable=0.8",)) as peer:
-        bench = BenchCan(standard_profile(peer, "devices.amplifiers.enable_timeout_s=0.3"),
-                         heartbeat_clock="wall")
+        bench = wall_clock_bench(standard_profile(peer, "devices.amplifiers.enable_timeout_s=0.3"))
         bench.open()
         try:
             with pytest.raises(DeviceTimeout, match=r"node 2 \(pitch\).*OPERATION ENABLED within 0.3 s"):
@@ -119,8 +125,7 @@ def test_the_enable_timeout_is_the_profiles(tmp_path):
 
 def test_the_mode_display_timeout_is_the_profiles(tmp_path):
     with DrivePeer(tmp_path, nodes=(1, 2, 3), quirks=("3:mode-lag=0.5",)) as peer:
-        bench = BenchCan(standard_profile(peer, "devices.amplifiers.mode_timeout_s=0.1"),
-                         heartbeat_clock="wall")
+        bench = wall_clock_bench(standard_profile(peer, "devices.amplifiers.mode_timeout_s=0.1"))
         bench.open()
         try:
             with pytest.raises(DeviceError, match=r"node 3 \(azimuth\): mode of operation 10 requested, "
@@ -184,7 +189,7 @@ def test_devices_check_dry_run_names_every_object_a_drive_lacks(tmp_path, capsys
 def test_csp_targets_reach_a_standard_drive_in_its_own_position_unit(tmp_path):
     """The peer counts 2^20 per revolution (0x608F), not µrad: a 0.01 rad target lands at 0.01 rad."""
     with DrivePeer(tmp_path, nodes=(1, 2, 3)) as peer:
-        bench = BenchCan(standard_profile(peer), heartbeat_clock="wall", csp_axes=("roll",))
+        bench = wall_clock_bench(standard_profile(peer), csp_axes=("roll",))
         bench.open()
         try:
             bench.start()

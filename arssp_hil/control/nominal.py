@@ -75,3 +75,8 @@ class AxisNominal:
         motor = model["motors"][axis]
         return cls(J_kg_m2=float(J), n=float(motor["n"]), k_t=float(motor["k_t"]),
                    k_e=float(motor["k_e"]), R_ohm=float(motor["R_ohm"]), b_m=float(motor["b_m"]))
+
+
+def axis_nominals(data: dict) -> list[AxisNominal]:
+    """The nominal models of the three axes (roll, pitch, azimuth) of a validated profile dict."""
+    return [AxisNominal.from_profile(data, axis) for axis in AXES]

@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from arssp_hil import AXES
+from arssp_hil.control.nominal import axis_nominals
 from arssp_hil.drivers import can_cia402 as cia402
 from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.drivers.can_channel import LOG_FORMATS
@@ -135,7 +136,8 @@ class Backend:
         csp_axes = tuple(AXES[j] for j in sorted(prescribed or {}))
         lockstep = opts.pacing == "lockstep"
         external = self.kind == "external"
-        self.can = BenchCan(opts.profile.data, log_path=can_log_path, log_format=opts.can_log,
+        self.can = BenchCan(opts.profile.data, motors=axis_nominals(opts.profile.data),
+                            log_path=can_log_path, log_format=opts.can_log,
                             csp_axes=csp_axes, bench_time_log=lockstep and not external,
                             heartbeat_clock=devices_clock(opts.profile.data) if external else "sync").open()
         self.can_log_name = can_log_path.name if can_log_path is not None else None

@@ -21,6 +21,7 @@ from rich.console import Console
 from rich.table import Table
 
 from arssp_hil import AXES
+from arssp_hil.control.nominal import axis_nominals
 from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.drivers.can_cia402 import MODE_CYCLIC_SYNC_POSITION
 from arssp_hil.drivers.serial_autocollimator import AutocollimatorDriver
@@ -43,7 +44,7 @@ def check_devices(profile) -> int:
             ports = serial_ports(data, problems)
         rows = [("missing", device, why) for device, why in problems]
         if not any(device.startswith("CAN channel") for device, _ in problems):
-            rows += _can_rows(stack.enter_context(BenchCan(data)), data)
+            rows += _can_rows(stack.enter_context(BenchCan(data, motors=axis_nominals(data))), data)
         rows += _serial_rows(data, ports)
     table = Table(title=f"devices of profile {profile.name}", title_justify="left")
     for col in ("state", "device", "details"):
