@@ -41,25 +41,8 @@ from typing import NamedTuple
 import numpy as np
 
 from arssp_hil.control.pid import lowpass_gain
+from arssp_hil.model.gyro_output import mean_rates
 from arssp_hil.model.kinematics import base_rate_from_gyros
-
-
-# What a gyro board's rate is (profile `sensors.gyro_output`, drivers/README.md "Sensor board"): the
-# mean over the period since the last SYNC (an integrating board) or the rate at the SYNC.
-GYRO_OUTPUTS = ("mean", "sample")
-
-
-def gyro_output(sensors: dict) -> str:
-    """The profile `sensors` section's `gyro_output`; `mean` when not given."""
-    return sensors.get("gyro_output", "mean")
-
-
-def mean_rates(gyro_output: str, owner: str) -> bool:
-    """Whether the boards' rates are period means (else samples at the SYNC); anything else is
-    refused, naming `owner`."""
-    if gyro_output not in GYRO_OUTPUTS:
-        raise ValueError(f"{owner} gyro_output {gyro_output!r}: expected one of {GYRO_OUTPUTS}")
-    return gyro_output == "mean"
 
 
 class StateEstimate(NamedTuple):

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 from arssp_hil import AXES
 from arssp_hil.control.axis import CONTROLLER_NAMES
-from arssp_hil.control.estimator import GYRO_OUTPUTS
 from arssp_hil.control.knowledge import MODEL_ERROR_KEYS
 from arssp_hil.drivers.can_object_map import OBJECT_MAPS
 from arssp_hil.drivers.serial_tables import TERMINATORS
+from arssp_hil.model.gyro_output import GYRO_OUTPUTS
 from arssp_hil.profile import protocol_sections
 from arssp_hil.profile.vocabulary import (AnyMap, Anything, Bool, BusKwargs, Date, Line, ListOf, Num, Opt, OrPlant,
                                           Port, Str, Vec, per_axis)

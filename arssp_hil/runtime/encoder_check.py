@@ -27,7 +27,7 @@ from collections import deque
 import numpy as np
 
 from arssp_hil import AXES
-from arssp_hil.control.estimator import mean_rates
+from arssp_hil.model.gyro_output import mean_rates
 from arssp_hil.errors import SafetyTrip
 from arssp_hil.model.base_motion import euler_base_state
 from arssp_hil.model.kinematics import gyro_matrices

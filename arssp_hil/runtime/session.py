@@ -17,8 +17,8 @@ import logging
 from pathlib import Path
 
 from arssp_hil.control import StateEstimator, build_control_law
-from arssp_hil.control.estimator import gyro_output
 from arssp_hil.errors import BenchError, DeviceTimeout
+from arssp_hil.model.gyro_output import gyro_output
 from arssp_hil.runtime.backend import open_backend
 from arssp_hil.runtime.encoder_check import EncoderGyroCheck
 from arssp_hil.runtime.faults import FaultInjector

@@ -20,9 +20,9 @@ import can
 import numpy as np
 
 from arssp_hil import AXES, __version__
-from arssp_hil.control.estimator import gyro_output, mean_rates
 from arssp_hil.drivers.can_frame_codec import FrameCodec
 from arssp_hil.drivers.can_sensor_boards import load_board_messages
+from arssp_hil.model.gyro_output import gyro_output, mean_rates
 
 FAULT_KINDS = ("mute", "counter-jump", "gyro-fault", "encoder-fault", "stuck-encoder")
 
