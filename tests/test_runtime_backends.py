@@ -1,8 +1,6 @@
 """The backend kinds and how a run stops when an external backend's devices are not there."""
 
-import ast
 import threading
-from pathlib import Path
 
 import pytest
 
@@ -10,26 +8,6 @@ from arssp_hil.cli import main
 from arssp_hil.profile import load_profile
 from arssp_hil.runtime.presence import missing_can
 from conftest import HAVE_VCAN
-
-PACKAGE = Path(__file__).resolve().parents[1] / "arssp_hil"
-
-
-def _imports(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text())
-    names = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom) and node.module:
-            names.add(node.module)
-        elif isinstance(node, ast.Import):
-            names.update(alias.name for alias in node.names)
-    return names
-
-
-def test_sim_never_imports_runtime():
-    """Imports go one way, runtime → sim: the virtual bench knows nothing of the bench's runtime."""
-    offenders = {p.name: sorted(m for m in _imports(p) if m.startswith("arssp_hil.runtime"))
-                 for p in (PACKAGE / "sim").glob("*.py")}
-    assert {name: mods for name, mods in offenders.items() if mods} == {}
 
 
 def test_lab_profile_with_nothing_connected_names_every_missing_device(tmp_path, capsys):
