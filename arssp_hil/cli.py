@@ -17,22 +17,14 @@ import traceback
 from pathlib import Path
 
 from arssp_hil.errors import BenchError, ProfileError, UsageError, resource_problem
-from arssp_hil.profile import PROTOCOL_NAMES, builtin_names, load_profile
+from arssp_hil.profile import builtin_names, load_profile
+from arssp_hil.protocols import registry
 from arssp_hil.text import excerpt
 
 EXIT_INTERNAL = 4
 MAX_PROBLEMS_SHOWN = 50  # a profile's problems printed; the rest counted
 EXIT_CLOSED_PIPE = 1  # as Python's documented recipe and rich's Console end on a closed pipe
 
-# what each protocol does, and its bench time on the `sim` profile: the loop's cycles × period of a
-# measured lockstep run, one variant (`--decoupling compare` runs two; paper-sim runs the paper's three)
-PROTOCOL_SUMMARIES = {
-    "paper-sim": ("3 × 2 s", "the paper's simulation: three controllers on the pitch response"),
-    "pointing-accuracy": ("27 s", "base steps -5° … +5° about pitch, then roll; residual per step"),
-    "tracking": ("6 s", "pitch and roll follow 0 → 1° (step, ramp, sine); tracking error"),
-    "identify": ("34 s", "excites each axis, fits the model; writes RUN_DIR/model.yaml"),
-    "isolation": ("114 s", "base sines over frequency; boresight residual against base motion"),
-}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -67,7 +59,10 @@ def _version() -> str:
 
 
 def _protocols_epilog() -> str:
-    rows = [f"  {name:17s} {time:>7s}  {what}" for name, (time, what) in PROTOCOL_SUMMARIES.items()]
+    """Each registered protocol: its bench time on the `sim` profile (the loop's cycles × period of a
+    lockstep run, one variant: `--decoupling compare` runs two, paper-sim the paper's three) and what
+    it does."""
+    rows = [f"  {p.name:17s} {p.bench_time:>7s}  {p.description}" for p in registry.protocols().values()]
     return ("protocols, their bench time on the sim profile (one variant) and what they do:\n"
             + "\n".join(rows) + "\n\nA run refused before it starts (a bad option, controller or "
             "profile; a device not found)\nwrites no run directory and no index entry.")
@@ -93,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a bench protocol", formatter_class=_HelpFormatter,
                          description="Run a bench protocol; writes a run directory and indexes it.",
                          epilog=_protocols_epilog())
-    run.add_argument("protocol", help=f"one of: {', '.join(PROTOCOL_NAMES)} (below)")
+    run.add_argument("protocol", help=f"one of: {', '.join(registry.names())} (below)")
     run.add_argument("--profile", default=None, help="built-in profile name or YAML path (default: sim)")
     run.add_argument("--controller", default=None, help="pid | cmac-pid | smc | smc-cmac (default: the "
                      "profile's controllers.default; paper-sim: the paper's three variants)")
@@ -166,7 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     from arssp_hil.campaign.cli import register_cli as register_sweep
 
-    register_sweep(sub, PROTOCOL_NAMES, _seed)
+    register_sweep(sub, registry.names(), _seed)
     from arssp_hil.imaging.cli import register_cli as register_sharpness
 
     register_sharpness(sub)
@@ -184,17 +179,17 @@ def cmd_run(args) -> int:
 
     from arssp_hil.model.jit import ensure_compiled
     from arssp_hil.progress import make_progress
-    from arssp_hil.protocols.runner import RunOptions, preflight, protocol_module, run
+    from arssp_hil.protocols.runner import RunOptions, preflight, run
     from arssp_hil.report import render
     from arssp_hil.results.indexer import RunIndexer
     from arssp_hil.runtime.calibration import check_calibration
     from arssp_hil.runtime.calibration import warning as calibration_warning
     from arssp_hil.runtime.faults import check_applicable, schedule_from
     from arssp_hil.runtime.provenance import check_label, login_name
-    from arssp_hil.runtime.record import RECORD_NAME
+    from arssp_hil.runtime.record_json import RECORD_NAME
     from arssp_hil.runtime.rundir import RunDir
 
-    protocol_module(args.protocol)
+    protocol = registry.protocol(args.protocol)
     _check_run_args(args)
     profile = load_profile(args.profile, args.overrides)
     _resolve_pacing(args, profile.data)
@@ -202,7 +197,7 @@ def cmd_run(args) -> int:
     operator = check_label("--operator", args.operator) or login_name()
     faults = schedule_from(profile.data["faults"], args.faults)
     check_applicable(faults, "bare" if args.bare else profile.data["backend"],
-                     has_instruments=args.protocol != "paper-sim")
+                     has_instruments=protocol.uses_instruments)
     opts = RunOptions(protocol=args.protocol, profile=profile, out_dir=None, controller=args.controller,
                       decoupling=args.decoupling, pacing=args.pacing, seed=args.seed, bare=args.bare,
                       faults=faults, rt_priority=args.rt_priority, cpu=args.cpu, can_log=args.can_log,
@@ -316,12 +311,8 @@ def print_verdict(record, out: Path, quiet: bool = False) -> None:
             table(variant.label, ("measurement", "value", "unit", "limits", "verdict"),
                   [(m.name, f"{m.value:.4g}", m.unit, answer.limits_text(m), answer.state(m))
                    for m in variant.measurements])
-    for claim in [] if quiet else record.claims or []:
-        where = "" if claim.friction_scale is None else \
-            f" at friction ×{claim.friction_scale:g} ({'counts' if claim.binding else 'reported'})"
-        console.print(f"claim{where}: {claim.text}: {'holds' if claim.holds else 'does NOT hold'} ({claim.evidence})")
-    if not quiet and record.claim_analysis is not None and record.claim_analysis.not_evaluated:
-        console.print(f"claims not evaluated: {record.claim_analysis.not_evaluated}")
+    for line in [] if quiet else registry.for_record(record.protocol).console_lines(record):
+        console.print(line)
     verdict = {0: "PASS", 1: "FAIL", 3: "ABORTED"}.get(record.exit_code, str(record.exit_code))
     first = record.faults[0].message.splitlines()[0] if record.faults else None
     labels = {v.slug: v.label for v in record.variants}

@@ -631,7 +631,7 @@ def _check_isolation(cfg, problems):
         for key in band["limits"]:
             if not catalog.band_declared("isolation", key):
                 problems.append(f"{_join(f'{path}.limits[{i}].limits', key)}: isolation takes no band limit of that name; "
-                                f"it takes {', '.join(p for p, _ in catalog.BAND_LIMITS['isolation'])} "
+                                f"it takes {', '.join(p for p, _ in catalog.protocol('isolation').band_limits)} "
                                 f"(axis: {' or '.join(catalog.axes('isolation'))})")
 
 

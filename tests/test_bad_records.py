@@ -12,7 +12,9 @@ import pytest
 
 from arssp_hil.cli import main
 from arssp_hil.report.record import load_run
+from arssp_hil.protocols.pointing_record import PointingPlan, PointingRecord, PointingVariant
 from arssp_hil.runtime import record as rec
+from arssp_hil.runtime import record_json
 from test_results_db import make_run
 
 ESCAPES = "ERR 5,\x1b]0;owned\x07\x1b[2J\x01"  # a turntable reply with terminal escapes
@@ -118,7 +120,7 @@ def test_a_record_that_is_no_regular_file_or_too_large_is_refused_without_readin
         assert main(["report", str(run_dir)]) == 2
         assert f"{run_dir / 'record.json'}: not a regular file" in capsys.readouterr().err
     big = make_run(tmp_path, "big", "2026-01-01T00:00:00Z", 1.0)
-    monkeypatch.setattr(rec, "MAX_RECORD_BYTES", (big / "record.json").stat().st_size - 1)
+    monkeypatch.setattr(record_json, "MAX_RECORD_BYTES", (big / "record.json").stat().st_size - 1)
     assert main(["report", str(big)]) == 2
     assert "record.json: larger than a record may be" in capsys.readouterr().err
 
@@ -179,9 +181,9 @@ def test_junit_stays_valid_xml_with_control_characters_in_a_fault(tmp_path):
 def test_a_record_holds_device_text_escaped():
     record = rec.RunRecord(protocol="paper-sim", faults=[rec.Fault(1.0, None, "CommandRefused", ESCAPES)],
                            notes=["warning: \x1b[2J"])
-    text = rec.to_json(record)
+    text = record_json.to_json(record)
     assert "\\u001b" not in text and "\x1b" not in text
-    back = rec.from_json(text)
+    back = record_json.from_json(text)
     assert back.faults[0].message == "ERR 5,\\x1b]0;owned\\x07\\x1b[2J\\x01" and back.notes == ["warning: \\x1b[2J"]
 
 
@@ -201,10 +203,10 @@ def test_a_cut_off_pointing_record_with_a_null_figure_is_rebuilt(tmp_path):
         return {"axis": "pitch", "beta_deg": beta_deg, "error_arcsec": 1.0, "spread_arcsec": 0.1, "samples": 10,
                 "invalid_samples": 0, "dynamic_rms_arcsec": 1.0, "dynamic_peak_arcsec": peak,
                 "dynamic_samples": 5, "holding_arcsec": 0.5, "estimate_drift_arcsec": 0.1}
-    record = rec.RunRecord(protocol="pointing-accuracy", pointing_plan=rec.PointingPlan(["pitch"], [0.0, 10.0], {}),
-                           variants=[rec.VariantRecord(label="v", slug="v", steps=[step(0.0, float("nan")),
-                                                                                   step(10.0, 2.0)])])
-    rec.write_record(tmp_path, record)
+    record = PointingRecord(protocol="pointing-accuracy", pointing_plan=PointingPlan(["pitch"], [0.0, 10.0], {}),
+                            variants=[PointingVariant(label="v", slug="v", steps=[step(0.0, float("nan")),
+                                                                                  step(10.0, 2.0)])])
+    record_json.write_record(tmp_path, record)
     assert "null" in (tmp_path / "record.json").read_text()
     run = load_run(tmp_path)
     rebuilt = {m.name: m.value for m in run.rebuilt}

@@ -8,7 +8,7 @@ import pytest
 
 from arssp_hil import cli
 from arssp_hil.errors import UsageError
-from arssp_hil.profile import PROTOCOL_NAMES
+from arssp_hil.protocols import registry
 from arssp_hil.runtime.rundir import RunDir
 
 
@@ -44,10 +44,9 @@ def _run_help(capsys) -> str:
 def test_run_help_lists_each_protocol_with_its_bench_time(capsys):
     out = _run_help(capsys)
     rows = out[out.index("protocols, their bench time"):].splitlines()
-    for name in PROTOCOL_NAMES:
+    for name, protocol in registry.protocols().items():
         row = next(r for r in rows if r.split()[:1] == [name])
-        time, what = cli.PROTOCOL_SUMMARIES[name]
-        assert f" {time}  {what}" in row and row[0] == " " and " s" in time
+        assert f" {protocol.bench_time}  {protocol.description}" in row and row[0] == " " and " s" in protocol.bench_time
 
 
 def test_run_help_states_every_options_default(capsys):

@@ -147,7 +147,8 @@ def test_run_readers_refuse_a_fifo_or_dev_zero_instead_of_hanging_or_filling_mem
 
 
 def test_the_run_record_is_never_written_through_a_planted_temporary_link(tmp_path):
-    from arssp_hil.runtime.record import RunRecord, write_record
+    from arssp_hil.runtime.record import RunRecord
+    from arssp_hil.runtime.record_json import write_record
 
     victim = tmp_path / "victim"
     victim.write_text("precious")

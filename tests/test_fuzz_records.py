@@ -22,7 +22,9 @@ from arssp_hil.cli import main
 from arssp_hil.errors import UsageError
 from arssp_hil.report.junit import to_junit
 from arssp_hil.report.record import load_run
+from arssp_hil.protocols.pointing_record import PointingPlan, PointingRecord, PointingVariant
 from arssp_hil.runtime import record as rec
+from arssp_hil.runtime import record_json
 from test_results_db import make_run
 
 FUZZ = settings(max_examples=30, derandomize=True, deadline=None,
@@ -41,7 +43,7 @@ def current_record() -> dict:
                            finished="2026-01-01T00:01:00Z", exit_code=3, measurements=[m], variants=[variant],
                            faults=[rec.Fault(0.5, "pid-decoupling-off", "CommandRefused", "ERR 5")],
                            dut="SN-1", operator="op", station=rec.Station("bench-1"))
-    return json.loads(rec.to_json(record))
+    return json.loads(record_json.to_json(record))
 
 
 def legacy_record() -> dict:
@@ -55,10 +57,10 @@ def cut_off_pointing_record() -> dict:
     step = {"axis": "pitch", "beta_deg": 0.0, "error_arcsec": 1.0, "spread_arcsec": 0.1, "samples": 10,
             "invalid_samples": 0, "dynamic_rms_arcsec": 1.0, "dynamic_peak_arcsec": 2.0, "dynamic_samples": 5,
             "holding_arcsec": 0.5, "estimate_drift_arcsec": 0.1}
-    record = rec.RunRecord(protocol="pointing-accuracy", started="2026-01-01T00:00:00Z",
-                           pointing_plan=rec.PointingPlan(["pitch"], [0.0, 10.0], {"pitch_pointing_rms_arcsec": (None, 5.0)}),
-                           variants=[rec.VariantRecord(label="v", slug="v", steps=[step, {**step, "beta_deg": 10.0}])])
-    return json.loads(rec.to_json(record))
+    record = PointingRecord(protocol="pointing-accuracy", started="2026-01-01T00:00:00Z",
+                            pointing_plan=PointingPlan(["pitch"], [0.0, 10.0], {"pitch_pointing_rms_arcsec": (None, 5.0)}),
+                            variants=[PointingVariant(label="v", slug="v", steps=[step, {**step, "beta_deg": 10.0}])])
+    return json.loads(record_json.to_json(record))
 
 
 BASES = {"current": current_record(), "legacy": legacy_record(), "cut-off pointing": cut_off_pointing_record()}

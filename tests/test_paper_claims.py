@@ -15,7 +15,9 @@ from arssp_hil.control.knowledge import controller_model
 from arssp_hil.profile import load_profile
 from arssp_hil.protocols import paper_claims, paper_sim
 from arssp_hil.report import render
-from arssp_hil.runtime.record import Claim, ClaimAnalysis, Measurement, from_json, to_json
+from arssp_hil.protocols.paper_sim_record import Claim, ClaimAnalysis
+from arssp_hil.runtime.record import Measurement
+from arssp_hil.runtime.record_json import from_json, to_json
 from arssp_hil.runtime.recorder import CYCLE_COLUMNS, CycleRecorder, read_cycles
 from conftest import run_cli as run
 

@@ -13,7 +13,8 @@ from arssp_hil.cli import main
 from arssp_hil.protocols import catalog, metrics
 from arssp_hil.protocols.isolation import check_frequencies, max_frequency_hz
 from arssp_hil.drivers.serial_tables import TurntableTable
-from arssp_hil.runtime.record import IsolationPoint, from_json, read_record, to_json
+from arssp_hil.protocols.isolation_record import IsolationPoint
+from arssp_hil.runtime.record_json import from_json, read_record, to_json
 from arssp_hil.units import deg_to_rad
 from conftest import run_cli as run
 
@@ -144,17 +145,18 @@ def test_bad_isolation_settings_are_refused(tmp_path, capsys, setting, message):
 
 def test_a_cut_off_run_is_judged_on_the_axes_whose_points_all_completed(tmp_path, capsys):
     from arssp_hil.report.record import load_run
-    from arssp_hil.runtime.record import IsolationBand, IsolationPlan, RunRecord, VariantRecord, write_record
+    from arssp_hil.protocols.isolation_record import IsolationBand, IsolationPlan, IsolationRecord, IsolationVariant
+    from arssp_hil.runtime.record_json import write_record
 
     def point(axis, f, db):
         return IsolationPoint(axis, f, AMPLITUDE_RAD, AMPLITUDE_RAD * 10 ** (-db / 20), db)
-    variant = VariantRecord(label="smc-cmac, decoupling on", slug="smc-cmac-decoupling-on", controller="smc-cmac",
-                            decoupling=True, isolation=[point("pitch", 0.5, 55.0), point("pitch", 2.0, 35.0),
-                                                        point("roll", 0.5, 54.0)])  # roll's 2 Hz never ran
+    variant = IsolationVariant(label="smc-cmac, decoupling on", slug="smc-cmac-decoupling-on", controller="smc-cmac",
+                               decoupling=True, isolation=[point("pitch", 0.5, 55.0), point("pitch", 2.0, 35.0),
+                                                           point("roll", 0.5, 54.0)])  # roll's 2 Hz never ran
     plan = IsolationPlan(["pitch", "roll"], [0.5, 2.0], [IsolationBand((0.0, 1.0), {"pitch_attenuation_db": (50.0, 100.0)}),
                                                          IsolationBand((1.0, 5.0), {"pitch_attenuation_db": (40.0, 100.0)})])
-    record = RunRecord(protocol="isolation", started="2026-01-01T00:00:00Z", exit_code=3, variants=[variant],
-                       isolation_plan=plan)
+    record = IsolationRecord(protocol="isolation", started="2026-01-01T00:00:00Z", exit_code=3, variants=[variant],
+                             isolation_plan=plan)
     write_record(tmp_path, record)
     assert read_record(tmp_path) == record
     run = load_run(tmp_path)
@@ -170,12 +172,12 @@ def test_a_schema_3_record_reads_its_isolation_as_attenuation(tmp_path):
     """An older record's `isolation_db` (residual / base, negative) and its band limits read converted."""
     import json
 
-    from arssp_hil.runtime.record import IsolationBand, IsolationPlan, RunRecord, VariantRecord
+    from arssp_hil.protocols.isolation_record import IsolationBand, IsolationPlan, IsolationRecord, IsolationVariant
 
-    variant = VariantRecord(label="v", slug="v", controller="smc-cmac", decoupling=True,
-                            isolation=[IsolationPoint("pitch", 0.5, AMPLITUDE_RAD, AMPLITUDE_RAD * 1e-4, 80.0)])
+    variant = IsolationVariant(label="v", slug="v", controller="smc-cmac", decoupling=True,
+                               isolation=[IsolationPoint("pitch", 0.5, AMPLITUDE_RAD, AMPLITUDE_RAD * 1e-4, 80.0)])
     plan = IsolationPlan(["pitch"], [0.5], [IsolationBand((0.0, 1.0), {"pitch_attenuation_db": (50.0, 140.0)})])
-    raw = json.loads(to_json(RunRecord(protocol="isolation", variants=[variant], isolation_plan=plan)))
+    raw = json.loads(to_json(IsolationRecord(protocol="isolation", variants=[variant], isolation_plan=plan)))
     raw["schema_version"] = 3
     point = raw["variants"][0]["isolation"][0]
     point["isolation_db"] = -point.pop("attenuation_db")

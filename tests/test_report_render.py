@@ -456,7 +456,7 @@ def test_report_leads_with_the_verdict_and_deciding_measurements(tmp_path):
 
 def test_compare_run_leads_with_one_off_on_table_in_report_and_console(tmp_path, capsys):
     from arssp_hil.cli import print_verdict
-    from arssp_hil.runtime.record import read_record
+    from arssp_hil.runtime.record_json import read_record
 
     run_dir = make_run(tmp_path, "pointing-accuracy", rows=300)
     render(run_dir)

@@ -10,10 +10,13 @@ import pytest
 from arssp_hil.cli import main
 from arssp_hil.errors import UsageError
 from arssp_hil.report.record import load_run
+from arssp_hil.protocols.paper_sim_record import Claim, ClaimAnalysis, PaperSimRecord
+from arssp_hil.protocols.pointing_record import PointingPlan, PointingRecord, PointingVariant
+from arssp_hil.protocols.segment_record import SegmentedVariant
 from arssp_hil.runtime import record as rec
-from arssp_hil.runtime.record import (SCHEMA_VERSION, Claim, ClaimAnalysis, Fault, LoopStats, Measurement,
-                                      PointingPlan, RecordError, RunRecord, VariantRecord, from_json, read_record, to_json,
-                                      write_record)
+from arssp_hil.runtime import record_json
+from arssp_hil.runtime.record import SCHEMA_VERSION, Fault, LoopStats, Measurement, RecordError, RunRecord, VariantRecord
+from arssp_hil.runtime.record_json import from_json, read_record, to_json, write_record
 from arssp_hil.runtime.recorder import CYCLE_COLUMNS, CycleRecorder
 
 STEP = {"axis": "pitch", "beta_deg": -1.0, "error_arcsec": 0.4, "spread_arcsec": 0.1, "samples": 10,
@@ -21,10 +24,10 @@ STEP = {"axis": "pitch", "beta_deg": -1.0, "error_arcsec": 0.4, "spread_arcsec":
         "holding_arcsec": 0.05, "estimate_drift_arcsec": 0.35}
 
 
-def _full_record() -> RunRecord:
-    """A record with every kind of field filled (finite numbers, so equality is exact)."""
+def _full_record() -> PointingRecord:
+    """A pointing-accuracy record with every kind of field filled (finite numbers, so equality is exact)."""
     m = Measurement("pitch_pointing_rms_arcsec", 0.4, "arcsec", None, 5.0)
-    variant = VariantRecord(
+    variant = PointingVariant(
         label="smc-cmac, decoupling on", slug="smc-cmac-decoupling-on", controller="smc-cmac", decoupling=True,
         controller_model="plant (perfect knowledge)", counts=True, completed=True, measurements=[m],
         data="data/smc-cmac-decoupling-on.csv",
@@ -37,31 +40,67 @@ def _full_record() -> RunRecord:
         faults_injected=[{"t_s": 0.5, "name": "counter-jump", "at_s": 0.5, "reaction": "ride-through"}],
         autocollimator_data="data/a.csv", autocollimator_samples_recorded=50,
         turntable_end_state={"interlock": "open", "modes": {"roll": "POS", "pitch": "POS"}},
-        serial_counters={"turntable": {"commands": 12}}, steps=[dict(STEP)],
-        segments=[{"axis": "pitch", "kind": "step", "t0_s": 0.0, "t1_s": 2.0}])
-    return RunRecord(
+        serial_counters={"turntable": {"commands": 12}}, steps=[dict(STEP)])
+    return PointingRecord(
         protocol="pointing-accuracy", profile="sim", profile_source="sim", controller="smc-cmac",
         decoupling="on", pacing="realtime", backend="virtual", controller_model="plant (perfect knowledge)",
         seed=7, started="2026-01-01T00:00:00Z", finished="2026-01-01T00:01:00Z", passed=True, exit_code=0,
         measurements=[Measurement(m.name, m.value, m.unit, m.low, m.high, variant=variant.slug)],
         loop=LoopStats(period_s=0.001, cycles=2000, deadline_misses=1), faults=[Fault(0.5, "x", "SafetyTrip", "m")],
         notes=["a note"], variants=[variant], can_log="can.log",
+        pointing_plan=PointingPlan(["pitch"], [-1.0], {"pitch_pointing_rms_arcsec": (None, 5.0)}))
+
+
+def _paper_record() -> PaperSimRecord:
+    """A paper-sim record with its claims and their analysis."""
+    variant = VariantRecord(label="cmac-pid, decoupling on", slug="cmac-pid-decoupling-on", controller="cmac-pid",
+                            decoupling=True, completed=True)
+    return PaperSimRecord(
+        protocol="paper-sim", profile="sim", controller="cmac-pid, smc-cmac", decoupling="paper", pacing="lockstep",
+        backend="virtual", seed=0, started="2026-01-01T00:00:00Z", finished="2026-01-01T00:01:00Z", passed=True,
+        exit_code=0, variants=[variant],
         claims=[Claim("decoupling cuts the error", True, "0.03 → 0.006", friction_scale=0.0, binding=True,
                       measurement=Measurement("decoupling_coupling_reduction_pct@friction_0", 80.0, "%", 50.0, 100.0),
                       values={"cmac-pid-decoupling-off": 0.03, "cmac-pid-decoupling-on": 0.006}, values_unit="deg",
                       reduction_pct=80.0)],
         claim_analysis=ClaimAnalysis([0.0, 1.0], [0.0], 0.06, 0.0046, 0.016, runs=[VariantRecord(slug="c")]),
-        coupling_window_s=(0.45, 2.0),
-        pointing_plan=PointingPlan(["pitch"], [-1.0], {"pitch_pointing_rms_arcsec": (None, 5.0)}))
+        coupling_window_s=(0.45, 2.0))
 
 
-def test_round_trip_write_read_is_equal(tmp_path):
-    record = _full_record()
+def _tracking_record() -> RunRecord:
+    variant = SegmentedVariant(label="pid, decoupling on", slug="pid-decoupling-on", controller="pid", decoupling=True,
+                               segments=[{"axis": "pitch", "kind": "step", "t0_s": 0.0, "t1_s": 2.0}])
+    return RunRecord(protocol="tracking", started="2026-01-01T00:00:00Z", exit_code=0, variants=[variant])
+
+
+@pytest.mark.parametrize("make", [_full_record, _paper_record, _tracking_record])
+def test_round_trip_write_read_is_equal(tmp_path, make):
+    record = make()
     assert from_json(to_json(record)) == record
     write_record(tmp_path, record)
     back = read_record(tmp_path)
-    assert back == record and back.schema_version == SCHEMA_VERSION
+    assert back == record and back.schema_version == SCHEMA_VERSION and type(back) is type(record)
+    assert type(back.variants[0]) is type(record.variants[0])
     assert not (tmp_path / "record.json.tmp").exists()
+
+
+def test_a_field_of_another_protocols_record_is_refused():
+    raw = json.loads(to_json(_paper_record()))
+    raw["variants"][0]["steps"] = []
+    with pytest.raises(RecordError, match=r"^variants\[0\]\.steps: not a field of a schema 4 record"):
+        from_json(json.dumps(raw))
+    raw = json.loads(to_json(_full_record()))
+    raw["claims"] = []
+    with pytest.raises(RecordError, match="^claims: not a field of a schema 4 record"):
+        from_json(json.dumps(raw))
+
+
+def test_a_record_of_a_protocol_not_installed_reads_as_the_generic_record():
+    raw = json.loads(to_json(_tracking_record()))
+    raw["protocol"] = "not-installed"
+    del raw["variants"][0]["segments"]
+    back = from_json(json.dumps(raw))
+    assert type(back) is RunRecord and type(back.variants[0]) is VariantRecord
 
 
 def test_non_finite_values_are_written_as_null_and_read_back_as_nan(tmp_path):
@@ -73,15 +112,15 @@ def test_non_finite_values_are_written_as_null_and_read_back_as_nan(tmp_path):
 
 
 def test_a_protocols_own_fields_are_absent_until_it_gives_them_a_value():
-    raw = json.loads(to_json(RunRecord(protocol="tracking", variants=[VariantRecord(slug="v")])))
-    assert not {"claims", "claim_analysis", "coupling_window_s", "pointing_plan"} & raw.keys()
-    assert not {"steps", "segments"} & raw["variants"][0].keys()
+    assert not {"claims", "claim_analysis", "coupling_window_s"} & json.loads(to_json(PaperSimRecord())).keys()
+    raw = json.loads(to_json(PointingRecord(protocol="pointing-accuracy", variants=[PointingVariant(slug="v")])))
+    assert "pointing_plan" not in raw and "steps" not in raw["variants"][0]
     assert raw["variants"][0]["loop"] is None and raw["finished"] is None  # the others: null until known
     assert from_json(json.dumps(raw)).variants[0].steps is None
 
 
-def _raw() -> dict:
-    return json.loads(to_json(_full_record()))
+def _raw(make=_full_record) -> dict:
+    return json.loads(to_json(make()))
 
 
 def _set(path, value):
@@ -117,25 +156,31 @@ MALFORMED = [
     (_delete(("variants", 0, "steps", 0, "beta_deg")), "variants[0].steps[0].beta_deg: missing"),
     (_delete(("variants", 0, "steps", 0, "dynamic_samples")), "variants[0].steps[0].dynamic_samples: missing"),
     (_set(("variants", 0, "steps", 0, "samples"), 9.5), "variants[0].steps[0].samples: expected a whole number"),
-    (_set(("variants", 0, "segments", 0, "t1_s"), "end"), "variants[0].segments[0].t1_s: expected a number"),
-    (_set(("coupling_window_s",), [0.45]), "coupling_window_s: expected a list of 2, got 1 items"),
     (_set(("exit_cod",), 0), "exit_cod: not a field of a schema 4 record"),
+    (_set(("measurements", 0, "passed"), False), "measurements[0].passed: recorded false, but the value and "
+                                                 "limits give true"),
+    (_set(("schema_version",), 99), "schema_version: 99 is newer than this arssp-hil reads"),
+    (_set(("schema_version",), "1"), 'schema_version: expected a whole number, got "1"'),
+]
+PAPER_MALFORMED = [
+    (_set(("coupling_window_s",), [0.45]), "coupling_window_s: expected a list of 2, got 1 items"),
     (_delete(("claims", 0, "friction_scale")), "claims[0].friction_scale: missing (a required field)"),
     (_set(("claims", 0, "holds"), False), "claims[0].holds: recorded false, but its measurement passed its limits"),
     (_set(("claims", 0, "values", "cmac-pid-decoupling-on"), "small"), 'claims[0].values.cmac-pid-decoupling-on: '
                                                                       'expected a number or null, got "small"'),
     (_delete(("claim_analysis", "friction_scales")), "claim_analysis.friction_scales: missing (a required field)"),
     (_set(("claim_analysis", "runs", 0, "completed"), 1), "claim_analysis.runs[0].completed: expected true or false"),
-    (_set(("measurements", 0, "passed"), False), "measurements[0].passed: recorded false, but the value and "
-                                                 "limits give true"),
-    (_set(("schema_version",), 99), "schema_version: 99 is newer than this arssp-hil reads"),
-    (_set(("schema_version",), "1"), 'schema_version: expected a whole number, got "1"'),
+]
+TRACKING_MALFORMED = [
+    (_set(("variants", 0, "segments", 0, "t1_s"), "end"), "variants[0].segments[0].t1_s: expected a number"),
 ]
 
 
-@pytest.mark.parametrize(("edit", "message"), MALFORMED)
-def test_a_malformed_record_is_an_error_naming_the_field(edit, message):
-    raw = _raw()
+@pytest.mark.parametrize(("make", "edit", "message"), [(_full_record, *m) for m in MALFORMED]
+                         + [(_paper_record, *m) for m in PAPER_MALFORMED]
+                         + [(_tracking_record, *m) for m in TRACKING_MALFORMED])
+def test_a_malformed_record_is_an_error_naming_the_field(make, edit, message):
+    raw = _raw(make)
     edit(raw)
     with pytest.raises(RecordError) as info:
         from_json(json.dumps(raw))
@@ -143,7 +188,7 @@ def test_a_malformed_record_is_an_error_naming_the_field(edit, message):
 
 
 def test_a_schema_1_record_with_the_claims_of_its_time_still_reads():
-    raw = _raw()
+    raw = _raw(_paper_record)
     raw["schema_version"] = 1
     raw["claims"] = [{"text": "Decoupling cuts the coupling-induced pitch error", "holds": False,
                       "evidence": "coupling-window RMS 0.0019° → 0.0023°"}]
@@ -222,15 +267,15 @@ def test_a_schema_0_record_still_needs_a_protocol_and_right_types(tmp_path):
 def _cut_off_pointing(run_dir) -> RunRecord:
     """The record as the runner checkpoints it mid-variant: pitch's two β steps done, roll's first."""
     steps = [dict(STEP, beta_deg=b) for b in (-1.0, 1.0)] + [dict(STEP, axis="roll")]
-    variant = VariantRecord(label="cmac-pid, decoupling on", slug="cmac-pid-decoupling-on", controller="cmac-pid",
-                            decoupling=True, controller_model="plant (perfect knowledge)",
-                            data="data/cmac-pid-decoupling-on.csv", can_log="can.log", steps=steps)
-    record = RunRecord(protocol="pointing-accuracy", profile="sim", profile_source="sim", controller="cmac-pid",
-                       decoupling="on", pacing="lockstep", backend="virtual",
-                       controller_model="plant (perfect knowledge)", seed=0, started="2026-01-01T00:00:00Z",
-                       exit_code=3, variants=[variant],
-                       pointing_plan=PointingPlan(["pitch", "roll"], [-1.0, 1.0],
-                                                  {"pitch_pointing_rms_arcsec": (None, 5.0)}))
+    variant = PointingVariant(label="cmac-pid, decoupling on", slug="cmac-pid-decoupling-on", controller="cmac-pid",
+                              decoupling=True, controller_model="plant (perfect knowledge)",
+                              data="data/cmac-pid-decoupling-on.csv", can_log="can.log", steps=steps)
+    record = PointingRecord(protocol="pointing-accuracy", profile="sim", profile_source="sim", controller="cmac-pid",
+                            decoupling="on", pacing="lockstep", backend="virtual",
+                            controller_model="plant (perfect knowledge)", seed=0, started="2026-01-01T00:00:00Z",
+                            exit_code=3, variants=[variant],
+                            pointing_plan=PointingPlan(["pitch", "roll"], [-1.0, 1.0],
+                                                       {"pitch_pointing_rms_arcsec": (None, 5.0)}))
     with CycleRecorder(run_dir / variant.data) as cycles:
         for k in range(1, 101):
             cycles.write([k * 1e-3] + [0.0] * (len(CYCLE_COLUMNS) - 1))
@@ -296,9 +341,9 @@ def test_a_field_added_in_a_later_schema_reads_as_its_default_from_older_records
         name: str
         station: str | None = field(default=None, metadata=rec.since(2))
 
-    assert rec._object(Later, {"name": "x"}, "", 1) == Later("x")
+    assert record_json._object(Later, {"name": "x"}, "", 1) == Later("x")
     with pytest.raises(RecordError, match="^station: missing"):
-        rec._object(Later, {"name": "x"}, "", 2)
+        record_json._object(Later, {"name": "x"}, "", 2)
 
 
 def test_read_record_names_the_file(tmp_path):

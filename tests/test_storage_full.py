@@ -55,7 +55,7 @@ def test_file_size_limit_mid_run_is_exit_3_motors_stopped(tmp_path):
 
 
 def test_write_record_removes_its_temp_file_when_the_disk_refuses(tmp_path):
-    script = ("import sys; from pathlib import Path; from arssp_hil.runtime.record import write_record\n"
+    script = ("import sys; from pathlib import Path; from arssp_hil.runtime.record_json import write_record\n"
               "from arssp_hil.errors import StorageError\n"
               "d = Path(sys.argv[1]); write_record(d, {'protocol': 'x'})\n"
               "try:\n    write_record(d, {'protocol': 'x', 'big': 'y' * 50000})\n"

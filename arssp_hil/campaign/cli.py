@@ -38,9 +38,9 @@ def cmd_sweep(args) -> int:
     from arssp_hil.campaign.sweep import SweepOptions, sweep
     from arssp_hil.errors import UsageError
     from arssp_hil.progress import make_progress
-    from arssp_hil.protocols.runner import protocol_module
+    from arssp_hil.protocols.registry import protocol
 
-    protocol_module(args.protocol)
+    protocol(args.protocol)
     if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
         raise UsageError(f"--workers: expected 1 to {MAX_WORKERS} (each a run process), got {args.workers}")
     opts = SweepOptions(protocol=args.protocol, out=args.out, runs=args.runs, vary=args.vary, seed=args.seed,

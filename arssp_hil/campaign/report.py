@@ -26,7 +26,7 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 from arssp_hil.errors import UsageError  # noqa: E402
 from arssp_hil.protocols import catalog  # noqa: E402
 
-from arssp_hil.report.document import Document, Image, Paragraph, Section, Table, fmt  # noqa: E402
+from arssp_hil.report.blocks import Document, Image, Paragraph, Section, Table, fmt  # noqa: E402
 from arssp_hil.report.html_page import to_html  # noqa: E402
 from arssp_hil.report.markdown import to_markdown  # noqa: E402
 from arssp_hil.safe_files import replace_bytes, replace_text  # noqa: E402
@@ -37,8 +37,7 @@ WORST_RUNS = 5
 def metric_name(protocol: str, metric: str | None) -> str:
     """`--metric`, checked against what the protocol declares; default its first declared measurement."""
     if metric is None:
-        pattern = catalog.MEASUREMENTS[protocol][0][0]
-        return pattern.replace("{axis}", catalog.AXES_MEASURED[0])
+        return catalog.first_measurement(protocol)
     if not catalog.declared(protocol, metric):
         raise UsageError(f"--metric {metric}: {protocol} measures no such quantity; it measures "
                          f"{catalog.names(protocol)}")

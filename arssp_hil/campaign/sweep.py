@@ -30,7 +30,7 @@ from arssp_hil.errors import UsageError, storage_error
 from arssp_hil.profile import load_profile
 from arssp_hil.results.url import masked, masked_tree
 from arssp_hil.runtime.dirlock import LOCK_NAME, DirLock
-from arssp_hil.runtime.record import read_record
+from arssp_hil.runtime.record_json import read_record
 from arssp_hil.safe_files import read_regular_file, replace_text
 from arssp_hil.text import excerpt, visible
 

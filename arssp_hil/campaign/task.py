@@ -24,7 +24,7 @@ from pathlib import Path
 from arssp_hil.errors import UsageError
 from arssp_hil.report import answer
 from arssp_hil.results.url import ENV_VAR
-from arssp_hil.runtime.record import read_record
+from arssp_hil.runtime.record_json import read_record
 from arssp_hil.safe_files import create_new, read_regular_file, replace_text
 from arssp_hil.text import excerpt, visible
 

@@ -25,9 +25,10 @@ from arssp_hil.protocols.identify_excitation import build_plan
 from arssp_hil.protocols.identify_fit import fit_axis
 from arssp_hil.protocols.identify_model import identified_model, prior_axes, prior_moments, write_model_yaml
 from arssp_hil.protocols.identify_regressor import fit_moments
+from arssp_hil.protocols.identify_record import IdentifyPlan, IdentifyRecord, IdentifyVariant
 from arssp_hil.protocols.measurement import measure
-from arssp_hil.protocols.runner import Variant
-from arssp_hil.runtime.record import IdentifyPlan, RunRecord, VariantRecord
+from arssp_hil.protocols.plugin import Protocol
+from arssp_hil.protocols.variants import Variant
 from arssp_hil.runtime.recorder import read_cycles
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.runtime.turntable_queue import remote_arming
@@ -55,17 +56,6 @@ class Excitation(Variant):
     @property
     def slug(self) -> str:
         return "identify"
-
-
-def plan_variants(opts):
-    if opts.controller is not None or opts.decoupling is not None:
-        raise UsageError("identify excites the axes with its own law: --controller and --decoupling do not apply")
-    return "off", [Excitation("identify", False)]
-
-
-def record_facts(opts, record: RunRecord) -> None:
-    cfg = opts.profile.data["protocols"]["identify"]
-    record.identify_plan = IdentifyPlan(axes=list(cfg["axes"]), torque_constant=cfg["torque_constant"])
 
 
 class ExcitationLaw:
@@ -98,31 +88,6 @@ class ExcitationLaw:
                 + p["F_c"] * math.tanh(r1 / self.SMOOTH_RATE_RAD_S)
             u[j] = p["R_ohm"] / p["n_k_t"] * tau + p["n_k_e"] * est.theta_dot[j]
         return np.clip(u, -self.clip_V, self.clip_V)
-
-
-def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
-    data = opts.profile.data
-    cfg = data["protocols"]["identify"]
-    dt_s = data["sample_time_s"]
-    if data["devices"]["amplifiers"].get("mode", "voltage") != "voltage" and not opts.bare:
-        raise UsageError("identify fits the armature voltage law: it needs devices.amplifiers.mode: voltage "
-                         f"(this profile says {data['devices']['amplifiers']['mode']})")
-    prior = prior_axes(data)
-    plan = build_plan(cfg, data["axes"], prior, dt_s)
-    clip = [cfg["voltage_fraction"] * data["axes"][a]["voltage_limit_V"] for a in AXES]
-    law = ExcitationLaw(prior, clip, cfg["bandwidth_hz"], deg_to_rad(cfg["abort_error_deg"]), dt_s)
-    refs = tuple(plan.reference(j) for j in range(3))
-    result.segments = [s.as_dict() for s in plan.segments]
-    with VariantSession(opts, variant, result, stop, instruments=True, law=law) as session:
-        _hold_turntable(session.turntable, remote_arming(opts.profile.data))
-        progress.start(f"{variant.label}: identify", plan.n_cycles)
-        for seg in plan.segments:  # each segment on disk (CSV and record) as it completes
-            session.loop.run(int(round(seg.t1_s / dt_s)) - session.loop.cycle, refs, on_cycle=_status(progress))
-            session.checkpoint()
-        session.loop.run(plan.n_cycles - session.loop.cycle, refs, on_cycle=_status(progress))
-        progress.finish()
-    result.aborted_axes = dict(law.aborted)
-    _identify(opts, result, cfg, dt_s, prior, clip, law.aborted)
 
 
 def _hold_turntable(tt, remote: bool) -> None:
@@ -211,10 +176,70 @@ def _write_torque_csv(path: Path, rows) -> None:
         w.writerows([f"{t:.3f}", j, seg, f"{m:.6g}", f"{pr:.6g}"] for t, j, seg, m, pr in rows)
 
 
-def summarize(record: RunRecord) -> None:
-    """Say what the model was identified from."""
-    if record.backend == "external":
-        record.notes.append("identified from the devices on the buses (external backend): model.yaml "
-                            "describes whatever those devices are; there is no simulated plant to compare")
-    record.notes.append(f"J and n·k_t share one scale; fixed by torque_constant: {record.identify_plan.torque_constant} "
-                        "(k_e: k_t = k_e in SI, a BLDC torque motor; prior: the prior model's n·k_t)")
+class Identify(Protocol):
+    name = "identify"
+    description = "excites each axis, fits the model; writes RUN_DIR/model.yaml"
+    bench_time = "34 s"
+    listed = 40
+    measurements = (("{axis}_inertia_kg_m2", "kg·m²"), ("{axis}_n_k_t_Nm_A", "N·m/A"),
+                    ("{axis}_n_k_e_V_s_rad", "V·s/rad"), ("{axis}_R_ohm", "Ω"),
+                    ("{axis}_viscous_Nm_s_rad", "N·m·s/rad"), ("{axis}_coulomb_Nm", "N·m"),
+                    ("{axis}_breakaway_Nm", "N·m"), ("{axis}_torque_fit_rms_pct", "%"),
+                    ("{axis}_torque_validation_rms_pct", "%"), ("{axis}_voltage_validation_rms_pct", "%"))
+    axes = AXES
+    record_type = IdentifyRecord
+    variant_type = IdentifyVariant
+
+    def plan(self, opts):
+        if opts.controller is not None or opts.decoupling is not None:
+            raise UsageError("identify excites the axes with its own law: --controller and --decoupling do not apply")
+        return "off", [Excitation("identify", False)]
+
+    def record_facts(self, opts, record: IdentifyRecord) -> None:
+        cfg = opts.profile.data["protocols"]["identify"]
+        record.identify_plan = IdentifyPlan(axes=list(cfg["axes"]), torque_constant=cfg["torque_constant"])
+
+    def run_variant(self, opts, variant, progress, stop, result: IdentifyVariant) -> None:
+        data = opts.profile.data
+        cfg = data["protocols"]["identify"]
+        dt_s = data["sample_time_s"]
+        if data["devices"]["amplifiers"].get("mode", "voltage") != "voltage" and not opts.bare:
+            raise UsageError("identify fits the armature voltage law: it needs devices.amplifiers.mode: voltage "
+                             f"(this profile says {data['devices']['amplifiers']['mode']})")
+        prior = prior_axes(data)
+        plan = build_plan(cfg, data["axes"], prior, dt_s)
+        clip = [cfg["voltage_fraction"] * data["axes"][a]["voltage_limit_V"] for a in AXES]
+        law = ExcitationLaw(prior, clip, cfg["bandwidth_hz"], deg_to_rad(cfg["abort_error_deg"]), dt_s)
+        refs = tuple(plan.reference(j) for j in range(3))
+        result.segments = [s.as_dict() for s in plan.segments]
+        with VariantSession(opts, variant, result, stop, instruments=True, law=law) as session:
+            _hold_turntable(session.turntable, remote_arming(opts.profile.data))
+            progress.start(f"{variant.label}: identify", plan.n_cycles)
+            for seg in plan.segments:  # each segment on disk (CSV and record) as it completes
+                session.loop.run(int(round(seg.t1_s / dt_s)) - session.loop.cycle, refs, on_cycle=_status(progress))
+                session.checkpoint()
+            session.loop.run(plan.n_cycles - session.loop.cycle, refs, on_cycle=_status(progress))
+            progress.finish()
+        result.aborted_axes = dict(law.aborted)
+        _identify(opts, result, cfg, dt_s, prior, clip, law.aborted)
+
+    def summarize(self, record: IdentifyRecord) -> None:
+        """Say what the model was identified from."""
+        if record.backend == "external":
+            record.notes.append("identified from the devices on the buses (external backend): model.yaml "
+                                "describes whatever those devices are; there is no simulated plant to compare")
+        record.notes.append(f"J and n·k_t share one scale; fixed by torque_constant: {record.identify_plan.torque_constant} "
+                            "(k_e: k_t = k_e in SI, a BLDC torque motor; prior: the prior model's n·k_t)")
+
+    def report_sections(self, run, blocks) -> list:
+        from arssp_hil.protocols import identify_report  # matplotlib: only when reporting
+
+        return identify_report.sections(run, blocks)
+
+    def plots(self, run, with_data, out, figures) -> list:
+        from arssp_hil.protocols import identify_report  # matplotlib: only when reporting
+
+        return identify_report.plots(out, run, figures)
+
+
+protocol = Identify()

@@ -23,40 +23,34 @@ Measurements: per axis and frequency `<axis>_attenuation_<f>hz_db`, with the lim
 frequency band holding f (`limits: [{band_hz: [low, high], limits: {<axis>_attenuation_db: [lo, hi]}}]`,
 a band holds low ≤ f < high); per axis `<axis>_attenuation_worst_db`, the lowest attenuation over the
 frequencies (no limits: the band limits judge each point). The variant's `isolation` rows hold
-every point (`runtime/record.py` `IsolationPoint`).
+every point (`isolation_record.py` `IsolationPoint`).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
 from arssp_hil.drivers.serial_tables import turntable_table
 from arssp_hil.errors import UsageError
+from arssp_hil.profile import MAX_DURATION_S
+from arssp_hil.profile_limits import KEY_CHARS
 from arssp_hil.protocols import metrics
+from arssp_hil.protocols.boresight_hold import REFS, RESIDUAL_COMPONENT, move_axis
+from arssp_hil.protocols.isolation_record import (IsolationBand, IsolationPlan, IsolationPoint, IsolationRecord,
+                                                  IsolationVariant)
 from arssp_hil.protocols.measurement import compare_notes, measure
-from arssp_hil.protocols.pointing import REFS, RESIDUAL_COMPONENT, move_axis
-from arssp_hil.runtime.record import IsolationBand, IsolationPlan, IsolationPoint, RunRecord, VariantRecord
+from arssp_hil.protocols.plugin import Protocol
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.runtime.turntable_queue import remote_arming
+from arssp_hil.text import excerpt
 from arssp_hil.units import deg_to_rad
 
 BASE_POLL_CYCLES = 10  # the turntable's angle read every 10 ms of bench time (≥ 25 per period at 4 Hz)
 START_SETTLE_S = 0.5  # the platform settles on its inertial hold before the first sine
 RETURN_RATE_DEG_S = 20.0  # the axis back to 0 between frequencies
-
-
-def check_profile(data: dict) -> None:
-    """Before anything starts: every frequency within the turntable's limits at the amplitude, and an
-    amplitude the platform's axes can compensate."""
-    cfg = data["protocols"]["isolation"]
-    for axis in cfg["axes"]:
-        reach_deg = min(-data["axes"][axis]["limits_deg"][0], data["axes"][axis]["limits_deg"][1])
-        if cfg["amplitude_deg"] >= reach_deg:
-            raise UsageError(f"protocols.isolation.amplitude_deg: {cfg['amplitude_deg']:g}° is beyond what the "
-                             f"platform's {axis} axis can compensate (axes.{axis}.limits_deg ±{reach_deg:g}°)")
-    check_frequencies(cfg, turntable_table(data["devices"]["turntable"]).limits)
 
 
 def max_frequency_hz(amplitude_rad: float, limits: dict) -> tuple[float, str]:
@@ -80,37 +74,6 @@ def check_frequencies(cfg: dict, limits: dict) -> None:
     if beyond:
         raise UsageError(f"protocols.isolation.frequencies_hz: {', '.join(f'{f:g} Hz' for f in beyond)} beyond "
                          f"the turntable's {limit} at amplitude {amplitude_deg:g}° (at most {top_hz:.3g} Hz)")
-
-
-def record_facts(opts, record: RunRecord) -> None:
-    """What `report` needs to judge the completed points of a run cut off before its record closed."""
-    cfg = opts.profile.data["protocols"]["isolation"]
-    record.isolation_plan = IsolationPlan(
-        axes=list(cfg["axes"]), frequencies_hz=[float(f) for f in cfg["frequencies_hz"]],
-        bands=_bands(cfg))
-
-
-def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
-    cfg = opts.profile.data["protocols"]["isolation"]
-    points = result.isolation = []
-    with VariantSession(opts, variant, result, stop, measure="inertial", instruments=True) as session:
-        loop, tt, ac = session.loop, session.turntable, session.instruments.autocollimator
-        tt.arm_interlock(remote_arming(opts.profile.data))
-        for axis in ("roll", "pitch"):
-            tt.setting("set_mode", axis, "POS")
-        ac.start_continuous()
-        loop.run(int(round(START_SETTLE_S / loop.dt_s)), REFS)
-        progress.start(f"{variant.label}: isolation", len(cfg["axes"]) * len(cfg["frequencies_hz"]),
-                       unit="points")
-        for axis in cfg["axes"]:
-            for frequency_hz in cfg["frequencies_hz"]:
-                point = _measure_point(loop, tt, ac, axis, frequency_hz, cfg)
-                points.append(point)
-                session.checkpoint()
-                progress.update(len(points), f"{axis} {frequency_hz:6.3g} Hz  attenuation "
-                                             f"{point.attenuation_db:6.1f} dB  t {loop.t_s:6.1f} s")
-        progress.finish()
-    result.measurements = evaluate(points, cfg["axes"], _bands(cfg))
 
 
 def _measure_point(loop, tt, ac, axis, frequency_hz, cfg) -> IsolationPoint:
@@ -220,7 +183,112 @@ def evaluate(points: list[IsolationPoint], axes, bands: list[IsolationBand]):
     return out
 
 
-def summarize(record: RunRecord) -> None:
-    """With before/after variants, note how decoupling changed each point's attenuation."""
-    compare_notes(record, "hz_db", "{:.1f} dB")
+class Isolation(Protocol):
+    name = "isolation"
+    description = "base sines over frequency; boresight residual against base motion"
+    bench_time = "114 s"
+    listed = 50
+    measurements = (("{axis}_attenuation_worst_db", "dB"), ("{axis}_attenuation_{hz}hz_db", "dB"))
+    band_limits = (("{axis}_attenuation_db", "dB"),)  # `protocols.isolation.limits[i].limits`: the
+    # quantity without its frequency
+    higher_is_better = ("{axis}_attenuation_worst_db", "{axis}_attenuation_{hz}hz_db")
+    record_type = IsolationRecord
+    variant_type = IsolationVariant
 
+    def check_section(self, tree, problems) -> None:
+        """Distinct frequencies within MAX_DURATION_S, bands that do not overlap, declared limits."""
+        path = "protocols.isolation"
+        cfg = tree["protocols"]["isolation"]
+        freqs = cfg["frequencies_hz"]
+        if len(set(freqs)) != len(freqs):
+            problems.append(f"{path}.frequencies_hz: each frequency once, got {freqs}")
+        duration_s = len(cfg["axes"]) * sum((cfg["cycles_per_point"] + cfg["settle_cycles"]) / f for f in freqs)
+        if duration_s > MAX_DURATION_S:
+            problems.append(f"{path}: {duration_s:.0f} s of sines, beyond {MAX_DURATION_S:.0f} s (fewer low "
+                            f"frequencies or cycles_per_point)")
+        bands = sorted(band["band_hz"] for band in cfg["limits"])
+        for (_, high), (low, _) in zip(bands, bands[1:]):
+            if low < high:
+                problems.append(f"{path}.limits: frequency bands overlap ({high:g} Hz > {low:g} Hz); a band holds "
+                                f"low ≤ f < high")
+        for i, band in enumerate(cfg["limits"]):
+            for key in band["limits"]:
+                if not self.declares_band_limit(key):
+                    problems.append(f"{path}.limits[{i}].limits.{excerpt(key, KEY_CHARS)}: isolation takes no band "
+                                    f"limit of that name; it takes {', '.join(p for p, _ in self.band_limits)} "
+                                    f"(axis: {' or '.join(self.axes)})")
+
+    def preflight(self, data: dict) -> None:
+        """Before anything starts: every frequency within the turntable's limits at the amplitude, and an
+        amplitude the platform's axes can compensate."""
+        cfg = data["protocols"]["isolation"]
+        for axis in cfg["axes"]:
+            reach_deg = min(-data["axes"][axis]["limits_deg"][0], data["axes"][axis]["limits_deg"][1])
+            if cfg["amplitude_deg"] >= reach_deg:
+                raise UsageError(f"protocols.isolation.amplitude_deg: {cfg['amplitude_deg']:g}° is beyond what the "
+                                 f"platform's {axis} axis can compensate (axes.{axis}.limits_deg ±{reach_deg:g}°)")
+        check_frequencies(cfg, turntable_table(data["devices"]["turntable"]).limits)
+
+    def record_facts(self, opts, record: IsolationRecord) -> None:
+        """What `report` needs to judge the completed points of a run cut off before its record closed."""
+        cfg = opts.profile.data["protocols"]["isolation"]
+        record.isolation_plan = IsolationPlan(
+            axes=list(cfg["axes"]), frequencies_hz=[float(f) for f in cfg["frequencies_hz"]],
+            bands=_bands(cfg))
+
+    def run_variant(self, opts, variant, progress, stop, result: IsolationVariant) -> None:
+        cfg = opts.profile.data["protocols"]["isolation"]
+        points = result.isolation = []
+        with VariantSession(opts, variant, result, stop, measure="inertial", instruments=True) as session:
+            loop, tt, ac = session.loop, session.turntable, session.instruments.autocollimator
+            tt.arm_interlock(remote_arming(opts.profile.data))
+            for axis in ("roll", "pitch"):
+                tt.setting("set_mode", axis, "POS")
+            ac.start_continuous()
+            loop.run(int(round(START_SETTLE_S / loop.dt_s)), REFS)
+            progress.start(f"{variant.label}: isolation", len(cfg["axes"]) * len(cfg["frequencies_hz"]),
+                           unit="points")
+            for axis in cfg["axes"]:
+                for frequency_hz in cfg["frequencies_hz"]:
+                    point = _measure_point(loop, tt, ac, axis, frequency_hz, cfg)
+                    points.append(point)
+                    session.checkpoint()
+                    progress.update(len(points), f"{axis} {frequency_hz:6.3g} Hz  attenuation "
+                                                 f"{point.attenuation_db:6.1f} dB  t {loop.t_s:6.1f} s")
+            progress.finish()
+        result.measurements = evaluate(points, cfg["axes"], _bands(cfg))
+
+    def summarize(self, record: IsolationRecord) -> None:
+        """With before/after variants, note how decoupling changed each point's attenuation."""
+        compare_notes(record, "hz_db", "{:.1f} dB")
+
+    def rebuild(self, record: IsolationRecord) -> list:
+        """A cut-off run's measurements for each axis whose frequencies all completed."""
+        plan = record.isolation_plan
+        if plan is None:
+            return []
+        out = []
+        for v in record.variants:
+            if v.measurements or v.completed:
+                continue
+            points = v.isolation or []
+            done = [a for a in plan.axes if sum(1 for p in points if p.axis == a) == len(plan.frequencies_hz)]
+            if done:
+                out += [replace(m, variant=v.slug) for m in evaluate(points, done, plan.bands)]
+        return out
+
+    def completed_text(self, record, variant: IsolationVariant) -> str:
+        return f", {len(variant.isolation or [])} frequency points completed"
+
+    def report_sections(self, run, blocks) -> list:
+        from arssp_hil.protocols import isolation_report  # matplotlib: only when reporting
+
+        return isolation_report.sections(run, blocks)
+
+    def plots(self, run, with_data, out, figures) -> list:
+        from arssp_hil.protocols import isolation_report  # matplotlib: only when reporting
+
+        return isolation_report.plots(run.variants, out, figures)
+
+
+protocol = Isolation()

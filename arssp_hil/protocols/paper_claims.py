@@ -36,9 +36,10 @@ from arssp_hil.control.knowledge import FRICTION_TORQUE_KEYS, controller_knowled
 from arssp_hil.model.plant import PlantParams
 from arssp_hil.profile import Profile
 from arssp_hil.protocols import metrics
-from arssp_hil.protocols.runner import Variant
+from arssp_hil.protocols.variants import Variant
 from arssp_hil.protocols.references import PAPER_STEP_RAD, PAPER_STEP_TIME_S, evaluate, paper_sim_references, zero
-from arssp_hil.runtime.record import Claim, ClaimAnalysis, Measurement, RunRecord, VariantRecord
+from arssp_hil.protocols.paper_sim_record import Claim, ClaimAnalysis
+from arssp_hil.runtime.record import Measurement, RunRecord, VariantRecord
 from arssp_hil.runtime.recorder import read_cycles
 from arssp_hil.units import rad_to_deg
 

@@ -35,38 +35,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from arssp_hil.errors import DeviceTimeout
+from dataclasses import replace
+
+from arssp_hil.protocols.boresight_hold import REFS, RESIDUAL_COMPONENT, move_axis
 from arssp_hil.protocols.measurement import compare_notes, measure
-from arssp_hil.protocols.references import zero
-from arssp_hil.runtime.record import PointingPlan, RunRecord, VariantRecord
+from arssp_hil.protocols.plugin import Protocol
+from arssp_hil.protocols.pointing_record import STEP_ROWS, PointingPlan, PointingRecord, PointingVariant
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.runtime.turntable_queue import remote_arming
-from arssp_hil.units import deg_to_rad, rad_to_arcsec, rad_to_deg
+from arssp_hil.units import deg_to_rad, rad_to_arcsec
 
-REFS = (zero, zero, zero)
-RESIDUAL_COMPONENT = {"pitch": 0, "roll": 1}  # autocollimator X ↔ pitch, Y ↔ roll
 ESTIMATE_AXIS = {"pitch": 1, "roll": 0}  # the frame (AXES index) turning about that component's axis:
 # the pitch frame about X, the roll frame about Y
 DECOMPOSITION = ("holding", "estimate_drift")  # error = holding + estimate drift, per step (module doc)
-POLL_CYCLES = 20  # turntable status is polled every 20 ms of bench time
 SAMPLE_WAIT_CYCLES = 200  # at most this many extra cycles for the last window samples to arrive
-
-
-def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
-    data = opts.profile.data
-    cfg = data["protocols"]["pointing-accuracy"]
-    dt_s = data["sample_time_s"]
-    steps = result.steps = []
-    with VariantSession(opts, variant, result, stop, measure="inertial", instruments=True) as session:
-        _run_steps(session, cfg, dt_s, progress, variant, steps)
-    result.measurements = evaluate(steps, cfg)
-
-
-def record_facts(opts, record: RunRecord) -> None:
-    """What `report` needs to judge the completed steps of a run cut off before its record closed."""
-    cfg = opts.profile.data["protocols"]["pointing-accuracy"]
-    record.pointing_plan = PointingPlan(axes=list(cfg["axes"]), beta_deg=[float(b) for b in cfg["beta_deg"]],
-                                        limits={k: tuple(v) for k, v in cfg["limits"].items()})
 
 
 def _run_steps(session, cfg, dt_s, progress, variant, steps):
@@ -91,25 +73,6 @@ def _run_steps(session, cfg, dt_s, progress, variant, steps):
                                         f"{step['error_arcsec']:+8.2f}″  t {loop.t_s:6.1f} s")
         move_axis(loop, tt, axis, 0.0, rate, dt_s)
     progress.finish()
-
-
-def move_axis(loop, tt, axis, target_rad, rate_rad_s, dt_s):
-    """Command the turntable axis to target and run the loop until it reports in position, every
-    POLL_CYCLES cycles asked through the session's `TurntableQueue` (`tt`): the start angle, the
-    move and each status read split phase, so no realtime cycle waits for the line."""
-    start = tt.query("position", axis)
-    tt.setting("move_to", axis, target_rad, rate_rad_s)
-    status, since = None, 0
-    while not (status is not None and status.done and status.value["in_position"]):
-        loop.run(1, REFS)
-        since += 1
-        if start.done:
-            budget = int((abs(target_rad - start.value) / rate_rad_s + 2.0) / dt_s)
-            if loop.cycle - start.cycle > budget:
-                raise DeviceTimeout(f"turntable {axis} axis not in position at {rad_to_deg(target_rad):.3f}° "
-                                    f"after {budget * dt_s:.1f} s of bench time")
-        if since >= POLL_CYCLES and (status is None or status.done):  # one status read asked at a time
-            status, since = tt.query("status", axis), 0
 
 
 def _measure_step(loop, ac, axis, beta_deg, cfg, dt_s):
@@ -195,7 +158,69 @@ def _rms_peak(values) -> tuple[float, float]:
     return float(np.sqrt(np.mean(v**2))), float(np.max(np.abs(v)))
 
 
-def summarize(record: RunRecord) -> None:
-    """With before/after variants, note how decoupling changed the RMS error and each of its parts
-    (to the milliarcsecond: the holding error is hundredths)."""
-    compare_notes(record, "_rms_arcsec", "{:.3f}″")
+class PointingAccuracy(Protocol):
+    name = "pointing-accuracy"
+    description = "base steps -5° … +5° about pitch, then roll; residual per step"
+    bench_time = "27 s"
+    listed = 20
+    measurements = (("{axis}_pointing_rms_arcsec", "arcsec"), ("{axis}_pointing_peak_arcsec", "arcsec"),
+                    ("{axis}_pointing_dynamic_rms_arcsec", "arcsec"),
+                    ("{axis}_pointing_dynamic_peak_arcsec", "arcsec"),
+                    ("{axis}_holding_rms_arcsec", "arcsec"), ("{axis}_estimate_drift_rms_arcsec", "arcsec"))
+    record_type = PointingRecord
+    variant_type = PointingVariant
+
+    def record_facts(self, opts, record: PointingRecord) -> None:
+        """What `report` needs to judge the completed steps of a run cut off before its record closed."""
+        cfg = opts.profile.data["protocols"]["pointing-accuracy"]
+        record.pointing_plan = PointingPlan(axes=list(cfg["axes"]), beta_deg=[float(b) for b in cfg["beta_deg"]],
+                                            limits={k: tuple(v) for k, v in cfg["limits"].items()})
+
+    def run_variant(self, opts, variant, progress, stop, result: PointingVariant) -> None:
+        data = opts.profile.data
+        cfg = data["protocols"]["pointing-accuracy"]
+        dt_s = data["sample_time_s"]
+        steps = result.steps = []
+        with VariantSession(opts, variant, result, stop, measure="inertial", instruments=True) as session:
+            _run_steps(session, cfg, dt_s, progress, variant, steps)
+        result.measurements = evaluate(steps, cfg)
+
+    def summarize(self, record: PointingRecord) -> None:
+        """With before/after variants, note how decoupling changed the RMS error and each of its parts
+        (to the milliarcsecond: the holding error is hundredths)."""
+        compare_notes(record, "_rms_arcsec", "{:.3f}″")
+
+    def rebuild(self, record: PointingRecord) -> list:
+        """A cut-off run's measurements for each axis whose β steps all completed."""
+        plan = record.pointing_plan
+        if plan is None:
+            return []
+        out = []
+        for v in record.variants:
+            if v.measurements or v.completed:
+                continue
+            steps = v.steps or []
+            if not all(set(STEP_ROWS.required(2)) <= s.keys() for s in steps):
+                continue  # a schema 0 record's steps without the dynamic figures: nothing to rebuild from
+            done = [a for a in plan.axes if sum(1 for s in steps if s["axis"] == a) == len(plan.beta_deg)]
+            if done:
+                out += [replace(m, variant=v.slug) for m in evaluate(steps, {"axes": done, "limits": plan.limits})]
+        return out
+
+    def completed_text(self, record: PointingRecord, variant: PointingVariant) -> str:
+        plan = record.pointing_plan
+        total = len(plan.axes) * len(plan.beta_deg) if plan is not None else 0
+        return f", {len(variant.steps or [])}{f' of {total}' if total else ''} β steps completed"
+
+    def report_sections(self, run, blocks) -> list:
+        from arssp_hil.protocols import pointing_report  # matplotlib: only when reporting
+
+        return pointing_report.sections(run, blocks)
+
+    def plots(self, run, with_data, out, figures) -> list:
+        from arssp_hil.protocols import pointing_report  # matplotlib: only when reporting
+
+        return pointing_report.plots(run.variants, out, figures)
+
+
+protocol = PointingAccuracy()

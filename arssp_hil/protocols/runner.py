@@ -8,8 +8,9 @@ the outcome. Exit codes (SPEC §7): 0 all counted measurements within limits, 1 
 Which measurements count for the verdict: every variant's, except that in `--decoupling compare` the
 "before" variant (decoupling off) is the baseline the paper compares against, so only the "after"
 variant is judged; the baseline's measurements are still recorded with their limits. A protocol's
-`analyse(opts, record, progress, stop)`, run once every variant has completed, may add run-wide
-measurements that count too (paper-sim's binding claims, `paper_claims.py`).
+`analyse`, run once every variant has completed, may add run-wide measurements that count too
+(paper-sim's binding claims, `paper_claims.py`). The protocol (`Protocol`, plugin.py) comes from the
+registry by name; the record is its record type, each variant's its variant type.
 """
 
 from __future__ import annotations
@@ -20,16 +21,13 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from arssp_hil.control.knowledge import controller_knowledge
-from arssp_hil.errors import BenchError, StorageError, UsageError, resource_problem
-from arssp_hil.profile import CONTROLLER_NAMES, PROTOCOL_NAMES, Profile
+from arssp_hil.errors import BenchError, StorageError, resource_problem
+from arssp_hil.profile import Profile
+from arssp_hil.protocols.registry import protocol as registered_protocol
 from arssp_hil.runtime.calibration import calibration_states, warning
 from arssp_hil.runtime.provenance import PROFILE_FILE, resolved_profile, software, write_resolved_profile
-from arssp_hil.runtime.record import (Fault, LoopStats, RunRecord, Station, VariantRecord, utc_now,
-                                      write_record)
-
-PROTOCOL_MODULES = {"paper-sim": "paper_sim", "pointing-accuracy": "pointing", "tracking": "tracking",
-                    "identify": "identify", "isolation": "isolation"}
-PAPER_VARIANTS = (("cmac-pid", False), ("cmac-pid", True), ("smc-cmac", True))
+from arssp_hil.runtime.record import Fault, LoopStats, RunRecord, Station, VariantRecord, utc_now
+from arssp_hil.runtime.record_json import write_record
 
 
 @dataclass
@@ -52,56 +50,17 @@ class RunOptions:
     can_log: str = "candump"  # the CAN log's format: candump | blf | asc | none (drivers/can_channel.py)
 
 
-@dataclass
-class Variant:
-    """One controller/decoupling combination of a run."""
-
-    controller: str
-    decoupling: bool
-    counts: bool = True
-
-    @property
-    def label(self) -> str:
-        return f"{self.controller}, decoupling {'on' if self.decoupling else 'off'}"
-
-    @property
-    def slug(self) -> str:
-        return f"{self.controller}-decoupling-{'on' if self.decoupling else 'off'}"
-
-
-def plan_variants(opts: RunOptions) -> tuple[str, list[Variant]]:
-    """The variants to run and the `decoupling` value the record states."""
-    if opts.controller is not None and opts.controller not in CONTROLLER_NAMES:
-        raise UsageError(f"unknown controller {opts.controller!r}; known: {', '.join(CONTROLLER_NAMES)}")
-    if opts.protocol == "paper-sim" and opts.controller is None and opts.decoupling is None:
-        return "paper", [Variant(c, d) for c, d in PAPER_VARIANTS]
-    controller = opts.controller or opts.profile.data["controllers"]["default"]
-    mode = opts.decoupling or "on"
-    if mode == "compare":
-        return mode, [Variant(controller, False, counts=False), Variant(controller, True)]
-    return mode, [Variant(controller, mode == "on")]
-
-
 def preflight(opts: RunOptions, check_command: str) -> None:
     """The refusals (UsageError) a run makes before its run directory exists: the protocol's own
     profile checks, its variants (a controller unknown) and, on an external backend, every device
     there (`check_command` is the `devices check` that says why one is not)."""
-    module = protocol_module(opts.protocol)
-    if hasattr(module, "check_profile"):
-        module.check_profile(opts.profile.data)
-    (module.plan_variants if hasattr(module, "plan_variants") else plan_variants)(opts)
+    protocol = registered_protocol(opts.protocol)
+    protocol.preflight(opts.profile.data)
+    protocol.plan(opts)
     if not opts.bare and opts.profile.data["backend"] == "external":
         from arssp_hil.runtime.presence import refuse_missing
 
-        refuse_missing(opts.profile.data, serial=opts.protocol != "paper-sim", check_command=check_command)
-
-
-def protocol_module(name: str):
-    if name not in PROTOCOL_NAMES:
-        raise UsageError(f"unknown protocol {name!r}; known: {', '.join(PROTOCOL_NAMES)}")
-    from importlib import import_module
-
-    return import_module(f"arssp_hil.protocols.{PROTOCOL_MODULES[name]}")
+        refuse_missing(opts.profile.data, serial=protocol.uses_instruments, check_command=check_command)
 
 
 class StopRequest:
@@ -163,15 +122,14 @@ def run(opts: RunOptions, progress) -> RunRecord:
     step, and after it ends, so a run killed outright leaves every finished step on disk. If the
     record itself cannot be written at the end, StorageError (exit 3) naming it is raised once the
     motors are stopped."""
-    module = protocol_module(opts.protocol)
-    if hasattr(module, "check_profile"):
-        module.check_profile(opts.profile.data)
-    mode, variants = (module.plan_variants if hasattr(module, "plan_variants") else plan_variants)(opts)
+    protocol = registered_protocol(opts.protocol)
+    protocol.preflight(opts.profile.data)
+    mode, variants = protocol.plan(opts)
     knowledge = controller_knowledge(opts.profile.data)
     station = opts.profile.data.get("station")
     calibration = calibration_states(opts.profile.data)
     profile_yaml, profile_sha256 = resolved_profile(opts.profile.data)
-    record = RunRecord(
+    record = protocol.record_type(
         protocol=opts.protocol, profile=opts.profile.name, profile_source=opts.profile.source,
         controller=", ".join(dict.fromkeys(v.controller for v in variants)), decoupling=mode,
         pacing=opts.pacing, backend="bare" if opts.bare else opts.profile.data["backend"],
@@ -180,27 +138,25 @@ def run(opts: RunOptions, progress) -> RunRecord:
         software=software(), profile_file=PROFILE_FILE,
         profile_sha256=profile_sha256, calibration=calibration,
         notes=[warning(state) for state in calibration if state.expired])
-    if hasattr(module, "record_facts"):
-        module.record_facts(opts, record)
+    protocol.record_facts(opts, record)
     write_record(opts.out_dir, record)
     write_resolved_profile(opts.out_dir, profile_yaml)  # after the record, which a refusing disk fails first
     lost = None
     with StopRequest(lambda: write_record(opts.out_dir, record)) as stop:
         try:
             for variant in variants:
-                result = VariantRecord(label=variant.label, slug=variant.slug, controller=variant.controller,
+                result = protocol.variant_type(label=variant.label, slug=variant.slug, controller=variant.controller,
                                        decoupling=variant.decoupling, controller_model=knowledge,
                                        counts=variant.counts, data=f"data/{variant.slug}.csv")
                 record.variants.append(result)
                 stop.running = variant.slug
                 write_record(opts.out_dir, record)
-                module.run_variant(opts, variant, progress, stop, result)
+                protocol.run_variant(opts, variant, progress, stop, result)
                 result.completed = True
                 if variant.counts:
                     record.measurements += [replace(m, variant=variant.slug) for m in result.measurements]
                 write_record(opts.out_dir, record)
-            if hasattr(module, "analyse"):  # work on the completed variants that may add measurements
-                module.analyse(opts, record, progress, stop)
+            protocol.analyse(opts, record, progress, stop)  # may add measurements that count
         except BenchError as exc:
             record.faults.append(Fault(getattr(exc, "t_s", None), stop.running, type(exc).__name__, str(exc)))
             record.exit_code = exc.exit_code
@@ -214,8 +170,7 @@ def run(opts: RunOptions, progress) -> RunRecord:
         else:
             record.passed = all(m.passed for m in record.measurements)
             record.exit_code = 0 if record.passed else 1
-            if hasattr(module, "summarize"):
-                module.summarize(record)
+            protocol.summarize(record)
         finally:
             for result in record.variants:
                 _note_injected(record, result)

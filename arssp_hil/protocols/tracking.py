@@ -22,8 +22,10 @@ import numpy as np
 from arssp_hil import AXES
 from arssp_hil.protocols import metrics
 from arssp_hil.protocols.measurement import compare_notes, measure
+from arssp_hil.protocols.plugin import Protocol
 from arssp_hil.protocols.references import tracking_reference, zero
-from arssp_hil.runtime.record import RunRecord, VariantRecord
+from arssp_hil.protocols.segment_record import SegmentedVariant
+from arssp_hil.runtime.record import RunRecord
 from arssp_hil.runtime.recorder import read_cycles
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.runtime.turntable_queue import remote_arming
@@ -31,26 +33,6 @@ from arssp_hil.units import deg_to_rad, rad_to_deg
 
 STEP_AT_S = 0.2
 COUPLING_HOLD_S = 0.5  # the hold window starts this long after the step (the step has settled)
-
-
-def run_variant(opts, variant, progress, stop, result: VariantRecord) -> None:
-    data = opts.profile.data
-    cfg = data["protocols"]["tracking"]
-    dt_s = data["sample_time_s"]
-    ref, segments = tracking_reference(deg_to_rad(cfg["amplitude_deg"]), cfg["segment_s"], cfg["sine_hz"])
-    refs = tuple(ref if axis in cfg["axes"] else zero for axis in AXES)
-    n_cycles = int(round(3 * cfg["segment_s"] / dt_s))
-    done = result.segments = []
-    with VariantSession(opts, variant, result, stop, instruments=True) as session:
-        _excite(session.turntable, cfg["turntable_excitation"], remote_arming(opts.profile.data))
-        progress.start(f"{variant.label}: tracking", n_cycles)
-        for kind, t0, t1 in segments:  # each segment on disk (CSV and record) as it completes
-            session.loop.run(int(round(t1 / dt_s)) - session.loop.cycle, refs,
-                             on_cycle=_status(progress, cfg["axes"]))
-            done += [{"axis": axis, "kind": kind, "t0_s": t0, "t1_s": t1} for axis in cfg["axes"]]
-            session.checkpoint()
-        progress.finish()
-    result.measurements = evaluate(Path(opts.out_dir) / result.data, cfg)
 
 
 def _excite(tt, excitation, remote: bool):
@@ -99,7 +81,47 @@ def evaluate(csv_path: Path, cfg: dict):
     return out
 
 
-def summarize(record: RunRecord) -> None:
-    """With before/after variants, note how decoupling changed the RMS error."""
-    compare_notes(record, "_tracking_rms_deg", "{:.5f}°")
-    compare_notes(record, "_coupling_rms_deg", "{:.2e}°")
+class Tracking(Protocol):
+    name = "tracking"
+    description = "pitch and roll follow 0 → 1° (step, ramp, sine); tracking error"
+    bench_time = "6 s"
+    listed = 30
+    measurements = (("{axis}_tracking_rms_deg", "deg"), ("{axis}_tracking_peak_deg", "deg"),
+                    ("{axis}_overshoot_pct", "%"), ("{axis}_settling_time_s", "s"),
+                    ("{axis}_steady_state_error_deg", "deg"), ("{axis}_coupling_rms_deg", "deg"))
+    variant_type = SegmentedVariant
+
+    def run_variant(self, opts, variant, progress, stop, result: SegmentedVariant) -> None:
+        data = opts.profile.data
+        cfg = data["protocols"]["tracking"]
+        dt_s = data["sample_time_s"]
+        ref, segments = tracking_reference(deg_to_rad(cfg["amplitude_deg"]), cfg["segment_s"], cfg["sine_hz"])
+        refs = tuple(ref if axis in cfg["axes"] else zero for axis in AXES)
+        n_cycles = int(round(3 * cfg["segment_s"] / dt_s))
+        done = result.segments = []
+        with VariantSession(opts, variant, result, stop, instruments=True) as session:
+            _excite(session.turntable, cfg["turntable_excitation"], remote_arming(opts.profile.data))
+            progress.start(f"{variant.label}: tracking", n_cycles)
+            for kind, t0, t1 in segments:  # each segment on disk (CSV and record) as it completes
+                session.loop.run(int(round(t1 / dt_s)) - session.loop.cycle, refs,
+                                 on_cycle=_status(progress, cfg["axes"]))
+                done += [{"axis": axis, "kind": kind, "t0_s": t0, "t1_s": t1} for axis in cfg["axes"]]
+                session.checkpoint()
+            progress.finish()
+        result.measurements = evaluate(Path(opts.out_dir) / result.data, cfg)
+
+    def summarize(self, record: RunRecord) -> None:
+        """With before/after variants, note how decoupling changed the RMS error."""
+        compare_notes(record, "_tracking_rms_deg", "{:.5f}°")
+        compare_notes(record, "_coupling_rms_deg", "{:.2e}°")
+
+    def completed_text(self, record, variant: SegmentedVariant) -> str:
+        return f", {len(variant.segments or [])} axis segments completed"
+
+    def plots(self, run, with_data, out, figures) -> list:
+        from arssp_hil.protocols import tracking_report  # matplotlib: only when reporting
+
+        return tracking_report.plots(run.variants, with_data, out, figures) if with_data else []
+
+
+protocol = Tracking()

@@ -1,83 +1,30 @@
-"""The report's content as a small document model, written once and rendered to Markdown and HTML.
+"""The report's content as a document (blocks.py), written once and rendered to Markdown and HTML.
 
 Both renderers walk the same `Document`, so report.md and report.html say the same things. Nothing
-here depends on the time of rendering, so re-rendering a run gives an identical report.md.
+here depends on the time of rendering, so re-rendering a run gives an identical report.md. The
+protocol's own sections (`Protocol.report_sections`) follow the measurements.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
-
-from arssp_hil.report import answer
-from arssp_hil.report.plots import TIMING_KEYS, Plot, main_plots, timing_rows
-from arssp_hil.report.record import Run, coupling_errors
+from arssp_hil.protocols.registry import for_record
+from arssp_hil.report import answer, blocks
+from arssp_hil.report.blocks import Bullets, Document, Figures, Image, Paragraph, Section, Table, fmt
+from arssp_hil.report.plots import TIMING_KEYS, main_plots, timing_rows
+from arssp_hil.report.figure_files import Plot
+from arssp_hil.report.record import Run
 from arssp_hil.runtime.record import Calibration, Measurement, RunRecord, Software, Station, VariantRecord
-from arssp_hil.units import rad_to_arcsec, rad_to_deg
-
-
-@dataclass(frozen=True)
-class Paragraph:
-    text: str
-
-
-@dataclass(frozen=True)
-class Bullets:
-    items: list[str]
-
-
-@dataclass(frozen=True)
-class Table:
-    header: list[str]
-    rows: list[list[str]]
-
-
-@dataclass(frozen=True)
-class Image:
-    title: str
-    rel_path: str
-
-
-@dataclass(frozen=True)
-class Figures:
-    """Images shown side by side where the page is wide enough."""
-
-    images: list[Image]
-
-
-@dataclass
-class Section:
-    heading: str
-    blocks: list = field(default_factory=list)
-    level: int = 2
-
-
-@dataclass
-class Document:
-    title: str
-    verdict: str
-    reason: str
-    banner: str | None
-    sections: list[Section]
 
 
 def build_document(run: Run, cycles: dict[str, dict | None], plots: list[Plot]) -> Document:
     """Everything the report says about `run`, in order: the answer first (the verdict's reason, the
     measurements that decided it or a compare run's off→on table, the main figure), then the
     details, the run's facts and instruments last."""
-    main = main_plots(plots)
+    protocol = for_record(run.protocol)
+    main = main_plots(plots, protocol.main_figures)
     sections = [_result(run, main)]
     sections += _measurements(run, cycles)
-    if run.protocol == "pointing-accuracy":
-        sections += _pointing_steps(run)
-    if run.protocol == "isolation":
-        sections += _isolation_points(run)
-    if run.protocol == "identify":
-        from arssp_hil.report import identify
-
-        sections += identify.sections(run, Section, Table, Paragraph, Bullets, fmt)
-    if run.record.claims is not None or run.record.claim_analysis is not None:
-        sections.append(_claims(run))
+    sections += protocol.report_sections(run, blocks)
     if run.record.notes:
         sections.append(Section("Notes", [Bullets(list(run.record.notes))]))
     sections.append(_faults(run))
@@ -128,7 +75,7 @@ def _result(run: Run, main: list[Plot]) -> Section:
         rows = answer.compare_rows(run.variant_measurements(off), run.variant_measurements(on))
         blocks.append(Paragraph(f"{off.label} → {on.label}; the verdict judges {on.label}."))
         blocks.append(Table(answer.COMPARE_HEADER, rows) if rows else Paragraph("No measurements recorded."))
-        others = [m for m in run.run_wide_measurements() if m.name not in run.claim_measurement_names]
+        others = [m for m in run.run_wide_measurements() if m.name not in run.reported_apart]
         if others:
             blocks.append(_deciding_table(run, others, all_rows=True))
     else:
@@ -153,17 +100,6 @@ def _deciding_table(run: Run, ms: list[Measurement], all_rows: bool = False) -> 
     rows = [[m.name] + ([fmt(labels.get(m.variant, m.variant))] if with_variant else [])
             + [answer.fmt_number(m.value), m.unit, limits_text(m), answer.state(m)] for m in ms]
     return Table(header, rows)
-
-
-def fmt(value) -> str:
-    """A number or other value as report text: None → '—', floats to 6 significant digits."""
-    if value is None:
-        return "—"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        return "nan" if math.isnan(value) else f"{value:.6g}"
-    return str(value)
 
 
 limits_text = answer.limits_text
@@ -194,14 +130,7 @@ def _cut_off_variant(run: Run, variant: VariantRecord, data: dict | None) -> str
     text = f"{variant.label}: {n} cycles recorded"
     if n:
         text += f" (t up to {fmt(float(data['t_s'][-1]))} s)"
-    if run.protocol == "pointing-accuracy":
-        plan = run.record.pointing_plan
-        total = len(plan.axes) * len(plan.beta_deg) if plan is not None else 0
-        text += f", {len(variant.steps or [])}{f' of {total}' if total else ''} β steps completed"
-    if run.protocol == "tracking":
-        text += f", {len(variant.segments or [])} axis segments completed"
-    if run.protocol == "isolation":
-        text += f", {len(variant.isolation or [])} frequency points completed"
+    text += for_record(run.protocol).completed_text(run.record, variant)
     if variant.completed:
         text += " (variant finished)"
     return text
@@ -314,90 +243,13 @@ def _measurements(run: Run, cycles: dict[str, dict | None]) -> list[Section]:
         ms = run.variant_measurements(variant)
         blocks.append(_measurement_table(ms) if ms else Paragraph("No measurements recorded."))
         sections.append(Section(variant.label, blocks, level=3))
-    run_wide = [m for m in run.run_wide_measurements() if m.name not in run.claim_measurement_names]
+    run_wide = [m for m in run.run_wide_measurements() if m.name not in run.reported_apart]
     if run_wide:
         heading = "Across variants" if run.variants else "Run"
         sections.append(Section(heading, [_measurement_table(run_wide)], level=3))
     if not run.measurements:
         sections[0].blocks.append(Paragraph("No measurements recorded."))
     return sections
-
-
-def _pointing_steps(run: Run) -> list[Section]:
-    sections = []
-    for variant in run.variants:
-        if not variant.steps:
-            continue
-        rows = [[fmt(s.get("axis")), fmt(s.get("beta_deg")), fmt(s.get("error_arcsec")),
-                 fmt(s.get("holding_arcsec")), fmt(s.get("estimate_drift_arcsec")),
-                 fmt(s.get("spread_arcsec")), fmt(s.get("samples"))] for s in variant.steps or []]
-        sections.append(Section(f"Pointing steps — {variant.label}",
-                                [Table(["axis", "β (deg)", "error (arcsec)", "holding (arcsec)",
-                                        "estimate drift (arcsec)", "spread (arcsec)", "samples"],
-                                       rows)], level=3))
-    return sections
-
-
-def _isolation_points(run: Run) -> list[Section]:
-    """Per variant every frequency point: base and residual amplitude, attenuation."""
-    sections = []
-    for variant in run.variants:
-        if not variant.isolation:
-            continue
-        rows = [[p.axis, fmt(p.frequency_hz), fmt(rad_to_deg(p.base_amplitude_rad)),
-                 fmt(rad_to_arcsec(p.residual_amplitude_rad)), fmt(p.attenuation_db)] for p in variant.isolation]
-        sections.append(Section(f"Isolation — {variant.label}", [Table(
-            ["axis", "frequency (Hz)", "base amplitude (deg)", "residual amplitude (arcsec)", "attenuation (dB)"],
-            rows)], level=3))
-    return sections
-
-
-def _claims(run: Run) -> Section:
-    """The claims: why they were not evaluated, or the coupling-induced error per friction scale and
-    each claim with its measurement (schema 1 records: text, holds, evidence)."""
-    title = "The paper's claims"
-    analysis, claims = run.record.claim_analysis, run.record.claims or []
-    if analysis is not None and analysis.not_evaluated:
-        return Section(title, [Paragraph(f"Not evaluated: {analysis.not_evaluated}.")])
-    if not claims:
-        return Section(title, [Paragraph("No claims evaluated.")])
-    if analysis is None or any(c.measurement is None for c in claims):
-        return Section(title, [Table(["claim", "holds", "evidence"],
-                                     [[c.text, "yes" if c.holds else "no", c.evidence] for c in claims])])
-    blocks = [Paragraph(_claims_intro(run, analysis))]
-    errors = coupling_errors(claims)
-    labels = {v.slug: v.label for v in run.variants}
-    slugs = list(dict.fromkeys(slug for row in errors.values() for slug in row))
-    rows = [[fmt(scale), fmt(scale * analysis.breakaway_friction_Nm if analysis.breakaway_friction_Nm is not None
-                             else None)] + [_sci(errors[scale].get(slug)) for slug in slugs]
-            + [fmt(next(c.reduction_pct for c in claims if c.friction_scale == scale))] for scale in errors]
-    blocks.append(Table(["friction scale", "pitch breakaway (N·m)"]
-                        + [f"{labels.get(slug, slug)} (deg RMS)" for slug in slugs] + ["decoupling cut (%)"], rows))
-    blocks.append(Table(["claim", "friction scale", "measurement", "value (%)", "limits", "holds", "counts"],
-                        [[c.text, fmt(c.friction_scale), c.measurement.name, fmt(c.measurement.value),
-                          limits_text(c.measurement), "yes" if c.holds else "NO",
-                          "fails the run" if c.binding else "reported"] for c in claims]))
-    return Section(title, blocks)
-
-
-def _claims_intro(run: Run, analysis) -> str:
-    w = run.record.coupling_window_s
-    text = ("Coupling-induced pitch error: a variant's pitch error with roll and azimuth moving minus, sample by "
-            "sample, the same run with them held still"
-            + (f", over the coupling window {fmt(w[0])}–{fmt(w[1])} s" if w else "")
-            + ". Friction scale: the plant's friction torques × scale (0: friction off).")
-    f_m, rms, peak = (analysis.breakaway_friction_Nm, analysis.coupling_torque_rms_Nm,
-                      analysis.coupling_torque_peak_Nm)
-    if f_m is not None and rms is not None and peak is not None:
-        text += (f" The torque roll and azimuth put on pitch: RMS {rms:.3g} N·m, peak {peak:.3g} N·m; pitch's "
-                 f"breakaway friction {f_m:.3g} N·m at scale 1")
-        text += (f", so pitch's breakaway equals the RMS coupling torque at scale {rms / f_m:.3g} and its peak at "
-                 f"{peak / f_m:.3g} (above that, pitch can stick)." if f_m > 0 else " (friction disabled).")
-    return text
-
-
-def _sci(value) -> str:
-    return "—" if value is None else f"{value:.3g}"
 
 
 def _faults(run: Run) -> Section:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import base64
 from pathlib import Path
 
-from arssp_hil.report.document import Bullets, Document, Figures, Image, Paragraph, Table
+from arssp_hil.report.blocks import Bullets, Document, Figures, Image, Paragraph, Table
 from arssp_hil.text import html as escape
 
 CSS = """

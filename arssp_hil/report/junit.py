@@ -1,10 +1,10 @@
 """junit.xml: one <testcase> per measurement, so CI systems show a run's results like a test suite.
 
 classname is `<protocol>.<variant slug>` (`<protocol>.run` for a measurement of no variant), name the
-measurement name; a failing measurement carries a <failure> with its value and limits. paper-sim's
-claims are testcases `paper-sim.claims` named by their measurement (`<claim>@friction_<scale>`): a
-failing binding claim carries a <failure>, a failing claim that does not count for the verdict is
-<skipped> with the reason. An aborted run adds a testcase `<protocol>` / `run` with an <error>
+measurement name; a failing measurement carries a <failure> with its value and limits. A protocol's
+own testcases (`Protocol.judged_cases`: paper-sim's claims, `paper-sim.claims` named by their
+measurement `<claim>@friction_<scale>`) follow: a failing one that counts carries a <failure>, one
+that does not count for the verdict is <skipped> with the reason. An aborted run adds a testcase `<protocol>` / `run` with an <error>
 holding the faults.
 
 Every name and text passes through `text.visible` (line breaks of a text kept), so a control
@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
+from arssp_hil.protocols.registry import for_record
 from arssp_hil.report.answer import why_failed
-from arssp_hil.report.document import fmt
+from arssp_hil.report.blocks import fmt
 from arssp_hil.report.record import Run
 from arssp_hil.text import visible
 
@@ -28,7 +29,7 @@ def to_junit(run: Run) -> bytes:
     suites = ET.Element("testsuites")
     suite = ET.SubElement(suites, "testsuite", name=f"arssp-hil.{protocol}")
     failures = errors = skipped = 0
-    claimed = run.claim_measurement_names
+    claimed = run.reported_apart
     measurements = [m for m in run.measurements if m.name not in claimed]
     for m in measurements:
         case = ET.SubElement(suite, "testcase", classname=f"{protocol}.{m.variant or 'run'}",
@@ -36,21 +37,20 @@ def to_junit(run: Run) -> bytes:
         if not m.passed:
             failures += 1
             ET.SubElement(case, "failure", message=_out_of_limits(m), type="OutOfLimits").text = _out_of_limits(m)
-    claims = [c for c in run.record.claims or [] if c.measurement is not None]
-    for claim in claims:
-        case = ET.SubElement(suite, "testcase", classname=f"{protocol}.claims", name=claim.measurement.name,
-                             time="0")
-        if claim.holds:
+    judged = for_record(protocol).judged_cases(run.record)
+    for judged_case in judged:
+        m = judged_case.measurement
+        case = ET.SubElement(suite, "testcase", classname=f"{protocol}.{judged_case.group}", name=m.name, time="0")
+        if m.passed:
             continue
-        message = (f"{claim.text}: does not hold at friction ×{fmt(claim.friction_scale)}: "
-                   f"{_out_of_limits(claim.measurement)}")
-        if claim.binding:
+        message = f"{judged_case.what}: {_out_of_limits(m)}"
+        if judged_case.counts:
             failures += 1
-            ET.SubElement(case, "failure", message=message, type="ClaimFails").text = claim.evidence
+            ET.SubElement(case, "failure", message=message, type=judged_case.failure_type).text = judged_case.detail
         else:
             skipped += 1
-            ET.SubElement(case, "skipped", message=f"{message} (reported; not counted at this friction "
-                                                   "scale)").text = claim.evidence
+            ET.SubElement(case, "skipped", message=f"{message} ({judged_case.why_not_counted})"
+                          ).text = judged_case.detail
     if run.aborted:
         errors += 1
         case = ET.SubElement(suite, "testcase", classname=protocol, name="run", time="0")
@@ -59,7 +59,7 @@ def to_junit(run: Run) -> bytes:
         exit_code = fmt(run.record.exit_code)
         ET.SubElement(case, "error", message=f"run aborted (exit code {exit_code}): {lines[0]}",
                       type="Aborted").text = "\n".join(lines)
-    tests = len(measurements) + len(claims) + (1 if run.aborted else 0)
+    tests = len(measurements) + len(judged) + (1 if run.aborted else 0)
     for element in (suites, suite):
         element.set("tests", str(tests))
         element.set("failures", str(failures))

@@ -5,7 +5,7 @@ messages as well as the report's own words) passes through `text.markdown`: one 
 
 from __future__ import annotations
 
-from arssp_hil.report.document import Bullets, Document, Figures, Image, Paragraph, Table
+from arssp_hil.report.blocks import Bullets, Document, Figures, Image, Paragraph, Table
 from arssp_hil.text import markdown as md
 
 

@@ -16,10 +16,9 @@ What the report decides on top:
   run may have died before writing it. A CSV that exists but cannot be parsed is a UsageError naming
   the line; a last row cut short (killed mid-write) is left out;
 - a run is CUT OFF when `finished` is null: killed (SIGKILL, power) before it closed its record. The
-  record holds every variant that started and every step that completed; for pointing-accuracy the
-  measurements of each axis whose β steps all completed are rebuilt from those steps
-  (`Run.rebuilt`), with the limits the run recorded (`pointing_plan`), and for isolation those of
-  each axis whose frequency points all completed (`isolation_plan`);
+  record holds every variant that started and every step that completed; the protocol rebuilds what
+  measurements it can from the completed steps (`Protocol.rebuild`, `Run.rebuilt`: pointing-accuracy
+  each axis whose β steps all completed, isolation each axis whose frequency points all did);
 - only files inside RUN_DIR are read: a variant's `data` that resolves outside it is a UsageError.
 """
 
@@ -29,8 +28,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from arssp_hil.errors import UsageError
-from arssp_hil.runtime.record import (RECORD_NAME, Claim, Fault, Measurement, RunRecord, VariantRecord,
-                                      read_record, row_keys)
+from arssp_hil.protocols.registry import for_record
+from arssp_hil.runtime.record import Fault, Measurement, RunRecord, VariantRecord
+from arssp_hil.runtime.record_json import RECORD_NAME, read_record
 from arssp_hil.runtime.recorder import CYCLE_COLUMNS, read_cycles
 
 
@@ -81,9 +81,10 @@ class Run:
         return [m for m in self.measurements if m.variant not in slugs]
 
     @property
-    def claim_measurement_names(self) -> set[str]:
-        """The names of the measurements paper-sim's claims carry (reported as claims, not twice)."""
-        return {c.measurement.name for c in self.record.claims or [] if c.measurement is not None}
+    def reported_apart(self) -> set[str]:
+        """The names of the run-wide measurements the protocol's own sections report (paper-sim's
+        claims), not listed twice."""
+        return for_record(self.protocol).reported_apart(self.record)
 
     def cycles(self, variant: VariantRecord) -> dict | None:
         """The variant's cycle data as {column: array}, or None when its CSV was never written."""
@@ -119,52 +120,5 @@ def load_run(run_dir) -> Run:
     listed = {(m.variant, m.name) for m in top}
     extra = [replace(m, variant=v.slug) for v in variants for m in v.measurements
              if (v.slug, m.name) not in listed]
-    rebuilt = _rebuild_pointing(record) + _rebuild_isolation(record) if record.cut_off else []
+    rebuilt = for_record(record.protocol).rebuild(record) if record.cut_off else []
     return Run(run_dir, record, top + extra + rebuilt, rebuilt)
-
-
-def _rebuild_isolation(record: RunRecord) -> list[Measurement]:
-    """A cut-off isolation run's measurements for each axis whose frequencies all completed."""
-    plan = record.isolation_plan
-    if record.protocol != "isolation" or plan is None:
-        return []
-    from arssp_hil.protocols.isolation import evaluate
-
-    out = []
-    for v in record.variants:
-        if v.measurements or v.completed:
-            continue
-        points = v.isolation or []
-        done = [a for a in plan.axes if sum(1 for p in points if p.axis == a) == len(plan.frequencies_hz)]
-        if done:
-            out += [replace(m, variant=v.slug) for m in evaluate(points, done, plan.bands)]
-    return out
-
-
-def _rebuild_pointing(record: RunRecord) -> list[Measurement]:
-    """A cut-off pointing run's measurements for each axis whose β steps all completed."""
-    plan = record.pointing_plan
-    if record.protocol != "pointing-accuracy" or plan is None:
-        return []
-    from arssp_hil.protocols.pointing import evaluate
-
-    out = []
-    for v in record.variants:
-        if v.measurements or v.completed:
-            continue
-        steps = v.steps or []
-        if not all(set(row_keys("steps", 2)) <= s.keys() for s in steps):
-            continue  # a schema 0 record's steps without the dynamic figures: nothing to rebuild from
-        done = [a for a in plan.axes if sum(1 for s in steps if s["axis"] == a) == len(plan.beta_deg)]
-        if done:
-            out += [replace(m, variant=v.slug) for m in evaluate(steps, {"axes": done, "limits": plan.limits})]
-    return out
-
-
-def coupling_errors(claims: list[Claim]) -> dict[float, dict[str, float]]:
-    """friction scale → {variant slug: coupling-induced RMS pitch error (deg)}, from the claims' values."""
-    out: dict[float, dict[str, float]] = {}
-    for c in claims:
-        if c.values_unit == "deg" and c.friction_scale is not None:
-            out.setdefault(c.friction_scale, {}).update(c.values)
-    return dict(sorted(out.items()))

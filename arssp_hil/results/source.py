@@ -20,7 +20,8 @@ from sqlalchemy import BigInteger, Integer, String, Table
 from arssp_hil.errors import UsageError
 from arssp_hil.report.record import load_run
 from arssp_hil.results import schema
-from arssp_hil.runtime.record import INT64, RECORD_NAME, VariantRecord
+from arssp_hil.runtime.record import VariantRecord
+from arssp_hil.runtime.record_json import INT64, RECORD_NAME
 from arssp_hil.text import excerpt, visible
 
 INT32 = (-(2**31), 2**31 - 1)

@@ -1,4 +1,4 @@
-"""The `identify` run's report parts: identified parameters, problems, and per axis the measured vs
+"""identify's part of the report: identified parameters, problems, and per axis the measured vs
 predicted torque on the validation segment (never fitted) and the fit residuals, all from the
 record and data/identify-torque.csv."""
 
@@ -11,15 +11,16 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from arssp_hil import AXES
-from arssp_hil.runtime.record import RunRecord, VariantRecord
+from arssp_hil.protocols.identify_record import IdentifyVariant
+from arssp_hil.runtime.record import RunRecord
 
 PARAMS = (("J", "inertia M(0)_ii", "kg·m²"), ("n_k_t", "n·k_t", "N·m/A"), ("n_k_e", "n·k_e", "V·s/rad"),
           ("R_ohm", "R", "Ω"), ("D", "viscous b_m + k_v", "N·m·s/rad"), ("F_c", "Coulomb F_c", "N·m"),
           ("F_m", "breakaway F_m (lower bound)", "N·m"), ("torque_validation_rms_pct", "validation torque residual", "%"))
 
 
-def _variant(record: RunRecord) -> VariantRecord:
-    return record.variants[0] if record.variants else VariantRecord()
+def _variant(record: RunRecord) -> IdentifyVariant:
+    return record.variants[0] if record.variants else IdentifyVariant()
 
 
 def read_torque(run_dir: Path, record: RunRecord) -> dict | None:
@@ -40,8 +41,9 @@ def read_torque(run_dir: Path, record: RunRecord) -> dict | None:
     return out
 
 
-def sections(run, Section, Table, Paragraph, Bullets, fmt) -> list:
-    """The report's identification section (document block classes passed in)."""
+def sections(run, b) -> list:
+    """The report's identification section."""
+    Section, Table, Paragraph, Bullets, fmt = b.Section, b.Table, b.Paragraph, b.Bullets, b.fmt
     v = _variant(run.record)
     blocks = []
     if run.record.backend == "external":
@@ -74,7 +76,7 @@ def sections(run, Section, Table, Paragraph, Bullets, fmt) -> list:
     return [Section("Identification", blocks)] if blocks else []
 
 
-def plots(out: Path, run, save) -> list:
+def plots(out: Path, run, figures) -> list:
     """Per identified axis: validation torque measured vs predicted, and the fit residuals."""
     torque = read_torque(run.run_dir, run.record) or {}
     made = []
@@ -91,5 +93,5 @@ def plots(out: Path, run, save) -> list:
         bottom.set(title="fit residual (measured − predicted)", xlabel="time (s)", ylabel="N·m")
         for ax in (top, bottom):
             ax.grid(True, alpha=0.3)
-        made.append(save(fig, out, f"identify_{axis}.png", title))
+        made.append(figures.save(fig, out, f"identify_{axis}.png", title))
     return made
