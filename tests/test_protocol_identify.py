@@ -193,13 +193,13 @@ def test_identify_moves_only_the_identifiable_moments_of_a_wrong_prior(tmp_path)
 
 
 def test_identify_measures_only_what_it_declares():
-    from arssp_hil.protocols import catalog, identify
+    from arssp_hil.protocols import identify
 
     p = {k: 1.0 for k in ("J", "n_k_t", "n_k_e", "R_ohm", "D", "F_c", "F_m", "torque_fit_rms_pct",
                           "torque_validation_rms_pct", "voltage_validation_rms_pct")}
     names = [m.name for axis in AXES for m in identify._measurements(axis, p, {})]
-    assert len(names) == 30 and all(catalog.declared("identify", n) for n in names)
-    assert not catalog.declared("identify", "yaw_R_ohm")
+    assert len(names) == 30 and all(identify.protocol.declares(n) for n in names)
+    assert not identify.protocol.declares("yaw_R_ohm")
 
 
 def test_the_excitation_stays_inside_the_angle_and_voltage_limits():

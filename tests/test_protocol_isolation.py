@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from arssp_hil.cli import main
-from arssp_hil.protocols import catalog, metrics
+from arssp_hil.protocols import isolation, metrics
 from arssp_hil.protocols.isolation import check_frequencies, max_frequency_hz
 from arssp_hil.drivers.serial_tables import TurntableTable
 from arssp_hil.protocols.isolation_record import IsolationPoint
@@ -69,7 +69,7 @@ def test_isolation_on_the_bare_model(bare_run):
         "pitch_attenuation_worst_db", "roll_attenuation_worst_db"}
     worst = {m["name"]: m["value"] for m in variant["measurements"]}["pitch_attenuation_worst_db"]
     assert worst == min(p["attenuation_db"] for p in _points(variant, "pitch"))
-    assert all(catalog.declared("isolation", n) for n in names)
+    assert all(isolation.protocol.declares(n) for n in names)
     assert (out / "plots" / "isolation_pitch.png").is_file() and (out / "plots" / "isolation_roll.png").is_file()
     assert "Isolation — smc-cmac, decoupling on" in (out / "report.md").read_text()
 

@@ -27,7 +27,8 @@ from arssp_hil.protocols.identify_model import identified_model, prior_axes, pri
 from arssp_hil.protocols.identify_regressor import fit_moments
 from arssp_hil.protocols.identify_record import IdentifyPlan, IdentifyRecord, IdentifyVariant
 from arssp_hil.protocols.measurement import measure
-from arssp_hil.protocols.plugin import Protocol
+from arssp_hil.profile.vocabulary import ListOf, Num, Str, Vec
+from arssp_hil.protocols.plugin import LIMITS, MAX_DURATION_S, Protocol
 from arssp_hil.protocols.variants import Variant
 from arssp_hil.runtime.recorder import read_cycles
 from arssp_hil.runtime.session import VariantSession
@@ -187,6 +188,14 @@ class Identify(Protocol):
                     ("{axis}_breakaway_Nm", "N·m"), ("{axis}_torque_fit_rms_pct", "%"),
                     ("{axis}_torque_validation_rms_pct", "%"), ("{axis}_voltage_validation_rms_pct", "%"))
     axes = AXES
+    schema = {"axes": ListOf(Str(AXES), nonempty=True), "amplitude_fraction": Num(positive=True, high=0.9),
+              "voltage_fraction": Num(positive=True, high=0.49), "multisine_s": Num(low=0.5, high=MAX_DURATION_S / 10),
+              "validation_s": Num(low=0.5, high=MAX_DURATION_S / 10),
+              "multisine_hz": Vec(2, Num(positive=True), ordered=True),
+              "pass_rates_deg_s": Vec(0, Num(positive=True)), "pass_amplitude_deg": Num(positive=True),
+              "coupled_s": Num(low=0, high=MAX_DURATION_S / 10),
+              "bandwidth_hz": Num(positive=True, high=100.0), "abort_error_deg": Num(positive=True),
+              "torque_constant": Str(("k_e", "prior")), "limits": LIMITS}
     record_type = IdentifyRecord
     variant_type = IdentifyVariant
 

@@ -35,17 +35,15 @@ import numpy as np
 
 from arssp_hil.drivers.serial_tables import turntable_table
 from arssp_hil.errors import UsageError
-from arssp_hil.profile import MAX_DURATION_S
-from arssp_hil.profile_limits import KEY_CHARS
+from arssp_hil.profile.vocabulary import ListOf, Num, Str, Vec, join_path
 from arssp_hil.protocols import metrics
 from arssp_hil.protocols.boresight_hold import REFS, RESIDUAL_COMPONENT, move_axis
 from arssp_hil.protocols.isolation_record import (IsolationBand, IsolationPlan, IsolationPoint, IsolationRecord,
                                                   IsolationVariant)
 from arssp_hil.protocols.measurement import compare_notes, measure
-from arssp_hil.protocols.plugin import Protocol
+from arssp_hil.protocols.plugin import LIMITS, MAX_DURATION_S, Protocol
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.runtime.turntable_queue import remote_arming
-from arssp_hil.text import excerpt
 from arssp_hil.units import deg_to_rad
 
 BASE_POLL_CYCLES = 10  # the turntable's angle read every 10 ms of bench time (≥ 25 per period at 4 Hz)
@@ -192,13 +190,16 @@ class Isolation(Protocol):
     band_limits = (("{axis}_attenuation_db", "dB"),)  # `protocols.isolation.limits[i].limits`: the
     # quantity without its frequency
     higher_is_better = ("{axis}_attenuation_worst_db", "{axis}_attenuation_{hz}hz_db")
+    schema = {"axes": ListOf(Str(("pitch", "roll")), nonempty=True),
+              "frequencies_hz": Vec(0, Num(positive=True), ordered=True), "amplitude_deg": Num(positive=True),
+              "cycles_per_point": Num(low=1, high=1000, integer=True), "settle_cycles": Num(low=0, high=100, integer=True),
+              "limits": ListOf({"band_hz": Vec(2, Num(low=0), ordered=True), "limits": LIMITS})}
     record_type = IsolationRecord
     variant_type = IsolationVariant
 
-    def check_section(self, tree, problems) -> None:
+    def check_section(self, cfg, problems) -> None:
         """Distinct frequencies within MAX_DURATION_S, bands that do not overlap, declared limits."""
         path = "protocols.isolation"
-        cfg = tree["protocols"]["isolation"]
         freqs = cfg["frequencies_hz"]
         if len(set(freqs)) != len(freqs):
             problems.append(f"{path}.frequencies_hz: each frequency once, got {freqs}")
@@ -214,7 +215,7 @@ class Isolation(Protocol):
         for i, band in enumerate(cfg["limits"]):
             for key in band["limits"]:
                 if not self.declares_band_limit(key):
-                    problems.append(f"{path}.limits[{i}].limits.{excerpt(key, KEY_CHARS)}: isolation takes no band "
+                    problems.append(f"{join_path(f'{path}.limits[{i}].limits', key)}: isolation takes no band "
                                     f"limit of that name; it takes {', '.join(p for p, _ in self.band_limits)} "
                                     f"(axis: {' or '.join(self.axes)})")
 

@@ -16,20 +16,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from arssp_hil.profile_limits import KEY_CHARS
+from arssp_hil.profile.vocabulary import Num, Vec, join_path
 from arssp_hil.protocols import metrics, paper_claims
 from arssp_hil.protocols.measurement import measure
 from arssp_hil.protocols.paper_sim_record import PaperSimRecord
-from arssp_hil.protocols.plugin import JudgedCase, Protocol
+from arssp_hil.protocols.plugin import LIMITS, MAX_DURATION_S, JudgedCase, Protocol
 from arssp_hil.protocols.references import PAPER_STEP_RAD, PAPER_STEP_TIME_S, paper_sim_references
 from arssp_hil.protocols.variants import Variant, check_controller
 from arssp_hil.runtime.record import VariantRecord
 from arssp_hil.runtime.recorder import read_cycles
 from arssp_hil.runtime.session import VariantSession
-from arssp_hil.text import excerpt
 from arssp_hil.units import rad_to_deg
 
 PAPER_VARIANTS = (("cmac-pid", False), ("cmac-pid", True), ("smc-cmac", True))
+MAX_FRICTION_SCALE = 10.0  # the claims: plant friction torques × at most this
 
 
 def run_session(opts, variant, result: VariantRecord, progress, stop, refs) -> None:
@@ -85,13 +85,17 @@ class PaperSim(Protocol):
                     # the claims (paper_claims.py), recorded per friction scale as `<name>@friction_<scale>`
                     ("decoupling_coupling_reduction_pct", "%"), ("smc_cmac_coupling_margin_pct", "%"),
                     ("smc_cmac_overshoot_margin_pct", "%"))
+    schema = {"duration_s": Num(positive=True, high=MAX_DURATION_S), "coupling_window_s": Vec(2, ordered=True),
+              "settling_band_pct": Num(positive=True),
+              "claims": {"friction_scales": Vec(0, Num(low=0, high=MAX_FRICTION_SCALE)),
+                         "binding_friction_scales": Vec(0, Num(low=0, high=MAX_FRICTION_SCALE))},
+              "limits": LIMITS}
     record_type = PaperSimRecord
     main_figures = ("claims_friction.png", "pitch_error_coupling.png")
 
-    def check_section(self, tree, problems) -> None:
+    def check_section(self, paper, problems) -> None:
         """The coupling window inside the duration; the claims judged with friction off, which always
         binds; limits of declared names."""
-        paper = tree["protocols"]["paper-sim"]
         if paper["coupling_window_s"][1] > paper["duration_s"]:
             problems.append(f"protocols.paper-sim.duration_s: shorter than the coupling window "
                             f"{paper['coupling_window_s']} it measures, got {paper['duration_s']}")
@@ -109,7 +113,7 @@ class PaperSim(Protocol):
             problems.append(f"{where}.binding_friction_scales: {extra} not among friction_scales {scales}")
         for key in paper["limits"]:
             if not self.declares(key):
-                problems.append(f"protocols.paper-sim.limits.{excerpt(key, KEY_CHARS)}: paper-sim measures no such "
+                problems.append(f"{join_path('protocols.paper-sim.limits', key)}: paper-sim measures no such "
                                 f"quantity; it measures {self.measurement_names()}")
 
     def plan(self, opts):

@@ -19,11 +19,12 @@ import re
 from dataclasses import dataclass
 from typing import ClassVar
 
-from arssp_hil.profile_limits import KEY_CHARS
+from arssp_hil.profile.vocabulary import AnyMap, Vec, join_path
 from arssp_hil.protocols.variants import plan_variants
 from arssp_hil.runtime.record import Measurement, RunRecord, VariantRecord
-from arssp_hil.text import excerpt
 
+LIMITS = AnyMap(Vec(2, ordered=True))  # a section's `limits`: measurement name → [low, high]
+MAX_DURATION_S = 3600.0  # a protocol's simulated time: an hour is 3.6 M cycles, far beyond any test
 FREQUENCY = r"\d+(?:\.\d+)?(?:e[+-]?\d+)?"  # `{hz}` in a name: the frequency as Python's `{:g}` writes it
 AXES_MEASURED = ("pitch", "roll")  # the axes a per-axis measurement names, unless a protocol says others
 
@@ -83,6 +84,11 @@ class Protocol:
         """The declared patterns, for a message."""
         return ", ".join(pattern for pattern, _ in self.measurements)
 
+    def first_measurement(self) -> str:
+        """The first declared measurement, on pitch where it measures pitch (a campaign's default metric)."""
+        axis = AXES_MEASURED[0] if AXES_MEASURED[0] in self.axes else self.axes[0]
+        return self.measurements[0][0].replace("{axis}", axis)
+
     def _matches(self, patterns):
         axes_re = "|".join(self.axes)
         regexes = [re.escape(p).replace(re.escape("{axis}"), f"(?:{axes_re})").replace(re.escape("{hz}"), FREQUENCY)
@@ -91,15 +97,17 @@ class Protocol:
 
     # --- the profile ---
 
-    def check_section(self, tree: dict, problems: list[str]) -> None:
-        """Rules between fields of a schema-valid profile `tree` the schema cannot express, one message
-        each appended to `problems`; by default every `limits` key is a declared measurement."""
-        limits = tree["protocols"][self.name].get("limits")
+    def check_section(self, section: dict, problems: list[str]) -> None:
+        """Rules between the fields of a schema-valid `protocols.<name>` section the schema cannot
+        express, one message each appended to `problems`; by default every `limits` key is a declared
+        measurement."""
+        limits = section.get("limits")
         if isinstance(limits, dict):
             for key in limits:
                 if not self.declares(key):
-                    problems.append(f"protocols.{self.name}.limits.{excerpt(key, KEY_CHARS)}: {self.name} measures no such quantity; "
-                                    f"it measures {self.measurement_names()} (axis: {' or '.join(self.axes)})")
+                    problems.append(f"{join_path(f'protocols.{self.name}.limits', key)}: {self.name} measures no "
+                                    f"such quantity; it measures {self.measurement_names()} "
+                                    f"(axis: {' or '.join(self.axes)})")
 
     def preflight(self, data: dict) -> None:
         """Refusals (UsageError) against the profile `data` before the run directory exists."""

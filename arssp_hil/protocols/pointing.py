@@ -39,7 +39,8 @@ from dataclasses import replace
 
 from arssp_hil.protocols.boresight_hold import REFS, RESIDUAL_COMPONENT, move_axis
 from arssp_hil.protocols.measurement import compare_notes, measure
-from arssp_hil.protocols.plugin import Protocol
+from arssp_hil.profile.vocabulary import ListOf, Num, Str, Vec
+from arssp_hil.protocols.plugin import LIMITS, Protocol
 from arssp_hil.protocols.pointing_record import STEP_ROWS, PointingPlan, PointingRecord, PointingVariant
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.runtime.turntable_queue import remote_arming
@@ -167,6 +168,9 @@ class PointingAccuracy(Protocol):
                     ("{axis}_pointing_dynamic_rms_arcsec", "arcsec"),
                     ("{axis}_pointing_dynamic_peak_arcsec", "arcsec"),
                     ("{axis}_holding_rms_arcsec", "arcsec"), ("{axis}_estimate_drift_rms_arcsec", "arcsec"))
+    schema = {"axes": ListOf(Str(("pitch", "roll")), nonempty=True), "beta_deg": Vec(0, Num(low=-45, high=45)),
+              "move_rate_deg_s": Num(positive=True), "settle_s": Num(positive=True),
+              "window_s": Num(positive=True), "limits": LIMITS}
     record_type = PointingRecord
     variant_type = PointingVariant
 

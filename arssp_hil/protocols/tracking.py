@@ -22,7 +22,8 @@ import numpy as np
 from arssp_hil import AXES
 from arssp_hil.protocols import metrics
 from arssp_hil.protocols.measurement import compare_notes, measure
-from arssp_hil.protocols.plugin import Protocol
+from arssp_hil.profile.vocabulary import ListOf, Num, Str
+from arssp_hil.protocols.plugin import LIMITS, MAX_DURATION_S, Protocol
 from arssp_hil.protocols.references import tracking_reference, zero
 from arssp_hil.protocols.segment_record import SegmentedVariant
 from arssp_hil.runtime.record import RunRecord
@@ -89,6 +90,10 @@ class Tracking(Protocol):
     measurements = (("{axis}_tracking_rms_deg", "deg"), ("{axis}_tracking_peak_deg", "deg"),
                     ("{axis}_overshoot_pct", "%"), ("{axis}_settling_time_s", "s"),
                     ("{axis}_steady_state_error_deg", "deg"), ("{axis}_coupling_rms_deg", "deg"))
+    schema = {"axes": ListOf(Str(("pitch", "roll")), nonempty=True), "amplitude_deg": Num(positive=True),
+              "segment_s": Num(low=1.0, high=MAX_DURATION_S / 3), "sine_hz": Num(positive=True),
+              "turntable_excitation": {"amplitude_deg": Num(low=0), "frequency_hz": Num(positive=True)},
+              "settling_band_pct": Num(positive=True), "limits": LIMITS}
     variant_type = SegmentedVariant
 
     def run_variant(self, opts, variant, progress, stop, result: SegmentedVariant) -> None:
