@@ -8,11 +8,12 @@ from arssp_hil.protocols.plugin import Protocol
 
 
 def protocols() -> dict[str, Protocol]:
-    """Every registered protocol by name, in listing order (`Protocol.listed`, then name)."""
+    """Every registered protocol by name, in listing order (`Protocol.listed`, then name); UsageError
+    naming an entry point that is not a `Protocol` of its name (a broken plug-in installed)."""
     found = plugins.registered(plugins.PROTOCOLS)
     for name, plugin in found.items():
         if not isinstance(plugin, Protocol) or plugin.name != name:
-            raise TypeError(f"entry point {plugins.PROTOCOLS}:{name} is not a Protocol named {name!r}")
+            raise UsageError(f"entry point {name} of {plugins.PROTOCOLS} is not a Protocol named {name!r}")
     return dict(sorted(found.items(), key=lambda item: (item[1].listed, item[0])))
 
 
