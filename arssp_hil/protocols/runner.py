@@ -51,8 +51,8 @@ class RunOptions:
 
 
 def preflight(opts: RunOptions, check_command: str) -> None:
-    """The refusals (UsageError) a run makes before its run directory exists: the protocol's own
-    profile checks, its variants (a controller unknown) and, on an external backend, every device
+    """The refusals (UsageError) a run makes before its run directory exists: the protocol's
+    preflight checks, its variants (a controller unknown) and, on an external backend, every device
     there (`check_command` is the `devices check` that says why one is not)."""
     protocol = registered_protocol(opts.protocol)
     protocol.preflight(opts.profile.data)
@@ -145,9 +145,10 @@ def run(opts: RunOptions, progress) -> RunRecord:
     with StopRequest(lambda: write_record(opts.out_dir, record)) as stop:
         try:
             for variant in variants:
-                result = protocol.variant_type(label=variant.label, slug=variant.slug, controller=variant.controller,
-                                       decoupling=variant.decoupling, controller_model=knowledge,
-                                       counts=variant.counts, data=f"data/{variant.slug}.csv")
+                result = protocol.variant_type(
+                    label=variant.label, slug=variant.slug, controller=variant.controller,
+                    decoupling=variant.decoupling, controller_model=knowledge, counts=variant.counts,
+                    data=f"data/{variant.slug}.csv")
                 record.variants.append(result)
                 stop.running = variant.slug
                 write_record(opts.out_dir, record)
