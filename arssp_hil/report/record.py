@@ -2,7 +2,7 @@
 
 Everything the reports show comes from here, so `arssp-hil report RUN_DIR` can re-render a run from
 its files alone. The record is parsed and checked by the runtime's own serializer
-(`runtime/record.py`: `read_record`, a UsageError naming the file and the field when malformed).
+(`runtime/record_json.py`: `read_record`, a UsageError naming the file and the field when malformed).
 What the report decides on top:
 
 - a run is ABORTED when `finished` is null or `exit_code` is 3 (device fault / safety stop); else

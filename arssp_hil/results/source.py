@@ -1,5 +1,5 @@
 """A run directory as the index's rows. The one place the index reads `record.json`: through the
-typed record's reader (`report/record.py`'s `load_run` over `runtime/record.py`'s `read_record`).
+typed record's reader (`report/record.py`'s `load_run` over `runtime/record_json.py`'s `read_record`).
 
 Every row is fitted to its table's columns (`_Fitter`): text with its control characters escaped
 (`text.visible`, so the index holds only printable text), no longer than its column, whole numbers
