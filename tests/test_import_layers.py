@@ -16,10 +16,7 @@ PACKAGE = "arssp_hil"
 SOURCES = {PACKAGE: ROOT / "arssp_hil", f"{PACKAGE}.drivers": ROOT / "drivers"}
 SECTION = "## Backends and the direction of imports"
 
-PENDING = {
-    ("profile", "protocols"): "the profile's protocol names and sections come from protocols.catalog "
-                              "until they come from the protocol registry (arssp_hil.plugins.PROTOCOLS)",
-}
+PENDING: dict[tuple[str, str], str] = {}
 
 
 class Layers:

@@ -5,7 +5,7 @@ limits, or the fault), its parameters and a link to its report; the pass rate pe
 which every measurement of it passed) and per measurement (a value that is not finite counts as a
 failure), with the spread of the finite values; the worst runs, failed ones first, then by the main
 measurement (`--metric`, default the protocol's first declared measurement; larger is worse, but for
-an attenuation: `catalog.higher_is_better`); a histogram per measurement with the
+an attenuation: `Protocol.is_higher_better`); a histogram per measurement with the
 variants side by side (whole-number counts) and a scatter of each varied parameter against the main
 measurement.
 """
@@ -24,9 +24,9 @@ import numpy as np  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from arssp_hil.errors import UsageError  # noqa: E402
-from arssp_hil.protocols import catalog  # noqa: E402
+from arssp_hil.protocols.registry import protocol as registered_protocol  # noqa: E402
 
-from arssp_hil.report.document import Document, Image, Paragraph, Section, Table, fmt  # noqa: E402
+from arssp_hil.report.blocks import Document, Image, Paragraph, Section, Table, fmt  # noqa: E402
 from arssp_hil.report.html_page import to_html  # noqa: E402
 from arssp_hil.report.markdown import to_markdown  # noqa: E402
 from arssp_hil.safe_files import replace_bytes, replace_text  # noqa: E402
@@ -37,11 +37,10 @@ WORST_RUNS = 5
 def metric_name(protocol: str, metric: str | None) -> str:
     """`--metric`, checked against what the protocol declares; default its first declared measurement."""
     if metric is None:
-        pattern = catalog.MEASUREMENTS[protocol][0][0]
-        return pattern.replace("{axis}", catalog.AXES_MEASURED[0])
-    if not catalog.declared(protocol, metric):
+        return registered_protocol(protocol).first_measurement()
+    if not registered_protocol(protocol).declares(metric):
         raise UsageError(f"--metric {metric}: {protocol} measures no such quantity; it measures "
-                         f"{catalog.names(protocol)}")
+                         f"{registered_protocol(protocol).measurement_names()}")
     return metric
 
 
@@ -164,7 +163,7 @@ def _params(run: dict) -> str:
 def _worst(summary: dict, metric: str) -> Section:
     """The failed runs first, then the worst `metric` (the highest; the lowest where higher is better);
     a run without its value ranks as the worst."""
-    sign = -1.0 if catalog.higher_is_better(summary["campaign"]["protocol"], metric) else 1.0
+    sign = -1.0 if registered_protocol(summary["campaign"]["protocol"]).is_higher_better(metric) else 1.0
     scored = []
     for run in summary["runs"]:
         vals = [m["value"] for _, ms in _variants(run) for m in ms if m["name"] == metric]

@@ -16,6 +16,7 @@ from pathlib import Path
 import yaml
 
 from arssp_hil.errors import ProfileError
+from arssp_hil.profile import protocol_sections
 from arssp_hil.profile.rules import validate
 from arssp_hil.profile.schema import schema
 from arssp_hil.profile.vocabulary import show_value
@@ -149,9 +150,10 @@ def _exponent_float(value):
 
 
 def load_profile(name_or_path: str | None = None, overrides=()) -> Profile:
-    """Load a built-in profile by name or a YAML file by path, apply overrides, validate."""
+    """Load a built-in profile by name or a YAML file by path, give it the default section of each
+    protocol it has none for (`protocol_sections.with_defaults`), apply overrides, validate."""
     name_or_path = name_or_path or DEFAULT_PROFILE
-    tree = apply_overrides(_read(name_or_path), overrides)
+    tree = apply_overrides(protocol_sections.with_defaults(_read(name_or_path)), overrides)
     if overrides:
         check_limits(tree, "the profile with --set applied")
     validate(tree)
