@@ -92,7 +92,10 @@ def test_isolation_compare_in_process_and_the_record_round_trips(tmp_path):
     assert isinstance(point, IsolationPoint) and point.frequency_hz == 0.5
     assert from_json(to_json(typed)) == typed
     assert (out / "plots" / "isolation_roll.png").is_file() and not (out / "plots" / "isolation_pitch.png").exists()
-    assert any(n.startswith("roll_attenuation_2hz_db: decoupling off") for n in record["notes"])
+    # the off→on comparison is the report's side-by-side table, said once, not again as notes
+    assert not any("decoupling off" in n for n in record["notes"])
+    result = (out / "report.md").read_text().split("## Result", 1)[1].split("\n## ", 1)[0]
+    assert "| measurement | off | on | unit | change |" in result and "| roll_attenuation_2hz_db |" in result
     # the bare model is the same bench: the same run on it measures the same (within 1e-6, as
     # tests/test_bare_vs_stack.py states; measured identical). Not against the module's bare run of
     # both axes: there roll's sines follow pitch's, and at -58…-82 dB the residual (0.06–0.9″) is at

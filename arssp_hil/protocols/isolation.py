@@ -40,7 +40,7 @@ from arssp_hil.protocols import metrics
 from arssp_hil.protocols.boresight_hold import REFS, RESIDUAL_COMPONENT, move_axis
 from arssp_hil.protocols.isolation_record import (IsolationBand, IsolationPlan, IsolationPoint, IsolationRecord,
                                                   IsolationVariant)
-from arssp_hil.protocols.measurement import compare_notes, measure
+from arssp_hil.protocols.measurement import measure
 from arssp_hil.protocols.plugin import LIMITS, MAX_DURATION_S, Protocol
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.runtime.turntable_queue import remote_arming
@@ -258,10 +258,6 @@ class Isolation(Protocol):
                                                  f"{point.attenuation_db:6.1f} dB  t {loop.t_s:6.1f} s")
             progress.finish()
         result.measurements = evaluate(points, cfg["axes"], _bands(cfg))
-
-    def summarize(self, record: IsolationRecord) -> None:
-        """With before/after variants, note how decoupling changed each point's attenuation."""
-        compare_notes(record, "hz_db", "{:.1f} dB")
 
     def rebuild(self, record: IsolationRecord) -> list:
         """A cut-off run's measurements for each axis whose frequencies all completed."""

@@ -38,7 +38,7 @@ import numpy as np
 from dataclasses import replace
 
 from arssp_hil.protocols.boresight_hold import REFS, RESIDUAL_COMPONENT, move_axis
-from arssp_hil.protocols.measurement import compare_notes, measure
+from arssp_hil.protocols.measurement import measure
 from arssp_hil.profile.vocabulary import ListOf, Num, Str, Vec
 from arssp_hil.protocols.plugin import LIMITS, Protocol
 from arssp_hil.protocols.pointing_record import STEP_ROWS, PointingPlan, PointingRecord, PointingVariant
@@ -188,11 +188,6 @@ class PointingAccuracy(Protocol):
         with VariantSession(opts, variant, result, stop, measure="inertial", instruments=True) as session:
             _run_steps(session, cfg, dt_s, progress, variant, steps)
         result.measurements = evaluate(steps, cfg)
-
-    def summarize(self, record: PointingRecord) -> None:
-        """With before/after variants, note how decoupling changed the RMS error and each of its parts
-        (to the milliarcsecond: the holding error is hundredths)."""
-        compare_notes(record, "_rms_arcsec", "{:.3f}″")
 
     def rebuild(self, record: PointingRecord) -> list:
         """A cut-off run's measurements for each axis whose β steps all completed."""

@@ -21,12 +21,11 @@ import numpy as np
 
 from arssp_hil import AXES
 from arssp_hil.protocols import metrics
-from arssp_hil.protocols.measurement import compare_notes, measure
+from arssp_hil.protocols.measurement import measure
 from arssp_hil.profile.vocabulary import ListOf, Num, Str
 from arssp_hil.protocols.plugin import LIMITS, MAX_DURATION_S, Protocol
 from arssp_hil.protocols.references import tracking_reference, zero
 from arssp_hil.protocols.segment_record import SegmentedVariant
-from arssp_hil.runtime.record import RunRecord
 from arssp_hil.runtime.recorder import read_cycles
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.runtime.turntable_queue import remote_arming
@@ -114,11 +113,6 @@ class Tracking(Protocol):
                 session.checkpoint()
             progress.finish()
         result.measurements = evaluate(Path(opts.out_dir) / result.data, cfg)
-
-    def summarize(self, record: RunRecord) -> None:
-        """With before/after variants, note how decoupling changed the RMS error."""
-        compare_notes(record, "_tracking_rms_deg", "{:.5f}°")
-        compare_notes(record, "_coupling_rms_deg", "{:.2e}°")
 
     def completed_text(self, record, variant: SegmentedVariant) -> str:
         return f", {len(variant.segments or [])} axis segments completed"
