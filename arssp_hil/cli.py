@@ -232,7 +232,7 @@ def cmd_run(args) -> int:
             raise
         finally:
             progress.close()
-            if refused or not (out / RECORD_NAME).exists():  # stopped before its record: no run
+            if refused or not claim.holds(RECORD_NAME):  # stopped before its record: no run
                 claim.discard()   # the directory goes only if it is empty and this claim made it
             else:
                 indexer.index(out)

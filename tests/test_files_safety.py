@@ -154,7 +154,9 @@ def test_the_run_record_is_never_written_through_a_planted_temporary_link(tmp_pa
     run = tmp_path / "run"
     run.mkdir()
     (run / "record.json.tmp").symlink_to(victim)
+    (run / "record.json").symlink_to(victim)
     write_record(run, RunRecord(protocol="paper-sim"))
     assert victim.read_text() == "precious"
+    assert not (run / "record.json").is_symlink()
     assert '"protocol": "paper-sim"' in (run / "record.json").read_text()
-    assert sorted(p.name for p in run.iterdir()) == ["record.json"]
+    assert sorted(p.name for p in run.iterdir()) == ["record.json", "record.json.tmp"]

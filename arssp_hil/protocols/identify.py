@@ -31,7 +31,7 @@ from arssp_hil.runtime.record import IdentifyPlan, RunRecord, VariantRecord
 from arssp_hil.runtime.recorder import read_cycles
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.runtime.turntable_queue import remote_arming
-from arssp_hil.safe_files import create_fresh
+from arssp_hil.safe_files import create_fresh, make_dirs
 from arssp_hil.units import deg_to_rad, rad_to_deg
 
 TORQUE_CSV = "data/identify-torque.csv"
@@ -204,7 +204,7 @@ def _measurements(axis, p, limits):
 
 
 def _write_torque_csv(path: Path, rows) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_dirs(path.parent)
     with create_fresh(path, "w", newline="") as f:  # never written through a planted link
         w = csv.writer(f)
         w.writerow(["t_s", "axis", "validation", "measured_Nm", "predicted_Nm"])

@@ -23,7 +23,7 @@ from matplotlib.ticker import FuncFormatter, NullFormatter
 
 from arssp_hil.report.record import Run, coupling_errors
 from arssp_hil.runtime.record import LoopStats, VariantRecord
-from arssp_hil.safe_files import replace_bytes
+from arssp_hil.safe_files import make_dirs, replace_bytes
 from arssp_hil.units import rad_to_deg
 
 PLOTS_DIR = "plots"
@@ -42,7 +42,7 @@ class Plot:
 def render_plots(run: Run, cycles: dict[str, dict | None]) -> list[Plot]:
     """Write every figure for `run` (cycles: variant slug → cycle data or None) and list them."""
     out = run.run_dir / PLOTS_DIR
-    out.mkdir(exist_ok=True)
+    make_dirs(out)
     with_data = [(v, cycles[v.slug]) for v in run.variants if _has_rows(cycles.get(v.slug))]
     plots: list[Plot] = []
     if run.protocol == "paper-sim":

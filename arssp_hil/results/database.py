@@ -6,9 +6,13 @@ unreachable, locked, refused credentials, not an index, newer than this code."""
 
 from __future__ import annotations
 
+import os
+import sqlite3
+import stat
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING
+from urllib.parse import quote
 
 from sqlalchemy import create_engine, delete, event, func, insert, or_, select, update
 from sqlalchemy.engine import URL
@@ -49,11 +53,13 @@ class ResultsDB:
         if sqlite and not create and not Path(url.database).is_file():
             raise ResultsDBError(f"no results index at {url.database}: index run directories first "
                                  f"(arssp-hil runs index DIR…) or name one with --db")
-        args = {"timeout": cls.LOCK_TIMEOUT_S} if sqlite else {
-            "connect_timeout": cls.CONNECT_TIMEOUT_S, "options": f"-c statement_timeout={cls.STATEMENT_TIMEOUT_S * 1000}"}
-        engine = create_engine(url, pool_pre_ping=not sqlite, connect_args=args)
         if sqlite:
+            engine = create_engine(url, creator=_sqlite_creator(Path(url.database), cls.LOCK_TIMEOUT_S))
             _transactional_sqlite(engine)
+        else:
+            engine = create_engine(url, pool_pre_ping=True, connect_args={
+                "connect_timeout": cls.CONNECT_TIMEOUT_S,
+                "options": f"-c statement_timeout={cls.STATEMENT_TIMEOUT_S * 1000}"})
         db = cls(url, engine)
         with db._guard("cannot open"), engine.begin() as conn:
             schema.migrate(conn)
@@ -184,6 +190,53 @@ class _Guard:
             reason = redact((str(cause).strip().splitlines() or [type(cause).__name__])[0], self.url)
             raise ResultsDBError(f"results database {shown(self.url)}: {self.what}: {reason}") from None
         return False
+
+
+SQLITE_SIDE_FILES = ("-journal", "-wal", "-shm")  # the files SQLite keeps beside a database
+
+
+def _sqlite_creator(path: Path, timeout_s: float):
+    """pysqlite's connect for the SQLite file `path`, never through a symbolic link: the file, its
+    folder and SQLite's side files are checked (`_sqlite_file`) before and after the connection opens
+    the folder's real path as a `file:` URI, and a file swapped in between is refused."""
+
+    def connect():
+        before = _sqlite_file(path)
+        real = Path(os.path.realpath(path.parent)) / path.name
+        conn = sqlite3.connect(f"file:{quote(str(real))}?mode=rwc", uri=True, timeout=timeout_s,
+                               check_same_thread=False)
+        try:
+            after = _sqlite_file(path)
+            if before is not None and (before.st_dev, before.st_ino) != (after.st_dev, after.st_ino):
+                raise ResultsDBError(f"results database {visible(path)}: replaced while it was opened; refused")
+        except BaseException:
+            conn.close()
+            raise
+        return conn
+
+    return connect
+
+
+def _sqlite_file(path: Path) -> os.stat_result | None:
+    """The lstat of the SQLite file at `path` (None if it does not exist yet); ResultsDBError if it, its
+    folder or one of SQLite's side files is a symbolic link, or the file is not a regular file."""
+    checks = [(path.parent, "its folder"), (path, "the file")]
+    checks += [(path.with_name(path.name + side), f"its {side[1:]} file") for side in SQLITE_SIDE_FILES]
+    found = {}
+    for place, what in checks:
+        try:
+            found[place] = os.lstat(place)
+        except FileNotFoundError:
+            continue
+        except OSError as exc:
+            raise ResultsDBError(f"results database {visible(path)}: cannot open it ({exc.strerror or exc})") from None
+        if stat.S_ISLNK(found[place].st_mode):
+            raise ResultsDBError(f"results database {visible(path)}: {what} is a symbolic link "
+                                 f"({visible(place)}); refused: name the real path")
+    st = found.get(path)
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        raise ResultsDBError(f"results database {visible(path)}: not a regular file; refused")
+    return st
 
 
 def _transactional_sqlite(engine) -> None:

@@ -6,6 +6,8 @@ O_CREAT|O_EXCL|O_NOFOLLOW. A `.lock` already there is taken over only when it is
 by a process that ended (a regular file with one link, holding `pid … on … since …`, not flock'ed);
 a symbolic link, a hard link, a FIFO or a file of other content is refused, never truncated, followed
 or removed. `release` removes the lock file only while it is still the one this lock holds.
+While held, the bench's files below the directory are reached through its descriptor
+(safe_files.hold), and `moved()` says whether the path still names the directory.
 Every refusal is a UsageError: nothing has started yet.
 """
 
@@ -21,6 +23,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from arssp_hil.errors import UsageError
+from arssp_hil import safe_files
 from arssp_hil.safe_files import CLOEXEC as _CLOEXEC, NOFOLLOW as _NOFOLLOW
 from arssp_hil.text import excerpt, visible
 
@@ -45,12 +48,35 @@ class DirLock:
         except BaseException:
             os.close(dir_fd)
             raise
+        safe_files.hold(path, dir_fd)
         return cls(path, dir_fd, fd)
+
+    def moved(self) -> str | None:
+        """None while `path` names the held directory; else what happened to it, and where the held
+        directory (with everything the bench wrote) is now, where the system can tell."""
+        if self._fd is None:
+            return None
+        try:
+            here = os.stat(self.path, follow_symlinks=False)
+        except OSError:
+            here = None
+        if here is not None and _same_file(here, os.fstat(self.dir_fd)):
+            return None
+        what = ("gone" if here is None else "a symbolic link" if stat.S_ISLNK(here.st_mode)
+                else "another directory" if stat.S_ISDIR(here.st_mode) else "another file")
+        try:
+            now = os.readlink(f"/proc/self/fd/{self.dir_fd}")
+        except OSError:
+            now = ""
+        where = f", now at {visible(now)}" if now.startswith("/") and not now.endswith(" (deleted)") else ""
+        return f"{visible(self.path)} was replaced while held ({what} there now); nothing was written " \
+               f"through it: every file is in the directory it was{where}"
 
     def release(self) -> None:
         """Remove the lock file (if it is still ours) and drop the lock; the directory stays."""
         if self._fd is None:
             return
+        safe_files.let_go(self.path)
         try:
             if _same_file(os.fstat(self._fd), os.stat(LOCK_NAME, dir_fd=self.dir_fd, follow_symlinks=False)):
                 os.unlink(LOCK_NAME, dir_fd=self.dir_fd)

@@ -14,7 +14,7 @@ from pathlib import Path
 from arssp_hil.drivers.serial_autocollimator import AutocollimatorDriver
 from arssp_hil.drivers.serial_turntable import TurntableDriver
 from arssp_hil.errors import DeviceError, UsageError, storage_error
-from arssp_hil.safe_files import create_fresh
+from arssp_hil.safe_files import create_fresh, make_dirs
 
 
 SERIAL_DEVICES = ("turntable", "autocollimator")
@@ -49,7 +49,7 @@ class AutocollimatorRecorder:
         self.path = Path(path)
         self.error = None
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+            make_dirs(self.path.parent)
             self._file = create_fresh(self.path, "w", newline="")  # never written through a planted link
             self._writer = csv.writer(self._file)
             self._writer.writerow(self.COLUMNS)

@@ -29,7 +29,6 @@ from __future__ import annotations
 import functools
 import json
 import math
-import os
 import re
 import types
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
@@ -40,7 +39,7 @@ from typing import Any, ClassVar, Union, get_args, get_origin, get_type_hints
 
 from arssp_hil.errors import UsageError, storage_error
 from arssp_hil.text import excerpt, visible
-from arssp_hil.safe_files import BadFile, TooLarge, create_fresh, read_regular_file
+from arssp_hil.safe_files import BadFile, TooLarge, read_regular_file, replace_text
 
 SCHEMA_VERSION = 4
 RECORD_NAME = "record.json"
@@ -407,19 +406,9 @@ def write_record(run_dir: Path, record: RunRecord) -> Path:
     """Write record.json atomically (temp file + rename), so a reader never sees half a record.
     A write the disk refuses is a StorageError naming the record; the temp file is removed."""
     path = Path(run_dir) / RECORD_NAME
-    tmp = path.with_suffix(".json.tmp")
-    text = to_json(record)
     try:
-        with create_fresh(tmp, "w", encoding="utf-8") as f:  # never written through a planted link
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        replace_text(path, to_json(record), fsync=True)
     except OSError as exc:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
         raise storage_error(path, exc, "cannot write the run record") from None
     return path
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from arssp_hil import AXES
 from arssp_hil.errors import storage_error
-from arssp_hil.safe_files import create_new, read_regular_file
+from arssp_hil.safe_files import create_new, make_dirs, read_regular_file
 
 MAX_CSV_BYTES = 16 << 30  # a cycle CSV read back: an hour at 10 kHz is a few GB
 
@@ -42,7 +42,7 @@ class CycleRecorder:
         self.path = Path(path)
         self.error = None
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+            make_dirs(self.path.parent)
             self._file = create_new(self.path, "w", newline="")  # never through a planted file or link
             csv.writer(self._file).writerow(CYCLE_COLUMNS)
         except OSError as exc:

@@ -6,7 +6,10 @@ clash, however unlikely, draws a new suffix). `--out DIR` must be empty or new; 
 files (`--out . --force`). Whichever it is, `RUN_DIR/.lock` (runtime/dirlock.py) is held for the whole
 run and names its holder, so a second run into the same directory is refused (exit 2) instead of
 truncating the first one's files; a planted `.lock` link or file is refused, never followed or removed.
-Every problem found here is a UsageError: nothing has started yet.
+The run's files are written relative to the held directory's descriptor: a run directory renamed or
+swapped for a link during the run receives every file still, nothing is written where the link
+points, and the run ends with a StorageError (exit 3) saying where its files are.
+Every problem found in a claim is a UsageError: nothing has started yet.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import stat
 from datetime import datetime, timezone
 from pathlib import Path
 
-from arssp_hil.errors import UsageError
+from arssp_hil.errors import StorageError, UsageError
 from arssp_hil.runtime.dirlock import LOCK_NAME, DirLock
 from arssp_hil.text import excerpt, visible
 
@@ -83,15 +86,23 @@ class RunDir:
             raise
         return held
 
+    def holds(self, name: str) -> bool:
+        """Whether the claimed directory holds a regular file `name` (looked up in it, not by its path)."""
+        try:
+            return stat.S_ISREG(os.stat(name, dir_fd=self._lock.dir_fd, follow_symlinks=False).st_mode)
+        except OSError:
+            return False
+
     def release(self) -> None:
         """Remove the lock file and drop the lock (the directory stays)."""
         self._lock.release()
 
     def discard(self) -> None:
-        """Release, and remove the directory if this claim made it and nothing was written into it
-        (a run refused before it started)."""
+        """Release, and remove the directory if this claim made it, it is still where it was claimed
+        and nothing was written into it (a run refused before it started)."""
+        moved = self._lock.moved()
         self.release()
-        if self.created:
+        if self.created and moved is None:
             try:
                 self.path.rmdir()
             except OSError:
@@ -100,8 +111,11 @@ class RunDir:
     def __enter__(self) -> Path:
         return self.path
 
-    def __exit__(self, *exc):
+    def __exit__(self, kind, exc, tb):
+        moved = self._lock.moved()
         self.release()
+        if moved is not None and kind is None:
+            raise StorageError(f"the run directory {moved}")
 
 
 def _clear(path: Path, dir_fd: int, force: bool) -> None:
