@@ -141,7 +141,7 @@ def make_run(run_dir, amplitudes_rad, burst=None):
         rows = np.column_stack([t, np.zeros_like(t), bx, by])
         np.savetxt(run_dir / f"{label}.csv", rows, delimiter=",", comments="",
                    header="t_s,theta_pitch_rad,boresight_x_rad,boresight_y_rad")
-        variants.append({"label": label, "controller": "smc-cmac", "decoupling": decoupling,
+        variants.append({"label": label, "slug": label, "controller": "smc-cmac", "decoupling": decoupling,
                          "measurements": [], "data": f"{label}.csv"})
     (run_dir / "record.json").write_text(json.dumps({"protocol": "pointing-accuracy", "variants": variants}))
     return run_dir
@@ -189,7 +189,7 @@ def test_from_run_camera_and_exposure_from_profile_and_options(tmp_path, capsys)
 
 
 @pytest.mark.parametrize("problem, extra, message", [
-    ("no record", [], "record.json: no such file"),
+    ("no record", [], "record.json: missing"),
     ("no column", [], "missing column.*boresight_y_rad"),
     ("late", ["--at-s", "0.99"], "--at-s 0.99"),
     ("long", ["--exposure-s", "5"], "longer than the record"),
@@ -215,5 +215,18 @@ def test_from_run_bad_input_is_a_usage_error(tmp_path, problem, extra, message):
 ])
 def test_bad_options_for_images_are_usage_errors(tmp_path, extra, message):
     args = parse(["sharpness", save8(disc_image(), tmp_path / "a.png"), "--no-plot", *extra])
+    with pytest.raises(UsageError, match=message):
+        args.func(args)
+
+
+@pytest.mark.parametrize("record, message", [
+    ("[" * 100_000 + "]" * 100_000, "record.json: .*nest"),
+    ('{"variants": [], "seed": ' + "9" * 5000 + "}", "record.json: .*seed"),
+    ('{"protocol": "pointing-accuracy", "variants": "x"}', "record.json: variants"),
+])
+def test_from_run_reads_the_record_through_the_bounded_record_reader(tmp_path, record, message):
+    run = make_run(tmp_path / "run", {("v", True): 1e-4})
+    (run / "record.json").write_text(record)
+    args = parse(["sharpness", "--from-run", str(run), "--no-plot", "--image", save8(disc_image(), tmp_path / "s.png")])
     with pytest.raises(UsageError, match=message):
         args.func(args)

@@ -1,25 +1,25 @@
 """The boresight traces of a run directory (docs/interfaces.md "Run directory").
 
-`RUN_DIR/record.json` lists `variants`, each `{label, controller, decoupling, data, ...}` with `data`
-a cycle CSV relative to RUN_DIR; of it we read `t_s`, `boresight_x_rad`, `boresight_y_rad`.
+`RUN_DIR/record.json`, read by the one bounded record reader (runtime/record.py `read_record`), lists
+`variants`, each `{label, controller, decoupling, data, ...}` with `data` a cycle CSV relative to
+RUN_DIR; of it we read `t_s`, `boresight_x_rad`, `boresight_y_rad`.
 """
 
 from __future__ import annotations
 
 import csv
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from arssp_hil.errors import UsageError
+from arssp_hil.runtime.record import RECORD_NAME, read_record
 from arssp_hil.runtime.recorder import MAX_CSV_BYTES
 from arssp_hil.safe_files import read_regular_file
 from arssp_hil.text import excerpt
 
 COLUMNS = ("t_s", "boresight_x_rad", "boresight_y_rad")
-MAX_RECORD_BYTES = 64 << 20  # a run's record.json
 
 
 @dataclass(frozen=True)
@@ -37,27 +37,20 @@ class BoresightTrace:
 def load_traces(run_dir) -> list[BoresightTrace]:
     """Every variant of the run at `run_dir`, in the order of record.json."""
     run_dir = Path(run_dir)
-    record_path = run_dir / "record.json"
-    try:
-        record = json.loads(read_regular_file(record_path, MAX_RECORD_BYTES).decode("utf-8"))
-    except FileNotFoundError as exc:
-        raise UsageError(f"{record_path}: no such file (is {run_dir} a run directory?)") from exc
-    except (OSError, ValueError, RecursionError) as exc:
-        raise UsageError(f"{record_path}: cannot read it as JSON ({excerpt(exc, 200)})") from None
-    variants = record.get("variants") if isinstance(record, dict) else None
-    if not isinstance(variants, list) or not variants:
+    record_path = run_dir / RECORD_NAME
+    variants = read_record(run_dir).variants
+    if not variants:
         raise UsageError(f"{record_path}: 'variants' must be a non-empty list")
     traces = []
     for i, v in enumerate(variants):
         where = f"{record_path}: variants[{i}]"
-        if not isinstance(v, dict) or not isinstance(v.get("data"), str):
+        if not v.data:
             raise UsageError(f"{where}.data: expected the path of the cycle CSV")
-        if not (run_dir / v["data"]).resolve().is_relative_to(run_dir.resolve()):
-            raise UsageError(f"{where}.data: {v['data']!r} lies outside the run directory (refused)")
-        t, x, y = _read_columns(run_dir / v["data"])
-        traces.append(BoresightTrace(label=str(v.get("label", f"variant {i}")),
-                                     controller=str(v.get("controller", "")),
-                                     decoupling=v.get("decoupling"), t_s=t, x_rad=x, y_rad=y))
+        if not (run_dir / v.data).resolve().is_relative_to(run_dir.resolve()):
+            raise UsageError(f"{where}.data: {excerpt(v.data, 200)!r} lies outside the run directory (refused)")
+        t, x, y = _read_columns(run_dir / v.data)
+        traces.append(BoresightTrace(label=v.label or f"variant {i}", controller=v.controller,
+                                     decoupling=v.decoupling, t_s=t, x_rad=x, y_rad=y))
     return traces
 
 
