@@ -6,7 +6,9 @@ one of the bench's own names first. `replace_bytes(path, data)` writes a file wh
 temporary beside it and renames it over `path` (a rename replaces a symbolic link, never writes
 through it; `fsync=True`: on the disk before the rename). `read_regular_file(path, limit_bytes)`
 reads a regular file of at most `limit_bytes` (a FIFO, a device, a symbolic link or a larger file is
-refused with a `BadFile` saying why, before anything is read). `make_dirs(path)` creates folders.
+refused with a `BadFile` saying why, before anything is read). `replacing(path)` is `replace_bytes`
+for a file written piece by piece; `open_append(path)` opens a log the bench appends to (O_APPEND,
+created if missing, a regular file not reached through a link). `make_dirs(path)` creates folders.
 
 A directory the bench holds (`hold(path, dir_fd)`, a run's or a campaign's, runtime/dirlock.py) is
 reached through its descriptor: every path below it is opened relative to `dir_fd`, each folder on
@@ -64,11 +66,19 @@ def create_fresh(path: Path, mode: str = "w", **open_kwargs):
 def replace_bytes(path: Path, data: bytes, fsync: bool = False) -> None:
     """Write `data` as the whole of `path`: a new temporary file beside it (on the disk first with
     `fsync`), renamed over it; the temporary is removed if that fails."""
+    with replacing(path, fsync) as f:
+        f.write(data)
+
+
+@contextlib.contextmanager
+def replacing(path: Path, fsync: bool = False):
+    """A binary file to write the whole of `path` into: a new temporary beside it, renamed over `path`
+    when the `with` block ends (on the disk first with `fsync`), removed if the block raises."""
     with _located(path) as (dir_fd, name):
         tmp = Path(name).with_name(f".{Path(name).name}.{secrets.token_hex(4)}.tmp")
         try:
             with os.fdopen(os.open(tmp, CREATE_FLAGS, 0o644, dir_fd=dir_fd), "wb") as f:
-                f.write(data)
+                yield f
                 if fsync:
                     f.flush()
                     os.fsync(f.fileno())
@@ -79,6 +89,26 @@ def replace_bytes(path: Path, data: bytes, fsync: bool = False) -> None:
             except OSError:
                 pass
             raise
+
+
+def open_append(path: Path):
+    """`path` opened to read and to append to ("a+b", O_APPEND: every write lands at its end), created
+    if missing; BadFile if it is a symbolic link or not a regular file."""
+    try:
+        with _located(path) as (dir_fd, name):
+            fd = os.open(name, os.O_RDWR | os.O_APPEND | os.O_CREAT | NOFOLLOW | os.O_NONBLOCK | CLOEXEC, 0o644,
+                         dir_fd=dir_fd)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise BadFile("a symbolic link, not a regular file") from None
+        raise
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise BadFile("not a regular file")
+        return os.fdopen(fd, "a+b")
+    except BaseException:
+        os.close(fd)
+        raise
 
 
 def replace_text(path: Path, text: str, fsync: bool = False) -> None:

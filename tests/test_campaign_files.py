@@ -179,3 +179,59 @@ def test_a_campaign_report_plots_a_measurement_no_run_could_compute(tmp_path):
     render_campaign(tmp_path, summary, "pitch_settling_time_s")
     assert (tmp_path / "plots" / "hist_pitch_settling_time_s.png").stat().st_size > 0
     assert (tmp_path / "report.md").is_file()
+
+
+def _entry(index: int, code: int = 0) -> dict:
+    return {"index": index, "seed": index, "params": {"k": index}, "exit_code": code, "message": "m",
+            "failed": [], "run_dir": f"runs/{index:05d}", "variants": [], "run_measurements": []}
+
+
+def test_the_run_log_is_appended_to_and_the_summary_written_from_it_in_index_order(tmp_path):
+    from arssp_hil.campaign import summary as s
+
+    log = s.RunLog(tmp_path, 5)
+    sizes = []
+    for index, code in ((3, 0), (0, 1), (4, 0)):
+        log.add(_entry(index, code))
+        log.write_summary({"c": 1}, due_only=True)  # not due yet: not written
+        sizes.append((tmp_path / s.LOG_FILE).stat().st_size)
+    assert not (tmp_path / s.SUMMARY_FILE).exists()
+    lines = (tmp_path / s.LOG_FILE).read_bytes().splitlines(keepends=True)
+    assert sizes == [sum(map(len, lines[:k])) for k in (1, 2, 3)]  # each run adds its one line
+    log.add(_entry(0, 0))  # run 0 again: its last line is its entry
+    log.write_summary({"c": 1})
+    log.close()
+    summary = json.loads((tmp_path / s.SUMMARY_FILE).read_text())
+    assert (summary["total"], summary["completed"], summary["remaining"], summary["passed"]) == (5, 3, 2, 3)
+    assert summary["campaign"] == {"c": 1} and summary["runs"] == [_entry(0), _entry(3), _entry(4)]
+    ended = s.ended_runs(tmp_path, 5)
+    assert [ended[i] for i in range(5)] == [0, s.NOT_ENDED, s.NOT_ENDED, 0, 0]
+
+
+def test_a_log_line_cut_off_or_garbled_is_no_entry_and_the_next_entry_stays_whole(tmp_path):
+    from arssp_hil.campaign import summary as s
+
+    path = tmp_path / s.LOG_FILE
+    path.write_bytes(json.dumps(_entry(1, 3)).encode() + b"\n[[[[\n" + b'{"index": 99, "exit_code": 0}\n'
+                     + json.dumps(_entry(2)).encode()[:20])
+    ended = s.ended_runs(tmp_path, 3)
+    assert [ended[i] for i in range(3)] == [s.NOT_ENDED, 3, s.NOT_ENDED]
+    log = s.RunLog(tmp_path, 3)
+    log.add(_entry(2))
+    log.close()
+    assert json.loads(path.read_bytes().splitlines()[-1]) == _entry(2)
+    assert s.ended_runs(tmp_path, 3)[2] == 0
+
+
+def test_a_planted_log_link_is_refused_and_its_target_untouched(tmp_path, capsys):
+    victim = tmp_path / "victim"
+    victim.write_text("precious\n")
+    out = tmp_path / "c"
+    assert main(SWEEP + ["--out", str(out)]) in (0, 1)
+    capsys.readouterr()
+    (out / "runs.jsonl").unlink()
+    (out / "runs.jsonl").symlink_to(victim)
+    assert main(SWEEP + ["--out", str(out)]) == 3
+    err = capsys.readouterr().err
+    assert "runs.jsonl" in err and "symbolic link" in err and "Traceback" not in err
+    assert victim.read_text() == "precious\n"

@@ -4,7 +4,7 @@ before any draw."""
 import pytest
 
 from arssp_hil.campaign.plan import plan
-from arssp_hil.campaign.vary import parse_vary
+from arssp_hil.campaign.vary import get_path, parse_vary
 from arssp_hil.errors import UsageError
 from arssp_hil.profile import load_profile
 
@@ -94,3 +94,28 @@ def test_a_worker_count_outside_its_range_is_refused(tmp_path, capsys, workers):
     assert main(["sweep", "paper-sim", "--bare", "--vary", "controllers.smc.c=[5]", "--workers", workers,
                  "--out", str(tmp_path / "c")]) == 2
     assert "--workers: expected 1 to 256" in capsys.readouterr().err and not (tmp_path / "c").exists()
+
+
+def test_a_large_plan_is_refused_when_an_end_of_a_range_is_not_allowed_however_rare_the_draw():
+    from arssp_hil.campaign.plan import VALIDATE_EXACTLY
+
+    with pytest.raises(UsageError, match=r"a draw at the ends of its ranges \(controllers.smc.c=5, "
+                                         r"plant.motors.roll.R_ohm=0.0\) would not be a valid profile"):
+        plan(SIM, ["controllers.smc.c=[5, 10]", "plant.motors.roll.R_ohm=0..1e6"], VALIDATE_EXACTLY, seed=0)
+    _, runs = plan(SIM, ["controllers.smc.c=[5, 10]", "plant.motors.roll.R_ohm=1e-3..1e6"], VALIDATE_EXACTLY, seed=0)
+    assert len(runs) == 2 * VALIDATE_EXACTLY
+
+
+def test_many_random_keys_are_validated_at_each_ones_ends_and_all_at_once():
+    from arssp_hil.campaign.plan import MAX_CORNERS, _end_combinations
+
+    _, few = plan(SIM, ["plant.motors.*.k_t=±10%"], 1, seed=0)
+    assert len(_end_combinations(few)) == 2 ** len(few._randoms) <= MAX_CORNERS
+    _, many = plan(SIM, ["plant.motors.*.k_t=±10%", "plant.motors.*.R_ohm=±10%", "plant.motors.*.k_e=±10%"], 1, seed=0)
+    k = len(many._randoms)
+    assert 2 ** k > MAX_CORNERS
+    combos = _end_combinations(many)
+    assert len(combos) == 2 + 2 * k
+    nominal = [get_path(many.base, d.path) for d in many._randoms]
+    lows = [n * 0.9 for n in nominal]
+    assert combos[0] == pytest.approx(lows) and combos[2] == pytest.approx([lows[0], *nominal[1:]])

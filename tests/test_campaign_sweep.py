@@ -93,7 +93,8 @@ def test_ctrl_c_stops_the_campaign_keeps_what_finished_and_a_rerun_finishes_it(t
            "--runs", "6", "--workers", "1", "--quiet", "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 300
-    while not (out / "summary.json").exists() and time.monotonic() < deadline:
+    while not ((out / "runs.jsonl").exists() and (out / "runs.jsonl").stat().st_size) \
+            and time.monotonic() < deadline:
         time.sleep(0.1)  # the first run has finished
     proc.send_signal(signal.SIGINT)
     _, text = proc.communicate(timeout=300)
@@ -111,10 +112,10 @@ def test_a_run_whose_end_the_campaign_never_saw_runs_again_on_resume(tmp_path):
            "--out", str(out)]
     assert main(cmd) == 0
     # run 1 as a Ctrl-C can leave it: its process stopped after the record's last write, before its
-    # report, and the campaign stopped before it took the run's end into its summary
-    s = summary(out)
-    s["runs"] = s["runs"][:1]
-    (out / "summary.json").write_text(json.dumps(s))
+    # report, and the campaign stopped before it took the run's end into its log
+    log = out / "runs.jsonl"
+    log.write_text("".join(line for line in log.read_text().splitlines(keepends=True)
+                           if json.loads(line)["index"] != 1))
     record_path = out / "runs" / "00001" / "record.json"
     record = json.loads(record_path.read_text())
     record["exit_code"] = 3

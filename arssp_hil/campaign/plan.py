@@ -7,11 +7,18 @@ it varies `model.…` alike; `model_error:` stays and still scales that model. G
 spec is one dimension (all the keys it matches take the same grid value); `--runs N` draws N random
 samples at every point of their product. Run i is grid point i // N, sample i % N; its random
 draws come from numpy's generator seeded with (seed, i), its run seed from (seed, i, 1).
+
+Every run's profile is validated before any run starts: each of a plan of at most VALIDATE_EXACTLY
+runs; of a larger plan the first VALIDATE_EXACTLY runs and every grid point with its random keys at
+the ends of their ranges (every combination of ends up to MAX_CORNERS, else each key's ends alone and
+all keys' at once). What a profile checks of a number is a range or an inequality between numbers,
+so a draw inside those ends validates as they do; each run's process validates its profile again.
 """
 
 from __future__ import annotations
 
 import copy
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -25,8 +32,10 @@ from arssp_hil.profile import validate
 
 RUN_SEED_LIMIT = 2**31 - 1
 MAX_RUNS = 100_000  # a campaign's runs in all (grid points × --runs): each is a run directory on disk
-VALIDATE_QUIETLY = 200  # a plan of more runs shows its validation's progress
+VALIDATE_QUIETLY = 200  # a validation of more profiles shows its progress
 VALIDATE_STEP = 100
+VALIDATE_EXACTLY = 1000  # a plan of more runs validates its first runs and its ranges' ends
+MAX_CORNERS = 256
 
 
 @dataclass(frozen=True)
@@ -100,26 +109,64 @@ def plan(tree: dict, vary: list[str], runs: int, seed: int, progress=None) -> tu
 
 
 def _validate_all(runs: Plan, progress) -> None:
-    """Validate every run's profile, reporting progress on a plan of more than VALIDATE_QUIETLY runs."""
-    shown = progress is not None and len(runs) > VALIDATE_QUIETLY
+    """Validate the plan's profiles (the module docstring), reporting progress when there are more
+    than VALIDATE_QUIETLY of them."""
+    combos = _end_combinations(runs) if len(runs) > VALIDATE_EXACTLY else []
+    if runs._points * len(combos) + VALIDATE_EXACTLY >= len(runs):
+        checks, total = _exact(runs, range(len(runs))), len(runs)
+    else:
+        checks = itertools.chain(_exact(runs, range(VALIDATE_EXACTLY)), _at_ends(runs, combos))
+        total = VALIDATE_EXACTLY + runs._points * len(combos)
+    shown = progress is not None and total > VALIDATE_QUIETLY
     if shown:
-        progress.start("validating the campaign's profiles", len(runs), unit="runs")
+        progress.start("validating the campaign's profiles", total, unit="runs")
     try:
-        for run in runs:
+        for checked, (what, values) in enumerate(checks, start=1):
             try:
-                validate(apply_values(runs.base, run.values))
+                validate(apply_values(runs.base, values))
             except ProfileError as exc:
-                raise UsageError(f"run {run.index} ({_describe(run)}) would not be a valid profile: "
-                                 + "; ".join(exc.problems)) from None
-            if shown and run.index % VALIDATE_STEP == 0:
-                progress.update(run.index, f"{run.index}/{len(runs)} validated")
+                raise UsageError(f"{what()} would not be a valid profile: " + "; ".join(exc.problems)) from None
+            if shown and checked % VALIDATE_STEP == 0:
+                progress.update(checked, f"{checked}/{total} validated")
     finally:
         if shown:
             progress.finish()
 
 
+def _exact(runs: Plan, indices):
+    """(description, values) of each run of `indices`."""
+    for i in indices:
+        run = runs[i]
+        yield (lambda run=run: f"run {run.index} ({_describe_values(run.values)})"), run.values
+
+
+def _end_combinations(runs: Plan) -> list[tuple]:
+    """The random keys' values to validate at: every combination of their ranges' ends (at most
+    MAX_CORNERS), else all at their low ends, all at their high ends, and each key's ends alone."""
+    nominal = [get_path(runs.base, d.path) for d in runs._randoms]
+    ends = [(_value(d, n, d.low), _value(d, n, d.high)) for d, n in zip(runs._randoms, nominal)]
+    if 2 ** len(ends) <= MAX_CORNERS:
+        return list(itertools.product(*ends))
+    alone = [(*nominal[:k], end, *nominal[k + 1:]) for k, pair in enumerate(ends) for end in pair]
+    return [tuple(low for low, _ in ends), tuple(high for _, high in ends), *alone]
+
+
+def _at_ends(runs: Plan, combos: list[tuple]):
+    """(description, values) of every grid point with the random keys at each of `combos`."""
+    random_paths = [d.path for d in runs._randoms]
+    for point in range(runs._points):
+        grid = {p: v for p, v in runs[point * runs._runs].values.items() if p not in random_paths}
+        for combo in combos:
+            values = {**grid, **dict(zip(random_paths, combo))}
+            yield (lambda values=values: f"a draw at the ends of its ranges ({_describe_values(values)})"), values
+
+
 def _draw(draw: Draw, nominal, rng):
-    x = rng.uniform(draw.low, draw.high)
+    return _value(draw, nominal, rng.uniform(draw.low, draw.high))
+
+
+def _value(draw: Draw, nominal, x: float):
+    """The value of `draw`'s key for the uniform number `x` (absolute: x itself; relative: nominal × x)."""
     if draw.kind == "absolute":
         return float(x)
     if isinstance(nominal, list):
@@ -133,5 +180,5 @@ def _plain(value):
     return float(value) if isinstance(value, (float, np.floating)) else value
 
 
-def _describe(run: PlannedRun) -> str:
-    return ", ".join(f"{k}={v}" for k, v in run.params.items()) or "no parameters"
+def _describe_values(values: dict) -> str:
+    return ", ".join(f"{'.'.join(map(str, k))}={_plain(v)}" for k, v in values.items()) or "no parameters"

@@ -29,7 +29,7 @@ from arssp_hil.protocols import catalog  # noqa: E402
 from arssp_hil.report.document import Document, Image, Paragraph, Section, Table, fmt  # noqa: E402
 from arssp_hil.report.html_page import to_html  # noqa: E402
 from arssp_hil.report.markdown import to_markdown  # noqa: E402
-from arssp_hil.safe_files import replace_bytes, replace_text  # noqa: E402
+from arssp_hil.safe_files import make_dirs, replace_bytes, replace_text  # noqa: E402
 
 WORST_RUNS = 5
 
@@ -74,7 +74,7 @@ def _rate(passed: int, total: int) -> str:
 def render_campaign(out: Path, summary: dict, metric: str) -> None:
     values = _values(summary)
     plots = out / "plots"
-    plots.mkdir(exist_ok=True)
+    make_dirs(plots)
     images = [_histogram(plots, name, {label: v for (n, label), v in values.items() if n == name})
               for name in sorted({n for n, _ in values})]
     images = [i for i in images if i is not None] + _scatters(plots, summary, values, metric)

@@ -2,9 +2,10 @@
 
 DIR holds `.lock` (held while the campaign runs: a second campaign into DIR is refused),
 `campaign.json` (the command that defines the campaign: rerunning another command into DIR is refused), `base-profile.yaml` (the unvaried profile, the controllers' model fixed),
-`profiles/`, `runs/` (one run directory per run), `logs/`, `summary.json` (rewritten as each run
-finishes) and `report.md` / `report.html` with `plots/`. A rerun skips the runs already complete (in
-the summary with the exit code their finished record states) and runs the rest: a run the campaign
+`profiles/`, `runs/` (one run directory per run), `logs/`, `runs.jsonl` and `summary.json` (each
+run's entry appended as it finishes, the summary written from them now and then: campaign/summary.py)
+and `report.md` / `report.html` with `plots/`. A rerun skips the runs already complete (in the log
+with the exit code their finished record states) and runs the rest: a run the campaign
 never saw end as its record says (stopped by Ctrl-C, its process stopped part way through its
 record, report or index) runs again. Exit 0 when every run passed, 1 when some run failed its
 limits, tripped or crashed (each is in the summary with its exit code and message), 3 when the
@@ -24,6 +25,7 @@ import yaml
 from arssp_hil.campaign import engine
 from arssp_hil.campaign.plan import plan
 from arssp_hil.campaign.report import metric_name, render_campaign
+from arssp_hil.campaign.summary import NOT_ENDED, RunLog, ended_runs
 from arssp_hil.campaign.task import entry, is_complete, run_paths
 from arssp_hil.campaign.vary import apply_values
 from arssp_hil.errors import UsageError, storage_error
@@ -36,8 +38,6 @@ from arssp_hil.text import excerpt, visible
 
 CAMPAIGN_FILE = "campaign.json"
 MAX_CAMPAIGN_FILE_BYTES = 1 << 20
-SUMMARY_FILE = "summary.json"
-MAX_SUMMARY_BYTES = 256 << 20
 
 
 @dataclass
@@ -87,42 +87,46 @@ def sweep(opts: SweepOptions, progress) -> int:
         lock.release()
 
 
-def _run_campaign(opts: SweepOptions, progress, out: Path, base: dict, runs: list, metric: str) -> int:
+def _run_campaign(opts: SweepOptions, progress, out: Path, base: dict, runs, metric: str) -> int:
     _write(out / "base-profile.yaml", yaml.safe_dump(masked_tree(base), sort_keys=False))
-    entries = {}
-    ended = _ended_runs(out)
-    for run in runs:
-        if run.index in ended and is_complete(out, run.index) and ended[run.index] == _exit_code(out, run.index):
-            entries[run.index] = entry(_task(opts, base, run, out), run_paths(out, run.index), ended[run.index])
-    todo = (_task(opts, base, run, out) for run in runs if run.index not in entries)
-    total = len(runs)
-    if entries:
-        progress.line(f"sweep: {len(entries)} of {total} runs already complete in {out}; running {total - len(entries)}")
-    progress.start(f"sweep {opts.protocol}", total, unit="runs")
-    failed = sum(1 for e in entries.values() if e["exit_code"] != 0)
-
-    def on_done(result: dict) -> None:
-        nonlocal failed
-        entries[result["index"]] = result
-        failed += result["exit_code"] != 0
-        _write_summary(out, opts, entries, total)
-        progress.update(len(entries), f"{len(entries)}/{total} done, {failed} failed")
-
-    interrupted = False
+    total, command = len(runs), opts.command()
+    ended = ended_runs(out, total)
+    log = RunLog(out, total)
     try:
-        if opts.scheduler:
-            engine.run_dask(todo, opts.scheduler, on_done)
-        else:
-            engine.run_local(todo, opts.workers or engine.default_workers(), on_done)
-    except KeyboardInterrupt:
-        interrupted = True
-    progress.finish()
-    summary = _write_summary(out, opts, entries, total)
-    render_campaign(out, summary, metric)
+        done = bytearray(total)  # 1: complete from an earlier sweep, not run again
+        for i, code in enumerate(ended):
+            if code != NOT_ENDED and is_complete(out, i) and code == _exit_code(out, i):
+                log.add(entry(_task(opts, base, runs[i], out), run_paths(out, i), code))
+                done[i] = 1
+        todo = (_task(opts, base, run, out) for run in runs if not done[run.index])
+        if log.completed:
+            progress.line(f"sweep: {log.completed} of {total} runs already complete in {out}; "
+                          f"running {total - log.completed}")
+        progress.start(f"sweep {opts.protocol}", total, unit="runs")
+
+        def on_done(result: dict) -> None:
+            log.add(result)
+            log.write_summary(command, due_only=True)
+            progress.update(log.completed, f"{log.completed}/{total} done, {log.failed} failed")
+
+        interrupted = False
+        try:
+            if opts.scheduler:
+                engine.run_dask(todo, opts.scheduler, on_done)
+            else:
+                engine.run_local(todo, opts.workers or engine.default_workers(), on_done)
+        except KeyboardInterrupt:
+            interrupted = True
+        progress.finish()
+        summary = log.write_summary(command)
+        render_campaign(out, summary, metric)
+    finally:
+        log.close()
     if interrupted:
         print(f"arssp-hil: stopped: sweep interrupted: {summary['remaining']} of {total} runs remain "
               f"(rerun the same command to finish them); report: {out / 'report.html'}", file=sys.stderr)
         return 3
+    failed = summary["completed"] - summary["passed"]
     print(f"sweep {opts.protocol}: {'PASS' if failed == 0 else 'FAIL'} — {total} runs, {failed} failed "
           f"— report: {out / 'report.html'}")
     return 0 if failed == 0 else 1
@@ -143,17 +147,6 @@ def _task(opts: SweepOptions, base: dict, run, out: Path) -> dict:
     return {"index": run.index, "seed": run.seed, "params": run.params, "campaign_dir": str(out.resolve()),
             "profile_yaml": yaml.safe_dump(masked_tree(apply_values(base, run.values)), sort_keys=False),
             "results_db": base.get("results_db"), "run_args": opts.run_args()}
-
-
-def _ended_runs(out: Path) -> dict[int, int]:
-    """{index: process exit code} of the runs an earlier sweep into `out` saw end (its summary's
-    entries); none when there is no summary or it cannot be read (every run then runs again)."""
-    try:
-        summary = json.loads(read_regular_file(out / SUMMARY_FILE, MAX_SUMMARY_BYTES))
-        return {r["index"]: r["exit_code"] for r in summary["runs"]
-                if type(r["index"]) is int and type(r["exit_code"]) is int}
-    except (OSError, ValueError, RecursionError, LookupError, TypeError):
-        return {}
 
 
 def _exit_code(out: Path, index: int) -> int:
@@ -195,15 +188,6 @@ def _check_campaign(out: Path, dir_fd: int, command: dict) -> None:
     if any(name != LOCK_NAME for name in os.listdir(dir_fd)):
         raise UsageError(f"--out {visible(out)}: exists and is not a campaign directory")
     _write(path, json.dumps(command, indent=2) + "\n")
-
-
-def _write_summary(out: Path, opts: SweepOptions, entries: dict, total: int) -> dict:
-    runs = [entries[i] for i in sorted(entries)]
-    summary = {"campaign": opts.command(), "total": total, "completed": len(runs),
-               "remaining": total - len(runs), "passed": sum(1 for r in runs if r["exit_code"] == 0),
-               "runs": runs}
-    _write(out / SUMMARY_FILE, json.dumps(summary, indent=2) + "\n")
-    return summary
 
 
 def _write(path: Path, text: str) -> None:

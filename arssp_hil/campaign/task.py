@@ -25,7 +25,7 @@ from arssp_hil.errors import UsageError
 from arssp_hil.report import answer
 from arssp_hil.results.url import ENV_VAR
 from arssp_hil.runtime.record import read_record
-from arssp_hil.safe_files import create_new, read_regular_file, replace_text
+from arssp_hil.safe_files import create_new, make_dirs, read_regular_file, replace_text
 from arssp_hil.text import excerpt, visible
 
 MAX_LOG_BYTES = 16 << 20  # a run's console log read back for its last line
@@ -51,11 +51,11 @@ def run_one(task: dict) -> dict:
     paths = run_paths(Path(task["campaign_dir"]), task["index"])
     _refuse_if_stopping(task)
     for key in ("profile", "log"):
-        paths[key].parent.mkdir(parents=True, exist_ok=True)
+        make_dirs(paths[key].parent)
     replace_text(paths["profile"], task["profile_yaml"])
     _remove(paths["run"])  # an incomplete earlier attempt: this run starts again
     _remove(paths["log"])
-    paths["run"].parent.mkdir(parents=True, exist_ok=True)
+    make_dirs(paths["run"].parent)
     cmd = [sys.executable, "-m", "arssp_hil", "run", *task["run_args"], "--profile", str(paths["profile"]),
            "--seed", str(task["seed"]), "--out", str(paths["run"]), "--quiet"]
     with create_new(paths["log"]) as log:
