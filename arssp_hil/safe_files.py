@@ -94,17 +94,8 @@ def replacing(path: Path, fsync: bool = False):
 def open_append(path: Path):
     """`path` opened to read and to append to ("a+b", O_APPEND: every write lands at its end), created
     if missing; BadFile if it is a symbolic link or not a regular file."""
+    fd = _open_regular(path, os.O_RDWR | os.O_APPEND | os.O_CREAT | NOFOLLOW)
     try:
-        with _located(path) as (dir_fd, name):
-            fd = os.open(name, os.O_RDWR | os.O_APPEND | os.O_CREAT | NOFOLLOW | os.O_NONBLOCK | CLOEXEC, 0o644,
-                         dir_fd=dir_fd)
-    except OSError as exc:
-        if exc.errno == errno.ELOOP:
-            raise BadFile("a symbolic link, not a regular file") from None
-        raise
-    try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise BadFile("not a regular file")
         return os.fdopen(fd, "a+b")
     except BaseException:
         os.close(fd)
@@ -114,6 +105,22 @@ def open_append(path: Path):
 def replace_text(path: Path, text: str, fsync: bool = False) -> None:
     """`replace_bytes` of `text` in UTF-8."""
     replace_bytes(path, text.encode("utf-8"), fsync)
+
+
+def _open_regular(path: Path, flags: int) -> int:
+    """A descriptor of `path` opened with `flags` (and O_NONBLOCK: a FIFO does not wait for a writer);
+    BadFile if it is a symbolic link (flags with O_NOFOLLOW) or not a regular file."""
+    try:
+        with _located(path) as (dir_fd, name):
+            fd = os.open(name, flags | os.O_NONBLOCK | CLOEXEC, 0o644, dir_fd=dir_fd)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise BadFile("a symbolic link, not a regular file") from None
+        raise
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise BadFile("not a regular file")
+    return fd
 
 
 def make_dirs(path: Path) -> None:
@@ -175,18 +182,9 @@ def read_regular_file(path: Path, limit_bytes: int, follow_links: bool = False) 
     """The bytes of `path` if it is a regular file of at most `limit_bytes`, not a symbolic link
     unless `follow_links` (then the file it names); else BadFile. O_NONBLOCK: opening a FIFO returns
     at once instead of waiting for a writer."""
-    try:
-        with _located(path) as (dir_fd, name):
-            fd = os.open(name, os.O_RDONLY | (0 if follow_links else NOFOLLOW) | os.O_NONBLOCK | CLOEXEC,
-                         dir_fd=dir_fd)
-    except OSError as exc:
-        if exc.errno == errno.ELOOP:
-            raise BadFile("a symbolic link, not a regular file") from None
-        raise
+    fd = _open_regular(path, os.O_RDONLY | (0 if follow_links else NOFOLLOW))
     try:
         st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise BadFile("not a regular file")
         if st.st_size > limit_bytes:
             raise TooLarge(f"{st.st_size} bytes, more than the {limit_bytes} allowed")
         chunks, left = [], limit_bytes + 1
