@@ -54,24 +54,22 @@ hostile_value = st.recursive(leaf, lambda inner: st.one_of(st.lists(inner, max_s
                              max_leaves=8)
 
 
-def _set(tree: dict, path: str, value) -> None:
-    keys = path.split(".")
+def _parent(tree: dict, path: str) -> dict | None:
+    """The mapping holding `path`'s last key, or None where the tree has none."""
     node = tree
-    for key in keys[:-1]:
+    for key in path.split(".")[:-1]:
         node = node.get(key) if isinstance(node, dict) else None
-        if not isinstance(node, dict):
-            return
-    node[keys[-1]] = value
+    return node if isinstance(node, dict) else None
+
+
+def _set(tree: dict, path: str, value) -> None:
+    if (node := _parent(tree, path)) is not None:
+        node[path.rsplit(".", 1)[-1]] = value
 
 
 def _drop(tree: dict, path: str) -> None:
-    keys = path.split(".")
-    node = tree
-    for key in keys[:-1]:
-        node = node.get(key) if isinstance(node, dict) else None
-        if not isinstance(node, dict):
-            return
-    node.pop(keys[-1], None)
+    if (node := _parent(tree, path)) is not None:
+        node.pop(path.rsplit(".", 1)[-1], None)
 
 
 def raw_controls(text: str) -> list[str]:
