@@ -235,3 +235,20 @@ def test_a_planted_log_link_is_refused_and_its_target_untouched(tmp_path, capsys
     err = capsys.readouterr().err
     assert "runs.jsonl" in err and "symbolic link" in err and "Traceback" not in err
     assert victim.read_text() == "precious\n"
+
+
+def test_no_run_starts_once_the_campaign_directory_is_swapped_for_a_link(tmp_path):
+    from arssp_hil.errors import StorageError
+
+    victim = tmp_path / "victim"
+    victim.mkdir()
+    (victim / "theirs").write_text("precious")
+    real = tmp_path / "c"
+    real.mkdir()
+    task = {"index": 0, "seed": 1, "params": {}, "campaign_dir": str(real.resolve()), "profile_yaml": "x: 1\n",
+            "results_db": None, "run_args": ["paper-sim"]}
+    real.rename(tmp_path / "c.moved")
+    real.symlink_to(victim)
+    with pytest.raises(StorageError, match="the campaign directory was replaced"):
+        campaign_task.run_one(task)
+    assert sorted(p.name for p in victim.iterdir()) == ["theirs"] and (victim / "theirs").read_text() == "precious"

@@ -6,7 +6,8 @@ directory, and returns the run's summary entry read back from its record. The ta
 (picklable for Dask): `index`, `seed`, `params`, `profile_yaml` (the run's whole profile, its
 results database password masked), `results_db` (the profile's setting, or None), `campaign_dir`,
 `run_args` (protocol and run options). The campaign directory must be one the executing machine
-sees at the same path (the local machine, or a file system shared with the cluster's workers).
+sees at the same path (the local machine, or a file system shared with the cluster's workers); a
+run does not start once that path leads elsewhere (the directory swapped for a link).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import sys
 import threading
 from pathlib import Path
 
-from arssp_hil.errors import UsageError
+from arssp_hil.errors import StorageError, UsageError
 from arssp_hil.report import answer
 from arssp_hil.results.url import ENV_VAR
 from arssp_hil.runtime.record import read_record
@@ -50,6 +51,7 @@ def run_one(task: dict) -> dict:
     touched or started, once `stop_running` has been called in this process."""
     paths = run_paths(Path(task["campaign_dir"]), task["index"])
     _refuse_if_stopping(task)
+    _refuse_if_replaced(task["campaign_dir"])
     for key in ("profile", "log"):
         make_dirs(paths[key].parent)
     replace_text(paths["profile"], task["profile_yaml"])
@@ -92,6 +94,15 @@ def _remove(path: Path) -> None:
         shutil.rmtree(path)
     else:
         os.unlink(path)
+
+
+def _refuse_if_replaced(campaign_dir: str) -> None:
+    """StorageError if the campaign directory's path (its real path when the campaign began) leads
+    elsewhere now, e.g. through a link swapped in: no run of it is written there."""
+    now = os.path.realpath(campaign_dir)
+    if now != campaign_dir:
+        raise StorageError(f"{visible(campaign_dir)}: the campaign directory was replaced (its path leads to "
+                           f"{visible(now)} now); no further run starts, its files stay in the directory it was")
 
 
 def _refuse_if_stopping(task: dict) -> None:
