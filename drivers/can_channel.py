@@ -38,6 +38,8 @@ from typing import Callable
 import can
 import canopen
 
+from arssp_hil.safe_files import create_fresh
+
 from .can_errors import CanBusError, TxBufferFull
 
 log = logging.getLogger(__name__)
@@ -129,7 +131,8 @@ class CanRecorder:
     def __init__(self, path: str | Path, clock: Callable[[], float] | None = None, fmt: str = "candump"):
         self.path = Path(path)
         self.clock = clock
-        self._writer = LOG_FORMATS[fmt][1](self.path)
+        # created here, never through a planted link, and below a held run directory relative to it
+        self._writer = LOG_FORMATS[fmt][1](create_fresh(self.path, "wb" if fmt == "blf" else "w"))
         self._lock = threading.Lock()
         self.frames = 0
         self.error: OSError | None = None

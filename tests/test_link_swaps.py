@@ -96,8 +96,9 @@ def victim_dir(tmp_path) -> Path:
     return victim
 
 
+@pytest.mark.parametrize("can_log", [False, True], ids=["bare", "virtual-with-can-log"])
 def test_a_run_directory_swapped_for_a_link_mid_run_writes_nothing_through_it(tmp_path, capsys, monkeypatch,
-                                                                               victim_dir):
+                                                                               victim_dir, can_log):
     """Between the claim and the first record: the run keeps writing into the directory it claimed
     (renamed away), nothing lands in the link's target, and the run ends with exit 3 saying where."""
     from arssp_hil.results.indexer import RunIndexer
@@ -112,7 +113,8 @@ def test_a_run_directory_swapped_for_a_link_mid_run_writes_nothing_through_it(tm
         try_open(self, root)
 
     monkeypatch.setattr(RunIndexer, "try_open", swap_then_open)
-    assert main(RUN + ["--out", str(out)]) == 3
+    argv = [a for a in RUN if a != "--bare"] + ["--can-log", "blf"] if can_log else RUN
+    assert main(argv + ["--out", str(out)]) == 3
     err = capsys.readouterr().err
     assert "Traceback" not in err
     assert "was replaced while held (a symbolic link there now)" in err and f"now at {moved}" in err
@@ -121,6 +123,7 @@ def test_a_run_directory_swapped_for_a_link_mid_run_writes_nothing_through_it(tm
     assert {"record.json", "profile.yaml", "report.md", "junit.xml"} <= set(written)
     assert any(name.startswith("data/") for name in written) and "plots" in written
     assert ".lock" not in written
+    assert can_log == any(name.startswith("can-") and name.endswith(".blf") for name in written)
 
 
 def test_files_below_a_held_directory_go_into_it_after_a_swap(tmp_path, victim_dir):
