@@ -1,5 +1,4 @@
-"""`--bare` is the same bench as the full virtual stack (docs/control.md "Bare model
-and full stack"): the bare model reads its sensors through the CAN rig's own board model (noise,
+"""`--bare` is the same bench as the full virtual stack (docs/decisions/bare-equals-stack.md): the bare model reads its sensors through the CAN rig's own board model (noise,
 bias, DBC quantization), applies the RPDO's mV and reports the TPDO's mA, with the stack's timing, so
 every protocol measures the same. Stated tolerance: each measurement within 1e-6 relative (plus a
 floor of 1e-9 of its unit) — in voltage mode they come out identical; paper-sim's prescribed axes

@@ -1,6 +1,6 @@
 """pointing-accuracy splits each settled step error into the controller's holding error (its estimate
 less the reference 0) and the estimate's drift (the error less that), as a rig can
-(docs/control.md "Why roll got worse with decoupling"). Checked against the plant's truth on bare
+(docs/decisions/settled-error-floor.md). Checked against the plant's truth on bare
 runs: the drift is truth − estimate, and it — not the holding error — is the settled error, also
 with the gyro's noise off (a deterministic loss over the moves, not the gyro's random walk)."""
 
@@ -68,7 +68,7 @@ def _steps(tmp_path, name, *args):
 
 @pytest.mark.slow
 def test_the_gyros_random_walk_is_common_to_both_variants_and_the_controller_holds_its_estimate(tmp_path):
-    """The cause of part 3, measured (docs/control.md): the settled error is the estimate's drift, and
+    """What decides the settled error, measured (docs/decisions/settled-error-floor.md): the settled error is the estimate's drift, and
     the gyro noise's share of it — the same seed's run less the noise-free one — is the same with
     decoupling and without (the same noise sequence, integrated over the same turntable moves), so it
     decides a single seed's comparison whatever the controller does; with the noise off the controller

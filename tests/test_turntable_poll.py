@@ -1,4 +1,4 @@
-"""The turntable's line split over control cycles (docs/control.md "The turntable poll"): the driver's
+"""The turntable's line split over control cycles (docs/decisions/turntable-queue.md): the driver's
 split-phase queries and settings, the run's one `TurntableQueue` that the poll and the protocols
 share, and runs whose cycles each write at most one line and go on while a reply is held back — on a
 real line each transaction is 1–3 ms, and a realtime cycle must not wait for one, nor a protocol
