@@ -1,4 +1,4 @@
-"""The compiled plant kernel against the Python plant (the reference), one step at a time.
+"""The plant step compiled against the same step run as Python, one step at a time.
 
 Each comparison puts both plants in the same state (angles, rates, currents, the sliding friction's
 sign from the last substep, the step count) and steps both once with the same voltages: a whole
@@ -75,7 +75,7 @@ def _set_state(plant, steps, theta, theta_dot, current_A, sign):
     plant.t_s = steps * plant.params.dt_s
     plant.theta, plant.theta_dot = np.array(theta, dtype=float), np.array(theta_dot, dtype=float)
     plant.current_A = np.array(current_A, dtype=float)
-    plant._sign = [float(s) for s in sign] if plant._kernel is None else np.array(sign, dtype=float)
+    plant._sign[:] = [float(s) for s in sign]
 
 
 def _copy_state(src, dst):
@@ -282,9 +282,9 @@ def test_jit_off_never_imports_numba():
         plant.step([1.0, 0.0, 0.0])
         plant.gyro_rates()
         build_control_law(data, "smc-cmac", True)   # the decoupler's nominal dynamics: Python too
-        print(plant._kernel is None, "numba" in sys.modules)
+        print(plant.jit, "numba" in sys.modules)
     """, ARSSP_HIL_JIT="0")
-    assert out.split() == ["True", "False"]
+    assert out.split() == ["False", "False"]
 
 
 def test_importing_the_package_does_not_import_numba_with_jit_on():

@@ -4,13 +4,15 @@ Sliding: F = [F_c + (F_m − F_c) e^(−|v|/v_s)] sgn(v) + k_v v (opposes motion
 to ±F_m, the breakaway torque). Sticking (Karnopp): with |v| < α and the driving torque — the
 torque the axis bearing must react to hold the axis still — within ±F_m, the axis holds still
 (v = 0) and friction equals the driving torque; otherwise it breaks away with friction F_m
-opposing the driving torque. How the plant applies this over a step is in `plant`.
+opposing the driving torque. How the plant applies this over a step is in `plant`. The functions
+on scalar parameters are marked `jitable` (`jit`): the plant's step runs them.
 """
 
 import math
 from dataclasses import dataclass
 
 from arssp_hil.errors import UsageError
+from arssp_hil.model.jit import jitable
 
 
 @dataclass(frozen=True)
@@ -36,11 +38,20 @@ class StribeckParams:
 def sliding_friction_Nm(p, rate_rad_s, sign=None):
     """The Stribeck curve at rate v, signed by sgn(v), or by `sign` (±1) when given."""
     s = (rate_rad_s > 0.0) - (rate_rad_s < 0.0) if sign is None else sign
-    level = p.F_c_Nm + (p.F_m_Nm - p.F_c_Nm) * math.exp(-abs(rate_rad_s) / p.v_s_rad_s)
-    return level * s + p.k_v_Nms * rate_rad_s
+    return _sliding_friction_Nm(rate_rad_s, s, p.F_c_Nm, p.F_m_Nm, p.v_s_rad_s, p.k_v_Nms)
 
 
 def sticks(p, rate_rad_s, driving_Nm):
     """Karnopp stick test: |v| < α and |driving torque| ≤ F_m."""
-    return abs(rate_rad_s) < p.alpha_rad_s and abs(driving_Nm) <= p.F_m_Nm
+    return _sticks(rate_rad_s, driving_Nm, p.F_m_Nm, p.alpha_rad_s)
 
+
+@jitable
+def _sliding_friction_Nm(rate_rad_s, sign, F_c_Nm, F_m_Nm, v_s_rad_s, k_v_Nms):
+    level = F_c_Nm + (F_m_Nm - F_c_Nm) * math.exp(-abs(rate_rad_s) / v_s_rad_s)
+    return level * sign + k_v_Nms * rate_rad_s
+
+
+@jitable
+def _sticks(rate_rad_s, driving_Nm, F_m_Nm, alpha_rad_s):
+    return abs(rate_rad_s) < alpha_rad_s and abs(driving_Nm) <= F_m_Nm

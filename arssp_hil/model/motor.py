@@ -4,12 +4,14 @@
 
 u armature voltage (V), θ' axis rate (rad/s; the motor turns n times faster), i current (A).
 With L = 0 (the paper gives none; the profile default) the current is static:
-i = (u − k_e n θ')/R. The functions are plain arithmetic, so they take floats or numpy arrays.
+i = (u − k_e n θ')/R. The functions are plain arithmetic, so they take floats or numpy arrays;
+the ones on scalar parameters are marked `jitable` (`jit`): the plant's step runs them.
 """
 
 from dataclasses import dataclass
 
 from arssp_hil.errors import UsageError
+from arssp_hil.model.jit import jitable
 
 
 @dataclass(frozen=True)
@@ -37,14 +39,29 @@ class MotorParams:
 
 def static_current_A(p, u_V, rate_rad_s):
     """i = (u − k_e n θ')/R, the current when L = 0 (or in steady state)."""
-    return (u_V - p.k_e * p.n * rate_rad_s) / p.R_ohm
+    return _static_current_A(u_V, rate_rad_s, p.k_e, p.n, p.R_ohm)
 
 
 def current_rate_A_s(p, u_V, rate_rad_s, current_A):
     """i' = (u − k_e n θ' − R i)/L for L > 0."""
-    return (u_V - p.k_e * p.n * rate_rad_s - p.R_ohm * current_A) / p.L_H
+    return _current_rate_A_s(u_V, rate_rad_s, current_A, p.k_e, p.n, p.R_ohm, p.L_H)
 
 
 def axis_torque_Nm(p, current_A, rate_rad_s):
     """T_motor = n k_t i − b_m θ' at the axis."""
-    return p.n * p.k_t * current_A - p.b_m * rate_rad_s
+    return _axis_torque_Nm(current_A, rate_rad_s, p.k_t, p.n, p.b_m)
+
+
+@jitable
+def _static_current_A(u_V, rate_rad_s, k_e, n, R_ohm):
+    return (u_V - k_e * n * rate_rad_s) / R_ohm
+
+
+@jitable
+def _current_rate_A_s(u_V, rate_rad_s, current_A, k_e, n, R_ohm, L_H):
+    return (u_V - k_e * n * rate_rad_s - R_ohm * current_A) / L_H
+
+
+@jitable
+def _axis_torque_Nm(current_A, rate_rad_s, k_t, n, b_m):
+    return n * k_t * current_A - b_m * rate_rad_s

@@ -32,14 +32,13 @@ Gyros: `gyro_rates` are the three rates at the end of the step (a point sample);
 RK4 stages (what an integrating gyro board reports: drivers/README.md "Sensor board"): it sees every
 motion within the period, a joint that sticks mid-period included.
 
-Compiled kernel: by default `step` runs `plant_kernel.step`, a numba translation of the Python
-step below, bit-identical to it; the Python code stays the reference. `ARSSP_HIL_JIT=0` (or
-`Plant(..., jit=False)`) runs the Python step and never imports numba. The base motion and the
-prescribed callables stay Python: they are evaluated at the step's stage times (a `Still` base,
-or one that says it is `constant_within_step` this step, once; a prescribed callable with a
+The step: `plant_kernel.step`, one function on floats, tuples and arrays, compiled by default
+(`jit`) and run as Python with `ARSSP_HIL_JIT=0` (or `Plant(..., jit=False)`; numba is then never
+imported) — the same code either way, so the two agree bit for bit. The base motion and the
+prescribed callables stay Python: they are evaluated at the step's stage times (a `Still` base, or
+one that says it is `constant_within_step` this step, once; a prescribed callable with a
 `samples(times)` method, the rig's `HermiteSegment`, gives all of them in one call) and handed to
-the kernel as arrays, so `prescribed` may change between steps as before.
-`jit.load_kernel` loads the kernel from numba's disk cache, or compiles it.
+the step as tables, so `prescribed` may change between steps.
 """
 
 import math
@@ -49,12 +48,13 @@ import numpy as np
 
 from arssp_hil import AXES
 from arssp_hil.errors import ProfileError, UsageError
+from arssp_hil.model import plant_kernel
 from arssp_hil.model.base_motion import Still
-from arssp_hil.model.dynamics import GimbalDynamics, solve3
-from arssp_hil.model.friction import StribeckParams, sliding_friction_Nm, sticks
-from arssp_hil.model.jit import jit_enabled, load_kernel
-from arssp_hil.model.kinematics import _ZERO3, _as3, gyro_rates
-from arssp_hil.model.motor import MotorParams, axis_torque_Nm, current_rate_A_s, static_current_A
+from arssp_hil.model.dynamics import GimbalDynamics
+from arssp_hil.model.friction import StribeckParams
+from arssp_hil.model.jit import compiled, jit_enabled
+from arssp_hil.model.kinematics import _ZERO3, _as3, gyros_of
+from arssp_hil.model.motor import MotorParams, static_current_A
 
 _RK4_ELECTRICAL_LIMIT = 2.5   # max R h / L, inside RK4's real-axis stability bound 2.785
 
@@ -128,8 +128,8 @@ class Plant:
 
     State: t_s, theta (rad), theta_dot (rad/s), current_A — numpy (3,), order roll, pitch, azimuth.
     `prescribed` maps axis index → callable t_s -> (θ, θ', θ''). `theta0_rad`, `theta_dot0_rad_s`
-    set the initial state of the free axes. `jit`: True the compiled kernel, False the Python
-    step, None (default) `jit_enabled()`.
+    set the initial state of the free axes. `jit`: True the compiled step, False the step as Python,
+    None (default) `jit_enabled()`.
     """
 
     def __init__(self, params, base_motion, prescribed=None, theta0_rad=None,
@@ -141,56 +141,61 @@ class Plant:
             if j not in (0, 1, 2) or not callable(fn):
                 raise UsageError(f"Plant prescribed: expected axis index 0, 1 or 2 → callable "
                                  f"t_s -> (θ, θ', θ''), got {j!r}: {fn!r}")
-        self._dyn = params.dynamics()
         self._h = params.dt_s / params.substeps
         self._steps = 0
-        self._cache = {}
         self.t_s = 0.0
         q = list(_as3(theta0_rad if theta0_rad is not None else _ZERO3))
         v = list(_as3(theta_dot0_rad_s if theta_dot0_rad_s is not None else _ZERO3))
-        self._apply_prescribed(0.0, q, v)
+        for j, fn in self.prescribed.items():
+            q[j], v[j], _ = (float(x) for x in fn(0.0))
         self.theta, self.theta_dot = np.array(q), np.array(v)
-        self._u = (0.0, 0.0, 0.0)
-        self.current_A = np.array(self._currents_out(v, [0.0, 0.0, 0.0]))
-        self._sign = [0.0, 0.0, 0.0]     # sign of the sliding friction in the last substep
+        self.current_A = np.array([0.0 if m.L_H > 0.0 else static_current_A(m, 0.0, v[j])
+                                   for j, m in enumerate(params.motors)])
         self._base_turn = (None, None)  # (base angles, C_by(base angles)): kept while the base holds still
         self._cam0 = self._camera_from_inertial()
         self._boresight, self._boresight_step = (0.0, 0.0), -1
         self._gyro_turn = None           # ∫ g dt over the last step (3,); None before the first
-        kernel = load_kernel() if (jit_enabled() if jit is None else jit) else None
-        self._kernel = kernel.step if kernel is not None else None
-        if kernel is not None:
-            self._kernel_gyro = kernel.gyro_rates
-            self._stage_times = kernel.stage_times
-            self._sign = np.zeros(3)
-            self._packed = kernel.pack_params(params)
-            self._still = self._still_row = None
-            self._row_of = None  # the BaseState `_base_row` holds (a turntable at rest keeps its one)
-            self._no_prescription = (np.zeros(3, dtype=np.bool_), np.zeros((1, 3, 3)))
+        self._still = self._still_row = None
+        self._row_of = None  # the BaseState `_base_row` holds (a turntable at rest keeps its one)
+        self.jit = jit_enabled() if jit is None else bool(jit)   # whether the step runs compiled
+        entries = (plant_kernel.step, gyros_of, plant_kernel.stage_times)
+        self._step_fn, self._gyros, self._stage_times = (
+            tuple(compiled(f) for f in entries) if self.jit else entries)
+        # the tables the step takes: arrays compiled; nested lists as Python, whose floats and
+        # bools are faster there than numpy's scalars
+        self._table = _same if self.jit else np.ndarray.tolist
+        self._packed = self._table(plant_kernel.pack_params(params))
+        self._sign = self._table(np.zeros(3))      # the sliding friction's sign per axis, last substep
+        self._no_prescription = (self._table(np.zeros(3, dtype=np.bool_)), self._table(np.zeros((1, 3, 3))))
 
     # -- public ------------------------------------------------------------------------------
     def step(self, u_V):
         """Advance one control period dt_s with u_V (3,) held (zero-order hold)."""
-        if self._kernel is not None:
-            self._step_kernel(u_V)
-            return
-        self._u = _as3(u_V)
-        q, v = list(self.theta.tolist()), list(self.theta_dot.tolist())
-        i = list(self.current_A.tolist())
-        n, h = self.params.substeps, self._h
-        t_start, t_end = self._steps * self.params.dt_s, (self._steps + 1) * self.params.dt_s
-        self._cache.clear()
-        turn = [0.0, 0.0, 0.0]           # ∫ g dt over the step
-        for k in range(n):
-            t0, t1 = t_start + k * h, (t_start + (k + 1) * h if k + 1 < n else t_end)
-            fixed = self._friction_modes(t0, q, v, i)
-            q, v, i, turn = self._rk4(t0, t1, q, v, i, turn, fixed)
-            self._apply_prescribed(t1, q, v)
-        self._gyro_turn = np.array(turn)
-        self._steps += 1
+        n, dt, steps = self.params.substeps, self.params.dt_s, self._steps
+        t_start, t_end = float(steps * dt), float((steps + 1) * dt)   # one compiled signature
+        base, times = self._base_table(t_start, t_end)
+        if self.prescribed:
+            times = times or self._stage_times(t_start, t_end, self._h, n).tolist()
+            p_on = np.zeros(3, dtype=np.bool_)
+            presc = np.zeros((len(times), 3, 3))
+            for j, fn in self.prescribed.items():
+                p_on[j] = True
+                samples = getattr(fn, "samples", None)   # all stage times in one call, flat (HermiteSegment)
+                if samples is not None:
+                    presc[:, j, :].flat = samples(times)
+                else:
+                    presc[:, j, :] = [fn(t) for t in times]   # one assignment an axis: no per-cell copy
+            p_on, presc = self._table(p_on), self._table(presc)
+        else:
+            p_on, presc = self._no_prescription
+        u, q, v, i = np.asarray(u_V, dtype=np.float64), self.theta, self.theta_dot, self.current_A
+        if not self.jit:
+            u, q, v, i = u.tolist(), q.tolist(), v.tolist(), i.tolist()
+        out = self._step_fn(self._packed, n, t_start, t_end, self._h, base, p_on, presc, u, q, v, i, self._sign)
+        self._steps = steps + 1
         self.t_s = t_end
-        self.theta, self.theta_dot = np.array(q), np.array(v)
-        self.current_A = np.array(self._currents_out(v, i))
+        self.theta, self.theta_dot, self.current_A = out[0:3], out[3:6], out[6:9]
+        self._gyro_turn = out[9:12]
 
     def base_state(self):
         """The base's BaseState at t_s."""
@@ -199,9 +204,7 @@ class Plant:
     def gyro_rates(self):
         """The three gyros [ω_r[1], ω_p[0], ω_y[2]] (rad/s), exact."""
         omega_b = self.base_state().omega_b
-        if self._kernel is None:
-            return gyro_rates(self.theta, self.theta_dot, omega_b)
-        return np.array(self._kernel_gyro(*self.theta.tolist(), *self.theta_dot.tolist(), *_as3(omega_b)))
+        return np.array(self._gyros(*self.theta.tolist(), *self.theta_dot.tolist(), *_as3(omega_b)))
 
     def gyro_mean_rates(self):
         """The three gyros' mean over the last step, ∫ g dt / dt (rad/s); before the first step
@@ -233,50 +236,32 @@ class Plant:
         return vx * scale, vy * scale
 
     # -- internals ---------------------------------------------------------------------------
-    def _step_kernel(self, u_V):
-        """`step` by plant_kernel.step, the inputs sampled at the stage times."""
-        n, dt, steps = self.params.substeps, self.params.dt_s, self._steps
-        t_start, t_end = float(steps * dt), float((steps + 1) * dt)   # one kernel signature
-        times = None
+    def _base_table(self, t_start, t_end):
+        """([ω_b, ω_b'] rows at the step's stage times, or one row when constant over the step;
+        the stage times when sampled, else None)."""
         bm = self.base_motion
         if bm is self._still:
-            base = self._still_row
-        elif isinstance(bm, Still):          # constant: one row for every stage
+            return self._still_row, None
+        if isinstance(bm, Still):          # constant: one row for every stage
             b = bm.sample(t_start)
-            self._still, self._still_row = bm, np.array([[*_as3(b.omega_b), *_as3(b.omega_b_dot)]])
-            base = self._still_row
-        elif getattr(bm, "constant_within_step", False):   # the same at every stage time of this step
+            self._still, self._still_row = bm, self._one_row(b)
+            return self._still_row, None
+        if getattr(bm, "constant_within_step", False):   # the same at every stage time of this step
             b = bm.sample(t_start)
             if b is not self._row_of:
-                self._row_of, self._base_row = b, np.array([[*_as3(b.omega_b), *_as3(b.omega_b_dot)]])
-            base = self._base_row
-        else:
-            times = self._stage_times(t_start, t_end, self._h, n).tolist()
-            base = np.empty((len(times), 6))
-            for r, t in enumerate(times):
-                b = bm.sample(t)
-                base[r, :3] = b.omega_b
-                base[r, 3:] = b.omega_b_dot
-        if self.prescribed:
-            times = times or self._stage_times(t_start, t_end, self._h, n).tolist()
-            p_on = np.zeros(3, dtype=np.bool_)
-            presc = np.zeros((len(times), 3, 3))
-            for j, fn in self.prescribed.items():
-                p_on[j] = True
-                samples = getattr(fn, "samples", None)   # all stage times in one call, flat (HermiteSegment)
-                if samples is not None:
-                    presc[:, j, :].flat = samples(times)
-                else:
-                    presc[:, j, :] = [fn(t) for t in times]   # one assignment an axis: no per-cell copy
-        else:
-            p_on, presc = self._no_prescription
-        out = self._kernel(self._packed, n, t_start, t_end, self._h, base, p_on, presc,
-                           np.asarray(u_V, dtype=np.float64), self.theta, self.theta_dot,
-                           self.current_A, self._sign)
-        self._steps = steps + 1
-        self.t_s = t_end
-        self.theta, self.theta_dot, self.current_A = out[0:3], out[3:6], out[6:9]
-        self._gyro_turn = out[9:12]
+                self._row_of, self._base_row = b, self._one_row(b)
+            return self._base_row, None
+        times = self._stage_times(t_start, t_end, self._h, self.params.substeps).tolist()
+        base = np.empty((len(times), 6))
+        for r, t in enumerate(times):
+            b = bm.sample(t)
+            base[r, :3] = b.omega_b
+            base[r, 3:] = b.omega_b_dot
+        return self._table(base), times
+
+    def _one_row(self, b):
+        """The one-row table of a BaseState b: the base motion for every stage of a step."""
+        return self._table(np.array([[*_as3(b.omega_b), *_as3(b.omega_b_dot)]]))
 
     def _camera_from_inertial(self):
         """C_by(θ) C_by(base angles), inertial → camera, 9 floats row by row."""
@@ -287,108 +272,9 @@ class Plant:
             self._base_turn = (base_angles, turn)
         return _turn_ypz(turn, _as3(self.theta))
 
-    def _apply_prescribed(self, t, q, v):
-        for j, fn in self.prescribed.items():
-            q[j], v[j], _ = (float(x) for x in fn(t))
 
-    def _sample(self, t):
-        """(ω_b, ω_b', {axis: θ''}) at t, cached within a step."""
-        hit = self._cache.get(t)
-        if hit is None:
-            b = self.base_motion.sample(t)
-            acc = {j: float(fn(t)[2]) for j, fn in self.prescribed.items()}
-            hit = self._cache[t] = (_as3(b.omega_b), _as3(b.omega_b_dot), acc)
-        return hit
-
-    def _currents_out(self, v, i):
-        return [i[j] if m.L_H > 0.0 else static_current_A(m, self._u[j], v[j])
-                for j, m in enumerate(self.params.motors)]
-
-    def _loads(self, t, q, v, i, signs):
-        """(rhs = T_motor − friction − h, M, i') at one state; friction only where signs[j] != 0."""
-        fr, u = self.params.friction, self._u
-        wb, wbd, _ = self._sample(t)
-        rhs, di = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
-        for j, m in enumerate(self.params.motors):
-            if m.L_H > 0.0:
-                cur = i[j]
-                di[j] = current_rate_A_s(m, u[j], v[j], cur)
-            else:
-                cur = static_current_A(m, u[j], v[j])
-            rhs[j] = axis_torque_Nm(m, cur, v[j])
-            if signs[j]:
-                rhs[j] -= sliding_friction_Nm(fr[j], v[j], signs[j])
-        trig = (math.cos(q[0]), math.sin(q[0]), math.cos(q[1]), math.sin(q[1]),
-                math.cos(q[2]), math.sin(q[2]))
-        hb = self._dyn._torques(trig, v, _ZERO3, wb, wbd)
-        return ([rhs[0] - hb[0], rhs[1] - hb[1], rhs[2] - hb[2]], self._dyn._mass_rows(trig), di)
-
-    def _accels(self, t, q, v, i, fixed):
-        """θ'' with the axes in `fixed` (index → θ'') constrained; returns (θ'', i', rhs, M)."""
-        signs = [0.0 if j in fixed else self._sign[j] for j in range(3)]
-        rhs, mm, di = self._loads(t, q, v, i, signs)
-        return _constrained_solve(mm, rhs, fixed), di, rhs, mm
-
-    def _friction_modes(self, t0, q, v, i):
-        """Decide stick/slip for this substep; zero the rates of held axes; return the fixed axes."""
-        acc_p = self._sample(t0)[2]
-        fixed = dict(acc_p)
-        if not self.params.friction_enabled:
-            self._sign = [0.0, 0.0, 0.0]
-            return fixed
-        fr = self.params.friction
-        free = [j for j in range(3) if j not in acc_p]
-        prev, sign = self._sign, [0.0, 0.0, 0.0]
-        for j in free:
-            sign[j] = float((v[j] > 0.0) - (v[j] < 0.0))
-        self._sign = sign
-        cand = [j for j in free if abs(v[j]) < fr[j].alpha_rad_s or v[j] * prev[j] < 0.0]
-        v_held = list(v)
-        while cand:
-            for j in cand:
-                v_held[j] = 0.0
-            trial = {**fixed, **{j: 0.0 for j in cand}}
-            a, _, rhs, mm = self._accels(t0, q, v_held, i, trial)
-            drive = {j: rhs[j] - sum(mm[j][k] * a[k] for k in range(3)) for j in cand}
-            excess = {j: abs(d) - fr[j].F_m_Nm for j, d in drive.items()}
-            if all(sticks(fr[j], 0.0, d) for j, d in drive.items()):
-                break
-            worst = max(excess, key=excess.get)
-            cand.remove(worst)
-            v_held[worst] = v[worst]
-            sign[worst] = float((drive[worst] > 0.0) - (drive[worst] < 0.0))
-        for j in cand:
-            v[j] = 0.0
-            sign[j] = 0.0
-            fixed[j] = 0.0
-        return fixed
-
-    def _rk4(self, t0, t1, q, v, i, turn, fixed_p):
-        """One RK4 substep of (θ, θ', i) and of `turn`, the gyros' integral ∫ g dt."""
-        h = t1 - t0
-        tm = t0 + 0.5 * h
-
-        def f(t, qs, vs, is_):
-            fixed = fixed_p
-            if self.prescribed:
-                qs, vs = list(qs), list(vs)
-                self._apply_prescribed(t, qs, vs)
-                fixed = {**fixed_p, **self._sample(t)[2]}
-            a, di, _, _ = self._accels(t, qs, vs, is_, fixed)
-            return vs, a, di, gyro_rates(qs, vs, self._sample(t)[0]).tolist()
-
-        def add(x, dx, c):
-            return [x[0] + c * dx[0], x[1] + c * dx[1], x[2] + c * dx[2]]
-
-        k1 = f(t0, q, v, i)
-        k2 = f(tm, add(q, k1[0], 0.5 * h), add(v, k1[1], 0.5 * h), add(i, k1[2], 0.5 * h))
-        k3 = f(tm, add(q, k2[0], 0.5 * h), add(v, k2[1], 0.5 * h), add(i, k2[2], 0.5 * h))
-        k4 = f(t1, add(q, k3[0], h), add(v, k3[1], h), add(i, k3[2], h))
-        out = []
-        for x, n in ((q, 0), (v, 1), (i, 2), (turn, 3)):
-            out.append([x[j] + h / 6.0 * (k1[n][j] + 2.0 * k2[n][j] + 2.0 * k3[n][j] + k4[n][j])
-                        for j in range(3)])
-        return out
+def _same(x):
+    return x
 
 
 def _turn_ypz(m, angles):
@@ -408,25 +294,3 @@ def _turn_ypz(m, angles):
 
 
 _IDENTITY9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-
-
-def _constrained_solve(mm, rhs, fixed):
-    """θ'' with θ''_C = fixed, and M_FF θ''_F = rhs_F − M_FC θ''_C for the free axes F."""
-    if not fixed:
-        return list(solve3(mm, rhs))
-    free = [j for j in range(3) if j not in fixed]
-    a = [fixed.get(j, 0.0) for j in range(3)]
-    if not free:
-        return a
-    b = [rhs[j] - sum(mm[j][c] * a[c] for c in fixed) for j in free]
-    if len(free) == 3:
-        return list(solve3(mm, b))
-    if len(free) == 1:
-        j = free[0]
-        a[j] = b[0] / mm[j][j]
-        return a
-    j, k = free
-    det = mm[j][j] * mm[k][k] - mm[j][k] * mm[k][j]
-    a[j] = (b[0] * mm[k][k] - mm[j][k] * b[1]) / det
-    a[k] = (mm[j][j] * b[1] - mm[k][j] * b[0]) / det
-    return a
