@@ -140,3 +140,21 @@ def test_a_changed_source_stamp_compiles_again(tmp_path):
     assert compiles() == ["1"]
     assert compiles() == ["0"]
     assert compiles("edited") == ["1"]
+
+
+def test_what_a_marked_function_calls_is_marked_too():
+    """Compiled code can call only compiled functions: every plain function a marked one names is
+    marked (checked without numba), and the entries are the five Python calls compiled."""
+    import types
+
+    from arssp_hil.model import dynamics, kinematics
+
+    marked = set(jit._jitable)
+    assert len(marked) == len(jit._jitable) > 20
+    for fn in jit._jitable:
+        for name in fn.__code__.co_names:
+            called = fn.__globals__.get(name)
+            if isinstance(called, types.FunctionType):
+                assert called in marked, f"{fn.__qualname__} calls {name}, which is not marked jitable"
+    assert set(jit._entries) == {plant_kernel.step, plant_kernel.stage_times, kinematics.gyros_of,
+                                 dynamics.bias_and_mass_rows_of, dynamics.bias_mass_rows_carried_of}
