@@ -173,7 +173,10 @@ class Plant:
         """Advance one control period dt_s with u_V (3,) held (zero-order hold)."""
         n, dt, steps = self.params.substeps, self.params.dt_s, self._steps
         t_start, t_end = float(steps * dt), float((steps + 1) * dt)   # one compiled signature
-        base, times = self._base_table(t_start, t_end)
+        if self.base_motion is self._still:
+            base, times = self._still_row, None
+        else:
+            base, times = self._base_table(t_start, t_end)
         if self.prescribed:
             times = times or self._stage_times(t_start, t_end, self._h, n).tolist()
             p_on = np.zeros(3, dtype=np.bool_)
@@ -238,10 +241,8 @@ class Plant:
     # -- internals ---------------------------------------------------------------------------
     def _base_table(self, t_start, t_end):
         """([ω_b, ω_b'] rows at the step's stage times, or one row when constant over the step;
-        the stage times when sampled, else None)."""
+        the stage times when sampled, else None). A `Still` base's row is kept: `step` reuses it."""
         bm = self.base_motion
-        if bm is self._still:
-            return self._still_row, None
         if isinstance(bm, Still):          # constant: one row for every stage
             b = bm.sample(t_start)
             self._still, self._still_row = bm, self._one_row(b)
