@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from arssp_hil.errors import ProfileError
-from arssp_hil.profile import SCHEMA, Profile, load_profile, validate
+from arssp_hil.profile import Profile, load_profile, schema, validate
 
 import hang_guard
 
@@ -49,6 +49,7 @@ def _paths(tree, prefix=""):
             yield from _paths(value, path)
 
 
+SCHEMA = schema()
 SCHEMA_WORDS = sorted({p.rsplit(".", 1)[-1] for p in _paths(SCHEMA)} | {"roll", "pitch", "azimuth"})
 key = st.one_of(st.sampled_from(SCHEMA_WORDS), st.from_regex(r"[A-Za-z_][A-Za-z0-9_-]{0,8}", fullmatch=True))
 edge = st.sampled_from([10**400, -(10**400), 2**63, float("nan"), float("inf"), -0.0, 0, -1, "", "1", [], {}])

@@ -8,22 +8,12 @@
 - rules.py: `validate`, the schema and the rules between fields;
 - loader.py: `load_profile` and the `Profile` it returns (`extends`, merge, `--set`).
 - keys.py: every key path of the schema with its type and allowed values (docs/profiles.md).
-
-`SCHEMA` is `schema()`, built when asked for.
 """
 
 from __future__ import annotations
 
-from arssp_hil.control.axis import CONTROLLER_NAMES
 from arssp_hil.profile.loader import Profile, builtin_names, load_profile, yaml_value
 from arssp_hil.profile.rules import validate
 from arssp_hil.profile.schema import schema
 
-__all__ = ["CONTROLLER_NAMES", "Profile", "SCHEMA", "builtin_names", "load_profile", "schema",
-           "validate", "yaml_value"]
-
-
-def __getattr__(name):
-    if name == "SCHEMA":
-        return schema()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__all__ = ["Profile", "builtin_names", "load_profile", "schema", "validate", "yaml_value"]

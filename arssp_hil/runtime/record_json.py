@@ -276,12 +276,6 @@ def _decode(tp, raw, where: str, version: int, types: dict | None = None):
     return float(raw) if tp is float else raw
 
 
-# Schema 0 (no `schema_version`): records from before the typed record. Only these fields are
-# required (elsewhere the fields without a default); a missing field takes its default, unknown keys
-# are ignored, `{}` loop statistics read as null, a variant without a label is labelled by its slug.
-_LEGACY = {RunRecord: ("protocol",), VariantRecord: ("slug",), Measurement: ("name",)}
-
-
 def _object(cls, raw, where: str, version: int, types: dict | None = None):
     """A record dataclass from a JSON object: required fields there, no unknown keys (schema ≥ 1)."""
     prefix = f"{where}." if where else ""
