@@ -103,6 +103,18 @@ def test_a_record_of_a_protocol_not_installed_reads_as_the_generic_record():
     assert type(back) is RunRecord and type(back.variants[0]) is VariantRecord
 
 
+def test_a_field_of_a_protocol_not_installed_is_refused_saying_so():
+    raw = json.loads(to_json(_tracking_record()))
+    raw["protocol"] = "not-installed"
+    with pytest.raises(RecordError, match=r"^variants\[0\]\.segments: not a field of a schema 4 record \(protocol "
+                                          r"'not-installed' is not installed here: its own fields are unknown\)$"):
+        from_json(json.dumps(raw))
+    raw["protocol"] = "tracking"
+    raw["variants"][0]["steps"] = []  # an installed protocol's record: the field is simply not its
+    with pytest.raises(RecordError, match=r"^variants\[0\]\.steps: not a field of a schema 4 record$"):
+        from_json(json.dumps(raw))
+
+
 def test_non_finite_values_are_written_as_null_and_read_back_as_nan(tmp_path):
     record = RunRecord(protocol="paper-sim", measurements=[Measurement("pitch_settling_time_s", float("nan"), "s")])
     raw = json.loads(to_json(record))

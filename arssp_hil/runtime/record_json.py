@@ -74,9 +74,15 @@ def from_json(text: str) -> RunRecord:
                           f"{SCHEMA_VERSION}); update arssp-hil")
     if "protocol" not in raw:
         raise RecordError("protocol: missing; not a run record")
-    record_type, variant_type = record_types(raw["protocol"]) if isinstance(raw["protocol"], str) else (RunRecord,
-                                                                                                       VariantRecord)
-    record = _decode(RunRecord, raw, "", version, {RunRecord: record_type, VariantRecord: variant_type})
+    name = raw["protocol"]
+    record_type, variant_type = record_types(name) if isinstance(name, str) else (RunRecord, VariantRecord)
+    try:
+        record = _decode(RunRecord, raw, "", version, {RunRecord: record_type, VariantRecord: variant_type})
+    except _UnknownField as exc:
+        if not isinstance(name, str) or name in plugins.registered(plugins.PROTOCOLS):
+            raise
+        raise RecordError(f"{exc} (protocol {excerpt(name, 40)!r} is not installed here: its own fields "
+                          "are unknown)") from None
     record.schema_version = version
     return record
 
@@ -129,6 +135,10 @@ def write_record(run_dir: Path, record: RunRecord) -> Path:
             pass
         raise storage_error(path, exc, "cannot write the run record") from None
     return path
+
+
+class _UnknownField(RecordError):
+    """A key the record type being read has no field for."""
 
 
 class _Unfit:
@@ -290,7 +300,7 @@ def _object(cls, raw, where: str, version: int, types: dict | None = None):
     if version > 0:
         unknown = sorted(set(raw) - set(known) - set(derived))
         if unknown:
-            raise RecordError(f"{prefix}{unknown[0]}: not a field of a schema {version} record")
+            raise _UnknownField(f"{prefix}{unknown[0]}: not a field of a schema {version} record")
         required = [name for name, f in known.items()
                     if f.metadata.get("since", 1) <= version and "when_set" not in f.metadata]
     else:
