@@ -132,6 +132,23 @@ def test_a_claim_failing_at_another_scale_is_reported_not_counted(tmp_path):
     assert "PASS" in md.split("\n## ")[0]
 
 
+def test_a_failing_claim_of_no_friction_scale_is_reported(tmp_path):
+    """A record's claim with its measurement but `friction_scale: null` renders (junit names no scale)."""
+    from test_report_render import make_run
+
+    run_dir = make_run(tmp_path, "paper-sim", rows=800, failing=False)
+    record = from_json((run_dir / "record.json").read_text())
+    m = Measurement("decoupling_coupling_reduction_pct", 20.0, "%", 50.0, 100.0)
+    record.claims = [Claim("Decoupling cuts it", False, "e", binding=True, measurement=m)]
+    record.measurements.append(record.claims[0].measurement)
+    record.passed, record.exit_code = False, 1
+    (run_dir / "record.json").write_text(to_json(record))
+    render(run_dir)
+    suite = ET.parse(run_dir / "junit.xml").getroot().find("testsuite")
+    (failed,) = [c for c in suite.iter("testcase") if c.find("failure") is not None]
+    assert failed.find("failure").get("message").startswith("Decoupling cuts it: does not hold: ")
+
+
 def test_friction_scaling_scales_the_plant_and_a_model_that_copies_it_only():
     sim = load_profile("sim")
     half = paper_claims.friction_scaled(sim, 0.5).data

@@ -153,9 +153,9 @@ class PaperSim(Protocol):
 
     def judged_cases(self, record: PaperSimRecord) -> list[JudgedCase]:
         """Each claim with its measurement; a failing one fails the run where it is binding."""
-        return [JudgedCase("claims", c.measurement, c.binding, f"{c.text}: does not hold at friction "
-                           f"×{c.friction_scale:.6g}", c.evidence, "ClaimFails",
-                           "reported; not counted at this friction scale")
+        return [JudgedCase("claims", c.measurement, c.binding, f"{c.text}: does not hold"
+                           + ("" if c.friction_scale is None else f" at friction ×{c.friction_scale:.6g}"),
+                           c.evidence, "ClaimFails", "reported; not counted at this friction scale")
                 for c in record.claims or [] if c.measurement is not None]
 
     def report_sections(self, run, blocks) -> list:
