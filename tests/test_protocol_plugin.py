@@ -150,12 +150,16 @@ def test_profiles_validate_checks_a_registered_protocols_section(tmp_path, plugi
     assert "protocols.dwell.limits.pich_dwell_rms_deg: dwell measures no such quantity" in done.stderr
 
 
-@pytest.mark.parametrize("target, said", [("arssp_hil_no_such_module:protocol", "cannot import arssp_hil_no_such_module"),
-                                          ("arssp_hil_dwell:no_such_protocol", "arssp_hil_dwell has no no_such_protocol")])
+@pytest.mark.parametrize("target, said", [
+    ("arssp_hil_no_such_module:protocol", "= arssp_hil_no_such_module:protocol of arssp_hil.protocols: cannot import "
+                                          "arssp_hil_no_such_module"),
+    ("arssp_hil_dwell:no_such_protocol", "= arssp_hil_dwell:no_such_protocol of arssp_hil.protocols: arssp_hil_dwell "
+                                         "has no no_such_protocol"),
+    ("arssp_hil_dwell:Dwell", "of arssp_hil.protocols is not a Protocol named 'dwell'")])
 def test_a_broken_protocol_entry_point_is_one_line_and_exit_2(tmp_path, plugins, target, said):
     dist = plugins / "arssp_hil_dwell-0.1.dist-info"
     (dist / "entry_points.txt").write_text(f"[arssp_hil.protocols]\ndwell = {target}\n")
     done = _cli(["profiles", "list"], plugins, tmp_path)
     assert done.returncode == 2, done.stderr
     (line,) = done.stderr.splitlines()  # one line, no traceback
-    assert line.startswith(f"arssp-hil: error: entry point dwell = {target} of arssp_hil.protocols: {said}"), line
+    assert line.startswith(f"arssp-hil: error: entry point dwell {said}"), line
