@@ -68,7 +68,7 @@ def _steps(tmp_path, name, *args):
 
 @pytest.mark.slow
 def test_the_gyros_random_walk_is_common_to_both_variants_and_the_controller_holds_its_estimate(tmp_path):
-    """The cause of part 3, measured (docs/control.md): the settled error is the estimate's drift, and
+    """The settled error's cause, measured (docs/decisions/settled-error-floor.md): the settled error is the estimate's drift, and
     the gyro noise's share of it — the same seed's run less the noise-free one — is the same with
     decoupling and without (the same noise sequence, integrated over the same turntable moves), so it
     decides a single seed's comparison whatever the controller does; with the noise off the controller

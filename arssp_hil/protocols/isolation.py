@@ -100,7 +100,7 @@ class _Trace:
     The angle is asked split phase through the session's `TurntableQueue` (`tt`; no realtime cycle
     waits for the line), one read at a time (a slot whose last read is still on its way is skipped),
     and timed by the cycle its reply was taken in: in lockstep the cycle whose state it reports, as
-    the still-base interval's end is (docs/control.md "The turntable poll"); in realtime the latest
+    the still-base interval's end is (docs/decisions/turntable-queue.md); in realtime the latest
     the device can have read it, late by at most the reply's transfer and a cycle — a lag the same
     for every sample shifts only the fitted phase, never the amplitude. A reply taken after the
     fitted periods (`close`) is not theirs and is left out.

@@ -5,7 +5,7 @@ for one period, and the measurements of cycle k+1 are taken after that step. And
 wire would carry: each axis's sensors through the same `VirtualSensorBoard` the CAN rig uses (bias,
 noise from the same seeded stream, faults, DBC quantization and clamp, decoded by cantools'
 conversion), the voltage rounded to the RPDO's mV and the current to the TPDO's mA. So in voltage
-mode a bare run reproduces the full stack's cycles (docs/control.md, "Bare model and full stack");
+mode a bare run reproduces the full stack's cycles (docs/decisions/bare-equals-stack.md);
 what it leaves out is the frames themselves (loss, delay, counters, EMCY) and the CST mode's
 torque conversion.
 """

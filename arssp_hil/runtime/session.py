@@ -116,7 +116,7 @@ class VariantSession:
                 loop.estimator.base_still(still.report(base, any(report.moving)))
 
             # every turntable line of the run: one a cycle, no reply waited for in realtime, the poll's
-            # and the protocol's alike (docs/control.md "The turntable poll")
+            # and the protocol's alike (docs/decisions/turntable-queue.md)
             self.turntable = TurntableQueue(inst.turntable, wait=self.opts.pacing == "lockstep")
             self.turntable_poll = TurntablePoll(self.turntable, self.INSTRUMENT_POLL_CYCLES, angles_read,
                                                 turntable_report)
