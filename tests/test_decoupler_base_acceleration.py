@@ -58,8 +58,8 @@ def _measures(run, axis):
 
 
 @pytest.mark.slow
-def test_the_drift_decoupling_added_was_the_sampled_gyros(tmp_path):
-    """The settled error part 3 asks about (docs/control.md "The gyro board's mean rate"): with the
+def test_a_sampling_gyro_board_makes_decoupling_add_drift(tmp_path):
+    """Why the boards report the mean rate (docs/decisions/gyro-mean-rate.md): with the
     plant's friction on and the noise off, a board that samples the rate at the SYNC makes
     decoupling raise the estimate's drift over the moves — the decoupled frame's joint sticks within
     the move's last period while the base still turns, a motion between two samples the trapezoid

@@ -1,6 +1,6 @@
 """pointing-accuracy splits each settled step error into the controller's holding error (its estimate
 less the reference 0) and the estimate's drift (the error less that), as a rig can
-(docs/control.md "Why roll got worse with decoupling"). Checked against the plant's truth on bare
+(docs/decisions/settled-error-floor.md). Checked against the plant's truth on bare
 runs: the drift is truth − estimate, and it — not the holding error — is the settled error, also
 with the gyro's noise off (a deterministic loss over the moves, not the gyro's random walk)."""
 
