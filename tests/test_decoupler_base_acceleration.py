@@ -49,7 +49,7 @@ def test_the_inertial_decoupler_lowers_the_dynamic_residual_and_the_joint_space_
         off, on = as_built[axis]
         assert on < 0.4 * off, (axis, as_built)          # measured: pitch 1.45 → 0.26″, roll 1.10 → 0.26″
         assert joint_space[axis][0] == off                # decoupling off: the decoupler does not act
-        assert joint_space[axis][1] > 1.3 * off, (axis, joint_space)   # measured: 2.44″, 2.91″ (as before #16 part 3)
+        assert joint_space[axis][1] > 1.3 * off, (axis, joint_space)   # measured: 2.44″, 2.91″
 
 
 def _measures(run, axis):

@@ -69,8 +69,8 @@ def test_identify_recovers_the_sim_plant_on_the_virtual_bench(identified_run):
 
 @pytest.mark.slow
 def test_pointing_with_the_identified_model_is_within_20pct_of_perfect_knowledge(identified_run, tmp_path):
-    """Issue #11 part 4: none of pointing-accuracy's eight error measurements with the identified model
-    more than 20 % above the perfect-knowledge run's (numbers in docs/control.md). A lower one is no
+    """None of pointing-accuracy's eight error measurements with the identified model more than 20 %
+    above the perfect-knowledge run's (numbers in docs/identify.md). A lower one is no
     failure: the dynamic peak is one sample's maximum during a move (measured: roll 1.49″ with
     perfect knowledge, 0.88″ with the identified model)."""
     model_yaml = identified_run[0] / "model.yaml"
