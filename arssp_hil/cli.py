@@ -256,6 +256,8 @@ def cmd_run(args) -> int:
 def _say_where_indexed(indexer) -> None:
     """Name the SQLite index a run went into when `arssp-hil runs` would not read it by default (a
     run `--out` elsewhere is indexed beside its directory; `runs` reads runs/index.sqlite here)."""
+    import shlex
+
     from arssp_hil.results.cli import RUNS_ROOT
     from arssp_hil.results.url import DEFAULT_NAME
     from arssp_hil.text import visible
@@ -265,7 +267,8 @@ def _say_where_indexed(indexer) -> None:
     where = Path(indexer.url.database)
     if where.resolve() != (RUNS_ROOT / DEFAULT_NAME).resolve():
         shown = visible(str(where))
-        print(f"arssp-hil: indexed in {shown}: `arssp-hil runs list --db {shown}` lists it", file=sys.stderr)
+        print(f"arssp-hil: indexed in {shown}: `arssp-hil runs list --db {shlex.quote(shown)}` lists it",
+              file=sys.stderr)
 
 
 def _resolve_pacing(args, data: dict) -> None:

@@ -185,6 +185,17 @@ def test_default_index_is_beside_the_run_directory(tmp_path, monkeypatch, capsys
     assert "r1" in capsys.readouterr().out
 
 
+def test_the_listing_command_a_run_names_works_with_a_space_in_its_path(tmp_path, monkeypatch, capsys):
+    import re
+    import shlex
+
+    monkeypatch.delenv("ARSSP_HIL_DB", raising=False)
+    main([*RUN, "--out", str(tmp_path / "my runs" / "r1")])
+    (command,) = re.findall(r"`(arssp-hil runs list --db [^`]+)` lists it", capsys.readouterr().err)
+    assert main(shlex.split(command)[1:]) == 0
+    assert "r1" in capsys.readouterr().out
+
+
 def test_a_run_in_the_default_folder_says_nothing_of_its_index(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("ARSSP_HIL_DB", raising=False)
     monkeypatch.chdir(tmp_path)
