@@ -163,3 +163,18 @@ def test_a_broken_protocol_entry_point_is_one_line_and_exit_2(tmp_path, plugins,
     assert done.returncode == 2, done.stderr
     (line,) = done.stderr.splitlines()  # one line, no traceback
     assert line.startswith(f"arssp-hil: error: entry point dwell {said}"), line
+
+
+def test_a_protocol_whose_record_extension_is_no_run_record_is_refused(monkeypatch):
+    from arssp_hil import plugins
+    from arssp_hil.errors import UsageError
+    from arssp_hil.protocols import registry
+    from arssp_hil.protocols.plugin import Protocol
+
+    class Odd(Protocol):
+        name = "odd"
+        record_type = dict
+
+    monkeypatch.setattr(plugins, "registered", lambda group: {"odd": Odd()})
+    with pytest.raises(UsageError, match="^entry point odd of arssp_hil.protocols: its record_type and variant_type"):
+        registry.protocols()

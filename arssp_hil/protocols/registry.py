@@ -2,19 +2,30 @@
 
 from __future__ import annotations
 
+from dataclasses import is_dataclass
+
 from arssp_hil import plugins
 from arssp_hil.errors import UsageError
 from arssp_hil.protocols.plugin import Protocol
+from arssp_hil.runtime.record import RunRecord, VariantRecord
 
 
 def protocols() -> dict[str, Protocol]:
     """Every registered protocol by name, in listing order (`Protocol.listed`, then name); UsageError
-    naming an entry point that is not a `Protocol` of its name (a broken plug-in installed)."""
+    naming an entry point that is not a `Protocol` of its name, or whose record extension does not
+    extend the run record (a broken plug-in installed)."""
     found = plugins.registered(plugins.PROTOCOLS)
     for name, plugin in found.items():
         if not isinstance(plugin, Protocol) or plugin.name != name:
             raise UsageError(f"entry point {name} of {plugins.PROTOCOLS} is not a Protocol named {name!r}")
+        if not (_subclass(plugin.record_type, RunRecord) and _subclass(plugin.variant_type, VariantRecord)):
+            raise UsageError(f"entry point {name} of {plugins.PROTOCOLS}: its record_type and variant_type "
+                             "are not dataclasses extending RunRecord and VariantRecord")
     return dict(sorted(found.items(), key=lambda item: (item[1].listed, item[0])))
+
+
+def _subclass(cls, base: type) -> bool:
+    return isinstance(cls, type) and issubclass(cls, base) and is_dataclass(cls)
 
 
 def names() -> tuple[str, ...]:
