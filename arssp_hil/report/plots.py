@@ -14,6 +14,7 @@ from arssp_hil.report import figure_files
 from arssp_hil.report.figure_files import PLOTS_DIR, Plot, num, save
 from arssp_hil.report.record import Run
 from arssp_hil.runtime.record import LoopStats
+from arssp_hil.safe_files import make_dirs
 
 TIMING_KEYS = (("jitter_p50_s", "p50"), ("jitter_p99_s", "p99"), ("jitter_max_s", "max"))
 
@@ -21,7 +22,7 @@ TIMING_KEYS = (("jitter_p50_s", "p50"), ("jitter_p99_s", "p99"), ("jitter_max_s"
 def render_plots(run: Run, cycles: dict[str, dict | None]) -> list[Plot]:
     """Write every figure for `run` (cycles: variant slug → cycle data or None) and list them."""
     out = run.run_dir / PLOTS_DIR
-    out.mkdir(exist_ok=True)
+    make_dirs(out)
     with_data = [(v, cycles[v.slug]) for v in run.variants if _has_rows(cycles.get(v.slug))]
     plots: list[Plot] = list(for_record(run.protocol).plots(run, with_data, out, figure_files))
     timing = timing_rows(run)
