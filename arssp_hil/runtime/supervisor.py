@@ -116,7 +116,8 @@ def unchecked_axes(data: dict) -> list[str]:
     for axis, breakaway_V in zip(AXES, breakaway_voltages_V(data)):
         limit_V, needed_V = data["axes"][axis]["voltage_limit_V"], STUCK_BREAKAWAY_MARGIN * breakaway_V
         if limit_V < needed_V:
-            lines.append(f"axes.{axis}.voltage_limit_V {limit_V:g} V is below {needed_V:.3g} V, twice the "
-                         f"{breakaway_V:.3g} V that frees {axis} in the controllers' model (R·F_m/(n·k_t)): "
+            lines.append(f"axes.{axis}.voltage_limit_V {limit_V:g} V is below {needed_V:.3g} V, "
+                         f"{STUCK_BREAKAWAY_MARGIN:g} × the {breakaway_V:.3g} V that frees {axis} in the "
+                         "controllers' model (R·F_m/(n·k_t)): "
                          f"{axis} may not move, and the stuck-axis check is off for it")
     return lines
