@@ -434,6 +434,8 @@ def test_measurement_without_limits_says_dash_and_unsettled_says_so(tmp_path):
     result = md.split("\n## Result\n")[1].split("\n## ")[0]
     assert "| pitch_settling_time_s | 0.12 | — | s | — | — | did not settle |" in result  # off → on
     assert "| pitch_settling_time_s | 0.12 | s | — | — |" in md  # the settled variant: no limits, no verdict
+    assert "| pitch_settling_time_s | — | s | — | did not settle |" in md  # the unsettled variant's table
+    assert not re.search(r"\b(nan|inf|None)\b", md)
     assert "| ok |" not in md and "out of limits" not in md
     messages = [f.get("message") for f in ET.parse(run_dir / "junit.xml").iter("failure")]
     assert any(m.startswith("pitch_settling_time_s did not settle") for m in messages)

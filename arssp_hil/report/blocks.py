@@ -58,11 +58,12 @@ class Document:
 
 
 def fmt(value) -> str:
-    """A number or other value as report text: None → '—', floats to 6 significant digits."""
+    """A number or other value as report text: None and a float that is not finite → '—' (the
+    measurement's state says why), floats to 6 significant digits."""
     if value is None:
         return "—"
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, float):
-        return "nan" if math.isnan(value) else f"{value:.6g}"
+        return f"{value:.6g}" if math.isfinite(value) else "—"
     return str(value)

@@ -254,7 +254,7 @@ def _measurements(run: Run, cycles: dict[str, dict | None]) -> list[Section]:
 
 def _faults(run: Run) -> Section:
     if not run.faults:
-        return Section("Faults", [Paragraph("None.")])
+        return Section("Faults", [Paragraph("No faults recorded.")])
     rows = [[fmt(f.t_s), fmt(f.variant), f.kind, f.message]
             for f in run.faults]
     return Section("Faults", [Table(["t (s)", "variant", "kind", "message"], rows)])
