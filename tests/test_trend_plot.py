@@ -7,7 +7,7 @@ from datetime import datetime, timedelta
 
 from PIL import Image
 
-from arssp_hil.results.trend_plot import plot_trend, time_view, value_view
+from arssp_hil.results.trend_plot import limit_steps, plot_trend, time_view, value_view
 
 
 @dataclass
@@ -43,3 +43,12 @@ def test_trend_plot_writes_with_a_far_limit(tmp_path):
     path = plot_trend(rows, "pitch_pointing_rms_arcsec", tmp_path / "t.png")
     with Image.open(path) as image:
         assert image.size == (800, 450)
+
+
+def test_a_limit_spans_the_time_axis_even_for_runs_started_at_once():
+    day = datetime(2026, 12, 22, 9, 0)
+    view = time_view([day])
+    xs, ys = limit_steps([(day, 30.0), (day, 30.0)], view)
+    assert (xs[0], xs[-1]) == view and set(ys) == {30.0}
+    xs, ys = limit_steps([(day, 30.0), (day + timedelta(hours=1), 35.0)], time_view([day, day + timedelta(hours=1)]))
+    assert ys == [30.0, 30.0, 35.0, 35.0] and xs[1:3] == [day, day + timedelta(hours=1)]

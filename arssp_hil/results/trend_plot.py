@@ -36,6 +36,7 @@ def plot_trend(rows, name: str, path: Path, title_extra: str = "") -> Path:
         ax.plot([r.started for r in failed], [r.value for r in failed], "o", ms=9, mfc="none", mec="red",
                 label="outside limits")
     values = [r.value for r in rows if _finite(r.value)]
+    x_view = time_view([r.started for r in rows])
     low_view, high_view = value_view(values, [getattr(r, k) for r in rows for k in ("low", "high")
                                               if getattr(r, k) is not None])
     for key, style in (("low", "--"), ("high", ":")):
@@ -43,7 +44,7 @@ def plot_trend(rows, name: str, path: Path, title_extra: str = "") -> Path:
         if not limited:
             continue
         if any(low_view <= getattr(r, key) <= high_view for r in limited):  # else only the edge note
-            ax.step([r.started for r in limited], [getattr(r, key) for r in limited], where="post",
+            ax.step(*limit_steps([(r.started, getattr(r, key)) for r in limited], x_view), where="post",
                     color="black", ls=style, lw=1, label=f"{key} limit")
         for above in (False, True):  # the limits off scale below, above: one note at the edge, low left, high right
             off = sorted({v for v in (getattr(r, key) for r in limited) if (v > high_view if above else v < low_view)})
@@ -53,7 +54,7 @@ def plot_trend(rows, name: str, path: Path, title_extra: str = "") -> Path:
                             ha="right" if key == "high" else "left", va="top" if above else "bottom", fontsize=8,
                             bbox={"boxstyle": "round", "fc": "white", "ec": "0.5"})
     ax.set_ylim(low_view, high_view)
-    ax.set_xlim(*time_view([r.started for r in rows]))
+    ax.set_xlim(*x_view)
     locator = mdates.AutoDateLocator(maxticks=8)
     ax.xaxis.set_major_locator(locator)
     ax.xaxis.set_major_formatter(mdates.ConciseDateFormatter(locator))
@@ -75,6 +76,15 @@ def time_view(started: list) -> tuple:
     span = max(started) - min(started)
     pad = max(span * 0.05, MIN_PAD)
     return min(started) - pad, max(started) + pad
+
+
+def limit_steps(points: list[tuple], x_view: tuple) -> tuple[list, list]:
+    """A limit's (start, value) points as a step line across the whole time axis: the first value
+    from its left edge, each value until the next start, the last to its right edge (so a limit of
+    runs that all started at once is still a line)."""
+    xs = [x_view[0]] + [t for t, _ in points] + [x_view[1]]
+    ys = [points[0][1]] + [v for _, v in points] + [points[-1][1]]
+    return xs, ys
 
 
 def value_view(values: list[float], limits: list[float]) -> tuple[float, float]:
