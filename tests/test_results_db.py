@@ -121,6 +121,7 @@ def test_trend_prints_the_series_by_date_and_plots_it_with_limits(db_url, runs_r
     rows = capsys.readouterr().out.splitlines()[1:-1]
     assert [r.split()[2] for r in rows] == ["a-unit1-jan", "c-unit1-mar"]  # the cut-off run has no value
     assert all("[—, 10]" in r for r in rows)
+    assert [r.split()[-1] for r in rows] == ["PASS", "PASS"]  # the report's words, never "ok"
     with Image.open(plot) as image:
         assert image.size == (800, 450)
     assert main(["runs", "trend", "no_such", "--db", db_url]) == 2

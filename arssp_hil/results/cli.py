@@ -102,7 +102,7 @@ def _show(args, db) -> int:
               + (f" ({v.cycles_recorded} cycles)" if v and v.cycles_recorded else ""))
         for m in mine:
             print(f"  {visible(m.name):32} {_value(m.value):>12} {visible(m.unit):6} {_limits(m.low, m.high):24} "
-                  f"{'ok' if m.passed else 'FAIL'}{' (rebuilt)' if m.rebuilt else ''}")
+                  f"{_state(m.name, m.value, m.low, m.high)}{' (rebuilt)' if m.rebuilt else ''}")
     if devices:
         print("\ndevices")
         for d in devices:
@@ -111,6 +111,15 @@ def _show(args, db) -> int:
             print(visible(f"  {d.slug or 'run':24} {d.role:14} {d.axis or '':8} {d.mode or '':8} {d.end_state or '':24} "
                           f"{identity}"))
     return 0
+
+
+def _state(name: str, value: float | None, low: float | None, high: float | None) -> str:
+    """An indexed measurement's verdict as the report says it: PASS, FAIL, — (no limits), did not
+    settle or no value (`report.answer.state`)."""
+    from arssp_hil.report.answer import state
+    from arssp_hil.runtime.record import Measurement
+
+    return state(Measurement(name, float("nan") if value is None else float(value), "", low, high))
 
 
 def _trend(args, db) -> int:
@@ -125,7 +134,7 @@ def _trend(args, db) -> int:
     print(f"{'started (UTC)':19}  {'run':40}  {'dut':12}  {'variant':28}  {'value':>12}  {'limits':22}")
     for r in rows:
         print(f"{_when(r.started):19}  {visible(r.run):40}  {visible(r.dut or '—'):12}  {visible(r.variant or '—'):28}  "
-              f"{_value(r.value):>12}  {_limits(r.low, r.high):22}  {visible(r.unit)}  {'ok' if r.passed else 'FAIL'}")
+              f"{_value(r.value):>12}  {_limits(r.low, r.high):22}  {visible(r.unit)}  {_state(args.measurement, r.value, r.low, r.high)}")
     plot = args.plot or Path(f"trend-{args.measurement}.png")
     try:
         plot_trend(rows, args.measurement, plot, f" — DUT {args.dut}" if args.dut else "")
