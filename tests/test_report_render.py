@@ -301,7 +301,7 @@ def test_aborted_run_renders_with_aborted_verdict(tmp_path):
     assert "**Verdict: ABORTED**" in md and "| finished | — (did not finish) |" in md
     assert "Cycle data: data/smc-cmac-decoupling-on.csv is missing." in md
     assert "Cycle data: data/cmac-pid-decoupling-off.csv, 400 cycles, t = 0 … 0.399 s." in md
-    assert "| 0.61 | smc-cmac-decoupling-on | SafetyTrip | pitch angle 10.4 deg" in md
+    assert "| 0.61 | smc-cmac, decoupling on | SafetyTrip | pitch angle 10.4 deg" in md  # the variant's label
     # figures only for the variants that left data
     assert "pitch_smc-cmac-decoupling-on.png" not in {p.name for p in written}
     assert "pitch_cmac-pid-decoupling-on.png" in {p.name for p in written}
@@ -482,3 +482,18 @@ def test_report_html_opens_with_the_verdict_then_the_result_and_its_figures(tmp_
     lead = page[page.index('class="figures"'):page.index("<h2>Measurements</h2>")]
     assert lead.count("<img") == 2 and "plots/pointing_pitch.png" in lead and "plots/pointing_roll.png" in lead
     assert '<td class="bad">FAIL</td>' in page
+
+
+def test_a_run_without_measurements_says_so_once_per_variant(tmp_path):
+    run_dir = make_run(tmp_path, "tracking", rows=300, failing=False)
+
+    def none_measured(record):
+        record["measurements"] = []
+        for variant in record["variants"]:
+            variant["measurements"] = []
+
+    _edit_record(run_dir, none_measured)
+    render(run_dir)
+    details = _md(run_dir).split("\n## Measurements\n")[1].split("\n## ")[0]
+    assert details.count("No measurements recorded.") == 2  # one per variant, none for the section
+    assert details.index("### smc-cmac, decoupling off") < details.index("No measurements recorded.")

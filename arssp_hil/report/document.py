@@ -247,7 +247,7 @@ def _measurements(run: Run, cycles: dict[str, dict | None]) -> list[Section]:
     if run_wide:
         heading = "Across variants" if run.variants else "Run"
         sections.append(Section(heading, [_measurement_table(run_wide)], level=3))
-    if not run.measurements:
+    if not run.measurements and not run.variants:  # else each variant says so
         sections[0].blocks.append(Paragraph("No measurements recorded."))
     return sections
 
@@ -255,7 +255,8 @@ def _measurements(run: Run, cycles: dict[str, dict | None]) -> list[Section]:
 def _faults(run: Run) -> Section:
     if not run.faults:
         return Section("Faults", [Paragraph("No faults recorded.")])
-    rows = [[fmt(f.t_s), fmt(f.variant), f.kind, f.message]
+    labels = {v.slug: v.label for v in run.variants}
+    rows = [[fmt(f.t_s), fmt(labels.get(f.variant, f.variant)), f.kind, f.message]
             for f in run.faults]
     return Section("Faults", [Table(["t (s)", "variant", "kind", "message"], rows)])
 
