@@ -91,3 +91,22 @@ def test_a_summary_entry_names_the_failing_measurement_and_never_says_none(tmp_p
     (tmp_path / "log.txt").write_text("arssp-hil: error: something\n")
     out = entry(task, {"run": tmp_path / "none", "log": tmp_path / "log.txt"}, 2)
     assert out["message"] == "arssp-hil: error: something" and out["failed"] == []
+
+
+def test_campaign_report_leads_with_the_main_measurements_figures_and_failing_rates(tmp_path):
+    summary = _summary()
+    for run in summary["runs"]:
+        run["variants"][0]["measurements"].append(_m("a_always_passing_pct", 1.0, 0.0, 2.0))
+    render_campaign(tmp_path, summary, "pitch_overshoot_pct")
+    md = (tmp_path / "report.md").read_text()
+    lead = md.split("## pitch_overshoot_pct over the runs")[1].split("\n## ")[0]
+    assert "(plots/hist_pitch_overshoot_pct.png)" in lead and "(plots/scatter_plant_motors_pitch_k_t.png)" in lead
+    assert md.index("## Pass rate per variant") < md.index("## pitch_overshoot_pct over the runs") \
+        < md.index("## Pass rate per measurement")
+    figures = md.split("\n## Figures")[1]
+    assert "hist_pitch_overshoot_pct.png" not in figures and "hist_decoupling_coupling_reduction_pct.png" in figures
+    rates = [line.split(" | ")[0] for line in md.split("## Pass rate per measurement")[1].split("\n## ")[0].splitlines()
+             if line.startswith("| ") and "%" in line]
+    assert rates == ["| decoupling_coupling_reduction_pct", "| pitch_overshoot_pct", "| a_always_passing_pct"]
+    page = (tmp_path / "report.html").read_text()
+    assert page.index('class="figures"') < page.index("<h2>Pass rate per measurement</h2>")

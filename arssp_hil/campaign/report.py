@@ -2,12 +2,13 @@
 
 The verdict with its reason first; then each failed run with what failed (measurement, value,
 limits, or the fault), its parameters and a link to its report; the pass rate per variant (runs in
-which every measurement of it passed) and per measurement (a value that is not finite counts as a
-failure), with the spread of the finite values; the worst runs, failed ones first, then by the main
-measurement (`--metric`, default the protocol's first declared measurement; larger is worse, but for
-an attenuation: `Protocol.is_higher_better`); a histogram per measurement with the
-variants side by side (whole-number counts) and a scatter of each varied parameter against the main
-measurement.
+which every measurement of it passed); the main measurement's histogram and its scatter against the
+first varied parameter, side by side; the pass rate per measurement (a value that is not finite
+counts as a failure; those with failures first), with the spread of the finite values; the worst
+runs, failed ones first, then by the main measurement (`--metric`, default the protocol's first
+declared measurement; larger is worse, but for an attenuation: `Protocol.is_higher_better`); the
+other figures: a histogram per measurement with the variants side by side (whole-number counts)
+and a scatter of each varied parameter against the main measurement.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 from arssp_hil.errors import UsageError  # noqa: E402
 from arssp_hil.protocols.registry import protocol as registered_protocol  # noqa: E402
 
-from arssp_hil.report.blocks import Document, Image, Paragraph, Section, Table, fmt  # noqa: E402
+from arssp_hil.report.blocks import Document, Figures, Image, Paragraph, Section, Table, fmt  # noqa: E402
 from arssp_hil.report.html_page import to_html  # noqa: E402
 from arssp_hil.report.markdown import to_markdown  # noqa: E402
 from arssp_hil.safe_files import make_dirs, replace_bytes, replace_text  # noqa: E402
@@ -77,16 +78,20 @@ def render_campaign(out: Path, summary: dict, metric: str) -> None:
     images = [_histogram(plots, name, {label: v for (n, label), v in values.items() if n == name})
               for name in sorted({n for n, _ in values})]
     images = [i for i in images if i is not None] + _scatters(plots, summary, values, metric)
+    lead = _lead_images(images, metric)
     c = summary["campaign"]
     failed_runs = [r for r in summary["runs"] if r["exit_code"] != 0]
     facts = [["protocol", c["protocol"]], ["profile", c["profile"]], ["seed", str(c["seed"])],
              ["varied", "; ".join(c["vary"]) or "—"], ["runs", f"{summary['completed']} of {summary['total']} "
                                                         f"completed, {summary['passed']} passed"]]
-    sections = [_failed(failed_runs), _per_variant(summary),
-                Section("Pass rate per measurement", [_per_measurement(values, _limited(summary))]),
-                _worst(summary, metric),
-                Section("Campaign", [Table(["field", "value"], facts)]),
-                Section("Figures", [Image(title, rel) for title, rel in images])]
+    sections = [_failed(failed_runs), _per_variant(summary)]
+    if lead:
+        sections.append(Section(f"{metric} over the runs",
+                                [Figures([Image(title, rel) for title, rel in lead])]))
+    sections += [Section("Pass rate per measurement", [_per_measurement(values, _limited(summary))]),
+                 _worst(summary, metric),
+                 Section("Campaign", [Table(["field", "value"], facts)]),
+                 Section("Figures", [Image(title, rel) for title, rel in images if (title, rel) not in lead])]
     if summary["remaining"]:
         verdict = "ABORTED"
     else:
@@ -97,6 +102,14 @@ def render_campaign(out: Path, summary: dict, metric: str) -> None:
                    banner, sections)
     replace_text(out / "report.md", to_markdown(doc))
     replace_text(out / "report.html", to_html(doc, out))
+
+
+def _lead_images(images: list[tuple[str, str]], metric: str) -> list[tuple[str, str]]:
+    """The figures the report leads with: the main measurement's histogram and its scatter against
+    the first varied parameter."""
+    hist = [i for i in images if i[1] == f"plots/hist_{metric}.png"]
+    scatter = [i for i in images if i[1].startswith("plots/scatter_")]
+    return hist + scatter[:1]
 
 
 def _reason(summary: dict, failed_runs: list[dict]) -> str:
@@ -137,7 +150,7 @@ def _per_measurement(values: dict, limited: set[str]) -> Table | Paragraph:
     """Per measurement and variant: the pass rate (— for one without limits that always had a value),
     the runs without a value, and the finite values' mean, min and max."""
     rows = []
-    for (name, label), v in sorted(values.items()):
+    for (name, label), v in sorted(values.items(), key=lambda item: (all(p for *_, p in item[1]), item[0])):
         finite = [x for _, x, _ in v if x is not None and math.isfinite(x)]
         passed = sum(p for *_, p in v)
         rate = _rate(passed, len(v)) if name in limited or passed < len(v) else "— (no limits)"
