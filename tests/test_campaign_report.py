@@ -110,3 +110,33 @@ def test_campaign_report_leads_with_the_main_measurements_figures_and_failing_ra
     assert rates == ["| decoupling_coupling_reduction_pct", "| pitch_overshoot_pct", "| a_always_passing_pct"]
     page = (tmp_path / "report.html").read_text()
     assert page.index('class="figures"') < page.index("<h2>Pass rate per measurement</h2>")
+
+
+def test_campaign_histogram_draws_a_near_limit_and_leaves_a_far_one_out(tmp_path, monkeypatch):
+    import matplotlib.figure
+
+    lines = {}
+    save = matplotlib.figure.Figure.savefig
+
+    def spy(fig, *args, **kwargs):
+        title = fig.axes[0].get_xlabel()
+        lines[title] = sorted(float(line.get_xdata()[0]) for ax in fig.axes for line in ax.get_lines())
+        return save(fig, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", spy)
+    summary = _summary()
+    for run in summary["runs"]:
+        run["variants"][0]["measurements"][0].update(low=None, high=1000.0)  # far from 1..9 %
+    render_campaign(tmp_path, summary, "pitch_overshoot_pct")
+    assert lines["decoupling_coupling_reduction_pct"] == [50.0, 100.0]  # values 20..80: both near
+    assert lines["pitch_overshoot_pct"] == []
+
+
+def test_an_all_passing_campaign_says_no_failed_runs_never_none(tmp_path):
+    summary = _summary()
+    summary["runs"] = [r for r in summary["runs"] if r["exit_code"] == 0]
+    summary.update(total=2, completed=2, passed=2)
+    render_campaign(tmp_path, summary, "pitch_overshoot_pct")
+    md = (tmp_path / "report.md").read_text()
+    assert md.splitlines()[2] == "**Verdict: PASS** — 2 of 2 completed runs passed"
+    assert "No failed runs: every completed run passed." in md and "None" not in md

@@ -75,7 +75,8 @@ def render_campaign(out: Path, summary: dict, metric: str) -> None:
     values = _values(summary)
     plots = out / "plots"
     make_dirs(plots)
-    images = [_histogram(plots, name, {label: v for (n, label), v in values.items() if n == name})
+    images = [_histogram(plots, name, {label: v for (n, label), v in values.items() if n == name},
+                         _limit_values(summary, name))
               for name in sorted({n for n, _ in values})]
     images = [i for i in images if i is not None] + _scatters(plots, summary, values, metric)
     lead = _lead_images(images, metric)
@@ -129,7 +130,7 @@ def _failed(failed_runs: list[dict]) -> Section:
         rows.append([str(run["index"]), str(run["exit_code"]), what or (run.get("message") or "—"),
                      _params(run), f"{run['run_dir']}/report.html"])
     if not rows:
-        return Section("Failed runs", [Paragraph("None: every completed run passed.")])
+        return Section("Failed runs", [Paragraph("No failed runs: every completed run passed.")])
     return Section("Failed runs", [Table(["run", "exit", "what failed", "parameters", "report"], rows)])
 
 
@@ -193,16 +194,33 @@ def _worst(summary: dict, metric: str) -> Section:
                     if rows else Paragraph("No runs completed.")])
 
 
-def _histogram(plots: Path, name: str, by_variant: dict) -> tuple[str, str] | None:
-    """The variants' finite values side by side: whole-number counts, at most 5 value ticks."""
+def _limit_values(summary: dict, name: str) -> list[float]:
+    """The limits `name` had in any run (low and high)."""
+    return sorted({m[key] for run in summary["runs"] for _, ms in _variants(run) for m in ms
+                   if m["name"] == name for key in ("low", "high") if m.get(key) is not None})
+
+
+NEAR_SPANS = 1.0  # a limit within this many spans of the values is drawn on the histogram
+
+
+def _histogram(plots: Path, name: str, by_variant: dict, limits: list[float]) -> tuple[str, str] | None:
+    """The variants' finite values side by side: whole-number counts, at most 5 value ticks; each limit
+    near the values a dashed red line (one far off would squash the bars)."""
     labels = [label for label in sorted(by_variant) if any(x is not None for _, x, _ in by_variant[label])]
     if not labels:
         return None
     fig, axes = plt.subplots(1, len(labels), figsize=(min(4 * len(labels), 12), 3.2), sharex=True,
                              squeeze=False)
+    finite = [x for label in labels for _, x, _ in by_variant[label] if x is not None and math.isfinite(x)]
+    span = ((max(finite) - min(finite)) or abs(finite[0]) or 1.0) if finite else 0.0
+    near = [v for v in limits if finite and min(finite) - NEAR_SPANS * span <= v <= max(finite) + NEAR_SPANS * span]
     for ax, label in zip(axes[0], labels):
         ax.hist([x for _, x, _ in by_variant[label] if x is not None and math.isfinite(x)],
                 bins=min(20, max(5, len(by_variant[label]))))  # NaN, None: no bin
+        for limit in near:
+            ax.axvline(limit, color="#c62828", ls="--", lw=1, label=f"limit {limit:g}")
+        if near:
+            ax.legend(fontsize=7)
         ax.set_title(label, fontsize=9)
         ax.set_xlabel(name, fontsize=8)
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
