@@ -301,7 +301,7 @@ def test_aborted_run_renders_with_aborted_verdict(tmp_path):
     assert "**Verdict: ABORTED**" in md and "| finished | — (did not finish) |" in md
     assert "Cycle data: data/smc-cmac-decoupling-on.csv is missing." in md
     assert "Cycle data: data/cmac-pid-decoupling-off.csv, 400 cycles, t = 0 … 0.399 s." in md
-    assert "| 0.61 | smc-cmac-decoupling-on | SafetyTrip | pitch angle 10.4 deg" in md
+    assert "| 0.61 | smc-cmac, decoupling on | SafetyTrip | pitch angle 10.4 deg" in md  # the variant's label
     # figures only for the variants that left data
     assert "pitch_smc-cmac-decoupling-on.png" not in {p.name for p in written}
     assert "pitch_cmac-pid-decoupling-on.png" in {p.name for p in written}
@@ -434,6 +434,8 @@ def test_measurement_without_limits_says_dash_and_unsettled_says_so(tmp_path):
     result = md.split("\n## Result\n")[1].split("\n## ")[0]
     assert "| pitch_settling_time_s | 0.12 | — | s | — | — | did not settle |" in result  # off → on
     assert "| pitch_settling_time_s | 0.12 | s | — | — |" in md  # the settled variant: no limits, no verdict
+    assert "| pitch_settling_time_s | — | s | — | did not settle |" in md  # the unsettled variant's table
+    assert not re.search(r"\b(nan|inf|None)\b", md)
     assert "| ok |" not in md and "out of limits" not in md
     messages = [f.get("message") for f in ET.parse(run_dir / "junit.xml").iter("failure")]
     assert any(m.startswith("pitch_settling_time_s did not settle") for m in messages)
@@ -480,3 +482,18 @@ def test_report_html_opens_with_the_verdict_then_the_result_and_its_figures(tmp_
     lead = page[page.index('class="figures"'):page.index("<h2>Measurements</h2>")]
     assert lead.count("<img") == 2 and "plots/pointing_pitch.png" in lead and "plots/pointing_roll.png" in lead
     assert '<td class="bad">FAIL</td>' in page
+
+
+def test_a_run_without_measurements_says_so_once_per_variant(tmp_path):
+    run_dir = make_run(tmp_path, "tracking", rows=300, failing=False)
+
+    def none_measured(record):
+        record["measurements"] = []
+        for variant in record["variants"]:
+            variant["measurements"] = []
+
+    _edit_record(run_dir, none_measured)
+    render(run_dir)
+    details = _md(run_dir).split("\n## Measurements\n")[1].split("\n## ")[0]
+    assert details.count("No measurements recorded.") == 2  # one per variant, none for the section
+    assert details.index("### smc-cmac, decoupling off") < details.index("No measurements recorded.")
