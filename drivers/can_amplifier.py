@@ -40,8 +40,8 @@ from arssp_hil.errors import DeviceError, DeviceTimeout, ProtocolViolation, Safe
 from . import can_cia402 as cia402
 from .can_channel import CanChannel
 from .can_errors import AmplifierFault, TxBufferFull, amplifier_fault
-from .can_object_map import (ARSSP_TWIN, SYNC_COUNTER_OVERFLOW, DriveSettings, ObjectMap, mode_of,
-                             object_dictionary, objects_used)
+from .can_object_map import (ARSSP_TWIN, OPTIONAL_OBJECTS, SYNC_COUNTER_OVERFLOW, DriveSettings, ObjectMap,
+                             mode_of, object_dictionary, objects_used)
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +56,9 @@ VELOCITY_UNIT = 0xFA100300     # 0x60A9: prefix 10^-6, radian per second (unit 0
 RATED_PERMILLE = 1000          # 0x6071 full scale: ±1000 ‰ = ±0x6076
 _INT32 = 2**31 - 1
 SDO_ABORT_NO_OBJECT = 0x06020000  # "object does not exist in the object dictionary" (CiA 301)
+SDO_ABORT_ABSENT = (SDO_ABORT_NO_OBJECT, 0x06090011)  # ... and "sub-index does not exist"
+ABSENT = object()  # `_upload_problem`: an optional object the drive does not have
+MAX_CURRENT_PERMILLE = 0xFFFF  # 0x6073 is UNSIGNED16
 
 ZERO_DEMAND = {cia402.MODE_VOLTAGE: 0x2000, cia402.MODE_CYCLIC_SYNC_TORQUE: 0x6071}  # target objects
 PDO_MAPPINGS = ARSSP_TWIN.pdo  # the twins' mode -> (RPDO1 objects, TPDO1 objects)
@@ -121,6 +124,8 @@ class AmplifierDriver:
         self._feedback_scale = 1.0
         self.torque_clips = 0
         self.faults: list[AmplifierFault] = []
+        self.absent_optional: dict[int, str] = {}  # optional objects the dry run did not find
+        self.notes: list[str] = []  # what `configure` skipped or clamped, one line each
         self._booted = threading.Event()
         self.heartbeats = 0  # heartbeats (and boot-ups) heard, the last one's NMT state and time
         self.heartbeat_state: int | None = None
@@ -184,29 +189,36 @@ class AmplifierDriver:
         """Dry run: upload every object the bench would write, read or map in its mode and in
         `modes` (`can_object_map.objects_used`) without writing any; one line per object the drive
         lacks, refuses to upload, or gives in another size than its data type (those only another
-        mode needs say which)."""
+        mode needs say which). An optional object (`OPTIONAL_OBJECTS`) the drive does not have is
+        no problem: it goes into `absent_optional` (index → what the run does without it)."""
         needed = {}  # (index, sub) -> the first mode that needs it
         for mode in (self.mode, *modes):
             if mode in self.object_map.pdo:
                 for key in objects_used(self.settings, mode):
                     needed.setdefault(key, mode)
         problems = []
+        self.absent_optional = {}
         for (index, sub), mode in needed.items():
             entry = self.node.object_dictionary[index]
             entry = entry if isinstance(entry, ODVariable) else entry[sub]
-            problem = self._upload_problem(index, sub, ODVariable.STRUCT_TYPES[entry.data_type].size)
-            if problem:
+            size = ODVariable.STRUCT_TYPES[entry.data_type].size
+            problem = self._upload_problem(index, sub, size, optional=(index, sub) in OPTIONAL_OBJECTS)
+            if problem is ABSENT:
+                self.absent_optional[index] = (f"0x{index:04X} ({entry.name}, optional) absent: "
+                                               f"{OPTIONAL_OBJECTS[(index, sub)]}")
+            elif problem:
                 only = "" if mode == self.mode else f", needed only in mode {mode}"
                 problems.append(f"0x{index:04X}:{sub} ({entry.name}{only}): {problem}")
         return problems
 
-    def _upload_problem(self, index: int, sub: int, size: int) -> str | None:
-        """Why object `index`:`sub` does not upload as `size` bytes (None: it does)."""
+    def _upload_problem(self, index: int, sub: int, size: int, optional: bool = False):
+        """Why object `index`:`sub` does not upload as `size` bytes (None: it does; `ABSENT`: an
+        `optional` object the drive does not have)."""
         self.node.sdo.RESPONSE_TIMEOUT = self.SDO_TIMEOUT_S
         try:
             raw = self.node.sdo.upload(index, sub)
         except SdoAbortedError as exc:
-            return str(exc)
+            return ABSENT if optional and exc.code in SDO_ABORT_ABSENT else str(exc)
         except SdoCommunicationError as exc:
             return f"no SDO answer within {self.SDO_TIMEOUT_S} s ({exc})"
         return None if len(raw) == size else f"{len(raw)} bytes, expected {size}"
@@ -247,14 +259,17 @@ class AmplifierDriver:
                               f"0x{device_type:08X} is not a CiA 402 drive")
 
     def configure(self, *, heartbeat_ms: int, bench_node_id: int, bench_heartbeat_ms: int,
-                  rpdo_timeout_ms: int, voltage_limit_V: float, current_limit_A: float) -> None:
+                  rpdo_timeout_ms: int, voltage_limit_V: float, current_limit_A: float,
+                  sync_counter_overflow: int = SYNC_COUNTER_OVERFLOW) -> None:
         """SDO configuration by the drive's object map: heartbeat producer/consumer, the
-        communication and limit objects (`_configure_standard` or `_configure_manufacturer`), the
-        PDO mapping of the driver's mode (written and read back), the mode's units, the mode of
-        operation (0x6061 polled until it shows it).
+        communication and limit objects (`_configure_standard` on the standard map, 0x2010/0x2002/
+        0x2003 on the manufacturer's), the PDO mapping of the driver's mode (written and read back),
+        the mode's units, the mode of operation (0x6061 polled until it shows it).
 
-        The consumer timeout (0x1016:1) is twice the bench's heartbeat period.
+        The consumer timeout (0x1016:1) is twice the bench's heartbeat period. What is skipped or
+        clamped (an optional object the dry run did not find, `absent_optional`) is in `notes`.
         """
+        self.notes = []
         self._sdo(0x1017, value=int(heartbeat_ms))
         self._sdo(0x1016, 1, (int(bench_node_id) << 16) | (2 * int(bench_heartbeat_ms)))
         rpdo_extra = {}
@@ -263,7 +278,7 @@ class AmplifierDriver:
             self._sdo(0x2002, value=int(round(voltage_limit_V * 1000)))
             self._sdo(0x2003, value=int(round(current_limit_A * 1000)))
         else:
-            self._configure_standard(current_limit_A)
+            self._configure_standard(current_limit_A, sync_counter_overflow)
             rpdo_extra = {5: int(rpdo_timeout_ms)}  # RPDO deadline monitoring (event timer, ms)
         self._map_pdo(0x1400, 0x1600, self.rpdo_cob_id, self.rpdo_objects, rpdo_extra)
         self._map_pdo(0x1800, 0x1A00, self.tpdo_cob_id, self.tpdo_objects)
@@ -275,20 +290,40 @@ class AmplifierDriver:
         self._sdo(0x6060, value=int(self.mode))
         self._wait_mode()
 
-    def _configure_standard(self, current_limit_A: float) -> None:
+    def _configure_standard(self, current_limit_A: float, sync_counter_overflow: int) -> None:
         """The standard objects: SYNC counter overflow 0x1019 (written while 0x1006 = 0, as CiA 301
-        requires) matched to the bench's SYNC, 0x1006 the bench's period, 0x6007 and 0x605A, the
-        limits 0x6072 (‰ of 0x6076) and 0x6073 (`current_limit_A` in ‰ of 0x6075, read)."""
+        requires; 0: the channel's SYNC has no counter) matched to the bench's SYNC, 0x1006 the
+        bench's period, 0x6007 and 0x605A, the limits 0x6072 (‰ of 0x6076) and 0x6073
+        (`current_limit_A` in ‰ of 0x6075, read; clamped to its UNSIGNED16 range, with a note).
+        The optional ones the drive lacks are skipped, each with a note."""
         s = self.settings
         self._sdo(0x1006, value=0)
-        self._sdo(0x1019, value=SYNC_COUNTER_OVERFLOW)
+        self._optional(0x1019, sync_counter_overflow)
         self._sdo(0x1006, value=int(s.cycle_period_us))
         self._sdo(0x6007, value=int(s.abort_connection_option))
-        self._sdo(0x605A, value=int(s.quick_stop_option))
+        self._optional(0x605A, int(s.quick_stop_option))
         rated_current_mA = self._positive(0x6075, "motor rated current", "mA")
         self.current_A_per_unit = rated_current_mA * 1e-6
         self._sdo(0x6072, value=int(s.max_torque_permille))
-        self._sdo(0x6073, value=min(0xFFFF, int(round(current_limit_A * 1e6 / rated_current_mA))))
+        permille = int(round(current_limit_A * 1e6 / rated_current_mA))
+        if permille > MAX_CURRENT_PERMILLE and 0x6073 not in self.absent_optional:
+            self.notes.append(f"{self._where()}: current_limit_A {current_limit_A:g} A is {permille} ‰ of "
+                              f"the drive's rated current 0x6075 ({rated_current_mA} mA), beyond 0x6073's "
+                              f"{MAX_CURRENT_PERMILLE} ‰: clamped to {MAX_CURRENT_PERMILLE} ‰ "
+                              f"({MAX_CURRENT_PERMILLE * rated_current_mA * 1e-6:.4g} A)")
+            permille = MAX_CURRENT_PERMILLE
+        self._optional(0x6073, permille)
+
+    def _optional(self, index: int, value: int) -> None:
+        """Write optional object `index` (sub-index 0), or note that it is skipped when the dry run
+        found the drive without it."""
+        if index in self.absent_optional:
+            self.notes.append(f"{self._where()}: {self.absent_optional[index]}; not written")
+        else:
+            self._sdo(index, value=value)
+
+    def _where(self) -> str:
+        return f"amplifier node {self.node_id} ({self.axis})"
 
     def _configure_position(self) -> None:
         """CSP units: µrad and µrad/s on the arssp-twin map (0x60A8/0x60A9 checked), else the
@@ -384,8 +419,7 @@ class AmplifierDriver:
         previous run's last demand from the moment it is enabled until the first RPDO arrives. (A
         CSP drive holds its actual position on enabling.)"""
         self.cyclic_controlword = cia402.CW_ENABLE_OPERATION
-        if self.mode in ZERO_DEMAND:
-            self._sdo(ZERO_DEMAND[self.mode], value=0)
+        self.zero_demand()
         if self.state() in (cia402.FAULT, cia402.FAULT_REACTION_ACTIVE):
             self.fault_reset()
         if self.state() != cia402.SWITCH_ON_DISABLED:
@@ -393,6 +427,12 @@ class AmplifierDriver:
         self._command(cia402.CW_SHUTDOWN, cia402.READY_TO_SWITCH_ON)
         self._command(cia402.CW_SWITCH_ON, cia402.SWITCHED_ON)
         self._command(cia402.CW_ENABLE_OPERATION, cia402.OPERATION_ENABLED)
+
+    def zero_demand(self) -> None:
+        """The mode's demand object (0x2000 voltage, 0x6071 torque) = 0 by SDO; nothing in CSP,
+        which has none (the drive holds its position)."""
+        if self.mode in ZERO_DEMAND:
+            self._sdo(ZERO_DEMAND[self.mode], value=0)
 
     def zero_pending_rpdo(self, controlword: int) -> None:
         """Replace the RPDO the drive holds for its next SYNC (it would re-enable it) with a zero

@@ -54,17 +54,17 @@ import numpy as np
 
 from arssp_hil import AXES
 from arssp_hil.control.nominal import AxisNominal
-from arssp_hil.errors import BenchError, ProtocolViolation, SafetyTrip, UsageError
+from arssp_hil.errors import BenchError, DeviceError, ProtocolViolation, SafetyTrip, UsageError
 
 from . import can_cia402 as cia402
-from .can_amplifier import NMT_PRE_OPERATIONAL, NMT_START, ZERO_DEMAND, AmplifierDriver, mode_pdo_bytes
+from .can_amplifier import NMT_START, AmplifierDriver, mode_pdo_bytes
 from .can_channel import CanChannel, CanopenNetwork, CanRecorder, bus_key, profile_channel
 from .can_drive_watch import DriveWatch
 from .can_errors import AmplifierFault, TxBufferFull
 from .can_heartbeat import HeartbeatProducer
 from .can_load import check_bus_load
 from .can_safe_state import SafeState, SafeStopReport
-from .can_object_map import DEFAULT_MODE, DriveSettings
+from .can_object_map import DEFAULT_MODE, SYNC_COUNTER_OVERFLOW, DriveSettings
 from .can_sensor_boards import SYNC_COB_ID, BoardSample, SensorBoardDriver
 
 log = logging.getLogger(__name__)
@@ -146,6 +146,7 @@ class BenchCan:
         self._last_encoder_cycle = 0
         self._identities: dict | None = None
         self.safe_state = SafeState()
+        self._notes: list[str] = []  # the bench's own (`notes` adds the drives')
         self.watch = DriveWatch(self.dt_s, float(self._amp_cfg["heartbeat_ms"]) * 1e-3)
         self._new_slot(0)
 
@@ -176,7 +177,7 @@ class BenchCan:
                  else [(self.actuators, (0, 3)), (self.sensors, (3, 6))])
         # a synchronous bus has dispatched its frames inside the cycle's sends: nothing to read
         self._reads = [(channel, part) for channel, part in reads if not channel.synchronous]
-        self._syncs = [(channel, can.Message(arbitration_id=SYNC_COB_ID, data=b"\x00", is_extended_id=False))
+        self._syncs = [(channel, self._sync_frame(counter=True))
                        for channel in self._channels()]  # one SYNC frame per channel, its counter set each cycle
         self._heartbeat = can.Message(arbitration_id=0x700 + self.BENCH_NODE_ID, data=b"\x05", is_extended_id=False)
         if self.heartbeat_clock == "wall":
@@ -186,20 +187,24 @@ class BenchCan:
 
     def start(self) -> None:
         """Bring the amplifiers up, enabling last: each is registered with `safe_state` before the
-        bench first talks to it, booted and configured (SDO, heartbeat consumer 0x1016 of the bench,
-        PDO mapping of its mode); then every identity is read, the bench heartbeat is sent (arming
-        the drives' consumers; the wall-clock one runs from `open()`), NMT OPERATIONAL, and each
-        drive is enabled, the heartbeat sent again before each — the last step before the first
-        SYNC."""
+        bench first talks to it and booted; then the dry run (`check_objects`, the run's mode) on
+        every drive — any object missing or wrong on any drive refuses the start-up (`DeviceError`
+        naming all of them, nothing written); then each is configured (SDO, heartbeat consumer
+        0x1016 of the bench, PDO mapping of its mode); then every identity is read, the bench
+        heartbeat is sent (arming the drives' consumers; the wall-clock one runs from `open()`), NMT
+        OPERATIONAL, and each drive is enabled, the heartbeat sent again before each — the last step
+        before the first SYNC. What was skipped or clamped is in `notes`."""
         cfg = self._amp_cfg
-        for i, amp in enumerate(self.amplifiers):
+        for amp in self.amplifiers:
             self.safe_state.touch(amp)
             amp.boot()
+        overflow = self._check_drives()
+        for i, amp in enumerate(self.amplifiers):
             amp.configure(heartbeat_ms=int(cfg["heartbeat_ms"]), bench_node_id=self.BENCH_NODE_ID,
                           bench_heartbeat_ms=int(cfg["bench_heartbeat_ms"]),
                           rpdo_timeout_ms=int(cfg["rpdo_timeout_ms"]),
                           voltage_limit_V=self._voltage_limits_V[i],
-                          current_limit_A=float(cfg["current_limit_A"]))
+                          current_limit_A=float(cfg["current_limit_A"]), sync_counter_overflow=overflow)
         self._identities = self._read_identities()
         self._start_up_heartbeat()
         for amp in self.amplifiers:
@@ -209,6 +214,41 @@ class BenchCan:
             amp.enable()
         self._start_up_heartbeat()
         self.watch.arm(self.amplifiers)
+
+    def _check_drives(self) -> int:
+        """The dry run on every drive, all problems in one `DeviceError`; the SYNC counter overflow
+        the drives get: 240, or 0 with the actuators' SYNC sent without its counter when a drive
+        lacks 0x1019 (refused where the sensor boards, which need the counter, share its channel)."""
+        problems = [f"amplifier node {amp.node_id} ({amp.axis}) {problem}"
+                    for amp in self.amplifiers for problem in amp.check_objects()]
+        counterless = [amp for amp in self.amplifiers if 0x1019 in amp.absent_optional]
+        if counterless and self.actuators is self.sensors:
+            problems += [f"amplifier node {amp.node_id} ({amp.axis}) 0x1019:0 (SYNC counter overflow): "
+                         f"absent, and the sensor boards on its channel need the SYNC counter (put them "
+                         f"on a channel of their own)" for amp in counterless]
+        if problems:
+            raise DeviceError(f"the drives lack what the run needs ({len(problems)} objects missing or wrong; "
+                              f"nothing was enabled; `arssp-hil devices check` lists them too): "
+                              + "; ".join(problems))
+        if not counterless:
+            return SYNC_COUNTER_OVERFLOW
+        self._syncs = [(channel, self._sync_frame(counter=channel is not self.actuators))
+                       for channel, _ in self._syncs]
+        self._notes.append(f"SYNC on the actuators channel without a counter (DLC 0): "
+                          f"{', '.join(amp.axis for amp in counterless)} "
+                          f"{'lacks' if len(counterless) == 1 else 'lack'} 0x1019, the others get counter "
+                          f"overflow 0")
+        return 0
+
+    @staticmethod
+    def _sync_frame(counter: bool) -> can.Message:
+        """A SYNC frame: one data byte (the counter, set each cycle) or none."""
+        return can.Message(arbitration_id=SYNC_COB_ID, data=b"\x00" if counter else b"", is_extended_id=False)
+
+    @property
+    def notes(self) -> list[str]:
+        """What the start-up skipped or clamped (optional objects a drive lacks, a clamped limit)."""
+        return self._notes + [note for amp in self.amplifiers for note in amp.notes]
 
     def _start_up_heartbeat(self) -> None:
         """The SYNC-counted heartbeat has no cycles yet at start-up: one now (the wall-clock one
@@ -253,7 +293,8 @@ class BenchCan:
         self._new_slot(self.cycle)
         counter = sync_counter(self.cycle)
         for channel, msg in self._syncs:
-            msg.data = bytearray((counter,))  # a new one: the receivers' copies share the last one's
+            if msg.dlc:
+                msg.data = bytearray((counter,))  # a new one: the receivers' copies share the last one's
             self._send(channel, msg)
         if self.heartbeat is None and self.cycle % self._heartbeat_cycles == 0:
             self._send(self.actuators, self._heartbeat)
@@ -388,35 +429,12 @@ class BenchCan:
         missing = ", ".join(amp.axis for i, amp in enumerate(self.amplifiers) if i not in drives)
         log.warning("no TPDO1 from %s yet: zeroing the demand of the others", missing)
         for i in drives:
-            amp = self.amplifiers[i]
-            if amp.mode in ZERO_DEMAND:
-                try:
-                    amp.write(ZERO_DEMAND[amp.mode], 0)
-                except BenchError as exc:
-                    log.error("%s", exc)
+            try:
+                self.amplifiers[i].zero_demand()
+            except BenchError as exc:
+                log.error("%s", exc)
         for channel in self._channels():
             channel.take()
-
-    def _each_amplifier(self, action) -> None:
-        errors = []
-        for amp in self.amplifiers:
-            try:
-                action(amp)
-            except Exception as exc:  # try every amplifier, then report the first failure
-                errors.append(exc)
-        if errors:
-            raise errors[0]
-
-    def quick_stop(self) -> None:
-        """Quick stop every amplifier by SDO (all are tried; the first failure is raised)."""
-        self.watch.disarm()
-        self._each_amplifier(AmplifierDriver.quick_stop)
-
-    def disable(self) -> None:
-        """Every amplifier to SWITCH ON DISABLED, then NMT PRE-OPERATIONAL (PDOs stop)."""
-        self.watch.disarm()
-        self._each_amplifier(AmplifierDriver.disable)
-        self._each_amplifier(lambda amp: amp.nmt(NMT_PRE_OPERATIONAL))
 
     def safe_stop(self) -> SafeStopReport:
         """Every drive touched since `start()` to the safe state, each statusword read back
@@ -426,15 +444,33 @@ class BenchCan:
 
     def close(self) -> None:
         """The safe state for any drive touched and not yet stopped, then the wall-clock heartbeat
-        stopped, the receive threads stopped, the buses shut, the CAN log closed. Idempotent."""
-        if self.safe_state.pending and self.actuators is not None and self.actuators.bus is not None:
-            self.safe_stop()
-        if self.heartbeat is not None:  # the last frame the bench sends
-            self.heartbeat.stop()
+        stopped, the receive threads stopped, the buses shut, the CAN log closed: each step tried
+        whatever the one before raised (its failure raised once the later steps have run). Idempotent."""
+        try:
+            if self.safe_state.pending and self.actuators is not None and self.actuators.bus is not None:
+                self.safe_stop()
+        finally:
+            try:
+                if self.heartbeat is not None:  # the last frame the bench sends
+                    self.heartbeat.stop()
+            finally:
+                self._close_channels()
+
+    def _close_channels(self) -> None:
+        """Every channel closed, then the CAN log, even when one of them fails (the first failure
+        raised once all are closed)."""
+        failures: list[BaseException] = []
         for channel in self._channels():
-            channel.close()
-        if self.recorder is not None:
-            self.recorder.close()
+            try:
+                channel.close()
+            except BaseException as exc:  # noqa: BLE001 - the other channels and the log close first
+                failures.append(exc)
+        try:
+            if self.recorder is not None:
+                self.recorder.close()
+        finally:
+            if failures:
+                raise failures[0]
 
     def __enter__(self) -> "BenchCan":
         return self.open()

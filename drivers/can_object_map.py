@@ -7,7 +7,8 @@ Two object maps (`devices.amplifiers.object_map`, per drive `devices.amplifiers.
   TPDO1 statusword 0x6041, current actual 0x6078 (‰ of 0x6075), torque actual 0x6077 (CST,
   ‰ of 0x6076) or position actual 0x6064 (CSP). Written: 0x1019 (the bench's SYNC counter
   overflow), 0x1006 (the bench's period), 0x6007, 0x605A, 0x6072, 0x6073, the RPDO deadline
-  0x1400:5; read: 0x6075, 0x6076.
+  0x1400:5; read: 0x6075, 0x6076. Of these, 0x1019 (CiA 301), 0x605A and 0x6073 (CiA 402) are
+  optional in their standards (`OPTIONAL_OBJECTS`): a drive without one is run without it.
 - `arssp-twin`: this project's drive (amplifier.eds, the twins), whose manufacturer extension is
   the voltage mode (-1, 0x2000 mV) with 0x2010 (RPDO timeout), 0x2002/0x2003 (voltage and current
   limits) and TPDO1 0x6041 + 0x2001 (current actual mA) in every mode; CSP in µrad (0x60A8 checked).
@@ -77,6 +78,15 @@ STANDARD_OBJECTS = {
     (0x6091, 2): (dt.UNSIGNED32, "rw", "Gear ratio: shaft revolutions"),
     (0x1400, 5): (dt.UNSIGNED16, "rw", "RPDO1 event timer (deadline)"),
     (0x1A00, 3): (dt.UNSIGNED32, "rw", "TPDO1 mapping entry 3"),
+}
+
+
+# Objects the bench writes that CiA 301/402 let a drive leave out: (index, sub) → what the run does without it
+OPTIONAL_OBJECTS = {
+    (0x1019, 0): "SYNC goes out without a counter (DLC 0) on its channel, as CiA 301 has it for a "
+                 "drive without a counter",
+    (0x605A, 0): "the drive's own quick stop reaction applies",
+    (0x6073, 0): "the profile's current_limit_A is not set on the drive (its own current limit applies)",
 }
 
 

@@ -30,7 +30,7 @@ from canopen.sdo import SdoCommunicationError
 from arssp_hil.errors import BenchError, DeviceTimeout
 
 from . import can_cia402 as cia402
-from .can_amplifier import NMT_PRE_OPERATIONAL, ZERO_DEMAND, AmplifierDriver
+from .can_amplifier import NMT_PRE_OPERATIONAL, AmplifierDriver
 
 log = logging.getLogger(__name__)
 
@@ -118,8 +118,7 @@ class SafeState:
                     interrupted.append(exc)
 
         each(lambda amp: amp.zero_pending_rpdo(cia402.CW_DISABLE_VOLTAGE))
-        each(lambda amp: amp.write(ZERO_DEMAND[amp.mode], 0),
-             [amp for amp in self.drives if amp.mode in ZERO_DEMAND])
+        each(AmplifierDriver.zero_demand)
         each(AmplifierDriver.disable)
         each(lambda amp: amp.nmt(NMT_PRE_OPERATIONAL), even_dead=True)   # unconfirmed: every drive is told
         ends = []

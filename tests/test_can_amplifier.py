@@ -60,6 +60,13 @@ def bench(can_profile, rig):
         yield bench
 
 
+def quick_stop(bench):
+    """Quick stop every amplifier by SDO (the drive watch off: the test checks the drives)."""
+    bench.watch.disarm()
+    for amp in bench.amplifiers:
+        amp.quick_stop()
+
+
 def run(bench, cycles, u_V=(0.0, 0.0, 0.0)):
     sample = None
     for _ in range(cycles):
@@ -134,7 +141,7 @@ def test_a_second_start_up_begins_at_zero_volts_not_at_the_last_run_s_demand(can
     """A drive keeps its target through NMT reset communication: the next bench's start-up zeroes
     it by SDO, so its first period is 0 V whatever the previous run last sent."""
     run(bench, 2, u_V=(3.0, -4.0, 5.0))
-    bench.quick_stop()
+    quick_stop(bench)
     bench.close()
     with BenchCan(can_profile) as second:
         second.start()
@@ -153,11 +160,11 @@ def test_voltage_beyond_the_limit_is_clamped_and_flagged_in_the_statusword(bench
 
 def test_quick_stop_then_disable_walks_the_state_machine_down(bench, rig):
     run(bench, 3, u_V=(1.0, 1.0, 1.0))
-    bench.quick_stop()
+    quick_stop(bench)
     sample = run(bench, 1, u_V=(1.0, 1.0, 1.0))  # cyclic RPDOs now carry quick stop too
     assert [cia402.state_of(int(sw)) for sw in sample.statusword] == [cia402.QUICK_STOP_ACTIVE] * 3
     assert [a.applied_V for a in rig.amplifiers.values()] == [0.0, 0.0, 0.0]
-    bench.disable()
+    bench.safe_stop()
     assert {a.state for a in rig.amplifiers.values()} == {cia402.SWITCH_ON_DISABLED}
     for amp in bench.amplifiers:
         amp.read(0x1000)                   # an SDO answer: the NMT command before it was handled
@@ -170,7 +177,7 @@ def test_an_emcy_fault_mid_run_raises_a_typed_fault_naming_the_node_then_quick_s
     with pytest.raises(OvercurrentFault, match=r"amplifier node 2 \(pitch\): EMCY 0x2310") as err:
         run(bench, 1)
     assert (err.value.node_id, err.value.code) == (2, 0x2310)
-    bench.quick_stop()
+    quick_stop(bench)
     sample = run(bench, 1)
     assert [cia402.state_of(int(sw)) for sw in sample.statusword] == [
         cia402.QUICK_STOP_ACTIVE, cia402.FAULT, cia402.QUICK_STOP_ACTIVE]
@@ -491,7 +498,7 @@ def test_a_csp_drive_not_enabled_ignores_targets_and_holds_its_position_when_ena
         for k in range(50):                                   # halfway up the bump, at 0.31 rad/s
             last = cycle(*path((k + 2) * dt))
         assert last == pytest.approx(path(0.05)[0], abs=1e-6)
-        bench.quick_stop()                                    # the axis coasts, 0 V: back-EMF brakes it
+        quick_stop(bench)                                    # the axis coasts, 0 V: back-EMF brakes it
         coast = [cycle(0.02) for _ in range(30)]              # targets while QUICK STOP ACTIVE
         assert rig.amplifiers["roll"].state == cia402.QUICK_STOP_ACTIVE
         assert 0 not in rig.plant.prescribed and rig.amplifiers["roll"].trajectory is None
@@ -502,7 +509,7 @@ def test_a_csp_drive_not_enabled_ignores_targets_and_holds_its_position_when_ena
         assert cycle(0.0101) == pytest.approx(0.02, abs=1e-6)      # the first target after enabling
         assert cycle(0.0102) == pytest.approx(0.0101, abs=1e-6)
         assert 0 in rig.plant.prescribed
-        bench.quick_stop()                                    # and between two SYNCs: up again at once
+        quick_stop(bench)                                    # and between two SYNCs: up again at once
         bench.amplifiers[0].enable()
         assert cycle(0.0103) == pytest.approx(0.0101, abs=1e-6)   # holds: the pending 0.0102 is void
         assert cycle(0.0103) == pytest.approx(0.0103, abs=1e-6)

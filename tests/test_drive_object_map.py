@@ -63,7 +63,7 @@ def run_and_read(peer, data, cycles: int = 20, max_cycles: int = 2000):
             if n >= cycles and n % 10 == 0 and torque_demanded(state := peer.state()):
                 running = state
                 break
-        bench.disable()
+        bench.safe_stop()
     finally:
         bench.close()
     assert running is not None, f"no torque demand reached the drives in {max_cycles} cycles"
@@ -198,7 +198,7 @@ def test_csp_targets_reach_a_standard_drive_in_its_own_position_unit(tmp_path):
                 if settled == 100:
                     break
             held = peer.wait_for(lambda s: s["drives"]["1"]["state"] == ENABLED, "roll enabled", 2.0)
-            bench.disable()
+            bench.safe_stop()
         finally:
             bench.close()
         peer.stop()
@@ -249,7 +249,9 @@ def test_devices_check_names_the_standard_objects_a_drive_lacks(tmp_path, capsys
     rows = {line.split("amplifier node ")[1][0]: line for line in capsys.readouterr().out.splitlines()
             if "amplifier node" in line}
     assert "complete" in rows["1"] and "complete" in rows["3"]
-    assert "INCOMPLETE" in rows["2"] and "4 objects" in rows["2"]
+    assert "INCOMPLETE" in rows["2"] and "2 objects" in rows["2"]
     assert "0x608F:1 (Position encoder resolution: encoder increments, needed only in mode 8)" in rows["2"]
-    for where in ("0x605A:0 (Quick stop option code)", "0x1019:0", "0x608F:1", "0x608F:2"):
-        assert where in rows["2"]
+    assert "0x608F:2" in rows["2"]
+    for optional in ("0x605A (Quick stop option code, optional) absent", "0x1019 (Synchronous counter "
+                     "overflow value, optional) absent"):  # named, not counted as missing
+        assert optional in rows["2"]

@@ -149,7 +149,7 @@ def test_a_drive_that_does_not_confirm_is_named_with_its_state(can_profile):
         assert report.summary() == ("motors stopped: roll, pitch; azimuth did NOT confirm "
                                     "(statusword 0x0237 OPERATION ENABLED)")
         del stuck._controlword
-        bench.disable()                        # the test leaves no drive enabled
+        bench.amplifiers[2].disable()          # the test leaves no drive enabled
 
 
 def test_a_drive_missing_mid_cycle_zeroes_the_others_before_the_wait_ends(can_profile):

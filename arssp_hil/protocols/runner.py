@@ -218,6 +218,7 @@ def run(opts: RunOptions, progress) -> RunRecord:
                 module.summarize(record)
         finally:
             for result in record.variants:
+                record.notes += [n for n in (result.devices or {}).get("notes", []) if n not in record.notes]
                 _note_injected(record, result)
             logs = [v.can_log for v in record.variants if v.can_log]
             record.can_log = ", ".join(logs) if logs else None

@@ -175,8 +175,11 @@ class Backend:
 
     def identities(self) -> dict:
         """Every device's identity as it reports it, read at start-up: amplifiers (SDO 0x1018,
-        0x1008, 0x100A), sensor boards (identity frames), turntable and autocollimator."""
-        out = self.can.identities() if self.can is not None else {}
+        0x1008, 0x100A), sensor boards (identity frames), turntable and autocollimator; and `notes`,
+        what the drives' start-up skipped or clamped (`BenchCan.notes`), when there is any."""
+        out = dict(self.can.identities()) if self.can is not None else {}
+        if self.can is not None and self.can.notes:
+            out["notes"] = list(self.can.notes)
         if self.instruments is not None:
             out.update(self.instruments.identities())
         return out

@@ -5,7 +5,8 @@ drivers and wire protocols as on the rig. CAN: each amplifier is booted (NMT res
 boot-up, device type by SDO), its identity (0x1018, 0x1008, 0x100A), NMT and CiA 402 states and
 error register are read, and a dry run uploads every object a run would write, read or map on it
 (its object map, in its mode and in cyclic synchronous position; `AmplifierDriver.check_objects`)
-without writing or enabling: an amplifier lacking any is an `INCOMPLETE` row naming them all. The
+without writing or enabling: an amplifier lacking any is an `INCOMPLETE` row naming them all (an
+optional object it lacks is named in its row with what a run does without it). The
 sensor boards are asked for their identity frames and sampled with one SYNC. Serial: the turntable
 and the autocollimator are identified.
 On an external profile every CAN channel and serial port is looked for first; a missing one is a
@@ -66,6 +67,8 @@ def _can_rows(bench: BenchCan, data: dict) -> list[tuple[str, str, str]]:
                      f"{identity['device_name'] or 'device name —'}, serial "
                      f"0x{identity['serial']:08X}, software {identity['software_version'] or '—'}")
             lacking = amp.check_objects((MODE_CYCLIC_SYNC_POSITION,))
+            if amp.absent_optional:
+                state += "; " + "; ".join(amp.absent_optional.values())
             if lacking:
                 rows.append(("INCOMPLETE", where, f"{state}; {len(lacking)} objects a run on object map "
                                                   f"{amp.object_map.name} needs, missing or wrong: "

@@ -100,6 +100,10 @@ class LockstepPacer:
         self.deadline_misses = 0
         self.jitter = JitterStats(None)
 
+    def prepare(self):
+        """What may take long before the loop starts (nothing in lockstep): called before the
+        drives are enabled, so no pause falls between enabling and the first SYNC."""
+
     def start(self):
         # lockstep has no nominal period: its "jitter" is the raw cycle time (how fast the bench runs)
         self.jitter = JitterStats(self.dt_s if self.name == "realtime" else None)
@@ -128,11 +132,19 @@ class RealtimePacer(LockstepPacer):
         self.sched = "other"
         self.cpu_set = None
         self._affinity = None  # the CPUs allowed before start, restored by stop
+        self._frozen = False
+
+    def prepare(self):
+        """A full collection, then every object frozen (hundreds of ms holding the interpreter,
+        which would also stall the bench's heartbeat thread): done before the drives are enabled."""
+        if not self._frozen:
+            gc.collect()
+            gc.freeze()
+            self._frozen = True
 
     def start(self):
         super().start()
-        gc.collect()
-        gc.freeze()
+        self.prepare()
         gc.disable()
         self._set_scheduling()
         self._next = time.monotonic()
@@ -173,6 +185,7 @@ class RealtimePacer(LockstepPacer):
     def stop(self):
         gc.enable()
         gc.unfreeze()
+        self._frozen = False
         if self.sched != "other":
             try:
                 os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))

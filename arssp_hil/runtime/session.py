@@ -67,17 +67,19 @@ class VariantSession:
         dt_s = data["sample_time_s"]
         self.recorder = CycleRecorder(Path(self.opts.out_dir) / self.result.data)
         try:
+            # everything the loop needs is built before the backend: the drives are enabled last
+            law = self.law or build_control_law(data, self.variant.controller, self.variant.decoupling,
+                                                controlled=self.controlled, measure=self.measure)
+            supervisor = Supervisor(data)
+            pacer = make_pacer(self.opts.pacing, dt_s, self.opts.rt_priority, self.opts.cpu)
+            estimator = StateEstimator(dt_s, gyro_output=gyro_output(data.get("sensors", {})))
+            pacer.prepare()
             self.backend = open_backend(self.opts, self.variant.slug, prescribed=self.prescribed,
                                         instruments=self.want_instruments)
             self.instruments = self.backend.instruments
             self.result.can_log = self.backend.can_log_name  # on disk from now, even if the run is killed
             self.result.devices = self.backend.identities()
-            law = self.law or build_control_law(data, self.variant.controller, self.variant.decoupling,
-                                                controlled=self.controlled, measure=self.measure)
-            supervisor = Supervisor(data)
             self.stop.attach(supervisor)
-            pacer = make_pacer(self.opts.pacing, dt_s, self.opts.rt_priority, self.opts.cpu)
-            estimator = StateEstimator(dt_s, gyro_output=gyro_output(data.get("sensors", {})))
             self.loop = ControlLoop(self.backend.io, law, estimator, supervisor, self.recorder,
                                     pacer, dt_s, truth=self.backend.truth, prescribed=self.prescribed)
             self._add_hooks()

@@ -1,7 +1,7 @@
 """An independent CiA 402 servo drive for tests, written from CiA 301 and CiA 402 (not from the
 bench's twins): a standard-only object dictionary, its own SDO server, NMT, EMCY, heartbeat producer
 and consumer on the wall clock, PDO communication/mapping objects with the CiA 301 rules, PDOs on
-SYNC, the CiA 402 state machine, cyclic synchronous torque (10) and position (8), and a rigid
+SYNC (its data length checked against 0x1019: EMCY 0x8240 on a mismatch), the CiA 402 state machine, cyclic synchronous torque (10) and position (8), and a rigid
 inertia driven by the torque.
 
 `Drive` is the device, driven by `receive(msg, now_s)` and `tick(now_s)` with frames going out
@@ -53,6 +53,7 @@ EMCY_HEARTBEAT = 0x8130     # life guard or heartbeat error
 EMCY_PDO_LENGTH = 0x8210    # PDO not processed due to length error
 EMCY_PDO_TOO_LONG = 0x8220  # PDO length exceeded
 EMCY_RPDO_TIMEOUT = 0x8250
+EMCY_SYNC_LENGTH = 0x8240   # unexpected SYNC data length
 EMCY_OVERCURRENT = 0x2310
 ERR_GENERIC, ERR_CURRENT, ERR_COMMUNICATION = 0x01, 0x02, 0x10
 
@@ -249,12 +250,26 @@ class Drive:
     def value(self, index: int, sub: int = 0) -> int:
         return self.od[(index, sub)].value
 
+    # what the drive does where a `no-object` quirk left an optional setting out: its own fixed value
+    BUILT_IN = {0x6007: 1, 0x605A: 2, 0x6072: 1000, 0x6073: 1000, 0x6076: 500}
+
+    def _written(self, index: int) -> int | None:
+        """Object `index`'s value, None where the drive has no such object."""
+        entry = self.od.get((index, 0))
+        return None if entry is None else entry.value
+
+    def setting(self, index: int) -> int:
+        """The value of setting `index`, the drive's built-in one when its object is left out."""
+        entry = self.od.get((index, 0))
+        return self.BUILT_IN[index] if entry is None else entry.value
+
     CYCLIC = (0x6071, 0x6077, 0x6078, 0x607A, 0x60B1)  # objects that change every cycle in a run
 
     def _set(self, index: int, value: int, sub: int = 0) -> None:
-        """Store `value`; `changed` marks a change of state (not of the cyclic objects)."""
-        entry = self.od[(index, sub)]
-        if entry.value != value:
+        """Store `value` (nothing where a quirk left the object out); `changed` marks a change of
+        state (not of the cyclic objects)."""
+        entry = self.od.get((index, sub))
+        if entry is not None and entry.value != value:
             entry.value = value
             if index not in self.CYCLIC:
                 self.changed = True
@@ -271,6 +286,7 @@ class Drive:
         self._last_tpdo: dict[int, bytes] = {}
         self._tpdo_sent_s: dict[int, float] = {}
         self._last_sync_s: float | None = None
+        self.sync_lengths: set[int] = set()
         self._last_step_s = now_s
         self._to(SWITCH_ON_DISABLED)           # transitions 0, 1: initialisation done
         self._boot(now_s)
@@ -545,7 +561,7 @@ class Drive:
     def _abort_connection(self, now_s: float) -> None:
         """The reaction 0x6007 selects to a lost connection (heartbeat, RPDO deadline, NMT stopped,
         reset communication): 1 fault, 2 disable voltage, 3 quick stop, 0 none."""
-        option = self.value(0x6007)
+        option = self.setting(0x6007)
         if self.state not in (READY, SWITCHED_ON, OPERATION_ENABLED, QUICK_STOP):
             return
         if option == 1:
@@ -628,7 +644,7 @@ class Drive:
         elif s == QUICK_STOP:
             if disable_voltage:
                 self._to(SWITCH_ON_DISABLED)                         # 12
-            elif enable and 5 <= self.value(0x605A) <= 8:
+            elif enable and 5 <= self.setting(0x605A) <= 8:
                 self._to(OPERATION_ENABLED, now_s)                   # 16
 
     def _enable(self, now_s: float) -> None:
@@ -664,6 +680,13 @@ class Drive:
                 self._store(index, sub, struct.unpack(TYPES[target.dtype], chunk)[0], now_s)
 
     def _sync(self, data: bytes, now_s: float) -> None:
+        overflow = self.od.get((0x1019, 0))
+        expected = 1 if overflow is not None and overflow.value > 1 else 0  # CiA 301: a counter or none
+        if len(data) != expected and EMCY_SYNC_LENGTH not in self.emcy_sent:
+            self.emcy(EMCY_SYNC_LENGTH, ERR_COMMUNICATION)
+        if len(data) not in self.sync_lengths:
+            self.sync_lengths.add(len(data))
+            self.changed = True
         period_us = self.value(0x1006)
         if period_us:
             dt = period_us / 1e6
@@ -716,8 +739,8 @@ class Drive:
         return out
 
     def _step_motor(self, dt_s: float) -> None:
-        rated_Nm = self.value(0x6076) / 1000
-        limit_permille = min(self.value(0x6072), self.value(0x6073))
+        rated_Nm = self.setting(0x6076) / 1000
+        limit_permille = min(self.setting(0x6072), self.setting(0x6073))
         permille = 0.0
         if self.state == OPERATION_ENABLED and self.value(0x6061) == MODE_CST:
             permille = max(-limit_permille, min(limit_permille, self.value(0x6071)))
@@ -740,12 +763,12 @@ class Drive:
         self.motor.step(torque, dt_s)
         self._set(0x6077, int(round(permille)))
         self._set(0x6078, int(round(permille)))
-        self.od[(0x6064, 0)].value = int(round(self.motor.position_rad * COUNTS_PER_REV / (2 * math.pi)))
-        self.od[(0x606C, 0)].value = int(round(self.motor.velocity_rad_s * COUNTS_PER_REV
-                                               / (2 * math.pi)))
+        for index, value in ((0x6064, self.motor.position_rad), (0x606C, self.motor.velocity_rad_s)):
+            if (index, 0) in self.od:  # not a change of state: `changed` stays
+                self.od[(index, 0)].value = int(round(value * COUNTS_PER_REV / (2 * math.pi)))
         if self.state == QUICK_STOP and abs(self.motor.velocity_rad_s) <= STANDSTILL_RAD_S:
             self.motor.velocity_rad_s = 0.0
-            if 0 <= self.value(0x605A) <= 4:
+            if 0 <= self.setting(0x605A) <= 4:
                 self._to(SWITCH_ON_DISABLED)                         # 12 (automatic)
 
     # --- observation ------------------------------------------------------------------------
@@ -757,8 +780,10 @@ class Drive:
                 "statusword": statusword, "state": state_of(statusword),
                 "mode_display": self.value(0x6061), "target_torque_permille": self.value(0x6071),
                 "torque_actual_permille": self.value(0x6077), "max_torque_permille":
-                self.value(0x6072), "abort_connection_option": self.value(0x6007),
-                "heartbeat_producer_ms": self.value(0x1017),
+                self.setting(0x6072), "abort_connection_option": self.setting(0x6007),
+                "heartbeat_producer_ms": self.value(0x1017), "max_current_permille": self._written(0x6073),
+                "quick_stop_option": self._written(0x605A), "sync_counter_overflow": self._written(0x1019),
+                "sync_lengths": sorted(self.sync_lengths),
                 "heartbeat_consumers": [self.value(0x1016, s) for s in range(1, self.CONSUMERS + 1)],
                 "heartbeat_consumer_timeouts": self.consumer_timeouts, "error_code":
                 self.value(0x603F), "emcy_sent": list(self.emcy_sent),
