@@ -25,6 +25,7 @@ reader (`CanopenNetwork`), since in the cyclic phase the control loop reads the 
 
 import functools
 import logging
+import queue
 import struct
 import threading
 import time
@@ -126,6 +127,7 @@ class AmplifierDriver:
         self.faults: list[AmplifierFault] = []
         self.absent_optional: dict[int, str] = {}  # optional objects the dry run did not find
         self.notes: list[str] = []  # what `configure` skipped or clamped, one line each
+        self._interrupted = False  # an SDO exchange was cut short by a stop signal
         self._booted = threading.Event()
         self.heartbeats = 0  # heartbeats (and boot-ups) heard, the last one's NMT state and time
         self.heartbeat_state: int | None = None
@@ -152,13 +154,16 @@ class AmplifierDriver:
 
     # --- SDO helpers --------------------------------------------------------------------------
     def _sdo(self, index: int, subindex: int | None = None, value=None):
-        self.node.sdo.RESPONSE_TIMEOUT = self.SDO_TIMEOUT_S
+        self._prepare_sdo()
         var = self.node.sdo[index] if subindex is None else self.node.sdo[index][subindex]
         where = f"0x{index:04X}" + ("" if subindex is None else f":{subindex}")
         try:
             if value is None:
                 return var.raw
             var.raw = value
+        except (KeyboardInterrupt, SafetyTrip):  # a stop signal mid-exchange: its answer may still come
+            self._interrupted = True
+            raise
         except SdoCommunicationError as exc:
             raise DeviceTimeout(f"amplifier node {self.node_id} ({self.axis}): no SDO answer for "
                                 f"{where} within {self.SDO_TIMEOUT_S} s ({exc})") from exc
@@ -166,6 +171,19 @@ class AmplifierDriver:
             raise DeviceError(f"amplifier node {self.node_id} ({self.axis}): SDO {where} "
                               f"aborted: {exc}") from exc
         return value
+
+    def _prepare_sdo(self) -> None:
+        """The SDO timeout set; after an exchange a stop signal interrupted, its late answer awaited
+        (up to the timeout) and dropped, so it is not taken for the next request's."""
+        sdo = self.node.sdo
+        sdo.RESPONSE_TIMEOUT = self.SDO_TIMEOUT_S
+        if self._interrupted:
+            self._interrupted = False
+            try:
+                sdo.responses.get(timeout=self.SDO_TIMEOUT_S)
+            except queue.Empty:
+                pass
+            sdo.responses = queue.Queue()
 
     def read(self, index: int, subindex: int | None = None):
         """Read one object by SDO (start-up and diagnostics only)."""
@@ -214,9 +232,12 @@ class AmplifierDriver:
     def _upload_problem(self, index: int, sub: int, size: int, optional: bool = False):
         """Why object `index`:`sub` does not upload as `size` bytes (None: it does; `ABSENT`: an
         `optional` object the drive does not have)."""
-        self.node.sdo.RESPONSE_TIMEOUT = self.SDO_TIMEOUT_S
+        self._prepare_sdo()
         try:
             raw = self.node.sdo.upload(index, sub)
+        except (KeyboardInterrupt, SafetyTrip):
+            self._interrupted = True
+            raise
         except SdoAbortedError as exc:
             return ABSENT if optional and exc.code in SDO_ABORT_ABSENT else str(exc)
         except SdoCommunicationError as exc:

@@ -2,14 +2,17 @@
 process over udp_multicast, checked on the drives' own state file: the dry run refuses drives that
 lack objects the run needs, naming every one of every drive, before anything is written or enabled;
 the optional objects a drive may lack are skipped with a note in the record (without 0x1019 the
-actuators' SYNC carries no counter)."""
+actuators' SYNC carries no counter); a Ctrl-C during a slow enable stops the start-up at once."""
+
+import signal
+import subprocess
 
 import pytest
 
 from arssp_hil import AXES
 from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.errors import DeviceError
-from peer_run import run_on
+from peer_run import run_args, run_on
 from peers.process import DrivePeer
 from test_drive_object_map import run_and_read, standard_profile
 
@@ -101,3 +104,31 @@ def test_a_drive_without_0x1019_on_a_channel_shared_with_the_boards_is_refused(t
         end = peer.stop()
     for node, drive in end["drives"].items():
         assert drive["state"] == "SWITCH ON DISABLED" and drive["heartbeat_consumers"] == [0, 0, 0, 0], node
+
+
+@pytest.mark.slow  # a run's start-up in its own process
+def test_sigint_during_a_slow_enable_stops_the_start_up_at_once_with_every_drive_disabled(tmp_path):
+    """Pitch takes 5 s to enable (the profile allows 20): Ctrl-C while roll is enabled and pitch is
+    enabling ends the start-up there — pitch and azimuth never reach OPERATION ENABLED — and every
+    drive ends disabled and pre-operational."""
+    with DrivePeer(tmp_path, nodes=NODES, quirks=("2:slow-enable=5.0",)) as peer:
+        run = subprocess.Popen(run_args(peer, tmp_path / "run", "devices.amplifiers.enable_timeout_s=20"),
+                               cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        try:
+            peer.wait_for(lambda s: s is not None and s["drives"]["1"]["state"] == "OPERATION ENABLED"
+                          and s["drives"]["2"]["state"] == "SWITCHED ON", "roll enabled, pitch enabling", 120)
+            run.send_signal(signal.SIGINT)
+            code, stderr = run.wait(timeout=60), run.stderr.read()
+        finally:
+            if run.poll() is None:
+                run.kill()
+                run.wait(timeout=10)
+        end = peer.stop()
+    assert code == 3, stderr
+    assert "SIGINT received during the start-up (operator stop)" in stderr
+    assert "motors stopped: roll, pitch, azimuth" in stderr
+    drives = end["drives"]
+    assert [drives[str(n)]["times_enabled"] for n in NODES] == [1, 0, 0]
+    for node, drive in drives.items():
+        assert drive["state"] == "SWITCH ON DISABLED" and drive["nmt"] == "PRE-OPERATIONAL", node
+        assert drive["target_torque_permille"] == 0, node

@@ -52,6 +52,7 @@ from arssp_hil.runtime.bare_io import BareIO
 from arssp_hil.runtime.instruments import Instruments
 from arssp_hil.runtime.pacing import devices_clock
 from arssp_hil.runtime.presence import require_present
+from arssp_hil.runtime.start_up_stop import interrupting
 
 log = logging.getLogger(__name__)
 
@@ -334,11 +335,13 @@ def backend_kind(opts) -> str:
 
 def open_backend(opts, variant_slug: str, *, prescribed=None, instruments: bool = False) -> Backend:
     """The backend for one variant: `prescribed` (axis index → t_s -> (θ, θ', θ'')) axes that follow a
-    given motion; `instruments`: open the turntable and the autocollimator too."""
+    given motion; `instruments`: open the turntable and the autocollimator too. A stop signal while
+    it starts raises `StartUpStopped` (exit 3) at once, every drive touched stopped."""
     kind = backend_kind(opts)
-    if kind == "bare":
-        return BareBackend(opts, prescribed=prescribed, instruments=instruments)
-    log_path = (Path(opts.out_dir) / f"can-{variant_slug}{LOG_FORMATS[opts.can_log][0]}"
-                if opts.can_log != "none" else None)
-    cls = VirtualBackend if kind == "virtual" else ExternalBackend
-    return cls(opts, log_path, prescribed=prescribed, instruments=instruments)
+    with interrupting():  # a stop signal during the start-up stops it at once (start_up_stop.py)
+        if kind == "bare":
+            return BareBackend(opts, prescribed=prescribed, instruments=instruments)
+        log_path = (Path(opts.out_dir) / f"can-{variant_slug}{LOG_FORMATS[opts.can_log][0]}"
+                    if opts.can_log != "none" else None)
+        cls = VirtualBackend if kind == "virtual" else ExternalBackend
+        return cls(opts, log_path, prescribed=prescribed, instruments=instruments)

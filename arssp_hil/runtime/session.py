@@ -61,6 +61,7 @@ class VariantSession:
         self.backend = None
         self.recorder = None
         self.loop = None
+        self._pacer = None
 
     def __enter__(self):
         data = self.opts.profile.data
@@ -71,7 +72,7 @@ class VariantSession:
             law = self.law or build_control_law(data, self.variant.controller, self.variant.decoupling,
                                                 controlled=self.controlled, measure=self.measure)
             supervisor = Supervisor(data)
-            pacer = make_pacer(self.opts.pacing, dt_s, self.opts.rt_priority, self.opts.cpu)
+            pacer = self._pacer = make_pacer(self.opts.pacing, dt_s, self.opts.rt_priority, self.opts.cpu)
             estimator = StateEstimator(dt_s, gyro_output=gyro_output(data.get("sensors", {})))
             pacer.prepare()
             self.backend = open_backend(self.opts, self.variant.slug, prescribed=self.prescribed,
@@ -167,6 +168,8 @@ class VariantSession:
                 self.result.motors_stopped = self.backend.stopped_summary()
             elif getattr(cause, "safe_stop_report", None) is not None:  # the backend's start-up failed
                 self.result.motors_stopped = cause.safe_stop_report.summary()
+            if self._pacer is not None and self.loop is None:  # prepared, never started
+                self._pacer.stop()
             if self.loop is not None:
                 self.loop.pacer.stop()
                 stats = self.loop.pacer.stats()

@@ -176,6 +176,7 @@ class Drive:
         self.powered = True
         self.emcy_sent: list[int] = []
         self.consumer_timeouts = 0
+        self.times_enabled = 0  # entries into OPERATION ENABLED since the process started
         self.sto_active = False
         self.changed = True
         self._power_on(now_s)
@@ -581,6 +582,7 @@ class Drive:
             self.timers.enable_at_s = None
         if state == OPERATION_ENABLED and self.state != OPERATION_ENABLED:
             self._set(0x607A, self.value(0x6064))      # CSP holds where it is until a target
+            self.times_enabled += 1
         self.state = state
         self._set(0x6041, STATUS_BITS[state] | SW_REMOTE)
 
@@ -783,7 +785,7 @@ class Drive:
                 self.setting(0x6072), "abort_connection_option": self.setting(0x6007),
                 "heartbeat_producer_ms": self.value(0x1017), "max_current_permille": self._written(0x6073),
                 "quick_stop_option": self._written(0x605A), "sync_counter_overflow": self._written(0x1019),
-                "sync_lengths": sorted(self.sync_lengths),
+                "sync_lengths": sorted(self.sync_lengths), "times_enabled": self.times_enabled,
                 "heartbeat_consumers": [self.value(0x1016, s) for s in range(1, self.CONSUMERS + 1)],
                 "heartbeat_consumer_timeouts": self.consumer_timeouts, "error_code":
                 self.value(0x603F), "emcy_sent": list(self.emcy_sent),
