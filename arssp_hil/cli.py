@@ -257,18 +257,15 @@ def cmd_run(args) -> int:
 def _resolve_pacing(args, data: dict) -> None:
     """The run's pacing: --pacing, else the devices' clock's (`default_pacing`); --cpu and
     --rt-priority only with realtime (exit 2); a warning for lockstep against wall-clock devices."""
-    from arssp_hil.runtime.pacing import default_pacing, devices_clock
+    from arssp_hil.runtime.pacing import default_pacing, lockstep_warning
 
     if args.pacing is None:
         args.pacing = default_pacing(data, args.bare)
     for flag, value in (("--cpu", args.cpu), ("--rt-priority", args.rt_priority)):
         if value is not None and args.pacing != "realtime":
             raise UsageError(f"{flag}: applies to --pacing realtime only (this run is {args.pacing})")
-    if args.pacing == "lockstep" and not args.bare and data["backend"] == "external" \
-            and devices_clock(data) == "wall":
-        print("arssp-hil: warning: --pacing lockstep against devices on the wall clock "
-              "(devices.clock: wall): SYNC goes out as fast as frames return, not every "
-              f"{data['sample_time_s'] * 1e3:g} ms", file=sys.stderr)
+    if (warning := lockstep_warning(data, args.pacing, args.bare)) is not None:
+        print(f"arssp-hil: warning: {warning}", file=sys.stderr)
 
 
 def _check_run_args(args) -> None:

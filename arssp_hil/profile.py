@@ -359,7 +359,10 @@ SCHEMA = {
             "per_axis": Opt({axis: Opt(_DRIVE_OBJECTS) for axis in AXES}),
         },
         "sensor_boards": {"board_ids": _per_axis(Num(low=0, high=15, integer=True)),
-                          "frame_deadline_ms": Num(positive=True), "calibration_due": Opt(Date())},
+                          "frame_deadline_ms": Num(positive=True), "calibration_due": Opt(Date()),
+                          # +1 / -1 per axis (default +1): each reading times its sign as it is decoded
+                          "encoder_sign": Opt({axis: Opt(Num(low=-1, high=1, integer=True)) for axis in AXES}),
+                          "gyro_sign": Opt({axis: Opt(Num(low=-1, high=1, integer=True)) for axis in AXES})},
         "turntable": {**_SERIAL, **_SERIAL_LINE, "retries": Num(low=0, high=10, integer=True),
                       "calibration_due": Opt(Date()), "still_tolerance_arcsec": Opt(Num(low=0)),
                       "remote_arming": Opt(Bool()), "commands": Opt(Str()), "echo": Opt(Bool()),
@@ -558,6 +561,10 @@ def _check_consistency(tree, problems):
     if len(set(ids.values())) != len(ids):
         problems.append(f"devices.amplifiers.node_ids: node IDs must differ, got {ids}")
     _check_drive_modes(tree["devices"]["amplifiers"], problems)
+    for kind in ("encoder_sign", "gyro_sign"):
+        for axis, sign in (tree["devices"]["sensor_boards"].get(kind) or {}).items():
+            if sign == 0:
+                problems.append(f"devices.sensor_boards.{kind}.{axis}: expected 1 or -1, got 0")
     boards = tree["devices"]["sensor_boards"]["board_ids"]
     if len(set(boards.values())) != len(boards):
         problems.append(f"devices.sensor_boards.board_ids: board IDs must differ, got {boards}")

@@ -65,7 +65,7 @@ from .can_heartbeat import HeartbeatProducer
 from .can_load import check_bus_load
 from .can_safe_state import SafeState, SafeStopReport
 from .can_object_map import DEFAULT_MODE, SYNC_COUNTER_OVERFLOW, DriveSettings
-from .can_sensor_boards import SYNC_COB_ID, BoardSample, SensorBoardDriver
+from .can_sensor_boards import SYNC_COB_ID, BoardSample, SensorBoardDriver, reading_signs
 
 log = logging.getLogger(__name__)
 
@@ -123,6 +123,7 @@ class BenchCan:
         self.dt_s = float(data["sample_time_s"])
         self._can_cfg = dev["can"]
         self._board_ids = {axis: int(dev["sensor_boards"]["board_ids"][axis]) for axis in AXES}
+        self._reading_signs = reading_signs(dev["sensor_boards"])
         self._voltage_limits_V = [float(data["axes"][axis]["voltage_limit_V"]) for axis in AXES]
         self.frame_deadline_s = float(dev["sensor_boards"]["frame_deadline_ms"]) * 1e-3
         self._heartbeat_cycles = max(1, round(float(self._amp_cfg["bench_heartbeat_ms"]) * 1e-3
@@ -172,7 +173,8 @@ class BenchCan:
             self.amplifiers.append(amp)
         foreign = ((lambda can_id: (can_id & 0x780) in _CANOPEN_FUNCTIONS) if shared
                    else (lambda can_id: can_id == SYNC_COB_ID))
-        self.boards = SensorBoardDriver(self.sensors, self._board_ids, self._on_board, foreign)
+        self.boards = SensorBoardDriver(self.sensors, self._board_ids, self._on_board, foreign,
+                                        signs=self._reading_signs)
         reads = ([(self.actuators, (0, 6))] if shared  # (channel, the slice of _have it fills)
                  else [(self.actuators, (0, 3)), (self.sensors, (3, 6))])
         # a synchronous bus has dispatched its frames inside the cycle's sends: nothing to read

@@ -91,12 +91,21 @@ def load_board_messages(board_ids: dict[str, int]) -> dict[int, tuple[str, canto
     return out
 
 
+def reading_signs(boards: dict) -> dict[str, tuple[int, int]]:
+    """Axis → (encoder sign, gyro sign) from the profile's `devices.sensor_boards` section (`boards`):
+    its `encoder_sign` and `gyro_sign` per axis, +1 where not given."""
+    return {axis: (int((boards.get("encoder_sign") or {}).get(axis, 1)),
+                   int((boards.get("gyro_sign") or {}).get(axis, 1))) for axis in AXES}
+
+
 class SensorBoardDriver:
     """Decodes the three boards' frames on `channel` and hands each `BoardSample` to `on_sample`.
 
     `on_sample(axis_index, sample)` runs in the thread that reads the channel (the loop's in the
     cyclic phase). `foreign(can_id)` says which other IDs belong on the channel (SYNC; on a shared
     channel the CANopen traffic too).
+    `signs`: axis → (encoder, gyro) sign, ±1 (default +1), applied to each reading as it is decoded
+    (`reading_signs`: the profile's `devices.sensor_boards.encoder_sign` / `gyro_sign`).
     Counters: `frames`, `violation_count`, `counter_jumps`; `violations` keeps the latest 100.
     """
 
@@ -104,8 +113,10 @@ class SensorBoardDriver:
 
     def __init__(self, channel: CanChannel, board_ids: dict[str, int],
                  on_sample: Callable[[int, BoardSample], None],
-                 foreign: Callable[[int], bool] = lambda can_id: can_id == SYNC_COB_ID):
+                 foreign: Callable[[int], bool] = lambda can_id: can_id == SYNC_COB_ID,
+                 signs: dict[str, tuple[int, int]] | None = None):
         self.channel = channel
+        self._signs = [(signs or {}).get(axis, (1, 1)) for axis in AXES]  # (encoder, gyro) by axis index
         self.foreign = foreign
         self.on_sample = on_sample
         self._messages = load_board_messages(board_ids)
@@ -176,7 +187,8 @@ class SensorBoardDriver:
             self.counter_jumps += 1
             log.warning("board %s: counter jumped %d -> %d", axis, last, counter)
         self.frames += 1
+        encoder_sign, gyro_sign = self._signs[index]
         self.on_sample(index, BoardSample(
-            axis, counter, float(values["EncoderAngle"]), float(values["GyroRate"]),
+            axis, counter, encoder_sign * float(values["EncoderAngle"]), gyro_sign * float(values["GyroRate"]),
             bool(values["GyroOk"]), bool(values["EncoderOk"]), bool(values["GyroSaturated"]),
             bool(values["EncoderSaturated"]), jump))

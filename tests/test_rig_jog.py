@@ -2,6 +2,9 @@
 NMT pre-operational; an encoder or gyro counting backwards on the board stops the jog (exit 3)
 naming what to flip, the drives disabled just the same."""
 
+import math
+
+import numpy as np
 import pytest
 
 from arssp_hil.cli import main
@@ -65,15 +68,57 @@ def test_an_encoder_counting_backwards_stops_the_jog_naming_the_key(twins, capsy
     stopped = [line for line in err.splitlines() if line.startswith("arssp-hil: stopped:")]
     assert len(stopped) == 1
     assert "pitch encoder sign is reversed" in stopped[0]
-    assert "devices.sensor_boards.encoder_sign.pitch" in stopped[0]
+    assert "set devices.sensor_boards.encoder_sign.pitch: -1 (it is +1)" in stopped[0]
     assert_disabled(twins)
 
 
-def test_a_gyro_reversed_against_its_encoder_stops_the_jog_naming_the_gyro(twins, capsys, monkeypatch):
-    reversed_on_board(monkeypatch, "roll", gyro=True)
-    assert main(["rig", "jog", "roll", *JOG]) == 3
-    err = capsys.readouterr().err
-    assert "roll gyro sign is reversed" in err and "devices.sensor_boards.gyro_sign.roll" in err
+@pytest.mark.parametrize("axis, reading, key", [("pitch", "encoder", "encoder_sign"), ("roll", "gyro", "gyro_sign")])
+def test_the_sign_key_the_message_names_fixes_the_reversed_reading(axis, reading, key, twins, capsys, monkeypatch):
+    reversed_on_board(monkeypatch, axis, **{reading: True})
+    assert main(["rig", "jog", axis, *JOG, "--set", f"devices.sensor_boards.{key}.{axis}=-1"]) == 0
+    rows = [line.split() for line in capsys.readouterr().out.splitlines() if line.startswith(axis)]
+    assert [row[-1] for row in rows] == ["ok", "ok"]
+    assert_disabled(twins)
+
+
+def test_a_sign_key_reverses_a_correct_reading_and_the_jog_says_to_set_it_back(twins, capsys):
+    assert main(["rig", "jog", "azimuth", *JOG, "--set", "devices.sensor_boards.gyro_sign.azimuth=-1"]) == 3
+    assert "set devices.sensor_boards.gyro_sign.azimuth: +1 (it is -1)" in capsys.readouterr().err
+    assert_disabled(twins)
+
+
+def test_a_sign_key_of_zero_is_refused_naming_it(twins, capsys):
+    assert main(["rig", "jog", "roll", *JOG, "--set", "devices.sensor_boards.encoder_sign.roll=0"]) == 2
+    assert "devices.sensor_boards.encoder_sign.roll: expected 1 or -1, got 0" in capsys.readouterr().err
+    assert twins == []
+
+
+def test_the_pulses_keep_the_axis_within_its_travel_window_from_limits_deg(twins, capsys, monkeypatch):
+    """Pitch limited to ±0.4°: the window is ±0.1° (a quarter). A 20 % pulse would go far beyond it
+    in the pulse's time: it is commanded only while the axis is inside the window, or outside and
+    pushed back towards it (the second pulse, begun in the first one's coast)."""
+    from arssp_hil.runtime.backend import CanIO
+
+    collect, send, cycles = CanIO.collect, CanIO.send_voltages, []
+
+    def recording(self, cycle):
+        sample = collect(self, cycle)
+        cycles.append([float(sample.encoder_rad[1]), 0.0])
+        return sample
+
+    def sending(self, u_V, targets=None):
+        cycles[-1][1] = float(u_V[1])
+        send(self, u_V, targets)
+    monkeypatch.setattr(CanIO, "collect", recording)
+    monkeypatch.setattr(CanIO, "send_voltages", sending)
+    assert main(["rig", "jog", "pitch", "--torque-limit", "20", "--seconds", "0.4",
+                 "--set", "axes.pitch.limits_deg=[-0.4,0.4]"]) == 0
+    capsys.readouterr()
+    window = math.radians(0.1)
+    commanded = [(angle, u) for angle, u in cycles if u]
+    assert 0 < len(commanded) < 150  # of the two pulses' 200 cycles: both cut short
+    for angle, u in commanded:
+        assert abs(angle) < window or np.sign(angle) == -np.sign(u), (angle, u)
     assert_disabled(twins)
 
 
@@ -136,3 +181,15 @@ def test_sigterm_mid_jog_stops_it_with_the_drives_disabled(twins, capsys, monkey
     assert "SIGTERM received" in capsys.readouterr().err
     assert_disabled(twins)
     assert signal.getsignal(signal.SIGTERM) is before  # the jog's handler is gone again
+
+
+def test_jog_warns_about_lockstep_and_refuses_a_missing_channel_as_a_run_does(capsys):
+    """An external profile whose CAN channel does not exist: the lockstep warning, then the refusal
+    naming the channel and the `devices check` to run (exit 3), before anything is opened."""
+    args = ["rig", "jog", "pitch", *JOG, "--profile", "vcan", "--pacing", "lockstep",
+            "--set", "devices.can.actuators.channel=arsspnone0", "--set", "devices.can.sensors.channel=arsspnone1"]
+    assert main(args) == 3
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("arssp-hil: warning: --pacing lockstep against devices on the wall clock")
+    assert "devices not found, nothing was started" in err[1] and "arsspnone0" in err[1]
+    assert "arssp-hil devices check --profile vcan" in err[1]

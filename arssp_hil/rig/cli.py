@@ -30,6 +30,8 @@ def cmd_jog(args) -> int:
     from arssp_hil.rig.jog import jog, table
 
     profile = load_profile(args.profile, args.overrides)
-    result = jog(profile, args.axis, args.torque_limit, args.seconds, seed=args.seed, pacing=args.pacing)
+    check = "arssp-hil devices check" + (f" --profile {args.profile}" if args.profile else "")
+    result = jog(profile, args.axis, args.torque_limit, args.seconds, seed=args.seed, pacing=args.pacing,
+                 check_command=check)
     print(table(result, args.torque_limit))
     return 0

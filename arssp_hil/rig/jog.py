@@ -1,18 +1,22 @@
 """`arssp-hil rig jog AXIS`: the first motion on a rig, one axis at a time, with its sign checks.
 
-The backend opens as a run's does (`open_backend`: the same start-up, heartbeat consumers armed,
-drives enabled last) and every exit leaves the drives in the safe state (`Backend.safe_stop`, then
-`close`). Open loop: AXIS gets `torque_limit_pct` % of its `voltage_limit_V` (on a CST drive the
-torque that voltage gives, `BenchCan.send_voltages`) for a quarter of the time, then nothing, then
-the negative of it, then nothing; the other axes get zero demand throughout. A pulse ends early
-once the axis has travelled `TRAVEL_FRACTION` of its nearer angle limit.
+Before anything starts it refuses what a run refuses (on an external backend, a CAN channel not
+found) and warns where a run warns (lockstep against wall-clock devices). The backend opens as a
+run's does (`open_backend`: the same start-up, heartbeat consumers armed, drives enabled last) and
+every exit leaves the drives in the safe state (`Backend.safe_stop`, then `close`). Open loop: AXIS
+gets `torque_limit_pct` % of its `voltage_limit_V` (on a CST drive the torque that voltage gives,
+`BenchCan.send_voltages`) for a quarter of the time, then nothing, then the negative of it, then
+nothing; the other axes get zero demand throughout. A pulse ends for good once the axis leaves its
+travel window, `TRAVEL_FRACTION` of its `limits_deg` (`travel_window_rad`), or, begun outside it
+(the last pulse's coast), gets further out than it has been since it began.
 
 Per pulse, on the encoder rate (angle change over the pulse / its duration: cycles × period in
 lockstep, the monotonic clock in realtime, where the devices keep wall time) and the axis's gyro
 (mean over the pulse; the base rate, ~0 on a still base, is not subtracted):
-(a) the encoder rate has the command's sign; (b) the gyro rate has the encoder rate's sign. The
-turntable axis against the platform axis is not checked (the jog does not move the table).
-A mismatch, or an axis that does not move, is `SignMismatch` (exit 3) naming what to flip.
+(a) the encoder rate has the command's sign; (b) the gyro rate has the encoder rate's sign. A
+mismatch, or an axis that does not move, is `SignMismatch` (exit 3) naming what to flip: a sensor's
+sign is the profile key `devices.sensor_boards.encoder_sign.AXIS` / `gyro_sign.AXIS` (±1, applied
+as each board frame is decoded), the motor's is the drive's.
 """
 
 from __future__ import annotations
@@ -30,7 +34,8 @@ from arssp_hil import AXES
 from arssp_hil.errors import SafetyTrip, UsageError
 from arssp_hil.protocols.runner import RunOptions
 from arssp_hil.runtime.backend import open_backend
-from arssp_hil.runtime.pacing import default_pacing, make_pacer
+from arssp_hil.runtime.pacing import default_pacing, lockstep_warning, make_pacer
+from arssp_hil.runtime.presence import refuse_missing
 
 TRAVEL_FRACTION = 0.25  # a pulse stops once the axis has moved this fraction of its nearer limit
 MIN_TRAVEL_RAD = 1e-4  # less than this over a pulse (≈ 21″) is "did not move"
@@ -38,7 +43,7 @@ GYRO_SEEN_FRACTION = 0.2  # a gyro rate below this fraction of the encoder rate 
 MAX_SECONDS = 60.0
 MIN_CYCLES_PER_PULSE = 10
 
-# No profile key holds a sensor's sign: these are the keys a fix would need (named in the message).
+# The profile keys a sign fix goes into (+1 / -1 per axis, applied as each board frame is decoded)
 ENCODER_SIGN_KEY = "devices.sensor_boards.encoder_sign.{axis}"
 GYRO_SIGN_KEY = "devices.sensor_boards.gyro_sign.{axis}"
 
@@ -74,8 +79,10 @@ def check_args(axis: str, torque_limit_pct: float, seconds: float, dt_s: float) 
         raise UsageError(f"--seconds {seconds:g}: must be between {shortest:g} and {MAX_SECONDS:g}")
 
 
-def judge(axis: str, command_V: float, encoder_rate: float, gyro_rate: float, duration_s: float) -> str:
-    """`ok` or the one-line reason a pulse fails (what to flip, and where)."""
+def judge(axis: str, command_V: float, encoder_rate: float, gyro_rate: float, duration_s: float,
+          signs: tuple[int, int] = (1, 1)) -> str:
+    """`ok` or the one-line reason a pulse fails (what to flip, and where); `signs`: the profile's
+    (encoder, gyro) signs of `axis` the readings were taken with."""
     if abs(encoder_rate) * duration_s < MIN_TRAVEL_RAD:
         return (f"{axis} did not move (encoder {math.degrees(encoder_rate):+.4f} °/s at "
                 f"{command_V:+.4g} V): check the drive is enabled and raise --torque-limit")
@@ -89,15 +96,21 @@ def judge(axis: str, command_V: float, encoder_rate: float, gyro_rate: float, du
         return (f"{axis} gyro does not see the motion ({math.degrees(gyro_rate):+.4f} °/s against the "
                 f"encoder's {math.degrees(encoder_rate):+.4f} °/s): check the board's axis and mounting")
     if encoder_agrees:
-        return (f"{axis} gyro sign is reversed against its encoder: flip the gyro's sign (the profile "
-                f"has no key for it: {GYRO_SIGN_KEY.format(axis=axis)} is missing; reverse it at the board)")
+        return (f"{axis} gyro sign is reversed against its encoder: flip the gyro's sign, set "
+                f"{GYRO_SIGN_KEY.format(axis=axis)}: {-signs[1]:+d} (it is {signs[1]:+d})")
     if gyro_with_command:
         return (f"{axis} encoder sign is reversed (the gyro agrees with the command, the encoder does "
-                f"not): flip the encoder's sign (the profile has no key for it: "
-                f"{ENCODER_SIGN_KEY.format(axis=axis)} is missing; reverse the count direction at the board)")
+                f"not): flip the encoder's sign, set {ENCODER_SIGN_KEY.format(axis=axis)}: {-signs[0]:+d} "
+                f"(it is {signs[0]:+d})")
     return (f"{axis} turns against its command (encoder and gyro agree with each other, not with the "
             f"command): flip the motor's direction at the drive (polarity 0x607E or two motor phases; "
             f"the profile has no motor sign key)")
+
+
+def travel_window_rad(data: dict, axis: str) -> tuple[float, float]:
+    """The angles (rad) a pulse keeps `axis` within: `TRAVEL_FRACTION` of its `limits_deg`."""
+    low, high = (TRAVEL_FRACTION * math.radians(v) for v in data["axes"][axis]["limits_deg"])
+    return low, high
 
 
 def _phases(n_cycles: int) -> list[int]:
@@ -120,30 +133,40 @@ class JogResult:
 
 
 def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int = 0,
-        pacing: str | None = None) -> JogResult:
-    """Jog `axis` on `profile`'s devices (`pacing` None: the profile's default). SignMismatch
-    (exit 3) after the safe stop when any pulse fails; the drives end in the safe state on every
-    exit."""
+        pacing: str | None = None, check_command: str = "arssp-hil devices check") -> JogResult:
+    """Jog `axis` on `profile`'s devices (`pacing` None: the profile's default). Before anything
+    starts, as a run does: on an external backend every CAN channel is looked for (`refuse_missing`,
+    `check_command` says why one is missing), and lockstep against wall-clock devices is warned
+    about on stderr. SignMismatch (exit 3) after the safe stop when any pulse fails; the drives end
+    in the safe state on every exit."""
     data = profile.data
     dt_s = float(data["sample_time_s"])
     check_args(axis, torque_limit_pct, seconds, dt_s)
     j = AXES.index(axis)
     u_V = torque_limit_pct / 100.0 * float(data["axes"][axis]["voltage_limit_V"])
-    max_travel_rad = TRAVEL_FRACTION * min(abs(math.radians(v)) for v in data["axes"][axis]["limits_deg"])
+    low_rad, high_rad = travel_window_rad(data, axis)
     opts = RunOptions(protocol="jog", profile=profile, out_dir=Path("."), pacing=pacing or default_pacing(data),
                       seed=seed, can_log="none")
+    if (warning := lockstep_warning(data, opts.pacing)) is not None:
+        print(f"arssp-hil: warning: {warning}", file=sys.stderr)
+    if data["backend"] == "external":
+        refuse_missing(data, serial=False, check_command=check_command)
     signs = _phases(int(round(seconds / dt_s)))
     windows = {1: [], -1: []}  # per pulse sign: (t_s, encoder, gyro) per cycle it was commanded
+    ended = {1: False, -1: False}  # the axis left the travel window during that pulse
     realtime = opts.pacing == "realtime"  # the devices' time is the wall clock's, else cycles × dt
     old = {sig: signal.signal(sig, _raise_stop) for sig in (signal.SIGTERM, signal.SIGHUP)}
     try:
-        backend = open_backend(opts, "jog")
+        pacer = make_pacer(opts.pacing, dt_s)
+        pacer.prepare()  # before the drives are enabled
         try:
-            pacer = None
+            backend = open_backend(opts, "jog")
+        except BaseException:
+            pacer.stop()
+            raise
+        try:
             try:
-                pacer = make_pacer(opts.pacing, dt_s)
                 pacer.start()
-                start = None
                 u = np.zeros(3)
                 for k, sign in enumerate(signs):
                     pacer.wait()
@@ -151,12 +174,14 @@ def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int =
                     sample = backend.io.collect(backend.io.sync())
                     theta, rate = float(sample.encoder_rad[j]), float(sample.gyro_rad_s[j])
                     u[j] = 0.0
-                    if sign:
-                        window = windows[sign]
-                        start = theta if not window else start
-                        if abs(theta - start) < max_travel_rad:
-                            window.append((t_s, theta, rate))
+                    if sign and not ended[sign]:
+                        excess = max(0.0, theta - high_rad, low_rad - theta)  # how far outside the window
+                        allowed = excess if not windows[sign] else min(allowed, excess)
+                        if excess <= allowed:  # inside, or no further out than it has been in this pulse
+                            windows[sign].append((t_s, theta, rate))
                             u[j] = sign * u_V
+                        else:
+                            ended[sign] = True
                     backend.io.send_voltages(u)
             finally:
                 try:
@@ -164,31 +189,35 @@ def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int =
                 finally:
                     if (summary := backend.stopped_summary()) is not None:
                         print(summary, file=sys.stderr)
-                    if pacer is not None:
-                        pacer.stop()
+                    pacer.stop()
             loop = pacer.stats()
         finally:
             backend.close()
     finally:
         for sig, handler in old.items():
             signal.signal(sig, handler)
-    pulses = [_result(axis, sign * u_V, windows[sign]) for sign in (1, -1)]
+    reading_signs = (int((data["devices"]["sensor_boards"].get("encoder_sign") or {}).get(axis, 1)),
+                     int((data["devices"]["sensor_boards"].get("gyro_sign") or {}).get(axis, 1)))
+    window_deg = f"[{math.degrees(low_rad):+.3g}°, {math.degrees(high_rad):+.3g}°]"
+    pulses = [_result(axis, sign * u_V, windows[sign], reading_signs, window_deg) for sign in (1, -1)]
     failed = [p.verdict for p in pulses if p.verdict != "ok"]
     if failed:
         raise SignMismatch(failed[0])
     return JogResult(pulses, opts.pacing, loop)
 
 
-def _result(axis: str, command_V: float, window) -> Pulse:
+def _result(axis: str, command_V: float, window, signs: tuple[int, int], window_deg: str) -> Pulse:
     """A pulse's rates from its cycles' (t_s, encoder, gyro) samples, and its verdict."""
     if len(window) < 2:
-        return Pulse(axis, command_V, 0.0, 0.0, f"{axis}: the pulse ended before two samples")
+        return Pulse(axis, command_V, 0.0, 0.0, f"{axis}: the pulse ended before two samples, moving out of "
+                     f"the jog's travel window {window_deg} ({TRAVEL_FRACTION:g} of axes.{axis}.limits_deg): "
+                     f"bring the axis nearer 0 or lower --torque-limit")
     t_s, enc, gyro = (np.array(column) for column in zip(*window))
     duration_s = float(t_s[-1] - t_s[0])
     encoder_rate = float(enc[-1] - enc[0]) / duration_s
     gyro_rate = float(gyro[1:].mean())
     return Pulse(axis, command_V, encoder_rate, gyro_rate,
-                 judge(axis, command_V, encoder_rate, gyro_rate, duration_s))
+                 judge(axis, command_V, encoder_rate, gyro_rate, duration_s, signs))
 
 
 def table(result: JogResult, torque_limit_pct: float) -> str:

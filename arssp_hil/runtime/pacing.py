@@ -37,6 +37,14 @@ def default_pacing(data: dict, bare: bool = False) -> str:
         return "lockstep"
     return "realtime"
 
+def lockstep_warning(data: dict, pacing: str, bare: bool = False) -> str | None:
+    """The warning for lockstep against external devices on the wall clock (None: no warning)."""
+    if pacing == "lockstep" and not bare and data["backend"] == "external" and devices_clock(data) == "wall":
+        return ("--pacing lockstep against devices on the wall clock (devices.clock: wall): SYNC goes out "
+                f"as fast as frames return, not every {data['sample_time_s'] * 1e3:g} ms")
+    return None
+
+
 SPIN_S = 0.0002  # the last 0.2 ms before a deadline are spun, not slept
 JITTER_BIN_S = 1e-6  # jitter histogram resolution; fixed memory however long the run
 JITTER_BINS = 100_000  # up to 100 ms; larger jitter lands in the last bin (its exact max is kept)
