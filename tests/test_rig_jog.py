@@ -57,7 +57,47 @@ def test_jog_passes_on_each_axis_and_leaves_the_drives_disabled(axis, twins, cap
     rows = [line.split() for line in out.splitlines() if line.startswith(axis)]
     assert [row[-1] for row in rows] == ["ok", "ok"]
     assert rows[0][1].startswith("+") and rows[1][1].startswith("-")
-    assert "not checked" in out and "pacing lockstep: 400 SYNCs" in out
+    if axis == "azimuth":
+        assert "turntable axis against platform axis: not checked (the turntable has no azimuth axis)" in out
+        assert "pacing lockstep: 400 SYNCs" in out
+    else:  # the table's phase after the jog's 400 cycles
+        (line,) = [line for line in out.splitlines() if line.startswith(f"turntable {axis} +2.000 °/s")]
+        assert line.endswith(": ok") and "pacing lockstep: 600 SYNCs" in out
+    assert_disabled(twins)
+
+
+def reversed_table(monkeypatch, axis: str):
+    """The turntable twin turns its `axis` the other way round from its command."""
+    from arssp_hil.sim import serial_turntable
+
+    k = ("roll", "pitch").index(axis)
+    build = serial_turntable.euler_base_state
+
+    def flipped(angles, rates, accels):
+        angles, rates, accels = (np.array(v, dtype=float) for v in (angles, rates, accels))
+        for v in (angles, rates, accels):
+            v[k] = -v[k]
+        return build(angles, rates, accels)
+    monkeypatch.setattr(serial_turntable, "euler_base_state", flipped)
+
+
+@pytest.mark.parametrize("axis", ["roll", "pitch"])
+def test_a_turntable_axis_reversed_against_the_platform_stops_the_jog(axis, twins, capsys, monkeypatch):
+    reversed_table(monkeypatch, axis)
+    assert main(["rig", "jog", axis, *JOG]) == 3
+    stopped = [line for line in capsys.readouterr().err.splitlines() if line.startswith("arssp-hil: stopped:")]
+    assert len(stopped) == 1
+    assert f"turntable {axis} turns the platform's base about -{axis}" in stopped[0]
+    assert "point opposite ways" in stopped[0]
+    assert_disabled(twins)
+
+
+def test_no_table_skips_the_turntable_check(twins, capsys, monkeypatch):
+    reversed_table(monkeypatch, "roll")
+    assert main(["rig", "jog", "roll", *JOG, "--no-table"]) == 0
+    out = capsys.readouterr().out
+    assert "turntable axis against platform axis: not checked (--no-table)" in out
+    assert "pacing lockstep: 400 SYNCs" in out
     assert_disabled(twins)
 
 

@@ -10,7 +10,7 @@ def register_cli(sub, seed_type) -> None:
     rig = sub.add_parser("rig", help="bring-up commands for a rig")
     rig_sub = rig.add_subparsers(dest="rig_command", required=True, parser_class=type(rig))
     jog = rig_sub.add_parser("jog", help="first motion: a small open-loop pulse each way on one axis, "
-                             "and the encoder and gyro sign checks")
+                             "the encoder and gyro sign checks, then the turntable's axis against it")
     jog.add_argument("axis", choices=AXES, help="the axis to move")
     jog.add_argument("--torque-limit", type=float, required=True, metavar="PCT",
                      help="the pulse, in %% of the axis's voltage_limit_V (on a CST drive the torque it gives)")
@@ -22,6 +22,8 @@ def register_cli(sub, seed_type) -> None:
     jog.add_argument("--pacing", choices=("lockstep", "realtime"), default=None,
                      help="default: as a run on this profile (realtime for wall-clock external devices)")
     jog.add_argument("--seed", type=seed_type, default=0, help="seed of the virtual bench's noise")
+    jog.add_argument("--no-table", action="store_true",
+                     help="skip the turntable check (roll, pitch: the table turns that axis at 2 °/s)")
     jog.set_defaults(func=cmd_jog)
 
 
@@ -32,6 +34,6 @@ def cmd_jog(args) -> int:
     profile = load_profile(args.profile, args.overrides)
     check = "arssp-hil devices check" + (f" --profile {args.profile}" if args.profile else "")
     result = jog(profile, args.axis, args.torque_limit, args.seconds, seed=args.seed, pacing=args.pacing,
-                 check_command=check)
+                 check_command=check, table=not args.no_table)
     print(table(result, args.torque_limit))
     return 0

@@ -13,7 +13,8 @@ travel window, `TRAVEL_FRACTION` of its `limits_deg` (`travel_window_rad`), or, 
 Per pulse, on the encoder rate (angle change over the pulse / its duration: cycles × period in
 lockstep, the monotonic clock in realtime, where the devices keep wall time) and the axis's gyro
 (mean over the pulse; the base rate, ~0 on a still base, is not subtracted):
-(a) the encoder rate has the command's sign; (b) the gyro rate has the encoder rate's sign. A
+(a) the encoder rate has the command's sign; (b) the gyro rate has the encoder rate's sign; then
+(c) the turntable's axis of the same name against the platform's (roll, pitch: `table_check.py`). A
 mismatch, or an axis that does not move, is `SignMismatch` (exit 3) naming what to flip: a sensor's
 sign is the profile key `devices.sensor_boards.encoder_sign.AXIS` / `gyro_sign.AXIS` (±1, applied
 as each board frame is decoded), the motor's is the drive's.
@@ -36,6 +37,10 @@ from arssp_hil.protocols.runner import RunOptions
 from arssp_hil.runtime.backend import open_backend
 from arssp_hil.runtime.pacing import default_pacing, lockstep_warning, make_pacer
 from arssp_hil.runtime.presence import refuse_missing
+from arssp_hil.runtime.turntable_queue import remote_arming
+
+from .table_check import MIN_SECONDS as TABLE_MIN_SECONDS
+from .table_check import TABLE_AXES, TableCheck, TableResult
 
 TRAVEL_FRACTION = 0.25  # a pulse stops once the axis has moved this fraction of its nearer limit
 MIN_TRAVEL_RAD = 1e-4  # less than this over a pulse (≈ 21″) is "did not move"
@@ -125,20 +130,25 @@ def _raise_stop(signum, _frame):
 
 @dataclass(frozen=True)
 class JogResult:
-    """The two pulses, the pacing used and the pacer's statistics (`pacing.JitterStats.as_dict`)."""
+    """The two pulses, the pacing used, the pacer's statistics (`pacing.JitterStats.as_dict`), the
+    turntable check (None: `table_skipped` says why)."""
 
     pulses: list
     pacing: str
     loop: dict
+    table: TableResult | None = None
+    table_skipped: str | None = None  # why the turntable was not checked
 
 
 def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int = 0,
-        pacing: str | None = None, check_command: str = "arssp-hil devices check") -> JogResult:
-    """Jog `axis` on `profile`'s devices (`pacing` None: the profile's default). Before anything
-    starts, as a run does: on an external backend every CAN channel is looked for (`refuse_missing`,
-    `check_command` says why one is missing), and lockstep against wall-clock devices is warned
-    about on stderr. SignMismatch (exit 3) after the safe stop when any pulse fails; the drives end
-    in the safe state on every exit."""
+        pacing: str | None = None, check_command: str = "arssp-hil devices check",
+        table: bool = True) -> JogResult:
+    """Jog `axis` on `profile`'s devices (`pacing` None: the profile's default), then, with `table`
+    and a table axis of that name, the turntable check (`table_check.py`). Before anything starts,
+    as a run does: on an external backend every CAN channel (and with the table check every serial
+    port) is looked for (`refuse_missing`, `check_command` says why one is missing), and lockstep
+    against wall-clock devices is warned about on stderr. SignMismatch (exit 3) after the safe stop
+    when any check fails; the drives end in the safe state on every exit."""
     data = profile.data
     dt_s = float(data["sample_time_s"])
     check_args(axis, torque_limit_pct, seconds, dt_s)
@@ -149,9 +159,11 @@ def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int =
                       seed=seed, can_log="none")
     if (warning := lockstep_warning(data, opts.pacing)) is not None:
         print(f"arssp-hil: warning: {warning}", file=sys.stderr)
+    with_table = table and axis in TABLE_AXES
     if data["backend"] == "external":
-        refuse_missing(data, serial=False, check_command=check_command)
+        refuse_missing(data, serial=with_table, check_command=check_command)
     signs = _phases(int(round(seconds / dt_s)))
+    table_check = None
     windows = {1: [], -1: []}  # per pulse sign: (t_s, encoder, gyro) per cycle it was commanded
     ended = {1: False, -1: False}  # the axis left the travel window during that pulse
     realtime = opts.pacing == "realtime"  # the devices' time is the wall clock's, else cycles × dt
@@ -160,7 +172,7 @@ def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int =
         pacer = make_pacer(opts.pacing, dt_s)
         pacer.prepare()  # before the drives are enabled
         try:
-            backend = open_backend(opts, "jog")
+            backend = open_backend(opts, "jog", instruments=with_table)
         except BaseException:
             pacer.stop()
             raise
@@ -183,6 +195,8 @@ def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int =
                         else:
                             ended[sign] = True
                     backend.io.send_voltages(u)
+                if with_table:
+                    table_check = _table_phase(backend, axis, j, data, realtime, dt_s, len(signs), pacer)
             finally:
                 try:
                     backend.safe_stop()   # first: nothing after this may keep the drives enabled
@@ -200,10 +214,33 @@ def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int =
                      int((data["devices"]["sensor_boards"].get("gyro_sign") or {}).get(axis, 1)))
     window_deg = f"[{math.degrees(low_rad):+.3g}°, {math.degrees(high_rad):+.3g}°]"
     pulses = [_result(axis, sign * u_V, windows[sign], reading_signs, window_deg) for sign in (1, -1)]
+    table_result = table_check.result() if table_check is not None else None
     failed = [p.verdict for p in pulses if p.verdict != "ok"]
+    if table_result is not None and table_result.verdict != "ok":
+        failed.append(table_result.verdict)
     if failed:
         raise SignMismatch(failed[0])
-    return JogResult(pulses, opts.pacing, loop)
+    return JogResult(pulses, opts.pacing, loop, table_result,
+                     None if with_table else ("--no-table" if axis in TABLE_AXES else "the turntable has no "
+                                                                                      f"{axis} axis"))
+
+
+def _table_phase(backend, axis: str, j: int, data: dict, realtime: bool, dt_s: float, jog_cycles: int,
+                 pacer) -> TableCheck:
+    """The turntable check's cycles (a quarter of the jog's, at least `table_check.MIN_SECONDS`),
+    every drive at zero demand."""
+    driver = backend.instruments.turntable
+    cycles = max(jog_cycles // 4, int(math.ceil(TABLE_MIN_SECONDS / dt_s)))
+    check = TableCheck(axis, driver, remote_arming(data), wait=not realtime, dt_s=dt_s, cycles=cycles,
+                       accel_rad_s2=driver.accel_limit_rad_s2)
+    zero = np.zeros(3)
+    for k in range(cycles):
+        pacer.wait()
+        check.before_sync(k)
+        sample = backend.io.collect(backend.io.sync())
+        backend.io.send_voltages(zero)
+        check.after_io(float(sample.encoder_rad[j]), float(sample.gyro_rad_s[j]))
+    return check
 
 
 def _result(axis: str, command_V: float, window, signs: tuple[int, int], window_deg: str) -> Pulse:
@@ -231,7 +268,10 @@ def table(result: JogResult, torque_limit_pct: float) -> str:
                      f"{math.degrees(p.gyro_rate_rad_s):+.3f} °/s", p.verdict))
     widths = [max(len(r[i]) for r in rows) for i in range(5)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
-    lines.append("turntable axis against platform axis: not checked (the jog does not move the table)")
+    t = result.table
+    lines.append(f"turntable axis against platform axis: not checked ({result.table_skipped})" if t is None else
+                 f"turntable {t.axis} {math.degrees(t.table_rate_rad_s):+.3f} °/s, the platform's base "
+                 f"{math.degrees(t.base_rate_rad_s):+.3f} °/s (gyro − encoder rate): {t.verdict}")
     if loop.get("period_mean_s") is not None:
         misses = f", {loop['deadline_misses']} deadline misses" if result.pacing == "realtime" else ""
         lines.append(f"pacing {result.pacing}: {loop['syncs_paced']} SYNCs, SYNC-to-SYNC period mean "
