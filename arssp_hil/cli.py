@@ -193,6 +193,7 @@ def cmd_run(args) -> int:
     from arssp_hil.runtime.provenance import check_label, login_name
     from arssp_hil.runtime.record import RECORD_NAME
     from arssp_hil.runtime.rundir import RunDir
+    from arssp_hil.runtime.supervisor import unchecked_axes
 
     protocol_module(args.protocol)
     _check_run_args(args)
@@ -212,6 +213,8 @@ def cmd_run(args) -> int:
     for state in check_calibration(profile.data, args.require_calibration):
         if state.expired:
             print(f"arssp-hil: {calibration_warning(state)}", file=sys.stderr)
+    for line in unchecked_axes(profile.data):
+        print(f"arssp-hil: warning: {line}", file=sys.stderr)
     indexer = RunIndexer.prepare(args.db, profile.data.get("results_db"))
     progress = make_progress(args.quiet)
     try:
@@ -236,6 +239,7 @@ def cmd_run(args) -> int:
                 claim.discard()   # the directory goes only if it is empty and this claim made it
             else:
                 indexer.index(out)
+                _say_where_indexed(indexer)
         try:
             render(out)
         except BenchError as exc:
@@ -252,6 +256,21 @@ def cmd_run(args) -> int:
               file=sys.stderr)
         return 3
     return record.exit_code
+
+
+def _say_where_indexed(indexer) -> None:
+    """Name the SQLite index a run went into when `arssp-hil runs` would not read it by default (a
+    run `--out` elsewhere is indexed beside its directory; `runs` reads runs/index.sqlite here)."""
+    from arssp_hil.results.cli import RUNS_ROOT
+    from arssp_hil.results.url import DEFAULT_NAME
+    from arssp_hil.text import visible
+
+    if indexer.problem is not None or indexer.setting is not None or indexer.url is None:
+        return
+    where = Path(indexer.url.database)
+    if where.resolve() != (RUNS_ROOT / DEFAULT_NAME).resolve():
+        shown = visible(str(where))
+        print(f"arssp-hil: indexed in {shown}: `arssp-hil runs list --db {shown}` lists it", file=sys.stderr)
 
 
 def _resolve_pacing(args, data: dict) -> None:
