@@ -213,7 +213,7 @@ def jog(profile, axis: str, torque_limit_pct: float, seconds: float, seed: int =
     reading_signs = (int((data["devices"]["sensor_boards"].get("encoder_sign") or {}).get(axis, 1)),
                      int((data["devices"]["sensor_boards"].get("gyro_sign") or {}).get(axis, 1)))
     window_deg = f"[{math.degrees(low_rad):+.3g}°, {math.degrees(high_rad):+.3g}°]"
-    pulses = [_result(axis, sign * u_V, windows[sign], reading_signs, window_deg) for sign in (1, -1)]
+    pulses = [_result(axis, sign * u_V, windows[sign], reading_signs, window_deg, ended[sign]) for sign in (1, -1)]
     table_result = table_check.result() if table_check is not None else None
     failed = [p.verdict for p in pulses if p.verdict != "ok"]
     if table_result is not None and table_result.verdict != "ok":
@@ -243,12 +243,15 @@ def _table_phase(backend, axis: str, j: int, data: dict, realtime: bool, dt_s: f
     return check
 
 
-def _result(axis: str, command_V: float, window, signs: tuple[int, int], window_deg: str) -> Pulse:
-    """A pulse's rates from its cycles' (t_s, encoder, gyro) samples, and its verdict."""
-    if len(window) < 2:
-        return Pulse(axis, command_V, 0.0, 0.0, f"{axis}: the pulse ended before two samples, moving out of "
-                     f"the jog's travel window {window_deg} ({TRAVEL_FRACTION:g} of axes.{axis}.limits_deg): "
-                     f"bring the axis nearer 0 or lower --torque-limit")
+def _result(axis: str, command_V: float, window, signs: tuple[int, int], window_deg: str,
+            ended: bool) -> Pulse:
+    """A pulse's rates from its cycles' (t_s, encoder, gyro) samples, and its verdict (`ended`: the
+    travel window cut it short)."""
+    if len(window) < 2 or (ended and len(window) < MIN_CYCLES_PER_PULSE):
+        where = f" (it stood at {math.degrees(window[0][1]):+.3g}°)" if window else ""
+        return Pulse(axis, command_V, 0.0, 0.0, f"{axis}: the pulse ended after {len(window)} cycles, moving out of "
+                     f"the jog's travel window {window_deg} ({TRAVEL_FRACTION:g} of axes.{axis}.limits_deg)"
+                     f"{where}: bring the axis nearer 0 or lower --torque-limit")
     t_s, enc, gyro = (np.array(column) for column in zip(*window))
     duration_s = float(t_s[-1] - t_s[0])
     encoder_rate = float(enc[-1] - enc[0]) / duration_s

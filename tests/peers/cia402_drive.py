@@ -11,6 +11,9 @@ through a `send` callable, so it runs without a bus or a clock of its own (the u
     python -m tests.peers.cia402_drive --interface udp_multicast --channel 239.74.1.1 --port 43200 \
         --node 1 --node 2 --quirk 2:slow-enable=0.8 --state-file STATE.json
 
+With `--boards-channel GROUP --board BOARD_ID=NODE ...` it also serves gyro/encoder boards on the
+drives' shafts on a bus of their own (tests/peers/sensor_boards.py).
+
 `--state-file` is rewritten atomically whenever a drive's NMT state, statusword, mode or another
 setting changes, every 0.05 s besides (the cyclic targets and actual values), and on exit
 (SIGTERM, SIGINT), so a test reads every drive's end state from outside.
@@ -30,6 +33,8 @@ import time
 from dataclasses import dataclass, field
 
 import can
+
+from .sensor_boards import BoardPeer
 
 # --- CiA 301 ---------------------------------------------------------------------------------
 NMT_INITIALISING, NMT_STOPPED, NMT_OPERATIONAL, NMT_PRE_OPERATIONAL = 0x00, 0x04, 0x05, 0x7F
@@ -134,16 +139,25 @@ class Quirks:
 
 @dataclass
 class Motor:
-    """The load: a rigid inertia with viscous friction, driven by the motor torque."""
+    """The load: a rigid inertia with viscous and Coulomb friction, driven by the motor torque (at
+    rest it stays at rest while the torque is below the Coulomb friction)."""
     inertia_kgm2: float = 0.02
-    damping_Nms: float = 0.01
+    damping_Nms: float = 0.05
+    coulomb_Nm: float = 0.002
     position_rad: float = 0.0
     velocity_rad_s: float = 0.0
 
     def step(self, torque_Nm: float, dt_s: float) -> None:
-        accel = (torque_Nm - self.damping_Nms * self.velocity_rad_s) / self.inertia_kgm2
-        self.position_rad += (self.velocity_rad_s + 0.5 * accel * dt_s) * dt_s
-        self.velocity_rad_s += accel * dt_s
+        v = self.velocity_rad_s
+        if v == 0.0 and abs(torque_Nm) <= self.coulomb_Nm:
+            return
+        friction = self.coulomb_Nm * math.copysign(1.0, v if v else torque_Nm)
+        accel = (torque_Nm - friction - self.damping_Nms * v) / self.inertia_kgm2
+        new_v = v + accel * dt_s
+        if v and new_v * v < 0 and abs(torque_Nm) <= self.coulomb_Nm:  # friction stops it within the step
+            new_v, accel = 0.0, -v / dt_s
+        self.position_rad += (v + 0.5 * accel * dt_s) * dt_s
+        self.velocity_rad_s = new_v
 
 
 @dataclass
@@ -827,6 +841,15 @@ def serve(bus: can.BusABC, drives: list[Drive], state_file: str | None, stop) ->
             last_write = now
 
 
+def _own_group_only(interface: str, bus: can.BusABC) -> None:
+    """On udp_multicast, only this group's datagrams, not every group joined on the port
+    (IP_MULTICAST_ALL = 49, Linux)."""
+    if interface == "udp_multicast" and sys.platform.startswith("linux"):
+        sock = socket.socket(fileno=os.dup(bus.fileno()))
+        sock.setsockopt(socket.IPPROTO_IP, 49, 0)
+        sock.close()
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m tests.peers.cia402_drive", description=__doc__.split(
         "\n\n")[0])
@@ -837,6 +860,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quirk", action="append", default=[],
                    help=f"[NODE:]NAME[=SECONDS], NAME one of {', '.join(Quirks.FLAGS)}")
     p.add_argument("--state-file")
+    p.add_argument("--boards-channel", help="a bus of their own for gyro/encoder boards on the drives' "
+                   "shafts (tests/peers/sensor_boards.py); the same interface")
+    p.add_argument("--boards-port", type=int, help="udp_multicast UDP port of the boards' bus")
+    p.add_argument("--board", action="append", default=[], metavar="BOARD_ID=NODE",
+                   help="a board on node NODE's shaft (repeatable)")
     args = p.parse_args(argv)
     quirks = {n: Quirks() for n in args.node}
     try:
@@ -854,16 +882,25 @@ def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stopping.append(True))
     with can.Bus(interface=args.interface, channel=args.channel, **kwargs) as bus:
-        if args.interface == "udp_multicast" and sys.platform.startswith("linux"):
-            # only this group's datagrams, not every group joined on the port (IP_MULTICAST_ALL = 49)
-            sock = socket.socket(fileno=os.dup(bus.fileno()))
-            sock.setsockopt(socket.IPPROTO_IP, 49, 0)
-            sock.close()
+        _own_group_only(args.interface, bus)
         drives: list[Drive] = []
 
         now = time.monotonic()
         drives.extend(Drive(n, bus.send, quirks[n], now) for n in args.node)
-        serve(bus, drives, args.state_file, lambda: bool(stopping))
+        boards = None
+        if args.boards_channel:
+            by_node = {d.node_id: d for d in drives}
+            board_bus = can.Bus(interface=args.interface, channel=args.boards_channel,
+                                **({"port": args.boards_port} if args.boards_port else {}))
+            _own_group_only(args.interface, board_bus)
+            boards = BoardPeer(board_bus, {int(b): by_node[int(n)] for b, n in
+                                           (text.split("=") for text in args.board)}).start()
+        try:
+            serve(bus, drives, args.state_file, lambda: bool(stopping))
+        finally:
+            if boards is not None:
+                boards.stop()
+                boards.bus.shutdown()
         if args.state_file:
             write_state(args.state_file, drives, False)
     return 0
