@@ -5,12 +5,13 @@ start-up, so a start-up that fails part way, a normal end, an exception, a signa
 all end in the same `stop()`. For every registered drive, in phases so that no drive waits for
 another's confirmation before its own demand is zero:
 
-1. zero demand at once: an RPDO with controlword Disable voltage and a zero demand (replacing the
-   one the drive holds for its next SYNC), then the target object (0x2000 voltage, 0x6071 torque)
-   = 0 by SDO — every drive before any of the slower steps below;
-2. controlword 0x6040 = Disable voltage (0x00) by SDO: CiA 402 SWITCH ON DISABLED, the power stage
+1. an RPDO with controlword Disable voltage and a zero demand (replacing the one the drive holds
+   for its next SYNC), then NMT enter PRE-OPERATIONAL: no PDO is applied any more, and no RPDO
+   deadline (0x1400:5) runs out while the slower steps below go on — every drive before them;
+2. zero demand: the target object (0x2000 voltage, 0x6071 torque) = 0 by SDO, every drive before
+   any of the slower steps below;
+3. controlword 0x6040 = Disable voltage (0x00) by SDO: CiA 402 SWITCH ON DISABLED, the power stage
    off (a drive in FAULT stays in FAULT, also off);
-3. NMT enter PRE-OPERATIONAL: no PDO is applied any more;
 4. statusword 0x6041 read back by SDO: the drive has confirmed when it shows a state whose power
    stage is off (`STOPPED_STATES`).
 
@@ -118,9 +119,9 @@ class SafeState:
                     interrupted.append(exc)
 
         each(lambda amp: amp.zero_pending_rpdo(cia402.CW_DISABLE_VOLTAGE))
+        each(lambda amp: amp.nmt(NMT_PRE_OPERATIONAL), even_dead=True)   # unconfirmed: every drive is told
         each(AmplifierDriver.zero_demand)
         each(AmplifierDriver.disable)
-        each(lambda amp: amp.nmt(NMT_PRE_OPERATIONAL), even_dead=True)   # unconfirmed: every drive is told
         ends = []
         for amp in self.drives:
             ends.append(self._read_back(amp, dead.get(id(amp))))
