@@ -11,7 +11,7 @@ def unique_group() -> tuple[str, int]:
     """(IPv4 multicast group, free UDP port): the group from the process ID and a counter, the port
     one the kernel has just handed out."""
     n = os.getpid() * 64 + next(_counter)
-    group = f"239.{(n >> 16) & 0xFF}.{(n >> 8) & 0xFF}.{n & 0xFF or 1}"
+    group = f"239.{(n >> 15) & 0xFF}.{(n >> 7) & 0xFF}.{(n & 0x7F) + 1}"  # the last octet never 0
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("", 0))
         port = s.getsockname()[1]
