@@ -147,14 +147,17 @@ def test_run_readers_refuse_a_fifo_or_dev_zero_instead_of_hanging_or_filling_mem
 
 
 def test_the_run_record_is_never_written_through_a_planted_temporary_link(tmp_path):
-    from arssp_hil.runtime.record import RunRecord, write_record
+    from arssp_hil.runtime.record import RunRecord
+    from arssp_hil.runtime.record_json import write_record
 
     victim = tmp_path / "victim"
     victim.write_text("precious")
     run = tmp_path / "run"
     run.mkdir()
     (run / "record.json.tmp").symlink_to(victim)
+    (run / "record.json").symlink_to(victim)
     write_record(run, RunRecord(protocol="paper-sim"))
     assert victim.read_text() == "precious"
+    assert not (run / "record.json").is_symlink()
     assert '"protocol": "paper-sim"' in (run / "record.json").read_text()
-    assert sorted(p.name for p in run.iterdir()) == ["record.json"]
+    assert sorted(p.name for p in run.iterdir()) == ["record.json", "record.json.tmp"]

@@ -10,11 +10,10 @@ import subprocess
 import pytest
 
 from arssp_hil import AXES
-from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.errors import DeviceError
 from peer_run import run_args, run_on
 from peers.process import DrivePeer
-from test_drive_object_map import run_and_read, standard_profile
+from test_drive_object_map import run_and_read, standard_profile, wall_clock_bench
 
 NODES = (1, 2, 3)
 EMCY_SYNC_LENGTH = 0x8240
@@ -93,7 +92,7 @@ def test_a_drive_without_0x1019_on_a_channel_shared_with_the_boards_is_refused(t
                                 f"devices.can.sensors.channel={peer.group}",
                                 f"devices.can.sensors.bus_kwargs={{port: {peer.port}}}",
                                 "devices.can.actuators.bitrate=2000000", "devices.can.sensors.bitrate=2000000")
-        bench = BenchCan(data, heartbeat_clock="wall")
+        bench = wall_clock_bench(data)
         bench.open()
         try:
             with pytest.raises(DeviceError, match=r"node 3 \(azimuth\) 0x1019:0 \(SYNC counter overflow\): "

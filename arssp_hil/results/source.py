@@ -1,5 +1,5 @@
 """A run directory as the index's rows. The one place the index reads `record.json`: through the
-typed record's reader (`report/record.py`'s `load_run` over `runtime/record.py`'s `read_record`).
+typed record's reader (`report/record.py`'s `load_run` over `runtime/record_json.py`'s `read_record`).
 
 Every row is fitted to its table's columns (`_Fitter`): text with its control characters escaped
 (`text.visible`, so the index holds only printable text), no longer than its column, whole numbers
@@ -20,7 +20,8 @@ from sqlalchemy import BigInteger, Integer, String, Table
 from arssp_hil.errors import UsageError
 from arssp_hil.report.record import load_run
 from arssp_hil.results import schema
-from arssp_hil.runtime.record import INT64, RECORD_NAME, VariantRecord
+from arssp_hil.runtime.record import VariantRecord
+from arssp_hil.runtime.record_json import INT64, RECORD_NAME
 from arssp_hil.text import excerpt, visible
 
 INT32 = (-(2**31), 2**31 - 1)

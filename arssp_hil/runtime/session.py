@@ -17,8 +17,8 @@ import logging
 from pathlib import Path
 
 from arssp_hil.control import StateEstimator, build_control_law
-from arssp_hil.control.estimator import gyro_output
 from arssp_hil.errors import BenchError, DeviceTimeout
+from arssp_hil.model.gyro_output import gyro_output
 from arssp_hil.runtime.backend import open_backend
 from arssp_hil.runtime.encoder_check import EncoderGyroCheck
 from arssp_hil.runtime.faults import FaultInjector
@@ -119,7 +119,7 @@ class VariantSession:
                 loop.estimator.base_still(still.report(base, any(report.moving)))
 
             # every turntable line of the run: one a cycle, no reply waited for in realtime, the poll's
-            # and the protocol's alike (docs/control.md "The turntable poll")
+            # and the protocol's alike (docs/decisions/turntable-queue.md)
             self.turntable = TurntableQueue(inst.turntable, wait=self.opts.pacing == "lockstep")
             self.turntable_poll = TurntablePoll(self.turntable, self.INSTRUMENT_POLL_CYCLES, angles_read,
                                                 turntable_report)
