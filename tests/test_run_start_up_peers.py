@@ -131,3 +131,20 @@ def test_sigint_during_a_slow_enable_stops_the_start_up_at_once_with_every_drive
     for node, drive in drives.items():
         assert drive["state"] == "SWITCH ON DISABLED" and drive["nmt"] == "PRE-OPERATIONAL", node
         assert drive["target_torque_permille"] == 0, node
+
+
+@pytest.mark.slow  # a run in its own process
+def test_a_run_records_the_optional_objects_it_skipped_in_its_notes(tmp_path):
+    """The run gets past its start-up (then stops: no board answers on its sensors group), its record's
+    notes naming what it skipped; the drives end disabled."""
+    with DrivePeer(tmp_path, nodes=NODES, quirks=("2:no-object=0x1019", "3:no-object=0x6073")) as peer:
+        code, stderr, record = run_on(peer, tmp_path)
+        end = peer.stop()
+    assert code == 3 and record is not None, stderr
+    notes = "\n".join(record["notes"])
+    assert "amplifier node 2 (pitch): 0x1019 (Synchronous counter overflow value, optional) absent" in notes
+    assert "amplifier node 3 (azimuth): 0x6073 (Max current, optional) absent" in notes
+    assert "SYNC on the actuators channel without a counter (DLC 0): pitch lacks 0x1019" in notes
+    for node, drive in end["drives"].items():
+        assert drive["times_enabled"] == 1 and drive["sync_lengths"] == [0], node
+        assert drive["state"] == "SWITCH ON DISABLED" and drive["nmt"] == "PRE-OPERATIONAL", node
