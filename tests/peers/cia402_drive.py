@@ -1,7 +1,8 @@
 """An independent CiA 402 servo drive for tests, written from CiA 301 and CiA 402 (not from the
 bench's twins): a standard-only object dictionary, its own SDO server, NMT, EMCY, heartbeat producer
 and consumer on the wall clock, PDO communication/mapping objects with the CiA 301 rules, PDOs on
-SYNC (its data length checked against 0x1019: EMCY 0x8240 on a mismatch), the CiA 402 state machine, cyclic synchronous torque (10) and position (8), and a rigid
+SYNC (its data length checked against 0x1019: EMCY 0x8240 on a mismatch), the CiA 402 state
+machine, cyclic synchronous torque (10) and position (8), and a rigid
 inertia driven by the torque.
 
 `Drive` is the device, driven by `receive(msg, now_s)` and `tick(now_s)` with frames going out

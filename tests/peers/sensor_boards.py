@@ -2,7 +2,8 @@
 (not from the twins): each board sits on one drive's shaft, and on every SYNC on its own bus sends
 frame 0x100 + board id — EncoderAngle (bits 0–27, signed, 1e-8 rad), GyroRate (28–51, signed, 1e-6
 rad/s), Counter (52–59, the SYNC's, or its own 1..240 when the SYNC has none), GyroOk and EncoderOk
-set, GyroSaturated and EncoderSaturated where a value is beyond its range — from the shaft's angle and rate (the base is still: the gyro's rate is the shaft's).
+set, GyroSaturated and EncoderSaturated where a value is beyond its range — from the shaft's angle
+and rate (the base is still: the gyro's rate is the shaft's).
 
 `BoardPeer.start()` answers in a thread of its own, so a board frame follows its SYNC at once.
 """
