@@ -2,8 +2,8 @@
 bench's twins): a standard-only object dictionary, its own SDO server, NMT, EMCY, heartbeat producer
 and consumer on the wall clock, PDO communication/mapping objects with the CiA 301 rules, PDOs on
 SYNC (its data length checked against 0x1019: EMCY 0x8240 on a mismatch), the CiA 402 state
-machine, cyclic synchronous torque (10) and position (8), and a rigid
-inertia driven by the torque.
+machine, cyclic synchronous torque (10) and position (8), and a rigid inertia with viscous and
+Coulomb friction driven by the torque.
 
 `Drive` is the device, driven by `receive(msg, now_s)` and `tick(now_s)` with frames going out
 through a `send` callable, so it runs without a bus or a clock of its own (the unit tests step it).
