@@ -45,6 +45,10 @@ def _check_consistency(tree, problems):
     if len(set(ids.values())) != len(ids):
         problems.append(f"devices.amplifiers.node_ids: node IDs must differ, got {ids}")
     _check_drive_modes(tree["devices"]["amplifiers"], problems)
+    for kind in ("encoder_sign", "gyro_sign"):
+        for axis, sign in (tree["devices"]["sensor_boards"].get(kind) or {}).items():
+            if sign == 0:
+                problems.append(f"devices.sensor_boards.{kind}.{axis}: expected 1 or -1, got 0")
     boards = tree["devices"]["sensor_boards"]["board_ids"]
     if len(set(boards.values())) != len(boards):
         problems.append(f"devices.sensor_boards.board_ids: board IDs must differ, got {boards}")

@@ -53,6 +53,7 @@ from arssp_hil.runtime.bare_io import BareIO
 from arssp_hil.runtime.instruments import Instruments
 from arssp_hil.runtime.pacing import devices_clock
 from arssp_hil.runtime.presence import require_present
+from arssp_hil.runtime.start_up_stop import interrupting
 
 log = logging.getLogger(__name__)
 
@@ -177,8 +178,11 @@ class Backend:
 
     def identities(self) -> dict:
         """Every device's identity as it reports it, read at start-up: amplifiers (SDO 0x1018,
-        0x1008, 0x100A), sensor boards (identity frames), turntable and autocollimator."""
-        out = self.can.identities() if self.can is not None else {}
+        0x1008, 0x100A), sensor boards (identity frames), turntable and autocollimator; and `notes`,
+        what the drives' start-up skipped or clamped (`BenchCan.notes`), when there is any."""
+        out = dict(self.can.identities()) if self.can is not None else {}
+        if self.can is not None and self.can.notes:
+            out["notes"] = list(self.can.notes)
         if self.instruments is not None:
             out.update(self.instruments.identities())
         return out
@@ -333,11 +337,13 @@ def backend_kind(opts) -> str:
 
 def open_backend(opts, variant_slug: str, *, prescribed=None, instruments: bool = False) -> Backend:
     """The backend for one variant: `prescribed` (axis index → t_s -> (θ, θ', θ'')) axes that follow a
-    given motion; `instruments`: open the turntable and the autocollimator too."""
+    given motion; `instruments`: open the turntable and the autocollimator too. A stop signal while
+    it starts raises `StartUpStopped` (exit 3) at once, every drive touched stopped."""
     kind = backend_kind(opts)
-    if kind == "bare":
-        return BareBackend(opts, prescribed=prescribed, instruments=instruments)
-    log_path = (Path(opts.out_dir) / f"can-{variant_slug}{LOG_FORMATS[opts.can_log][0]}"
-                if opts.can_log != "none" else None)
-    cls = VirtualBackend if kind == "virtual" else ExternalBackend
-    return cls(opts, log_path, prescribed=prescribed, instruments=instruments)
+    with interrupting():  # a stop signal during the start-up stops it at once (start_up_stop.py)
+        if kind == "bare":
+            return BareBackend(opts, prescribed=prescribed, instruments=instruments)
+        log_path = (Path(opts.out_dir) / f"can-{variant_slug}{LOG_FORMATS[opts.can_log][0]}"
+                    if opts.can_log != "none" else None)
+        cls = VirtualBackend if kind == "virtual" else ExternalBackend
+        return cls(opts, log_path, prescribed=prescribed, instruments=instruments)

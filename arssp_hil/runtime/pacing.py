@@ -37,6 +37,14 @@ def default_pacing(data: dict, bare: bool = False) -> str:
         return "lockstep"
     return "realtime"
 
+def lockstep_warning(data: dict, pacing: str, bare: bool = False) -> str | None:
+    """The warning for lockstep against external devices on the wall clock (None: no warning)."""
+    if pacing == "lockstep" and not bare and data["backend"] == "external" and devices_clock(data) == "wall":
+        return ("--pacing lockstep against devices on the wall clock (devices.clock: wall): SYNC goes out "
+                f"as fast as frames return, not every {data['sample_time_s'] * 1e3:g} ms")
+    return None
+
+
 SPIN_S = 0.0002  # the last 0.2 ms before a deadline are spun, not slept
 JITTER_BIN_S = 1e-6  # jitter histogram resolution; fixed memory however long the run
 JITTER_BINS = 100_000  # up to 100 ms; larger jitter lands in the last bin (its exact max is kept)
@@ -100,6 +108,10 @@ class LockstepPacer:
         self.deadline_misses = 0
         self.jitter = JitterStats(None)
 
+    def prepare(self):
+        """What may take long before the loop starts (nothing in lockstep): called before the
+        drives are enabled, so no pause falls between enabling and the first SYNC."""
+
     def start(self):
         # lockstep has no nominal period: its "jitter" is the raw cycle time (how fast the bench runs)
         self.jitter = JitterStats(self.dt_s if self.name == "realtime" else None)
@@ -128,11 +140,19 @@ class RealtimePacer(LockstepPacer):
         self.sched = "other"
         self.cpu_set = None
         self._affinity = None  # the CPUs allowed before start, restored by stop
+        self._frozen = False
+
+    def prepare(self):
+        """A full collection, then every object frozen (hundreds of ms holding the interpreter,
+        which would also stall the bench's heartbeat thread): done before the drives are enabled."""
+        if not self._frozen:
+            gc.collect()
+            gc.freeze()
+            self._frozen = True
 
     def start(self):
         super().start()
-        gc.collect()
-        gc.freeze()
+        self.prepare()
         gc.disable()
         self._set_scheduling()
         self._next = time.monotonic()
@@ -173,6 +193,7 @@ class RealtimePacer(LockstepPacer):
     def stop(self):
         gc.enable()
         gc.unfreeze()
+        self._frozen = False
         if self.sched != "other":
             try:
                 os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
