@@ -129,7 +129,7 @@ class BenchCan:
         self._cst = cia402.MODE_CYCLIC_SYNC_TORQUE in self.modes
         if self._cst and motors is None:
             cst = ", ".join(axis for axis, m in zip(AXES, self.modes) if m == cia402.MODE_CYCLIC_SYNC_TORQUE)
-            raise UsageError(f"BenchCan: {cst} run in CST: pass motors=(the three axes' MotorConstants)")
+            raise TypeError(f"BenchCan: {cst} run in CST: pass motors=(the three axes' MotorConstants)")
         self._motors = list(motors) if self._cst else []
         self.dt_s = float(data["sample_time_s"])
         self._can_cfg = dev["can"]

@@ -139,9 +139,9 @@ def test_the_bus_load_counts_the_pdos_of_each_axis_s_mode(quiet):
 
 def test_cst_axes_refuse_a_bench_without_the_callers_motor_constants(quiet):
     quiet["devices"]["amplifiers"]["mode"] = "cst"
-    with pytest.raises(UsageError, match=r"roll, pitch, azimuth run in CST: pass motors="):
+    with pytest.raises(TypeError, match=r"roll, pitch, azimuth run in CST: pass motors="):
         BenchCan(quiet)
-    with pytest.raises(UsageError, match=r"BenchCan: pitch, azimuth run in CST"):
+    with pytest.raises(TypeError, match=r"BenchCan: pitch, azimuth run in CST"):
         BenchCan(quiet, csp_axes=("roll",))
 
 

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from arssp_hil import AXES
-from arssp_hil.errors import SafetyTrip, UsageError
+from arssp_hil.errors import OperatorStop, SafetyTrip, UsageError
 from arssp_hil.protocols.runner import RunOptions
 from arssp_hil.runtime.backend import open_backend
 from arssp_hil.runtime.pacing import default_pacing, lockstep_warning, make_pacer
@@ -55,10 +55,6 @@ GYRO_SIGN_KEY = "devices.sensor_boards.gyro_sign.{axis}"
 
 class SignMismatch(SafetyTrip):
     """A jog found a sign convention wrong, or the axis did not move."""
-
-
-class OperatorStop(SafetyTrip):
-    """SIGTERM or SIGHUP during a jog."""
 
 
 @dataclass(frozen=True)
