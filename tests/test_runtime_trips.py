@@ -27,6 +27,8 @@ def assert_stopped_with_data(out, record, words):
     assert record["exit_code"] == 3 and not record["passed"] and record["finished"]
     message = record["faults"][0]["message"]
     assert all(w in message for w in words), message
+    fault_t_s = record["faults"][0]["t_s"]  # the cycle it stopped in: the one after the last recorded
+    assert fault_t_s is not None and 0 < fault_t_s <= (record["variants"][-1]["loop"]["cycles"] + 1) * 1e-3 + 1e-9
     variant = record["variants"][-1]
     rows = (out / variant["data"]).read_text().splitlines()[1:]
     assert len(rows) == variant["cycles_recorded"] == variant["loop"]["cycles"] > 0

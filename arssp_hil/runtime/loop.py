@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from arssp_hil.errors import BenchError
+
 
 def evaluate(refs, t_s: float) -> np.ndarray:
     """Stack three axis references (callables t → (θ, θ', θ'')) at time t into a (3, 3) array, rows
@@ -50,6 +52,16 @@ class ControlLoop:
                 on_cycle(self)
 
     def step(self, refs) -> None:
+        """One control cycle; a bench error raised in it carries the cycle's time as `t_s` (the
+        record's fault time) unless it already has one."""
+        try:
+            self._cycle(refs)
+        except BenchError as exc:
+            if getattr(exc, "t_s", None) is None:
+                exc.t_s = self.t_s
+            raise
+
+    def _cycle(self, refs) -> None:
         for hook in self.hooks:
             hook(self)
         self.pacer.wait()
