@@ -299,18 +299,24 @@ def _check_run_args(args) -> None:
             raise UsageError(f"--rt-priority {args.rt_priority}: SCHED_FIFO priorities are {low} … {high}")
 
 
+def _console():
+    """A rich console for tables; not a terminal (a log, a pipe): 132 columns, wide enough for the
+    off→on table and the faults' table."""
+    from rich.console import Console
+
+    return Console(highlight=False, soft_wrap=True, width=None if sys.stdout.isatty() else 132)
+
+
 def print_verdict(record, out: Path, quiet: bool = False) -> None:
     """The measurements (not with `quiet`): a compare run's one off→on table, else a table per
     variant; then one verdict line with its reason (report/answer.py)."""
-    from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
     from arssp_hil.report import answer
     from arssp_hil.text import visible
 
-    # not a terminal (a log, a pipe): wide enough for the off→on table, names never cut
-    console = Console(highlight=False, soft_wrap=True, width=None if sys.stdout.isatty() else 132)
+    console = _console()
 
     def table(title, header, rows):
         t = Table(title=escape(visible(title)), title_justify="left")
@@ -375,18 +381,17 @@ def cmd_profiles(args) -> int:
 
 
 def cmd_faults(args) -> int:
-    from rich.console import Console
     from rich.table import Table
 
     from arssp_hil.runtime.faults import describe_faults
 
     table = Table(title="faults the virtual bench can inject (--fault NAME:KEY=VALUE,... or profile `faults:`)",
                   title_justify="left")
-    for col in ("fault", "parameters (defaults)", "bench reaction", "what happens"):
-        table.add_column(col)
+    for k, col in enumerate(("fault", "parameters (defaults)", "bench reaction", "what happens")):
+        table.add_column(col, no_wrap=k == 0)  # the name is what `--fault NAME:…` takes: never cut
     for row in describe_faults():
         table.add_row(*row)
-    Console(highlight=False, soft_wrap=True).print(table)
+    _console().print(table)
     return 0
 
 
