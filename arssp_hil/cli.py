@@ -130,7 +130,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("sim", help="virtual devices")
     sim_sub = sim.add_subparsers(dest="sim_command", required=True, parser_class=_Parser)
     serve = sim_sub.add_parser("serve", help="run the virtual devices alone until Ctrl-C")
-    serve.add_argument("--profile", default="vcan")
+    serve.add_argument("--profile", default="vcan",
+                       help="built-in profile name or YAML path: vcan (SocketCAN) or udp (python-can "
+                            "udp_multicast), or one extending them (default: vcan)")
     serve.add_argument("--seed", type=_seed, default=0)
     serve.add_argument("--clock", choices=("wall", "sync"), default=None,
                        help="wall: the devices keep the monotonic clock like hardware; "
@@ -145,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     devices = sub.add_parser("devices", help="devices of a profile")
     dev_sub = devices.add_subparsers(dest="devices_command", required=True, parser_class=_Parser)
     check = dev_sub.add_parser("check", help="find and identify every device")
-    check.add_argument("--profile", default=None)
+    check.add_argument("--profile", default=None, help="built-in profile name or YAML path (default: sim)")
 
     faults = sub.add_parser("faults", help="the faults the virtual bench can inject")
     faults_sub = faults.add_subparsers(dest="faults_command", required=True, parser_class=_Parser)
@@ -406,8 +408,16 @@ def cmd_sim(args) -> int:
 
 def cmd_devices(args) -> int:
     from arssp_hil.runtime.devices import check_devices
+    from arssp_hil.runtime.instruments import SERIAL_DEVICES
 
-    return check_devices(load_profile(args.profile))
+    profile = load_profile(args.profile)
+    code = check_devices(profile)
+    served = any(profile.data["devices"][name].get("port") == "auto" for name in SERIAL_DEVICES)
+    if code and served:  # `port: auto`: the devices of `sim serve`, which may not be running
+        print(f"arssp-hil: profile {profile.name}'s devices are served by `arssp-hil sim serve`: start "
+              f"`arssp-hil sim serve --profile {args.profile}` in another terminal, then check again",
+              file=sys.stderr)
+    return code
 
 
 COMMANDS = {"run": cmd_run, "report": cmd_report, "profiles": cmd_profiles, "sim": cmd_sim,
