@@ -12,8 +12,10 @@ def register_cli(subparsers, protocol_names, seed_type) -> argparse.ArgumentPars
     p = subparsers.add_parser("sweep", help="a campaign of runs over drawn profile parameters")
     p.add_argument("protocol", help=f"one of: {', '.join(protocol_names)}")
     p.add_argument("--profile", default=None, help="built-in profile name or YAML path (default: sim)")
-    p.add_argument("--controller", default=None)
-    p.add_argument("--decoupling", choices=("on", "off", "compare"), default=None)
+    p.add_argument("--controller", default=None, help="every run's controller: pid | cmac-pid | smc | smc-cmac "
+                   "(default: as `run`)")
+    p.add_argument("--decoupling", choices=("on", "off", "compare"), default=None,
+                   help="every run's decoupling (default: as `run`)")
     p.add_argument("--bare", action="store_true", help="every run on the bare plant model")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a profile value for every run (before the draws)")
