@@ -167,6 +167,7 @@ def test_an_operator_stop_is_named_as_such_not_as_a_hazard():
     supervisor.request_stop("SIGINT received (operator stop)")
     with pytest.raises(OperatorStop, match="SIGINT received") as stop:
         supervisor.check_sample(0.2, [0.0, 0.0, 0.0], [])
+    assert str(stop.value) == "SIGINT received (operator stop) at t = 0.200 s"  # said once: `stopped: …`
     assert isinstance(stop.value, SafetyTrip)  # still a safe stop, exit 3
     with pytest.raises(SafetyTrip) as trip:    # a hazard keeps its own name
         Supervisor(load_profile("sim").data).check_sample(0.2, [1.0, 0.0, 0.0], [])

@@ -51,7 +51,7 @@ class Supervisor:
 
     def check_sample(self, t_s: float, encoder_rad, missing) -> None:
         if self._stop_reason:
-            raise OperatorStop(f"stopped at t = {t_s:.3f} s: {self._stop_reason}")
+            raise OperatorStop(f"{self._stop_reason} at t = {t_s:.3f} s")
         if missing:
             self.missing_run += 1
             if self.missing_run > self.max_missing_cycles:
