@@ -100,9 +100,10 @@ def _show(args, db) -> int:
             continue
         print(f"\n{visible(v.label) if v else 'across variants'}"
               + (f" ({v.cycles_recorded} cycles)" if v and v.cycles_recorded else ""))
+        width = max([32, *(len(visible(m.name)) for m in mine)])  # the values in one column
         for m in mine:
-            print(f"  {visible(m.name):32} {_value(m.value):>12} {visible(m.unit):6} {_limits(m.low, m.high):24} "
-                  f"{'ok' if m.passed else 'FAIL'}{' (rebuilt)' if m.rebuilt else ''}")
+            print(f"  {visible(m.name):{width}} {_value(m.value):>12} {visible(m.unit):6} "
+                  f"{_limits(m.low, m.high):24} {_verdict(m)}{' (rebuilt)' if m.rebuilt else ''}")
     if devices:
         print("\ndevices")
         for d in devices:
@@ -125,7 +126,7 @@ def _trend(args, db) -> int:
     print(f"{'started (UTC)':19}  {'run':40}  {'dut':12}  {'variant':28}  {'value':>12}  {'limits':22}")
     for r in rows:
         print(f"{_when(r.started):19}  {visible(r.run):40}  {visible(r.dut or '—'):12}  {visible(r.variant or '—'):28}  "
-              f"{_value(r.value):>12}  {_limits(r.low, r.high):22}  {visible(r.unit)}  {'ok' if r.passed else 'FAIL'}")
+              f"{_value(r.value):>12}  {_limits(r.low, r.high):22}  {visible(r.unit)}  {_verdict(r)}")
     plot = args.plot or Path(f"trend-{args.measurement}.png")
     try:
         plot_trend(rows, args.measurement, plot, f" — DUT {args.dut}" if args.dut else "")
@@ -240,6 +241,11 @@ def _when(value) -> str:
 
 def _value(value) -> str:
     return "—" if value is None else f"{value:.6g}"
+
+
+def _verdict(m) -> str:
+    """`ok` or `FAIL` against the limits; `—` for a measurement reported without limits."""
+    return "—" if m.low is None and m.high is None else "ok" if m.passed else "FAIL"
 
 
 def _limits(low, high) -> str:
