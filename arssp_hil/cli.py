@@ -302,11 +302,12 @@ def _check_run_args(args) -> None:
 
 
 def _console():
-    """A rich console for tables; not a terminal (a log, a pipe): 132 columns, wide enough for the
-    off→on table and the faults' table."""
+    """A rich console for tables; not a terminal (a log, a pipe) and no $COLUMNS: 132 columns, wide
+    enough for the off→on table and the faults' table."""
     from rich.console import Console
 
-    return Console(highlight=False, soft_wrap=True, width=None if sys.stdout.isatty() else 132)
+    wide = not sys.stdout.isatty() and "COLUMNS" not in os.environ
+    return Console(highlight=False, soft_wrap=True, width=132 if wide else None)
 
 
 def print_verdict(record, out: Path, quiet: bool = False) -> None:

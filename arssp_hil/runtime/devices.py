@@ -15,6 +15,8 @@ Exit 0 when every device answered with everything a run needs, 3 when one did no
 
 from __future__ import annotations
 
+import os
+import sys
 from contextlib import ExitStack
 
 from rich.console import Console
@@ -51,7 +53,8 @@ def check_devices(profile) -> int:
         table.add_column(col)
     for row in rows:
         table.add_row(*row)
-    Console(highlight=False, soft_wrap=True).print(table)
+    wide = not sys.stdout.isatty() and "COLUMNS" not in os.environ  # a log or a pipe: 132 columns
+    Console(highlight=False, soft_wrap=True, width=132 if wide else None).print(table)
     return 0 if all(r[0] == "ok" for r in rows) else 3
 
 
