@@ -9,16 +9,20 @@ from arssp_hil.cli import main
 from arssp_hil.runtime.faults import FAULTS
 
 
+def _set_columns(monkeypatch, columns: str | None) -> None:
+    if columns is None:
+        monkeypatch.delenv("COLUMNS", raising=False)
+    else:
+        monkeypatch.setenv("COLUMNS", columns)
+
+
 def _table_width(out: str) -> int:
     return max(len(line) for line in out.splitlines() if line.startswith("┏"))
 
 
 @pytest.mark.parametrize("columns", [None, "80"])
 def test_every_fault_name_is_printed_whole_on_one_line(capsys, monkeypatch, columns):
-    if columns is None:
-        monkeypatch.delenv("COLUMNS", raising=False)
-    else:
-        monkeypatch.setenv("COLUMNS", columns)
+    _set_columns(monkeypatch, columns)
     assert main(["faults", "list"]) == 0
     out = capsys.readouterr().out
     cells = {cell.strip() for line in out.splitlines() for cell in line.split("│")}
@@ -28,9 +32,6 @@ def test_every_fault_name_is_printed_whole_on_one_line(capsys, monkeypatch, colu
 
 @pytest.mark.parametrize("columns", [None, "100"])
 def test_devices_check_table_is_as_wide_as_a_log_or_columns_allows(capsys, monkeypatch, columns):
-    if columns is None:
-        monkeypatch.delenv("COLUMNS", raising=False)
-    else:
-        monkeypatch.setenv("COLUMNS", columns)
+    _set_columns(monkeypatch, columns)
     assert main(["devices", "check"]) == 0
     assert _table_width(capsys.readouterr().out) == int(columns or 132)
