@@ -125,7 +125,8 @@ def build_parser() -> argparse.ArgumentParser:
                      "(default $ARSSP_HIL_DB, the profile's results_db, else index.sqlite beside the run directory)")
 
     report = sub.add_parser("report", help="re-render the reports from a run's recorded data")
-    report.add_argument("run_dir", type=Path)
+    report.add_argument("run_dir", type=Path, help="a run directory (its record.json and data/); "
+                        "report.html, report.md, junit.xml and plots/ are written again")
 
     sim = sub.add_parser("sim", help="virtual devices")
     sim_sub = sim.add_subparsers(dest="sim_command", required=True, parser_class=_Parser)
@@ -133,7 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--profile", default="vcan",
                        help="built-in profile name or YAML path: vcan (SocketCAN) or udp (python-can "
                             "udp_multicast), or one extending them (default: vcan)")
-    serve.add_argument("--seed", type=_seed, default=0)
+    serve.add_argument("--seed", type=_seed, default=0, help="seed of the virtual devices' noise (default: 0)")
     serve.add_argument("--clock", choices=("wall", "sync"), default=None,
                        help="wall: the devices keep the monotonic clock like hardware; "
                             "sync: they advance one period per SYNC (the bench's lockstep); "
