@@ -125,13 +125,16 @@ def build_parser() -> argparse.ArgumentParser:
                      "(default $ARSSP_HIL_DB, the profile's results_db, else index.sqlite beside the run directory)")
 
     report = sub.add_parser("report", help="re-render the reports from a run's recorded data")
-    report.add_argument("run_dir", type=Path)
+    report.add_argument("run_dir", type=Path, help="a run directory (its record.json and data/); "
+                        "report.html, report.md, junit.xml and plots/ are written again")
 
     sim = sub.add_parser("sim", help="virtual devices")
     sim_sub = sim.add_subparsers(dest="sim_command", required=True, parser_class=_Parser)
     serve = sim_sub.add_parser("serve", help="run the virtual devices alone until Ctrl-C")
-    serve.add_argument("--profile", default="vcan")
-    serve.add_argument("--seed", type=_seed, default=0)
+    serve.add_argument("--profile", default="vcan",
+                       help="built-in profile name or YAML path: vcan (SocketCAN) or udp (python-can "
+                            "udp_multicast), or one extending them (default: vcan)")
+    serve.add_argument("--seed", type=_seed, default=0, help="seed of the virtual devices' noise (default: 0)")
     serve.add_argument("--clock", choices=("wall", "sync"), default=None,
                        help="wall: the devices keep the monotonic clock like hardware; "
                             "sync: they advance one period per SYNC (the bench's lockstep); "
@@ -145,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     devices = sub.add_parser("devices", help="devices of a profile")
     dev_sub = devices.add_subparsers(dest="devices_command", required=True, parser_class=_Parser)
     check = dev_sub.add_parser("check", help="find and identify every device")
-    check.add_argument("--profile", default=None)
+    check.add_argument("--profile", default=None, help="built-in profile name or YAML path (default: sim)")
 
     faults = sub.add_parser("faults", help="the faults the virtual bench can inject")
     faults_sub = faults.add_subparsers(dest="faults_command", required=True, parser_class=_Parser)
@@ -299,18 +302,25 @@ def _check_run_args(args) -> None:
             raise UsageError(f"--rt-priority {args.rt_priority}: SCHED_FIFO priorities are {low} … {high}")
 
 
+def _console():
+    """A rich console for tables; not a terminal (a log, a pipe) and no $COLUMNS: 132 columns, wide
+    enough for the off→on table and the faults' table."""
+    from rich.console import Console
+
+    wide = not sys.stdout.isatty() and "COLUMNS" not in os.environ
+    return Console(highlight=False, soft_wrap=True, width=132 if wide else None)
+
+
 def print_verdict(record, out: Path, quiet: bool = False) -> None:
     """The measurements (not with `quiet`): a compare run's one off→on table, else a table per
     variant; then one verdict line with its reason (report/answer.py)."""
-    from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
     from arssp_hil.report import answer
     from arssp_hil.text import visible
 
-    # not a terminal (a log, a pipe): wide enough for the off→on table, names never cut
-    console = Console(highlight=False, soft_wrap=True, width=None if sys.stdout.isatty() else 132)
+    console = _console()
 
     def table(title, header, rows):
         t = Table(title=escape(visible(title)), title_justify="left")
@@ -375,18 +385,17 @@ def cmd_profiles(args) -> int:
 
 
 def cmd_faults(args) -> int:
-    from rich.console import Console
     from rich.table import Table
 
     from arssp_hil.runtime.faults import describe_faults
 
     table = Table(title="faults the virtual bench can inject (--fault NAME:KEY=VALUE,... or profile `faults:`)",
                   title_justify="left")
-    for col in ("fault", "parameters (defaults)", "bench reaction", "what happens"):
-        table.add_column(col)
+    for k, col in enumerate(("fault", "parameters (defaults)", "bench reaction", "what happens")):
+        table.add_column(col, no_wrap=k == 0)  # the name is what `--fault NAME:…` takes: never cut
     for row in describe_faults():
         table.add_row(*row)
-    Console(highlight=False, soft_wrap=True).print(table)
+    _console().print(table)
     return 0
 
 
@@ -401,8 +410,16 @@ def cmd_sim(args) -> int:
 
 def cmd_devices(args) -> int:
     from arssp_hil.runtime.devices import check_devices
+    from arssp_hil.runtime.instruments import SERIAL_DEVICES
 
-    return check_devices(load_profile(args.profile))
+    profile = load_profile(args.profile)
+    code = check_devices(profile)
+    served = any(profile.data["devices"][name].get("port") == "auto" for name in SERIAL_DEVICES)
+    if code and served:  # `port: auto`: the devices of `sim serve`, which may not be running
+        print(f"arssp-hil: profile {profile.name}'s devices are served by `arssp-hil sim serve`: start "
+              f"`arssp-hil sim serve --profile {args.profile}` in another terminal, then check again",
+              file=sys.stderr)
+    return code
 
 
 COMMANDS = {"run": cmd_run, "report": cmd_report, "profiles": cmd_profiles, "sim": cmd_sim,

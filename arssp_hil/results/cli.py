@@ -100,8 +100,9 @@ def _show(args, db) -> int:
             continue
         print(f"\n{visible(v.label) if v else 'across variants'}"
               + (f" ({v.cycles_recorded} cycles)" if v and v.cycles_recorded else ""))
+        width = max([32, *(len(visible(m.name)) for m in mine)])  # the values in one column
         for m in mine:
-            print(f"  {visible(m.name):32} {_value(m.value):>12} {visible(m.unit):6} {_limits(m.low, m.high):24} "
+            print(f"  {visible(m.name):{width}} {_value(m.value):>12} {visible(m.unit):6} {_limits(m.low, m.high):24} "
                   f"{_state(m.name, m.value, m.low, m.high)}{' (rebuilt)' if m.rebuilt else ''}")
     if devices:
         print("\ndevices")
