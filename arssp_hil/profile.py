@@ -26,8 +26,10 @@ from arssp_hil.control.knowledge import MODEL_ERROR_KEYS
 from arssp_hil.control.estimator import GYRO_OUTPUTS
 from arssp_hil.drivers.can_cia402 import MODES
 from arssp_hil.drivers.can_object_map import DEFAULT_MODE, OBJECT_MAPS
+from arssp_hil.drivers.device_models import autocollimator_model, turntable_model
 from arssp_hil.drivers.serial_port import port_problem
 from arssp_hil.drivers.serial_tables import TERMINATORS, turntable_table
+from arssp_hil.drivers.serial_turntable import late_window_problem
 from arssp_hil.errors import ProfileError, UsageError
 from arssp_hil.profile_limits import KEY_CHARS, check_limits, load_yaml_file
 from arssp_hil.protocols import catalog
@@ -363,8 +365,9 @@ SCHEMA = {
         "turntable": {**_SERIAL, **_SERIAL_LINE, "retries": Num(low=0, high=10, integer=True),
                       "calibration_due": Opt(Date()), "still_tolerance_arcsec": Opt(Num(low=0)),
                       "remote_arming": Opt(Bool()), "commands": Opt(Str()), "echo": Opt(Bool()),
-                      "late_reply_s": Opt(Num(positive=True, high=60.0))},
-        "autocollimator": {**_SERIAL, **_SERIAL_LINE, "line_format": Str(), "calibration_due": Opt(Date())},
+                      "late_reply_s": Opt(Num(positive=True, high=60.0)), "model": Opt(Str())},
+        "autocollimator": {**_SERIAL, **_SERIAL_LINE, "line_format": Str(), "calibration_due": Opt(Date()),
+                           "model": Opt(Str())},
     },
     "require_calibration": Opt(Bool()),
     "station": Opt({"id": Line(), "location": Opt(Line(200))}),
@@ -546,10 +549,13 @@ def _check_consistency(tree, problems):
         problems.append("model: missing: with backend: external the controllers need the model of the "
                         "platform on the buses (inertia_kg_m2, motors, friction, as in plant:), or "
                         "`model: plant` when the devices simulate this profile's plant: (sim serve)")
+    _check_instrument_models(tree["devices"], problems)
     try:
-        table = turntable_table(tree["devices"]["turntable"])
+        section = tree["devices"]["turntable"]
+        table = turntable_model(section).table(section)
     except UsageError as exc:
-        problems.append(str(exc))
+        if str(exc) not in problems:
+            problems.append(str(exc))
         table = turntable_table()
     tolerance = tree["devices"]["turntable"].get("still_tolerance_arcsec", DEFAULT_TOLERANCE_ARCSEC)
     if problem := tolerance_problem(tolerance, tree["sample_time_s"], float(table.limits["min_rate_deg_s"])):
@@ -580,6 +586,18 @@ def _check_consistency(tree, problems):
         cmac = tree["controllers"][name]["cmac"]
         if cmac["generalization"] > cmac["levels"]:
             problems.append(f"controllers.{name}.cmac.generalization: must not exceed levels ({cmac['levels']})")
+
+
+def _check_instrument_models(dev, problems):
+    """Each instrument's model registered; the turntable's late window not shorter than its timeout."""
+    for lookup, section in ((turntable_model, dev["turntable"]), (autocollimator_model, dev["autocollimator"])):
+        try:
+            lookup(section)
+        except UsageError as exc:
+            problems.append(str(exc))
+    turntable = dev["turntable"]
+    if turntable.get("late_reply_s", math.inf) < turntable["timeout_s"]:
+        problems.append(late_window_problem(turntable["late_reply_s"], turntable["timeout_s"]))
 
 
 def _check_drive_modes(amps, problems):

@@ -18,6 +18,7 @@ bench uses to pick a window of samples (`samples_since`, `wait_for_count`): the 
 virtual time. `bytes_read` counts every byte taken from the port once its lines are handled;
 `wait_for_bytes(n)` lets an in-process lockstep bench wait until the reader has caught up with
 what its twin wrote (so a line counts in the cycle that produced it, however late the thread runs).
+`AutocollimatorDriver` implements `Autocollimator` (`autocollimator.py`).
 """
 
 import logging
@@ -28,7 +29,6 @@ import time
 from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import serial
 
@@ -36,22 +36,13 @@ from arssp_hil.errors import DeviceError, DeviceFault, DeviceTimeout, ProtocolVi
 from arssp_hil.text import excerpt
 from arssp_hil.units import arcsec_to_rad
 
+from .autocollimator import Autocollimator, Sample
 from .serial_port import open_port
 from .serial_tables import FIELD_GRAMMAR, TERMINATORS, BadReply, LineFormat, parse_framing
 
 log = logging.getLogger(__name__)
 
 _POLL_S = 0.05
-
-
-class Sample(NamedTuple):
-    t_host_s: float   # time.monotonic() when the line's terminator was read
-    counter: int      # 1, 2, 3, … per measurement line received
-    x_rad: float
-    y_rad: float
-    valid: bool
-    status: int
-    kind: str         # "single" or "continuous"
 
 
 @dataclass(frozen=True)
@@ -64,7 +55,7 @@ class MeanReading:
     std_y_rad: float
 
 
-class AutocollimatorDriver:
+class AutocollimatorDriver(Autocollimator):
     def __init__(self, port: str, baudrate: int = 115200, timeout_s: float = 1.0, line_format: str = "elcomat",
                  framing: str | tuple | None = None, history: int = 4096, *,
                  command_terminator: str | None = None, reply_terminator: str | None = None):
@@ -105,6 +96,11 @@ class AutocollimatorDriver:
         return cls(port or config["port"], baudrate=config["baudrate"], timeout_s=config["timeout_s"],
                    line_format=config.get("line_format", "elcomat"), framing=config.get("framing"),
                    command_terminator=config.get("command_terminator"), reply_terminator=config.get("reply_terminator"))
+
+    @property
+    def rate_hz(self) -> float:
+        """The line format's measuring rate (`instrument.rate_hz`)."""
+        return float(self.format.instrument["rate_hz"])
 
     # --- commands -------------------------------------------------------------------------------
     def identify(self) -> dict:

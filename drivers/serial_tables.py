@@ -19,6 +19,7 @@ from pathlib import Path
 import yaml
 
 from arssp_hil.errors import UsageError
+from arssp_hil.safe_files import BadFile, TooLarge, read_regular_file
 from arssp_hil.text import excerpt
 
 from . import files
@@ -105,9 +106,10 @@ class TurntableCommand:
 
 def turntable_table(config: dict | None = None) -> "TurntableTable":
     """The command table of the profile section `devices.turntable` (its `commands: FILE`, else the
-    built-in drivers/turntable_commands.yaml), built once per file."""
+    built-in drivers/turntable_commands.yaml), built once per file. The file is read as a regular
+    file, never through a symbolic link (`safe_files.read_regular_file`)."""
     name = (config or {}).get("commands")
-    return _table(str(Path(name).resolve()) if name else None)
+    return _table(str(Path(name).absolute()) if name else None)
 
 
 @lru_cache(maxsize=8)
@@ -116,16 +118,17 @@ def _table(path: str | None) -> "TurntableTable":
         return TurntableTable()
     where = f"devices.turntable.commands: {path}"
     try:
-        if not Path(path).exists():
-            raise UsageError(f"{where}: no such file")
-        if not Path(path).is_file():
-            raise UsageError(f"{where}: not a regular file")
-        if Path(path).stat().st_size > MAX_TABLE_BYTES:
-            raise UsageError(f"{where}: larger than {MAX_TABLE_BYTES} bytes: no command table")
-        with open(path, encoding="utf-8") as stream:
-            data = yaml.safe_load(stream)
+        data = yaml.safe_load(read_regular_file(Path(path), MAX_TABLE_BYTES).decode("utf-8"))
+    except FileNotFoundError:
+        raise UsageError(f"{where}: no such file") from None
+    except TooLarge:
+        raise UsageError(f"{where}: larger than {MAX_TABLE_BYTES} bytes: no command table") from None
+    except BadFile as exc:
+        raise UsageError(f"{where}: {exc}") from None
     except OSError as exc:
         raise UsageError(f"{where}: cannot read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError:
+        raise UsageError(f"{where}: not UTF-8 text") from None
     except (yaml.YAMLError, ValueError, RecursionError) as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""

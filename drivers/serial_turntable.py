@@ -3,8 +3,8 @@
 
 Command/response, one line in flight: input already there is drained before a line is written (no
 line of it can be the new line's reply: discarded and counted, `discarded_replies`); the reply is due
-within `timeout_s`, and one that comes later but within `late_reply_s` (default 2 × `timeout_s`) is
-still this line's reply (`late_replies`): only after that window is the line resent, up to `retries`
+within `timeout_s`, and one that comes later but within `late_reply_s` (default 2 × `timeout_s`; one
+shorter than `timeout_s` is refused) is still this line's reply (`late_replies`): only after that window is the line resent, up to `retries`
 more times. So a device answering in order, late, never has one line's reply taken for another's.
 A line that failed through every try still owes its replies: each that arrives later is discarded
 and counted, never returned (one that can only be the new line's reply, where the owed one's could
@@ -31,6 +31,10 @@ within `late_reply_s` of its send is resent, and after the last try is a `Device
 a `ProtocolViolation`, an error reply `CommandRefused`. One line is in flight at a time. A blocking
 command sent while one is in flight first waits for that reply and keeps it (or its error) for
 `take_reply`, so no reply is read by the wrong caller.
+
+`TurntableDriver` implements `Turntable` (`turntable.py`). Of its `counters`, `HOST_TIMED` are
+those the host's clock decides — `timeouts`, `resends`, `late_replies`, `discarded_replies`: when
+the host reads a reply against the deadlines — the others are decided by the bytes exchanged.
 """
 
 import logging
@@ -43,27 +47,22 @@ from collections.abc import Mapping
 
 import serial
 
-from arssp_hil.errors import BenchError, DeviceError, DeviceFault, DeviceTimeout, ProtocolViolation, UsageError
+from arssp_hil.errors import BenchError, DeviceError, DeviceTimeout, ProtocolViolation, UsageError
 from arssp_hil.text import excerpt
 from arssp_hil.units import deg_to_rad, rad_to_deg
 
 from .serial_port import open_port
 from .serial_tables import TERMINATORS, BadReply, TurntableTable, parse_framing, turntable_table
+from .turntable import SETTINGS, CommandRefused, DemandOutOfRange, Turntable
 
 log = logging.getLogger(__name__)
 
 
-class CommandRefused(DeviceFault):
-    """The turntable answered a command with an error reply."""
-
-    def __init__(self, message: str, code: int, text: str):
-        super().__init__(message)
-        self.code = code
-        self.text = text
-
-
-class DemandOutOfRange(UsageError):
-    """A demand beyond the turntable's limits, refused before it was sent."""
+def late_window_problem(late_reply_s: float, timeout_s: float) -> str:
+    """Why a late window shorter than the timeout is refused (the profile's check says it too)."""
+    return (f"devices.turntable.late_reply_s: {late_reply_s:g} s is shorter than timeout_s {timeout_s:g} s; "
+            "a reply is due within timeout_s and taken as late until late_reply_s, so give at least "
+            "timeout_s (equal: no late window; unset: 2 × timeout_s)")
 
 
 class _Exchange:
@@ -82,13 +81,12 @@ class _Exchange:
         self.outcome = None  # (value, error) once a blocking command finished it for `take_reply`
 
 
-class TurntableDriver:
+class TurntableDriver(Turntable):
+    HOST_TIMED = ("timeouts", "resends", "late_replies", "discarded_replies")
     # what `send_query` asks: the command it sends, and the method that turns the reply into its value
     QUERIES = {"interlock": ("read_interlock", "_interlock_word"), "position": ("read_position", "_angle"),
                "status": ("read_status", "_status_bits")}
-    # the settings `setting_lines` gives split phase (for `runtime/turntable_queue.py`): blocking, the
-    # method of the same name
-    SETTINGS = ("set_mode", "move_to", "set_rate", "set_sine", "interlock", "stop")
+    SETTINGS = SETTINGS  # each also a blocking method of the same name
 
     def __init__(self, port: str, baudrate: int = 115200, timeout_s: float = 0.5, retries: int = 2,
                  framing: str | tuple | None = None, table: TurntableTable | None = None, *,
@@ -99,6 +97,9 @@ class TurntableDriver:
         self.baudrate = int(baudrate)
         self.timeout_s = float(timeout_s)
         self.retries = int(retries)
+        self.late_reply_s = float(late_reply_s) if late_reply_s is not None else 2.0 * self.timeout_s
+        if self.late_reply_s < self.timeout_s:
+            raise UsageError(late_window_problem(self.late_reply_s, self.timeout_s))
         if isinstance(framing, str):
             framing = parse_framing(framing, "devices.turntable.framing")
         self.framing = tuple(framing or self.table.framing)
@@ -106,7 +107,6 @@ class TurntableDriver:
         self.echo = self.table.echo if echo is None else bool(echo)
         self._command_end = _ending(command_terminator, self.table.command_terminator)
         self._reply_end = _ending(reply_terminator, self.table.reply_terminator)
-        self.late_reply_s = float(late_reply_s) if late_reply_s is not None else 2.0 * self.timeout_s
         self._rx = bytearray()  # bytes received and not yet taken as a line
         self._owed = deque()  # commands of lines that got no reply yet may: an arriving one is discarded
         self._echoes = deque(maxlen=8)  # with `echo`: lines written whose copy has not come back yet
@@ -121,10 +121,13 @@ class TurntableDriver:
         self.accel_limit_rad_s2 = deg_to_rad(float(lim["accel_deg_s2"]))
 
     @classmethod
-    def from_config(cls, config: Mapping, port: str | None = None) -> "TurntableDriver":
-        """From the profile section `devices.turntable`; `port` overrides it (a twin's slave path)."""
+    def from_config(cls, config: Mapping, port: str | None = None,
+                    table: TurntableTable | None = None) -> "TurntableDriver":
+        """From the profile section `devices.turntable`; `port` overrides it (a twin's slave path),
+        `table` its command table (else the section's `commands` file, else the built-in one)."""
         return cls(port or config["port"], baudrate=config["baudrate"], timeout_s=config["timeout_s"],
-                   retries=config.get("retries", 2), framing=config.get("framing"), table=turntable_table(config),
+                   retries=config.get("retries", 2), framing=config.get("framing"),
+                   table=table or turntable_table(config),
                    echo=config.get("echo"), command_terminator=config.get("command_terminator"),
                    reply_terminator=config.get("reply_terminator"), late_reply_s=config.get("late_reply_s"))
 

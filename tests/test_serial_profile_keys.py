@@ -20,6 +20,11 @@ from arssp_hil.profile import load_profile
     ("devices.turntable.late_reply_s=0", "devices.turntable.late_reply_s: expected a number > 0"),
     ("devices.turntable.commands=/no/such/table.yaml", "devices.turntable.commands: "),
     ("devices.turntable.late_reply_s=1e9", "devices.turntable.late_reply_s: "),
+    ("devices.turntable.late_reply_s=0.3", "devices.turntable.late_reply_s: 0.3 s is shorter than timeout_s 0.5 s"),
+    ("devices.turntable.model=acme-9", "devices.turntable.model: unknown model 'acme-9' (registered in entry "
+                                       "point group arssp_hil.turntables: acutrol"),
+    ("devices.autocollimator.model=elcomat-3000", "devices.autocollimator.model: unknown model 'elcomat-3000'"),
+    ("devices.turntable.model=3", "devices.turntable.model: expected a string"),
     ("devices.amplifiers.heartbeat_ms=0.5", "devices.amplifiers.heartbeat_ms: "),
     ("devices.amplifiers.bench_heartbeat_ms=40000", "devices.amplifiers.bench_heartbeat_ms: "),
     ("devices.amplifiers.rpdo_timeout_ms=70000", "devices.amplifiers.rpdo_timeout_ms: "),

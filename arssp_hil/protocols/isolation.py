@@ -153,7 +153,7 @@ class _Trace:
     def __init__(self, ac, tt, axis):
         self.ac, self.tt, self.axis = ac, tt, axis
         self.k = RESIDUAL_COMPONENT[axis]
-        self.period_s = 1.0 / float(ac.format.instrument["rate_hz"])
+        self.period_s = 1.0 / float(ac.rate_hz)
         self.first = self.counter = ac.counter
         self.seen = []  # (counter, bench time of the cycle that read it, value rad) of the valid readings
         self.base_t, self.base_rad = [], []

@@ -122,7 +122,7 @@ def _measure_step(loop, ac, axis, beta_deg, cfg, dt_s):
     def track(loop):
         seen.append((ac.counter, loop.last_estimate.inertial_angle_rad[k]))
     loop.run(window, REFS, track)
-    expected = max(1, int(cfg["window_s"] * float(ac.format.instrument["rate_hz"])))
+    expected = max(1, int(cfg["window_s"] * float(ac.rate_hz)))
     samples = ac.samples_since(start_counter)
     extra = 0
     while len(samples) < expected and extra < SAMPLE_WAIT_CYCLES:

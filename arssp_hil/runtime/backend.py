@@ -47,6 +47,7 @@ from arssp_hil.drivers import can_cia402 as cia402
 from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.drivers.can_channel import LOG_FORMATS
 from arssp_hil.drivers.can_errors import DriveNotStopped
+from arssp_hil.drivers.device_models import DeviceModels
 from arssp_hil.errors import BenchError, DeviceTimeout, storage_error
 from arssp_hil.runtime.bare_io import BareIO
 from arssp_hil.runtime.instruments import Instruments
@@ -111,6 +112,7 @@ class Backend:
     def __init__(self):
         self.io = None
         self.instruments: Instruments | None = None
+        self.models: DeviceModels | None = None  # the run's instrument models, when it has instruments
         self.can: BenchCan | None = None
         self.can_log_name: str | None = None
         self.stop_report = None  # the drives' SafeStopReport once `safe_stop` ran
@@ -242,10 +244,12 @@ class _InProcess(Backend):
         from arssp_hil.sim.bench import VirtualBench
 
         data = opts.profile.data
-        self.sim = VirtualBench(data, opts.seed, can=can, prescribed=prescribed)
+        self.models = DeviceModels.from_profile(data)
+        self.sim = VirtualBench(data, opts.seed, can=can, prescribed=prescribed, models=self.models)
         if instruments:
             self.instruments = Instruments(data, {"turntable": self.sim.turntable.slave_path,
-                                                  "autocollimator": self.sim.autocollimator.slave_path})
+                                                  "autocollimator": self.sim.autocollimator.slave_path},
+                                           self.models)
 
     def close(self) -> None:
         try:
@@ -311,10 +315,12 @@ class ExternalBackend(Backend):
     def __init__(self, opts, can_log_path: Path | None, *, prescribed=None, instruments=False):
         super().__init__()
         data = opts.profile.data
+        if instruments:
+            self.models = DeviceModels.from_profile(data)
         ports = require_present(data, serial=instruments)
         try:
             if instruments:
-                self.instruments = Instruments(data, ports)
+                self.instruments = Instruments(data, ports, self.models)
             self._open_can(opts, can_log_path, strict=True, prescribed=prescribed)
         except BaseException:
             self.close()

@@ -23,8 +23,7 @@ from rich.table import Table
 from arssp_hil import AXES
 from arssp_hil.drivers.can_bench import BenchCan
 from arssp_hil.drivers.can_cia402 import MODE_CYCLIC_SYNC_POSITION
-from arssp_hil.drivers.serial_autocollimator import AutocollimatorDriver
-from arssp_hil.drivers.serial_turntable import TurntableDriver
+from arssp_hil.drivers.device_models import DeviceModels
 from arssp_hil.errors import BenchError
 from arssp_hil.runtime.instruments import SERIAL_DEVICES
 from arssp_hil.runtime.presence import missing_can, serial_ports
@@ -32,11 +31,12 @@ from arssp_hil.runtime.presence import missing_can, serial_ports
 
 def check_devices(profile) -> int:
     data = profile.data
+    models = DeviceModels.from_profile(data)
     with ExitStack() as stack:
         if data["backend"] == "virtual":
             from arssp_hil.sim.bench import VirtualBench
 
-            sim = stack.enter_context(VirtualBench(data))
+            sim = stack.enter_context(VirtualBench(data, models=models))
             ports, problems = {name: getattr(sim, name).slave_path for name in SERIAL_DEVICES}, []
         else:
             problems = missing_can(data)
@@ -44,7 +44,7 @@ def check_devices(profile) -> int:
         rows = [("missing", device, why) for device, why in problems]
         if not any(device.startswith("CAN channel") for device, _ in problems):
             rows += _can_rows(stack.enter_context(BenchCan(data)), data)
-        rows += _serial_rows(data, ports)
+        rows += _serial_rows(data, ports, models)
     table = Table(title=f"devices of profile {profile.name}", title_justify="left")
     for col in ("state", "device", "details"):
         table.add_column(col)
@@ -90,14 +90,14 @@ def _can_rows(bench: BenchCan, data: dict) -> list[tuple[str, str, str]]:
     return rows
 
 
-def _serial_rows(data: dict, ports: dict) -> list[tuple[str, str, str]]:
+def _serial_rows(data: dict, ports: dict, models: DeviceModels) -> list[tuple[str, str, str]]:
     rows = []
-    for name, cls in (("turntable", TurntableDriver), ("autocollimator", AutocollimatorDriver)):
+    for name, model in (("turntable", models.turntable), ("autocollimator", models.autocollimator)):
         if name not in ports:
             continue
         where = f"{name} {ports[name]}"
         try:
-            driver = cls.from_config(data["devices"][name], port=ports[name])
+            driver = model.open(data["devices"][name], ports[name])
         except BenchError as exc:
             rows.append(("NO ANSWER", where, str(exc)))
             continue

@@ -1,8 +1,9 @@
 """The bench's serial instruments for one run: the two-axis turntable and the autocollimator.
 
-`Instruments` opens the two drivers on the ports the backend names (`runtime/backend.py`): the twins'
-ptys on an in-process bench, the profile's ports (or a running `arssp-hil sim serve`'s, `port:
-auto`) on an external one. The protocol talks only to the drivers.
+`Instruments` opens the two drivers of the run's models (`drivers/device_models.py`: a `Turntable`
+and an `Autocollimator`) on the ports the backend names (`runtime/backend.py`): the twins' ptys on an
+in-process bench, the profile's ports (or a running `arssp-hil sim serve`'s, `port: auto`) on an
+external one. The protocol talks only to the drivers.
 """
 
 from __future__ import annotations
@@ -11,8 +12,7 @@ import csv
 import json
 from pathlib import Path
 
-from arssp_hil.drivers.serial_autocollimator import AutocollimatorDriver
-from arssp_hil.drivers.serial_turntable import TurntableDriver
+from arssp_hil.drivers.device_models import DeviceModels
 from arssp_hil.errors import DeviceError, UsageError, storage_error
 from arssp_hil.safe_files import create_fresh
 
@@ -86,16 +86,16 @@ class AutocollimatorRecorder:
 
 
 class Instruments:
-    """Turntable and autocollimator drivers on `ports` (`{"turntable": port, "autocollimator": port}`)."""
+    """The `models`' turntable and autocollimator drivers on `ports` (`{"turntable": port,
+    "autocollimator": port}`)."""
 
-    def __init__(self, data: dict, ports: dict):
+    def __init__(self, data: dict, ports: dict, models: DeviceModels):
         dev = data["devices"]
         self.turntable = None
         self.autocollimator = None
         try:
-            self.turntable = TurntableDriver.from_config(dev["turntable"], port=ports["turntable"])
-            self.autocollimator = AutocollimatorDriver.from_config(dev["autocollimator"],
-                                                                   port=ports["autocollimator"])
+            self.turntable = models.turntable.open(dev["turntable"], ports["turntable"])
+            self.autocollimator = models.autocollimator.open(dev["autocollimator"], ports["autocollimator"])
         except BaseException:
             self.close()
             raise

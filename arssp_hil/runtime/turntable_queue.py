@@ -30,7 +30,7 @@ from __future__ import annotations
 from collections import deque
 from functools import partial
 
-from arssp_hil.drivers.serial_turntable import CommandRefused
+from arssp_hil.drivers.turntable import CommandRefused
 from arssp_hil.errors import SafetyTrip
 
 INTERLOCK_OPEN = ("turntable interlock open: close the enclosure door and arm the interlock at the "
@@ -78,13 +78,13 @@ class TurntableQueue:
         self._in_flight = None  # the Reply of the line written, its reply not yet taken
 
     def query(self, what: str, axis: str | None = None, on_reply=None) -> Reply:
-        """Queue a query (`TurntableDriver.send_query`: interlock, an axis's position or status)."""
+        """Queue a query (`Turntable.send_query`: interlock, an axis's position or status)."""
         reply = Reply(on_reply)
         self._queue.append((partial(self.driver.send_query, what, axis), reply))
         return reply
 
     def setting(self, what: str, *args) -> Reply:
-        """Queue a setting (`TurntableDriver.SETTINGS`, the blocking method's arguments), checked now;
+        """Queue a setting (`Turntable.setting_lines`: one of SETTINGS, the blocking method's arguments), checked now;
         its Reply is done once the table has acknowledged its last line."""
         lines = self.driver.setting_lines(what, *args)
         replies = [Reply() for _ in lines]

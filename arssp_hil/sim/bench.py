@@ -17,11 +17,10 @@ Imports go one way: runtime → sim, never back.
 
 from __future__ import annotations
 
-from arssp_hil.drivers.serial_tables import turntable_table
+from arssp_hil.drivers.device_models import DeviceModels
 from arssp_hil.model import Plant, PlantParams
 from arssp_hil.units import arcsec_to_rad
 
-from .serial_autocollimator import AutocollimatorTwin
 from .serial_turntable import TurntableTwin
 
 
@@ -94,23 +93,24 @@ class VirtualBench:
     `plant` is the `Plant` (the simulated truth), `stepped` what the cycle I/O steps; `prescribed`
     (axis index → t_s -> (θ, θ', θ'')) makes axes follow a given motion; `rig` is the `CanRig`
     with `can=True`, else None, keeping `clock` time (`sync`: SYNC-counted, the bench's lockstep;
-    `wall`: the monotonic clock, like hardware). `turntable` and `autocollimator` are the serial twins (ptys).
+    `wall`: the monotonic clock, like hardware). `turntable` and `autocollimator` are the serial twins
+    (ptys) of the instrument `models` (`drivers/device_models.py`; None: the profile's).
     """
 
-    def __init__(self, data: dict, seed: int = 0, *, can: bool = True, prescribed=None, clock: str = "sync"):
+    def __init__(self, data: dict, seed: int = 0, *, can: bool = True, prescribed=None, clock: str = "sync",
+                 models: DeviceModels | None = None):
         self.data, self.seed = data, seed
         self._prescribed = prescribed
         dev = data["devices"]
+        models = models or DeviceModels.from_profile(data)
         self.rig = None
         self.autocollimator = None
-        self.turntable = TurntableTwin(seed=seed, baudrate=dev["turntable"]["baudrate"],
-                                       table=turntable_table(dev["turntable"]),
-                                       dither_rad=arcsec_to_rad(data["sensors"].get("turntable_dither_arcsec", 0.0)))
+        self.turntable = models.turntable.make_twin(
+            dev["turntable"], seed, arcsec_to_rad(data["sensors"].get("turntable_dither_arcsec", 0.0)))
         try:
             self.plant = self._plant()
-            self.autocollimator = AutocollimatorTwin(lambda: self.plant.boresight_error_rad(), seed=seed,
-                                                     baudrate=dev["autocollimator"]["baudrate"],
-                                                     line_format=dev["autocollimator"]["line_format"])
+            self.autocollimator = models.autocollimator.make_twin(
+                dev["autocollimator"], lambda: self.plant.boresight_error_rad(), seed)
             self.stepped = self._stepped()
             if can:
                 from .can_rig import CanRig
