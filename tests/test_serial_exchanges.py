@@ -20,13 +20,29 @@ from peers.serial_peers import ANGLES_DEG, AutocollimatorPeer, TurntablePeer
 ROLL, PITCH = (math.radians(ANGLES_DEG[n]) for n in (1, 2))
 
 
+def _exchange(counters: dict) -> dict:
+    """The counters the bytes exchanged decide (all but `HOST_TIMED`)."""
+    return {name: n for name, n in counters.items() if name not in TurntableDriver.HOST_TIMED}
+
+
 def test_a_reply_late_but_in_order_is_its_own_lines_never_another_axis():
-    with TurntablePeer(delay_s=0.7) as peer, TurntableDriver(peer.path, timeout_s=0.5, retries=2) as driver:
-        assert driver.read_position("pitch") == PITCH
-        assert driver.read_position("roll") == ROLL
-        assert driver.read_position("pitch") == PITCH
-        assert driver.counters["late_replies"] == 3 and driver.counters["resends"] == 0
-        assert peer.received == ["POS? 2", "POS? 1", "POS? 2"]
+    counters = {}
+    for delay_s in (0.0, 0.7):
+        with TurntablePeer(delay_s=delay_s) as peer, TurntableDriver(peer.path, timeout_s=0.5, retries=2) as driver:
+            assert driver.read_position("pitch") == PITCH
+            assert driver.read_position("roll") == ROLL
+            assert driver.read_position("pitch") == PITCH
+            assert peer.received == ["POS? 2", "POS? 1", "POS? 2"]
+            counters[delay_s] = dict(driver.counters)
+    assert counters[0.7]["late_replies"] == 3 and counters[0.7]["resends"] == 0
+    assert counters[0.0]["late_replies"] == 0
+    # when the host read the replies moved only the host-timed counters
+    assert _exchange(counters[0.7]) == _exchange(counters[0.0]) and _exchange(counters[0.0])["commands"] == 3
+
+
+def test_a_late_window_shorter_than_the_timeout_is_refused_before_the_port_opens(tmp_path):
+    with pytest.raises(UsageError, match="devices.turntable.late_reply_s: 0.2 s is shorter than timeout_s 0.5 s"):
+        TurntableDriver(str(tmp_path / "no-port"), timeout_s=0.5, late_reply_s=0.2)
 
 
 def test_a_late_reply_split_phase_is_taken_for_its_own_query():
@@ -131,6 +147,14 @@ def test_a_reply_less_setting_without_its_confirmation_is_refused_in_the_table(t
         turntable_table({"commands": str(tmp_path / "missing.yaml")})
     with pytest.raises(UsageError, match="devices.turntable.commands: /dev/zero: not a regular file"):
         turntable_table({"commands": "/dev/zero"})
+
+
+def test_a_command_table_is_never_read_through_a_symbolic_link(tmp_path):
+    (tmp_path / "real.yaml").write_text(yaml.safe_dump(turntable_table().data))
+    (tmp_path / "link.yaml").symlink_to(tmp_path / "real.yaml")
+    assert turntable_table({"commands": str(tmp_path / "real.yaml")}).commands.keys() == turntable_table().commands.keys()
+    with pytest.raises(UsageError, match="devices.turntable.commands: .*link.yaml: a symbolic link, not a regular file"):
+        turntable_table({"commands": str(tmp_path / "link.yaml")})
 
 
 def test_an_error_reply_with_terminal_escapes_is_shown_escaped_and_bounded():
