@@ -10,11 +10,9 @@ A turntable with the built-in grammar needs no model of its own: its command tab
 named by `devices.turntable.commands`, is spoken by the built-in driver and twin alike. A new wire
 protocol is a driver (implementing `Turntable` or `Autocollimator`) and a twin, registered as one model.
 
-A twin is built on a pty and must offer what the bench calls on it: `slave_path`, `advance(dt_s)`
-and `close()`; a turntable's also `advances`, `moved()`, `base_state()` and
-`base_state_within(fraction)` (the table top as the plant's base motion, `sim/bench.py`); an
-autocollimator's `bytes_written` and `wait_for_bytes_in(n_bytes, timeout_s)`. Fault injection calls
-the fault hooks of the built-in twins where a fault is asked for (`runtime/faults.py`).
+A twin is built on a pty and offers what the bench calls on it: `arssp_hil/sim/twins.py`'s
+`TurntableTwinBase` or `AutocollimatorTwinBase`. Fault injection calls the fault hooks of the
+built-in twins where a fault is asked for (`runtime/faults.py`).
 """
 
 from __future__ import annotations

@@ -18,6 +18,7 @@ from arssp_hil.drivers.serial_turntable import TurntableDriver
 from arssp_hil.drivers.turntable import Turntable
 from arssp_hil.errors import ProfileError
 from arssp_hil.profile import load_profile
+from arssp_hil.sim.twins import AutocollimatorTwinBase, TurntableTwinBase
 
 # The new model: the built-in grammar with every keyword under a `LAB:` prefix (so no line of the
 # built-in dialect would be understood), its twin identifying itself as LAB-TABLE-2, logging each
@@ -103,6 +104,8 @@ def test_the_built_in_models_are_the_default_and_implement_the_interfaces():
     models = DeviceModels.from_profile(load_profile("sim").data)
     assert models.turntable.driver is TurntableDriver and issubclass(TurntableDriver, Turntable)
     assert models.autocollimator.driver is AutocollimatorDriver and issubclass(AutocollimatorDriver, Autocollimator)
+    assert issubclass(models.turntable.twin, TurntableTwinBase)
+    assert issubclass(models.autocollimator.twin, AutocollimatorTwinBase)
 
 
 def test_a_registered_object_that_is_no_model_is_refused(tmp_path, monkeypatch):

@@ -25,9 +25,10 @@ from arssp_hil.units import rad_to_arcsec
 
 from .serial_autocollimator_optics import Optics
 from .serial_pty import PtyDevice
+from .twins import AutocollimatorTwinBase
 
 
-class AutocollimatorTwin:
+class AutocollimatorTwin(AutocollimatorTwinBase):
     """The autocollimator's virtual twin. `slave_path` is the port to open; `close()` ends it."""
 
     def __init__(self, residual_rad: Callable[[], tuple[float, float]], seed: int = 0, baudrate: int = 115200,

@@ -43,6 +43,7 @@ from arssp_hil.units import arcsec_to_rad, deg_to_rad, rad_to_deg
 
 from .serial_pty import PtyDevice
 from .serial_turntable_axis import TurntableAxis
+from .twins import TurntableTwinBase
 
 
 class _Refused(Exception):
@@ -51,7 +52,7 @@ class _Refused(Exception):
         self.code = code
 
 
-class TurntableTwin:
+class TurntableTwin(TurntableTwinBase):
     """The turntable's virtual twin. `slave_path` is the port to open; `close()` ends it."""
 
     DITHER_BLOCK = 1024  # control periods of hold jitter drawn at a time
