@@ -103,5 +103,6 @@ def _lookup(group: str, key: str, name: str, kind: type):
         raise UsageError(f"{key}: unknown model {name!r} (registered in entry point group {group}: "
                          f"{', '.join(models) or 'none'})")
     if not isinstance(model, kind):
-        raise UsageError(f"{key}: {name!r} is registered as an object of type {type(model).__name__}, not a {kind.__name__}")
+        raise UsageError(f"{key}: {name!r} is registered as an object of type {type(model).__name__}, "
+                         f"not a {kind.__name__}")
     return model

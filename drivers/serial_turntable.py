@@ -4,8 +4,8 @@
 Command/response, one line in flight: input already there is drained before a line is written (no
 line of it can be the new line's reply: discarded and counted, `discarded_replies`); the reply is due
 within `timeout_s`, and one that comes later but within `late_reply_s` (default 2 × `timeout_s`; one
-shorter than `timeout_s` is refused) is still this line's reply (`late_replies`): only after that window is the line resent, up to `retries`
-more times. So a device answering in order, late, never has one line's reply taken for another's.
+shorter than `timeout_s` is refused) is still this line's reply (`late_replies`): only after that
+window is the line resent, up to `retries` more times. So a device answering in order, late, never has one line's reply taken for another's.
 A line that failed through every try still owes its replies: each that arrives later is discarded
 and counted, never returned (one that can only be the new line's reply, where the owed one's could
 not, counts the owed one lost). With `echo` the device's copy of each line is skipped; terminators

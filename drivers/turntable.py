@@ -82,7 +82,7 @@ class Turntable(ABC):
     def setting_lines(self, what: str, *args) -> list:
         """The lines the setting `what` (one of SETTINGS, with the arguments of the blocking method of
         that name: `move_to(axis, angle_rad, rate_rad_s)`, `set_sine(axis, amplitude_rad,
-        frequency_hz)`, …) writes, its demands checked now (`DemandOutOfRange`, `UsageError`)."""
+        frequency_hz)`, …) writes, its demands checked at once (`DemandOutOfRange`, `UsageError`)."""
 
     @abstractmethod
     def send_setting(self, line) -> None:

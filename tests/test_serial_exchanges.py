@@ -152,8 +152,9 @@ def test_a_reply_less_setting_without_its_confirmation_is_refused_in_the_table(t
 def test_a_command_table_is_never_read_through_a_symbolic_link(tmp_path):
     (tmp_path / "real.yaml").write_text(yaml.safe_dump(turntable_table().data))
     (tmp_path / "link.yaml").symlink_to(tmp_path / "real.yaml")
-    assert turntable_table({"commands": str(tmp_path / "real.yaml")}).commands.keys() == turntable_table().commands.keys()
-    with pytest.raises(UsageError, match="devices.turntable.commands: .*link.yaml: a symbolic link, not a regular file"):
+    real = turntable_table({"commands": str(tmp_path / "real.yaml")})
+    assert real.commands.keys() == turntable_table().commands.keys()
+    with pytest.raises(UsageError, match="devices.turntable.commands: .*link.yaml: a symbolic link, not a regular"):
         turntable_table({"commands": str(tmp_path / "link.yaml")})
 
 

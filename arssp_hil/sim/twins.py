@@ -32,7 +32,7 @@ class TurntableTwinBase(InstrumentTwin):
 
     @abstractmethod
     def base_state(self):
-        """The table top's motion now, as the plant's `BaseState` (base angles [roll, pitch, 0])."""
+        """The table top's motion after the last advance, as the plant's `BaseState` (base angles [roll, pitch, 0])."""
 
     @abstractmethod
     def base_state_within(self, fraction: float):
