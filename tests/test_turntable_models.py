@@ -11,6 +11,7 @@ import sys
 import pytest
 
 from arssp_hil import plugins
+from arssp_hil.cli import main
 from arssp_hil.drivers.autocollimator import Autocollimator
 from arssp_hil.drivers.device_models import DeviceModels
 from arssp_hil.drivers.serial_autocollimator import AutocollimatorDriver
@@ -120,3 +121,22 @@ def test_a_registered_object_that_is_no_model_is_refused(tmp_path, monkeypatch):
     finally:
         monkeypatch.undo()
         plugins.forget()
+
+
+def test_a_fault_the_models_twin_cannot_take_is_refused_before_the_run(tmp_path, monkeypatch, capsys):
+    quiet = ("from arssp_hil.drivers.device_models import TurntableModel\n"
+             "from arssp_hil.drivers.serial_turntable import TurntableDriver\n"
+             "from arssp_hil.sim.serial_turntable import TurntableTwin\n\n\n"
+             "class QuietTwin(TurntableTwin):\n    go_silent = None\n\n\n"
+             "MODEL = TurntableModel(TurntableDriver, QuietTwin)\n")
+    monkeypatch.syspath_prepend(str(_distribution(tmp_path, "quiettable", quiet, "quiet = quiettable:MODEL")))
+    plugins.forget()
+    try:
+        code = main(["run", "pointing-accuracy", "--bare", "--quiet", "--out", str(tmp_path / "run"),
+                     "--set", "devices.turntable.model=quiet", "--fault", "turntable-silent:at_s=0.1"])
+    finally:
+        monkeypatch.undo()
+        plugins.forget()
+    err = capsys.readouterr().err
+    assert code == 2 and "fault turntable-silent: the turntable model's twin (QuietTwin) has no `go_silent`" in err
+    assert "Traceback" not in err

@@ -191,6 +191,14 @@ def describe_faults() -> list[tuple[str, str, str, str]]:
     return rows
 
 
+# the instrument twins' fault hooks (a model's twin may lack them: the fault is refused before the run)
+_TWIN_HOOKS = {("serial-garbage", "turntable"): "garble_replies",
+               ("serial-garbage", "autocollimator"): "send_garbage",
+               ("turntable-silent", "turntable"): "go_silent",
+               ("interlock-open", "turntable"): "open_interlock",
+               ("autocollimator-signal-loss", "autocollimator"): "set_signal"}
+
+
 class FaultInjector:
     """A loop hook applying each scheduled fault to the twins once the bench's time reaches it.
 
@@ -216,6 +224,10 @@ class FaultInjector:
             raise UsageError(f"fault {fault.name} needs the virtual {needs} twin, which this run does not "
                              "have (--bare runs have no CAN twins, an external backend has no twins in "
                              "this process)")
+        hook = _TWIN_HOOKS.get((fault.name, needs))
+        if hook is not None and not callable(getattr(target, hook, None)):
+            raise UsageError(f"fault {fault.name}: the {needs} model's twin ({type(target).__name__}) has no "
+                             f"`{hook}` to inject it with")
         return target
 
     def __call__(self, loop) -> None:
