@@ -11,8 +11,8 @@ named by `devices.turntable.commands`, is spoken by the built-in driver and twin
 protocol is a driver (implementing `Turntable` or `Autocollimator`) and a twin, registered as one model.
 
 A twin is built on a pty and offers what the bench calls on it: `arssp_hil/sim/twins.py`'s
-`TurntableTwinBase` or `AutocollimatorTwinBase`. Fault injection calls the fault hooks of the
-built-in twins where a fault is asked for (`runtime/faults.py`).
+`TurntableTwinBase` or `AutocollimatorTwinBase`; fault injection needs the built-in twins' fault
+hooks (`runtime/faults.py`), and refuses a fault whose hook the model's twin lacks.
 """
 
 from __future__ import annotations

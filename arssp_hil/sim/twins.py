@@ -2,8 +2,9 @@
 
 A twin serves its device's wire protocol on a pty (`slave_path`, the port the driver opens) and
 moves only in `advance(dt_s)`, called once per control period by the bench (`sim/bench.py`), so it
-keeps the bench's virtual time. The fault hooks of the built-in twins (`runtime/faults.py`) are
-theirs, not part of these interfaces.
+keeps the bench's virtual time. The fault hooks of the built-in twins (`runtime/faults.py`:
+`garble_replies`, `go_silent`, `open_interlock`; `send_garbage`, `set_signal`) are not part of these
+interfaces: a fault whose hook a twin lacks is refused before the run.
 """
 
 from __future__ import annotations
