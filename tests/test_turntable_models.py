@@ -79,8 +79,8 @@ def _distribution(tmp_path, module: str, text: str, entry: str):
 def test_a_turntable_model_registered_by_one_module_runs_a_protocol_in_its_own_dialect(tmp_path):
     site = _distribution(tmp_path, "labtable", PLUGIN, "lab-table = labtable:MODEL")
     log = tmp_path / "lines.txt"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")]),
-           "LABTABLE_LOG": str(log)}
+    path = [str(site), *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(path), "LABTABLE_LOG": str(log)}
     out = tmp_path / "run"
     proc = subprocess.run(
         [sys.executable, "-m", "arssp_hil", "run", "pointing-accuracy", "--profile", "sim", "--bare", "--quiet",
