@@ -3,8 +3,9 @@
 A model is one entry point, in group `arssp_hil.turntables` or `arssp_hil.autocollimators`
 (`arssp_hil/plugins.py`), naming a `TurntableModel` or `AutocollimatorModel`; the profile chooses it
 by name (`devices.turntable.model`, default `DEFAULT_TURNTABLE`; `devices.autocollimator.model`,
-default `DEFAULT_AUTOCOLLIMATOR`). `DeviceModels.from_profile` looks both up once for a run; the
-backend hands them to the virtual bench (the twins) and to the instruments (the drivers).
+default `DEFAULT_AUTOCOLLIMATOR`). `DeviceModels.from_profile` looks both up once per backend (a
+variant's session); the backend hands them to the virtual bench (the twins) and to the instruments
+(the drivers).
 
 A turntable with the built-in grammar needs no model of its own: its command table, one YAML file
 named by `devices.turntable.commands`, is spoken by the built-in driver and twin alike. A new wire
