@@ -13,7 +13,8 @@ import pytest
 from arssp_hil import plugins
 from arssp_hil.cli import main
 from arssp_hil.drivers.autocollimator import Autocollimator
-from arssp_hil.drivers.device_models import DeviceModels
+from arssp_hil.drivers.device_models import DeviceModels, TurntableModel
+from arssp_hil.drivers.serial_tables import turntable_table
 from arssp_hil.drivers.serial_autocollimator import AutocollimatorDriver
 from arssp_hil.drivers.serial_turntable import TurntableDriver
 from arssp_hil.drivers.turntable import Turntable
@@ -107,6 +108,16 @@ def test_the_built_in_models_are_the_default_and_implement_the_interfaces():
     assert models.autocollimator.driver is AutocollimatorDriver and issubclass(AutocollimatorDriver, Autocollimator)
     assert issubclass(models.turntable.twin, TurntableTwinBase)
     assert issubclass(models.autocollimator.twin, AutocollimatorTwinBase)
+
+
+def test_a_models_own_command_table_is_spoken_unless_the_profile_names_one(tmp_path):
+    data = turntable_table().data
+    for name, limit in (("own", 30.0), ("profile", 20.0)):
+        (tmp_path / f"{name}.yaml").write_text(json.dumps({**data, "limits": {**data["limits"], "angle_deg": limit}}))
+    model = TurntableModel(TurntableDriver, object, commands=str(tmp_path / "own.yaml"))
+    assert model.table({}).limits["angle_deg"] == 30.0
+    assert model.table({"commands": str(tmp_path / "profile.yaml")}).limits["angle_deg"] == 20.0
+    assert TurntableModel(TurntableDriver, object).table({}) is turntable_table()
 
 
 def test_a_registered_object_that_is_no_model_is_refused(tmp_path, monkeypatch):
