@@ -8,7 +8,7 @@ import pytest
 
 from arssp_hil.cli import main
 from arssp_hil.profile import load_profile
-from arssp_hil.protocols import catalog, paper_sim, pointing, tracking
+from arssp_hil.protocols import paper_sim, pointing, registry, tracking
 from arssp_hil.runtime.pacing import RealtimePacer
 from arssp_hil.runtime.recorder import CYCLE_COLUMNS, CycleRecorder
 
@@ -109,6 +109,6 @@ def test_protocols_measure_only_what_they_declare(tmp_path):
              "tracking": {m.name for m in tracking.evaluate(csv_path, {**protocols["tracking"], "segment_s": 1.0})},
              "paper-sim": {m.name for m in paper_sim.evaluate(csv_path, protocols["paper-sim"])}}
     assert [len(n) for n in names.values()] == [8, 12, 4]
-    assert {p: [n for n in ns if not catalog.declared(p, n)] for p, ns in names.items()} == {p: [] for p in names}
-    assert not catalog.declared("tracking", "pich_tracking_rms_deg")
-    assert not catalog.declared("tracking", "pitch_pointing_rms_arcsec")
+    assert {p: [n for n in ns if not registry.protocol(p).declares(n)] for p, ns in names.items()} == {p: [] for p in names}
+    assert not registry.protocol("tracking").declares("pich_tracking_rms_deg")
+    assert not registry.protocol("tracking").declares("pitch_pointing_rms_arcsec")
