@@ -40,7 +40,7 @@ from arssp_hil.protocols import metrics
 from arssp_hil.protocols.boresight_hold import REFS, RESIDUAL_COMPONENT, move_axis
 from arssp_hil.protocols.isolation_record import (IsolationBand, IsolationPlan, IsolationPoint, IsolationRecord,
                                                   IsolationVariant)
-from arssp_hil.protocols.measurement import compare_notes, measure
+from arssp_hil.protocols.measurement import measure
 from arssp_hil.protocols.plugin import LIMITS, MAX_DURATION_S, Protocol
 from arssp_hil.runtime.session import VariantSession
 from arssp_hil.runtime.turntable_queue import remote_arming
@@ -100,7 +100,7 @@ class _Trace:
     The angle is asked split phase through the session's `TurntableQueue` (`tt`; no realtime cycle
     waits for the line), one read at a time (a slot whose last read is still on its way is skipped),
     and timed by the cycle its reply was taken in: in lockstep the cycle whose state it reports, as
-    the still-base interval's end is (docs/control.md "The turntable poll"); in realtime the latest
+    the still-base interval's end is (docs/decisions/turntable-queue.md); in realtime the latest
     the device can have read it, late by at most the reply's transfer and a cycle — a lag the same
     for every sample shifts only the fitted phase, never the amplitude. A reply taken after the
     fitted periods (`close`) is not theirs and is left out.
@@ -258,10 +258,6 @@ class Isolation(Protocol):
                                                  f"{point.attenuation_db:6.1f} dB  t {loop.t_s:6.1f} s")
             progress.finish()
         result.measurements = evaluate(points, cfg["axes"], _bands(cfg))
-
-    def summarize(self, record: IsolationRecord) -> None:
-        """With before/after variants, note how decoupling changed each point's attenuation."""
-        compare_notes(record, "hz_db", "{:.1f} dB")
 
     def rebuild(self, record: IsolationRecord) -> list:
         """A cut-off run's measurements for each axis whose frequencies all completed."""

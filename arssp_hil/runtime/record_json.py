@@ -21,7 +21,6 @@ from __future__ import annotations
 import functools
 import json
 import math
-import os
 import re
 import types as types_
 from dataclasses import MISSING, fields, is_dataclass
@@ -32,7 +31,7 @@ from typing import Any, Union, get_args, get_origin, get_type_hints
 from arssp_hil import plugins
 from arssp_hil.errors import UsageError, storage_error
 from arssp_hil.runtime.record import SCHEMA_VERSION, LoopStats, Measurement, RecordError, RunRecord, VariantRecord
-from arssp_hil.safe_files import BadFile, TooLarge, create_fresh, read_regular_file
+from arssp_hil.safe_files import BadFile, TooLarge, read_regular_file, replace_text
 from arssp_hil.text import excerpt, visible
 
 RECORD_NAME = "record.json"
@@ -114,19 +113,9 @@ def write_record(run_dir: Path, record: RunRecord) -> Path:
     """Write record.json atomically (temp file + rename), so a reader never sees half a record.
     A write the disk refuses is a StorageError naming the record; the temp file is removed."""
     path = Path(run_dir) / RECORD_NAME
-    tmp = path.with_suffix(".json.tmp")
-    text = to_json(record)
     try:
-        with create_fresh(tmp, "w", encoding="utf-8") as f:  # never written through a planted link
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        replace_text(path, to_json(record), fsync=True)
     except OSError as exc:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
         raise storage_error(path, exc, "cannot write the run record") from None
     return path
 
