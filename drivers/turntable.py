@@ -19,7 +19,6 @@ from collections.abc import Mapping
 
 from arssp_hil.errors import DeviceFault, UsageError
 
-QUERIES = ("interlock", "position", "status")  # what `send_query` asks
 SETTINGS = ("set_mode", "move_to", "set_rate", "set_sine", "interlock", "stop")  # what `setting_lines` takes
 
 
@@ -75,7 +74,7 @@ class Turntable(ABC):
 
     @abstractmethod
     def send_query(self, what: str, axis: str | None = None) -> None:
-        """Write one query (one of QUERIES; `axis` for position and status) and return; `take_reply`
+        """Write one query (`"interlock"`, or an axis's `"position"` or `"status"`) and return; `take_reply`
         gives its value: `"open"`/`"closed"`, the angle in rad, the status bits by name (`moving`, …)."""
 
     @abstractmethod
