@@ -73,9 +73,15 @@ def from_json(text: str) -> RunRecord:
                           f"{SCHEMA_VERSION}); update arssp-hil")
     if "protocol" not in raw:
         raise RecordError("protocol: missing; not a run record")
-    record_type, variant_type = record_types(raw["protocol"]) if isinstance(raw["protocol"], str) else (RunRecord,
-                                                                                                       VariantRecord)
-    record = _decode(RunRecord, raw, "", version, {RunRecord: record_type, VariantRecord: variant_type})
+    name = raw["protocol"]
+    record_type, variant_type = record_types(name) if isinstance(name, str) else (RunRecord, VariantRecord)
+    try:
+        record = _decode(RunRecord, raw, "", version, {RunRecord: record_type, VariantRecord: variant_type})
+    except _UnknownField as exc:
+        if not isinstance(name, str) or name in plugins.registered(plugins.PROTOCOLS):
+            raise
+        raise RecordError(f"{exc} (protocol {excerpt(name, 40)!r} is not installed here: its own fields "
+                          "are unknown)") from None
     record.schema_version = version
     return record
 
@@ -118,6 +124,10 @@ def write_record(run_dir: Path, record: RunRecord) -> Path:
     except OSError as exc:
         raise storage_error(path, exc, "cannot write the run record") from None
     return path
+
+
+class _UnknownField(RecordError):
+    """A key the record type being read has no field for."""
 
 
 class _Unfit:
@@ -265,12 +275,6 @@ def _decode(tp, raw, where: str, version: int, types: dict | None = None):
     return float(raw) if tp is float else raw
 
 
-# Schema 0 (no `schema_version`): records from before the typed record. Only these fields are
-# required (elsewhere the fields without a default); a missing field takes its default, unknown keys
-# are ignored, `{}` loop statistics read as null, a variant without a label is labelled by its slug.
-_LEGACY = {RunRecord: ("protocol",), VariantRecord: ("slug",), Measurement: ("name",)}
-
-
 def _object(cls, raw, where: str, version: int, types: dict | None = None):
     """A record dataclass from a JSON object: required fields there, no unknown keys (schema ≥ 1)."""
     prefix = f"{where}." if where else ""
@@ -285,7 +289,7 @@ def _object(cls, raw, where: str, version: int, types: dict | None = None):
     if version > 0:
         unknown = sorted(set(raw) - set(known) - set(derived))
         if unknown:
-            raise RecordError(f"{prefix}{unknown[0]}: not a field of a schema {version} record")
+            raise _UnknownField(f"{prefix}{unknown[0]}: not a field of a schema {version} record")
         required = [name for name, f in known.items()
                     if f.metadata.get("since", 1) <= version and "when_set" not in f.metadata]
     else:
