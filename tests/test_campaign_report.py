@@ -91,3 +91,52 @@ def test_a_summary_entry_names_the_failing_measurement_and_never_says_none(tmp_p
     (tmp_path / "log.txt").write_text("arssp-hil: error: something\n")
     out = entry(task, {"run": tmp_path / "none", "log": tmp_path / "log.txt"}, 2)
     assert out["message"] == "arssp-hil: error: something" and out["failed"] == []
+
+
+def test_campaign_report_leads_with_the_main_measurements_figures_and_failing_rates(tmp_path):
+    summary = _summary()
+    for run in summary["runs"]:
+        run["variants"][0]["measurements"].append(_m("a_always_passing_pct", 1.0, 0.0, 2.0))
+    render_campaign(tmp_path, summary, "pitch_overshoot_pct")
+    md = (tmp_path / "report.md").read_text()
+    lead = md.split("## pitch_overshoot_pct over the runs")[1].split("\n## ")[0]
+    assert "(plots/hist_pitch_overshoot_pct.png)" in lead and "(plots/scatter_plant_motors_pitch_k_t.png)" in lead
+    assert md.index("## Pass rate per variant") < md.index("## pitch_overshoot_pct over the runs") \
+        < md.index("## Pass rate per measurement")
+    figures = md.split("\n## Figures")[1]
+    assert "hist_pitch_overshoot_pct.png" not in figures and "hist_decoupling_coupling_reduction_pct.png" in figures
+    rates = [line.split(" | ")[0] for line in md.split("## Pass rate per measurement")[1].split("\n## ")[0].splitlines()
+             if line.startswith("| ") and "%" in line]
+    assert rates == ["| decoupling_coupling_reduction_pct", "| pitch_overshoot_pct", "| a_always_passing_pct"]
+    page = (tmp_path / "report.html").read_text()
+    assert page.index('class="figures"') < page.index("<h2>Pass rate per measurement</h2>")
+
+
+def test_campaign_histogram_draws_a_near_limit_and_leaves_a_far_one_out(tmp_path, monkeypatch):
+    import matplotlib.figure
+
+    lines = {}
+    save = matplotlib.figure.Figure.savefig
+
+    def spy(fig, *args, **kwargs):
+        title = fig.axes[0].get_xlabel()
+        lines[title] = sorted(float(line.get_xdata()[0]) for ax in fig.axes for line in ax.get_lines())
+        return save(fig, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", spy)
+    summary = _summary()
+    for run in summary["runs"]:
+        run["variants"][0]["measurements"][0].update(low=None, high=1000.0)  # far from 1..9 %
+    render_campaign(tmp_path, summary, "pitch_overshoot_pct")
+    assert lines["decoupling_coupling_reduction_pct"] == [50.0, 100.0]  # values 20..80: both near
+    assert lines["pitch_overshoot_pct"] == []
+
+
+def test_an_all_passing_campaign_says_no_failed_runs_never_none(tmp_path):
+    summary = _summary()
+    summary["runs"] = [r for r in summary["runs"] if r["exit_code"] == 0]
+    summary.update(total=2, completed=2, passed=2)
+    render_campaign(tmp_path, summary, "pitch_overshoot_pct")
+    md = (tmp_path / "report.md").read_text()
+    assert md.splitlines()[2] == "**Verdict: PASS** — 2 of 2 completed runs passed"
+    assert "No failed runs: every completed run passed." in md and "None" not in md

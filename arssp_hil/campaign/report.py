@@ -2,12 +2,13 @@
 
 The verdict with its reason first; then each failed run with what failed (measurement, value,
 limits, or the fault), its parameters and a link to its report; the pass rate per variant (runs in
-which every measurement of it passed) and per measurement (a value that is not finite counts as a
-failure), with the spread of the finite values; the worst runs, failed ones first, then by the main
-measurement (`--metric`, default the protocol's first declared measurement; larger is worse, but for
-an attenuation: `Protocol.is_higher_better`); a histogram per measurement with the
-variants side by side (whole-number counts) and a scatter of each varied parameter against the main
-measurement.
+which every measurement of it passed); the main measurement's histogram and its scatter against the
+first varied parameter, side by side; the pass rate per measurement (a value that is not finite
+counts as a failure; those with failures first), with the spread of the finite values; the worst
+runs, failed ones first, then by the main measurement (`--metric`, default the protocol's first
+declared measurement; larger is worse, but for an attenuation: `Protocol.is_higher_better`); the
+other figures: a histogram per measurement with the variants side by side (whole-number counts)
+and a scatter of each varied parameter against the main measurement.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 from arssp_hil.errors import UsageError  # noqa: E402
 from arssp_hil.protocols.registry import protocol as registered_protocol  # noqa: E402
 
-from arssp_hil.report.blocks import Document, Image, Paragraph, Section, Table, fmt  # noqa: E402
+from arssp_hil.report.blocks import Document, Figures, Image, Paragraph, Section, Table, fmt  # noqa: E402
 from arssp_hil.report.html_page import to_html  # noqa: E402
 from arssp_hil.report.markdown import to_markdown  # noqa: E402
 from arssp_hil.safe_files import make_dirs, replace_bytes, replace_text  # noqa: E402
@@ -74,19 +75,24 @@ def render_campaign(out: Path, summary: dict, metric: str) -> None:
     values = _values(summary)
     plots = out / "plots"
     make_dirs(plots)
-    images = [_histogram(plots, name, {label: v for (n, label), v in values.items() if n == name})
+    images = [_histogram(plots, name, {label: v for (n, label), v in values.items() if n == name},
+                         _limit_values(summary, name))
               for name in sorted({n for n, _ in values})]
     images = [i for i in images if i is not None] + _scatters(plots, summary, values, metric)
+    lead = _lead_images(images, metric)
     c = summary["campaign"]
     failed_runs = [r for r in summary["runs"] if r["exit_code"] != 0]
     facts = [["protocol", c["protocol"]], ["profile", c["profile"]], ["seed", str(c["seed"])],
              ["varied", "; ".join(c["vary"]) or "—"], ["runs", f"{summary['completed']} of {summary['total']} "
                                                         f"completed, {summary['passed']} passed"]]
-    sections = [_failed(failed_runs), _per_variant(summary),
-                Section("Pass rate per measurement", [_per_measurement(values, _limited(summary))]),
-                _worst(summary, metric),
-                Section("Campaign", [Table(["field", "value"], facts)]),
-                Section("Figures", [Image(title, rel) for title, rel in images])]
+    sections = [_failed(failed_runs), _per_variant(summary)]
+    if lead:
+        sections.append(Section(f"{metric} over the runs",
+                                [Figures([Image(title, rel) for title, rel in lead])]))
+    sections += [Section("Pass rate per measurement", [_per_measurement(values, _limited(summary))]),
+                 _worst(summary, metric),
+                 Section("Campaign", [Table(["field", "value"], facts)]),
+                 Section("Figures", [Image(title, rel) for title, rel in images if (title, rel) not in lead])]
     if summary["remaining"]:
         verdict = "ABORTED"
     else:
@@ -97,6 +103,14 @@ def render_campaign(out: Path, summary: dict, metric: str) -> None:
                    banner, sections)
     replace_text(out / "report.md", to_markdown(doc))
     replace_text(out / "report.html", to_html(doc, out))
+
+
+def _lead_images(images: list[tuple[str, str]], metric: str) -> list[tuple[str, str]]:
+    """The figures the report leads with: the main measurement's histogram and its scatter against
+    the first varied parameter."""
+    hist = [i for i in images if i[1] == f"plots/hist_{metric}.png"]
+    scatter = [i for i in images if i[1].startswith("plots/scatter_")]
+    return hist + scatter[:1]
 
 
 def _reason(summary: dict, failed_runs: list[dict]) -> str:
@@ -116,7 +130,7 @@ def _failed(failed_runs: list[dict]) -> Section:
         rows.append([str(run["index"]), str(run["exit_code"]), what or (run.get("message") or "—"),
                      _params(run), f"{run['run_dir']}/report.html"])
     if not rows:
-        return Section("Failed runs", [Paragraph("None: every completed run passed.")])
+        return Section("Failed runs", [Paragraph("No failed runs: every completed run passed.")])
     return Section("Failed runs", [Table(["run", "exit", "what failed", "parameters", "report"], rows)])
 
 
@@ -137,7 +151,7 @@ def _per_measurement(values: dict, limited: set[str]) -> Table | Paragraph:
     """Per measurement and variant: the pass rate (— for one without limits that always had a value),
     the runs without a value, and the finite values' mean, min and max."""
     rows = []
-    for (name, label), v in sorted(values.items()):
+    for (name, label), v in sorted(values.items(), key=lambda item: (all(p for *_, p in item[1]), item[0])):
         finite = [x for _, x, _ in v if x is not None and math.isfinite(x)]
         passed = sum(p for *_, p in v)
         rate = _rate(passed, len(v)) if name in limited or passed < len(v) else "— (no limits)"
@@ -180,16 +194,33 @@ def _worst(summary: dict, metric: str) -> Section:
                     if rows else Paragraph("No runs completed.")])
 
 
-def _histogram(plots: Path, name: str, by_variant: dict) -> tuple[str, str] | None:
-    """The variants' finite values side by side: whole-number counts, at most 5 value ticks."""
+def _limit_values(summary: dict, name: str) -> list[float]:
+    """The limits `name` had in any run (low and high)."""
+    return sorted({m[key] for run in summary["runs"] for _, ms in _variants(run) for m in ms
+                   if m["name"] == name for key in ("low", "high") if m.get(key) is not None})
+
+
+NEAR_SPANS = 1.0  # a limit within this many spans of the values is drawn on the histogram
+
+
+def _histogram(plots: Path, name: str, by_variant: dict, limits: list[float]) -> tuple[str, str] | None:
+    """The variants' finite values side by side: whole-number counts, at most 5 value ticks; each limit
+    near the values a dashed red line (one far off would squash the bars)."""
     labels = [label for label in sorted(by_variant) if any(x is not None for _, x, _ in by_variant[label])]
     if not labels:
         return None
     fig, axes = plt.subplots(1, len(labels), figsize=(min(4 * len(labels), 12), 3.2), sharex=True,
                              squeeze=False)
+    finite = [x for label in labels for _, x, _ in by_variant[label] if x is not None and math.isfinite(x)]
+    span = ((max(finite) - min(finite)) or abs(finite[0]) or 1.0) if finite else 0.0
+    near = [v for v in limits if finite and min(finite) - NEAR_SPANS * span <= v <= max(finite) + NEAR_SPANS * span]
     for ax, label in zip(axes[0], labels):
         ax.hist([x for _, x, _ in by_variant[label] if x is not None and math.isfinite(x)],
                 bins=min(20, max(5, len(by_variant[label]))))  # NaN, None: no bin
+        for limit in near:
+            ax.axvline(limit, color="#c62828", ls="--", lw=1, label=f"limit {limit:g}")
+        if near:
+            ax.legend(fontsize=7)
         ax.set_title(label, fontsize=9)
         ax.set_xlabel(name, fontsize=8)
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))

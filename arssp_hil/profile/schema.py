@@ -103,7 +103,10 @@ _BENCH = {
             "per_axis": Opt({axis: Opt(_DRIVE_OBJECTS) for axis in AXES}),
         },
         "sensor_boards": {"board_ids": per_axis(Num(low=0, high=15, integer=True)),
-                          "frame_deadline_ms": Num(positive=True), "calibration_due": Opt(Date())},
+                          "frame_deadline_ms": Num(positive=True), "calibration_due": Opt(Date()),
+                          # +1 / -1 per axis (default +1): each reading times its sign as it is decoded
+                          "encoder_sign": Opt({axis: Opt(Num(low=-1, high=1, integer=True)) for axis in AXES}),
+                          "gyro_sign": Opt({axis: Opt(Num(low=-1, high=1, integer=True)) for axis in AXES})},
         "turntable": {**_SERIAL, **_SERIAL_LINE, "retries": Num(low=0, high=10, integer=True),
                       "calibration_due": Opt(Date()), "still_tolerance_arcsec": Opt(Num(low=0)),
                       "remote_arming": Opt(Bool()), "commands": Opt(Str()), "echo": Opt(Bool()),
