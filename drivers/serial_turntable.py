@@ -21,7 +21,7 @@ table's limits before they are sent (`DemandOutOfRange`, naming the limit). SI a
 on the wire. Axes are named `roll` (outer, wire axis 1) and `pitch` (inner, wire axis 2). Every error
 names the port.
 
-Split phase, for the control loop (docs/control.md "The turntable poll"; `runtime/turntable_queue.py`
+Split phase, for the control loop (docs/decisions/turntable-queue.md; `runtime/turntable_queue.py`
 is its one user in a run): `send_query` writes one query (interlock, an axis's angle or status),
 `send_setting` one line of a setting (`setting_lines`: the lines a setting writes, its demands
 checked as the blocking method checks them), and each returns at once; `take_reply` takes the reply

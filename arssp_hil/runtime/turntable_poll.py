@@ -1,4 +1,4 @@
-"""The turntable's instrument poll, spread over control cycles (docs/control.md "The turntable poll").
+"""The turntable's instrument poll, spread over control cycles (docs/decisions/turntable-queue.md).
 
 Every `every_cycles` cycles a poll reads both axes' angles, then both axes' status, then the interlock:
 five queries through the session's `TurntableQueue` (`turntable_queue.py`), the run's one user of

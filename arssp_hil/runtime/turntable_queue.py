@@ -1,5 +1,5 @@
 """The turntable's line during a run: every query and setting in the order asked, one in flight at a
-time, none waited for in a realtime cycle (docs/control.md "The turntable poll").
+time, none waited for in a realtime cycle (docs/decisions/turntable-queue.md).
 
 All of a session's turntable traffic goes through its one `TurntableQueue`: the instrument poll's
 five queries (`turntable_poll.py`), a protocol's own reads (isolation's base angle, a move's start
