@@ -126,6 +126,23 @@ def private_runtime_dir(tmp_path_factory):
 
 
 @pytest.fixture
+def sim_serve(tmp_path):
+    """`sim_serve(profile, *sets, clock=None)`: `arssp-hil sim serve` started in a process of its own
+    (tests/sim_serve.py); each one started is stopped at the test's end and must exit 0."""
+    from sim_serve import SimServe
+
+    started = []
+
+    def start(profile="vcan", *sets, clock=None):
+        started.append(SimServe(tmp_path / f"serve-{len(started)}", profile, *sets, clock=clock))
+        return started[-1]
+
+    yield start
+    for served in started:
+        served.stop()
+
+
+@pytest.fixture
 def no_can_threads_left():
     """Fails the test if it leaves a python-can Notifier thread running."""
     import threading

@@ -1,11 +1,9 @@
 """`arssp-hil devices check` and `arssp-hil sim serve` on the built-in virtual profile."""
 
-import pytest
 import re
-import signal
-import subprocess
-import sys
 import time
+
+import pytest
 
 from arssp_hil.cli import main
 from arssp_hil.drivers.serial_autocollimator import AutocollimatorDriver
@@ -35,47 +33,20 @@ def test_devices_check_lists_every_missing_device_of_the_lab_template(capsys, mo
 
 
 @pytest.mark.slow
-def test_sim_serve_prints_the_pty_paths_that_serial_clients_then_use(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "sim", "serve", "--profile", "sim"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
+def test_sim_serve_prints_the_pty_paths_that_serial_clients_then_use(sim_serve):
+    ports = sim_serve("sim").ports
+    assert set(ports) == {"turntable", "autocollimator"}
+    turntable = TurntableDriver(ports["turntable"])
     try:
-        banner = []
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            banner.append(line)
-            if "serving until Ctrl-C" in line or not line:
-                break
-        text = "".join(banner)
-        ports = dict(re.findall(r"(turntable|autocollimator): (/dev/pts/\d+)", text))
-        assert set(ports) == {"turntable", "autocollimator"}, text
-        turntable = TurntableDriver(ports["turntable"])
-        try:
-            assert turntable.identify()["model"] == "TURNTABLE-TWIN-2AX"
-            assert turntable.interlock_state() == "open"  # the twin powers up with its interlock open
-        finally:
-            turntable.close()
-        collimator = AutocollimatorDriver(ports["autocollimator"])
-        try:
-            assert collimator.identify()["model"] == "NORMAT5000"
-        finally:
-            collimator.close()
+        assert turntable.identify()["model"] == "TURNTABLE-TWIN-2AX"
+        assert turntable.interlock_state() == "open"  # the twin powers up with its interlock open
     finally:
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(30) == 0
-
-
-def _serve(tmp_path, clock):
-    proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "sim", "serve", "--profile", "sim", "--clock", clock],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
-    banner = []
-    for line in proc.stdout:
-        banner.append(line)
-        if "serving until Ctrl-C" in line:
-            break
-    ports = dict(re.findall(r"(turntable|autocollimator): (/dev/pts/\d+)", "".join(banner)))
-    assert "autocollimator" in ports, banner
-    return proc, ports["autocollimator"]
+        turntable.close()
+    collimator = AutocollimatorDriver(ports["autocollimator"])
+    try:
+        assert collimator.identify()["model"] == "NORMAT5000"
+    finally:
+        collimator.close()
 
 
 def _stream_lines(path, wanted, timeout_s):
@@ -95,24 +66,16 @@ def _stream_lines(path, wanted, timeout_s):
 
 
 @pytest.mark.slow
-def test_sim_serve_wall_clock_streams_the_autocollimator_without_any_sync(tmp_path):
-    proc, path = _serve(tmp_path, "wall")
-    try:
-        lines = _stream_lines(path, 5, timeout_s=60)
-        assert len(lines) == 5
-        assert all(len(f) == 4 and f[0] == "2" for f in lines)  # type 2: continuous measurement lines
-    finally:
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(30) == 0
+def test_sim_serve_wall_clock_streams_the_autocollimator_without_any_sync(sim_serve):
+    served = sim_serve("sim", clock="wall")
+    lines = _stream_lines(served.ports["autocollimator"], 5, timeout_s=60)
+    assert len(lines) == 5
+    assert all(len(f) == 4 and f[0] == "2" for f in lines)  # type 2: continuous measurement lines
     # the devices ran on their own clock, and say how far they fell behind it (a slow host)
-    assert re.search(r"stopped after [1-9]\d* periods, \d+ periods skipped behind the wall clock", proc.stdout.read())
+    assert re.search(r"stopped after [1-9]\d* periods, \d+ periods skipped behind the wall clock", served.stop())
 
 
 @pytest.mark.slow
-def test_sim_serve_sync_clock_keeps_still_until_a_master_sends_sync(tmp_path):
-    proc, path = _serve(tmp_path, "sync")
-    try:
-        assert _stream_lines(path, 1, timeout_s=1.0) == []  # no SYNC, no virtual time, no line
-    finally:
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(30) == 0
+def test_sim_serve_sync_clock_keeps_still_until_a_master_sends_sync(sim_serve):
+    served = sim_serve("sim", clock="sync")
+    assert _stream_lines(served.ports["autocollimator"], 1, timeout_s=1.0) == []  # no SYNC, no virtual time, no line

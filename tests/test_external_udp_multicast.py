@@ -3,54 +3,20 @@ on python-can udp_multicast (a group and port of this test's own per channel), t
 this process on the external backend. One profile key, `devices.clock`, says on both sides whether
 the devices keep wall time (the default: realtime pacing) or count SYNCs (lockstep)."""
 
-import json
-import signal
-import subprocess
-import sys
-import time
-
 import pytest
 from can.io.canutils import CanutilsLogReader
 
 from conftest import run_cli as run
-from peers.udp import unique_group
+from sim_serve import udp_channels
 
 SHORT_PAPER_SIM = ["--set", "protocols.paper-sim.duration_s=0.3",
                    "--set", "protocols.paper-sim.coupling_window_s=[0.2,0.3]"]
 
 
-def udp_channels() -> list[str]:
-    """Profile overrides putting both channels on udp_multicast groups and ports of their own."""
-    sets = []
-    for role in ("actuators", "sensors"):
-        group, port = unique_group()
-        sets += [f"devices.can.{role}.interface=udp_multicast", f"devices.can.{role}.channel={group}",
-                 f"devices.can.{role}.bus_kwargs={{port: {port}}}"]
-    return sets
-
-
 @pytest.fixture
-def served(request, tmp_path):
-    """`sim serve --profile vcan` on udp channels with `devices.clock` = the test's parameter;
-    yields (its state file, the bench's --set arguments)."""
-    sets = [*udp_channels(), f"devices.clock={request.param}"]
-    state_file = tmp_path / "serve.json"
-    cmd = [sys.executable, "-m", "arssp_hil", "sim", "serve", "--profile", "vcan", "--state-file",
-           str(state_file), *(a for s in sets for a in ("--set", s))]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL)
-    try:
-        end = time.monotonic() + 120  # the serve process's imports and compiled kernels
-        while not state_file.exists():
-            assert proc.poll() is None, "sim serve exited"
-            assert time.monotonic() < end, "sim serve did not start"
-            time.sleep(0.05)
-        state = json.loads(state_file.read_text())
-        sets += [f"devices.turntable.port={state['turntable']}",
-                 f"devices.autocollimator.port={state['autocollimator']}"]
-        yield state, [a for s in sets for a in ("--set", s)]
-    finally:
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(60) == 0
+def served(request, sim_serve):
+    """`sim serve --profile vcan` on udp channels with `devices.clock` = the test's parameter."""
+    return sim_serve("vcan", *udp_channels(), f"devices.clock={request.param}")
 
 
 def check_run(record, out):
@@ -71,7 +37,7 @@ def check_run(record, out):
 @pytest.mark.slow  # about 20 s: sim serve's start-up, then 300 cycles across processes
 @pytest.mark.parametrize("served", ["sync"], indirect=True)
 def test_sync_clocked_devices_run_lockstep_across_two_processes_over_udp_multicast(served, tmp_path):
-    state, sets = served
+    state, sets = served.state, served.bench_sets
     port = next(s for s in sets if s.startswith("devices.can.actuators.bus_kwargs")).split(": ")[1][:-1]
     assert state["clock"] == "sync"
     assert state["can"]["actuators"].startswith("udp_multicast:239.")
@@ -86,7 +52,7 @@ def test_sync_clocked_devices_run_lockstep_across_two_processes_over_udp_multica
 @pytest.mark.slow
 @pytest.mark.parametrize("served", ["wall"], indirect=True)
 def test_wall_clocked_devices_run_realtime_by_default(served, tmp_path):
-    state, sets = served
+    state, sets = served.state, served.bench_sets
     assert state["clock"] == "wall"
     out, record = run(tmp_path, "udp", "paper-sim", "--profile", "vcan", "--controller", "smc",
                       "--decoupling", "on", "--set", "devices.sensor_boards.frame_deadline_ms=5",
