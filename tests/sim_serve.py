@@ -104,6 +104,13 @@ class SimServe:
                 f"devices.autocollimator.port={self.state['autocollimator']}"]
         return [a for s in sets for a in ("--set", s)]
 
+    def bus_config(self, role: str) -> dict:
+        """python-can's Bus keywords for the served `role` channel ("actuators", "sensors")."""
+        interface, _, rest = self.state["can"][role].partition(":")
+        channel, *extra = rest.split(" ")
+        kwargs = {k: int(v) if v.isdigit() else v for k, v in (e.split("=", 1) for e in extra)}
+        return {"interface": interface, "channel": channel, **kwargs}
+
     def stop(self, timeout_s: float = 120) -> str:
         """Ctrl-C (once); the output after the banner. Fails unless it exits 0."""
         if self._rest is None:

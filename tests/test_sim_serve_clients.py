@@ -1,46 +1,24 @@
-"""`arssp-hil sim serve --profile vcan` in one process, a plain python-can + cantools client in this
-one (not our driver code): it sees the amplifiers' heartbeats, sends SYNC, gets the board frames."""
+"""`arssp-hil sim serve --profile vcan` in one process on udp_multicast groups of the test's own, plain
+python-can, canopen, cantools and pyserial clients in this one (not our driver code): they see the
+amplifiers' heartbeats, send SYNC, get the board frames and the autocollimator's stream."""
 
-import os
-import signal
-import subprocess
-import sys
 import time
 
 import can
 import canopen
 import cantools
-import pytest
 
 from arssp_hil.drivers.files import path as wire_file
+from sim_serve import udp_channels
 
-pytestmark = [pytest.mark.socketcan,
-              pytest.mark.skipif(not os.path.exists("/sys/class/net/vcan0"), reason="no vcan0 here (run tools/vcan-vm)")]
-
-
-@pytest.fixture
-def served(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "sim", "serve", "--profile", "vcan", "--clock", "sync"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
-    lines = []  # the banner: under emulation the serve process's imports alone can take a minute
-    for line in proc.stdout:
-        lines.append(line)
-        if "serving until Ctrl-C" in line:
-            break
-    assert any("CAN actuators: socketcan:vcan0" in l for l in lines), lines
-    yield proc, "".join(lines)
-    proc.send_signal(signal.SIGINT)
-    assert proc.wait(120) == 0
-
-
-def test_second_process_sees_heartbeats_and_board_frames(served):
-    _, banner = served
-    assert "turntable: /dev/pts/" in banner and "autocollimator: /dev/pts/" in banner
+def test_second_process_sees_heartbeats_and_board_frames(sim_serve):
+    served = sim_serve("vcan", *udp_channels(), clock="sync")
+    assert set(served.ports) == {"turntable", "autocollimator"}
     db = cantools.database.load_file(str(wire_file("sensor_boards.dbc")))
     board_ids = {m.frame_id: m for m in db.messages}
     network = canopen.Network()
-    network.connect(interface="socketcan", channel="vcan0")
-    sensors = can.Bus(interface="socketcan", channel="vcan1")
+    network.connect(**served.bus_config("actuators"))
+    sensors = can.Bus(**served.bus_config("sensors"))
     heartbeats, boards = set(), {}
     for node_id in (1, 2, 3):
         network.subscribe(0x700 + node_id, lambda cob_id, data, ts: heartbeats.add(cob_id))
@@ -68,33 +46,24 @@ def test_second_process_sees_heartbeats_and_board_frames(served):
         assert len(decoded) >= 3  # rate, angle, counter and status signals decoded from our DBC
 
 
-def test_wall_clock_devices_answer_a_master_that_waits_for_heartbeats_before_any_sync():
+def test_wall_clock_devices_answer_a_master_that_waits_for_heartbeats_before_any_sync(sim_serve):
     """`sim serve` (default `--clock wall`): a plain canopen master that, like canopen's BaseNode402
     examples, waits for each node's heartbeat before it starts SYNC hears them (no SYNC is ever
     sent here), and a plain pyserial client gets the autocollimator's continuous stream."""
-    import re
-
     import serial
 
-    proc = subprocess.Popen([sys.executable, "-m", "arssp_hil", "sim", "serve", "--profile", "vcan"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    served = sim_serve("vcan", *udp_channels())
+    assert "clock wall" in served.banner.splitlines()[0], served.banner
     network = canopen.Network()
+    network.connect(**served.bus_config("actuators"))
     try:
-        banner = []
-        for line in proc.stdout:
-            banner.append(line)
-            if "serving until Ctrl-C" in line:
-                break
-        assert "clock wall" in banner[0], banner
-        network.connect(interface="socketcan", channel="vcan0")
         for node_id in (1, 2, 3):
             node = network.add_node(node_id, str(wire_file("amplifier.eds")))
-            node.sdo.RESPONSE_TIMEOUT = 10.0  # canopen's 0.3 s default is for hardware, not an emulated VM
+            node.sdo.RESPONSE_TIMEOUT = 10.0  # canopen's 0.3 s default is for hardware, not a loaded host
             node.sdo[0x1017].raw = 100  # heartbeat producer on (off in the EDS), by SDO
             assert node.nmt.wait_for_heartbeat(timeout=60) == "PRE-OPERATIONAL"
-        path = re.search(r"autocollimator: (/dev/pts/\d+)", "".join(banner)).group(1)
         lines = []
-        with serial.Serial(path, 115200, timeout=0.5) as port:
+        with serial.Serial(served.ports["autocollimator"], 115200, timeout=0.5) as port:
             port.write(b"a\r")
             deadline = time.monotonic() + 120
             while len(lines) < 5 and time.monotonic() < deadline:
@@ -105,5 +74,3 @@ def test_wall_clock_devices_answer_a_master_that_waits_for_heartbeats_before_any
         assert len(lines) == 5 and all(f[0] == b"2" for f in lines)
     finally:
         network.disconnect()
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(120) == 0
