@@ -142,6 +142,35 @@ def sim_serve(tmp_path):
         served.stop()
 
 
+class AmplifierTwins(list):
+    """The amplifier twins (a dict by axis) of every virtual bench a test builds, in order; each
+    `quirks[axis] = {attribute: value}` is set on every later bench's twin of that axis."""
+
+    def __init__(self):
+        super().__init__()
+        self.quirks: dict[str, dict] = {}
+
+
+@pytest.fixture
+def amplifier_twins(monkeypatch) -> AmplifierTwins:
+    """The virtual amplifiers of the benches the test's runs build in this process, kept for a look
+    at their end state (sim/bench.py's VirtualBench, spied on)."""
+    from arssp_hil.sim.bench import VirtualBench
+
+    twins = AmplifierTwins()
+    build = VirtualBench.__init__
+
+    def spying(self, *args, **kwargs):
+        build(self, *args, **kwargs)
+        if self.rig is not None:
+            for axis, values in twins.quirks.items():
+                for name, value in values.items():
+                    setattr(self.rig.amplifiers[axis], name, value)
+            twins.append(self.rig.amplifiers)
+    monkeypatch.setattr(VirtualBench, "__init__", spying)
+    return twins
+
+
 @pytest.fixture
 def no_can_threads_left():
     """Fails the test if it leaves a python-can Notifier thread running."""

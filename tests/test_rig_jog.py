@@ -7,7 +7,6 @@ import pytest
 from arssp_hil.cli import main
 from arssp_hil.drivers import can_cia402 as cia402
 from arssp_hil.rig.jog import judge
-from arssp_hil.sim.bench import VirtualBench
 from arssp_hil.sim.can_sensor_board import VirtualSensorBoard
 
 pytestmark = pytest.mark.usefixtures("no_can_threads_left")
@@ -16,16 +15,9 @@ JOG = ["--torque-limit", "1", "--seconds", "0.4"]
 
 
 @pytest.fixture
-def twins(monkeypatch):
+def twins(amplifier_twins):
     """The amplifier twins (by axis) of every virtual bench the jog builds."""
-    rigs = []
-    build = VirtualBench.__init__
-
-    def spying(self, *args, **kwargs):
-        build(self, *args, **kwargs)
-        rigs.append(self.rig.amplifiers)
-    monkeypatch.setattr(VirtualBench, "__init__", spying)
-    return rigs
+    return amplifier_twins
 
 
 def reversed_on_board(monkeypatch, axis: str, *, encoder: bool = False, gyro: bool = False):

@@ -17,7 +17,6 @@ from arssp_hil.drivers.can_errors import DriveStateFault
 from arssp_hil.drivers.can_safe_state import SafeState
 from arssp_hil.model.base_motion import Still
 from arssp_hil.model.plant import Plant, PlantParams
-from arssp_hil.sim.bench import VirtualBench
 from arssp_hil.sim.can_rig import CanRig
 
 pytestmark = pytest.mark.usefixtures("no_can_threads_left")
@@ -27,21 +26,10 @@ SHORT = ["paper-sim", "--controller", "smc", "--decoupling", "on",
 
 
 @pytest.fixture
-def twins(monkeypatch):
+def twins(amplifier_twins):
     """The in-process rigs the runs build (their amplifier twins by axis), and the quirks to set on
     them before the bench starts (`quirks[axis] = {attribute: value}`)."""
-    rigs, quirks = [], {}
-    build = VirtualBench.__init__
-
-    def spying(self, *args, **kwargs):
-        build(self, *args, **kwargs)
-        if self.rig is not None:
-            for axis, values in quirks.items():
-                for name, value in values.items():
-                    setattr(self.rig.amplifiers[axis], name, value)
-            rigs.append(self.rig.amplifiers)
-    monkeypatch.setattr(VirtualBench, "__init__", spying)
-    return rigs, quirks
+    return amplifier_twins, amplifier_twins.quirks
 
 
 def run(tmp_path, capsys, *args):
