@@ -79,7 +79,7 @@ def test_a_killed_run_leaves_the_served_twins_to_stop_themselves(tmp_path, serve
     process on the wall clock: SIGKILL it mid-run; each drive's heartbeat consumer, armed before it
     was enabled, stops it — read back from the drives themselves (statusword 0x6041, error code
     0x603F) over the bus afterwards."""
-    _, args = served
+    args = served.bench_sets
     out = tmp_path / "run"
     run = subprocess.Popen([sys.executable, "-m", "arssp_hil", "run", "paper-sim", "--profile", "vcan",
                             "--controller", "smc", "--decoupling", "on", "--quiet",
