@@ -10,6 +10,9 @@ from arssp_hil.runtime.recorder import read_cycles
 
 PAPER_SIM = ["paper-sim", "--controller", "smc-cmac", "--decoupling", "compare", "--set", "devices.amplifiers.mode=cst",
              "--set", "protocols.paper-sim.duration_s=0.6", "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.6]"]
+# One variant of it: the comparison the SocketCAN VM runs, where each simulated second costs minutes.
+PAPER_SIM_ONE = ["paper-sim", "--controller", "smc-cmac", "--decoupling", "on", "--set", "devices.amplifiers.mode=cst",
+                 "--set", "protocols.paper-sim.duration_s=0.6", "--set", "protocols.paper-sim.coupling_window_s=[0.45,0.6]"]
 POINTING = ["pointing-accuracy", "--set", "protocols.pointing-accuracy.axes=[pitch]",
             "--set", "protocols.pointing-accuracy.beta_deg=[-1.0,0.0,1.0]",
             "--set", "protocols.pointing-accuracy.settle_s=0.2", "--set", "protocols.pointing-accuracy.window_s=0.2"]
@@ -25,9 +28,9 @@ IDENTIFY = ["identify", "--set", "protocols.identify.axes=[pitch]", "--set", "pr
 
 
 def paper_sim_agrees(ext, own, ext_dir, own_dir) -> None:
-    """Two variants in one command: the served plant restarts on each start-up's NMT reset, and the
-    prescribed roll/azimuth motion reaches it (cyclic synchronous position); pitch in cyclic
-    synchronous torque, as off-the-shelf drives take it."""
+    """Every variant the same trajectory (with two in one command the served plant restarts on each
+    start-up's NMT reset), the prescribed roll/azimuth motion reaching the served plant (cyclic
+    synchronous position); pitch in cyclic synchronous torque, as off-the-shelf drives take it."""
     assert [v["slug"] for v in ext["variants"]] == [v["slug"] for v in own["variants"]]
     for ve, vo in zip(ext["variants"], own["variants"], strict=True):
         assert ve["amplifier_modes"] == {"roll": "csp", "pitch": "cst", "azimuth": "csp"}

@@ -2,7 +2,8 @@
 `arssp-hil run … --profile vcan` in another, over vcan0/vcan1 and ptys — and the same run on the
 in-process bench (`sim` profile), which it must agree with. Every other protocol's cross-process
 comparison runs on udp_multicast in the main suite (tests/test_external_udp_protocols.py); this one
-is the representative that needs the kernel's SocketCAN (run tools/vcan-vm)."""
+is the representative that needs the kernel's SocketCAN (run tools/vcan-vm): one variant, since the
+VM emulates its CPU (the udp test runs two, the served plant restarting between them)."""
 
 import os
 
@@ -18,4 +19,4 @@ pytestmark = [pytest.mark.socketcan,
 def test_paper_sim_external_agrees_with_in_process(sim_serve, tmp_path):
     served = sim_serve("vcan", clock="sync")
     assert "CAN actuators: socketcan:vcan0" in served.banner and "CAN sensors: socketcan:vcan1" in served.banner
-    agree.paper_sim_agrees(*run_beside(served, tmp_path, "vcan", agree.PAPER_SIM))
+    agree.paper_sim_agrees(*run_beside(served, tmp_path, "vcan", agree.PAPER_SIM_ONE))
