@@ -149,6 +149,7 @@ def test_a_drive_missing_mid_cycle_zeroes_the_others_before_the_wait_ends(can_pr
         rig.inject_fault("pitch", "mute")
         sample = bench.collect(bench.sync(), timeout_s=0.5, zero_after_s=0.05)
         assert "amplifier:pitch" in sample.missing
+        bench.amplifiers[0].read(0x1000)       # an SDO round trip: the twins have handled the zeroed RPDOs
         assert [rig.amplifiers[a].target_mV for a in ("roll", "azimuth")] == [0, 0]
 
 
