@@ -18,6 +18,10 @@ import pytest
 import selection
 
 CHECKOUT = Path(__file__).resolve().parent.parent
+# The tests live in a folder per package (tests/model, tests/drivers, …) and some import helpers from
+# others by module name (`from test_results_db import make_run`): every such folder is on sys.path.
+sys.path += [str(d) for d in sorted(CHECKOUT.joinpath("tests").iterdir())
+             if d.is_dir() and d.name[0].isalpha() and not (d / "__init__.py").exists() and str(d) not in sys.path]
 
 
 def _test_the_installed_package() -> None:

@@ -74,7 +74,7 @@ def _block2(clone: Path, env: dict, elsewhere: Path) -> None:
                     "print(arssp_hil.__file__)"], elsewhere, env).stdout.strip()
     assert Path(imported) == clone / "arssp_hil" / "__init__.py"
     _sh([clone / ".venv/bin/arssp-hil", "--help"], elsewhere, env)
-    _sh([".venv/bin/pytest", "-q", "-p", "no:cacheprovider", "tests/test_model_jit.py"], clone, env)
+    _sh([".venv/bin/pytest", "-q", "-p", "no:cacheprovider", "tests/model/test_model_jit.py"], clone, env)
 
 
 def _cache_holds_the_kernel(home: Path) -> None:

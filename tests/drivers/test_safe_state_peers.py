@@ -31,7 +31,7 @@ def drives(state) -> list[dict]:
 @pytest.mark.slow  # two processes' start-up
 def test_a_killed_bench_leaves_the_drives_to_stop_themselves(tmp_path):
     with DrivePeer(tmp_path, nodes=NODES) as peer:
-        bench = subprocess.Popen([sys.executable, str(Path(__file__).with_name("peer_bench.py")),
+        bench = subprocess.Popen([sys.executable, str(Path(__file__).parents[1] / "peer_bench.py"),
                                   peer.group, str(peer.port), *map(str, NODES)],
                                  stdout=subprocess.PIPE, text=True)
         try:

@@ -14,7 +14,7 @@ from arssp_hil.model.base_motion import RandomVibration, Sines, Steps, Still
 from arssp_hil.model.kinematics import base_rate_from_gyros, c_by
 from arssp_hil.model.motor import static_current_A
 
-SIM_YAML = Path(__file__).resolve().parents[1] / "bench_profiles" / "sim.yaml"
+SIM_YAML = Path(__file__).resolve().parents[2] / "bench_profiles" / "sim.yaml"
 
 
 @pytest.fixture(scope="module")

@@ -24,8 +24,8 @@ from arssp_hil.cli import main
 from arssp_hil.model import MotorParams, Plant, PlantParams
 from arssp_hil.model.base_motion import RandomVibration, Sines, Still
 
-SIM_YAML = Path(__file__).resolve().parents[1] / "bench_profiles" / "sim.yaml"
-REPO = Path(__file__).resolve().parents[1]
+SIM_YAML = Path(__file__).resolve().parents[2] / "bench_profiles" / "sim.yaml"
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ from arssp_hil.profile import load_profile
 from arssp_hil.runtime.presence import missing_can
 from conftest import HAVE_VCAN
 
-PACKAGE = Path(__file__).resolve().parents[1] / "arssp_hil"
+PACKAGE = Path(__file__).resolve().parents[2] / "arssp_hil"
 
 
 def _imports(path: Path) -> set[str]:
