@@ -93,7 +93,7 @@ def test_isolation_compare_in_process_and_the_record_round_trips(tmp_path):
     assert (out / "plots" / "isolation_roll.png").is_file() and not (out / "plots" / "isolation_pitch.png").exists()
     assert any(n.startswith("roll_attenuation_2hz_db: decoupling off") for n in record["notes"])
     # the bare model is the same bench: the same run on it measures the same (within 1e-6, as
-    # tests/test_bare_vs_stack.py states; measured identical). Not against the module's bare run of
+    # tests/protocols/test_bare_vs_stack.py states; measured identical). Not against the module's bare run of
     # both axes: there roll's sines follow pitch's, and at -58…-82 dB the residual (0.06–0.9″) is at
     # the gyro noise's level, so the later noise stream moves it by ±4 dB (measured 0.5 Hz: −77.8 dB
     # after pitch, −82.0 dB alone, on the continuous turntable twin)

@@ -1,7 +1,7 @@
 """The external backend on this host: the devices are a `VirtualBench` that the bench does not own
 (as `sim serve` would run them, here on private python-can virtual channels and ptys), and the bench
 reaches them only through the profile's channels and ports. The same comparisons run across processes
-on udp_multicast in tests/test_external_udp_protocols.py (and paper-sim's on SocketCAN in the VM)."""
+on udp_multicast in tests/runtime/test_external_udp_protocols.py (and paper-sim's on SocketCAN in the VM)."""
 
 import uuid
 

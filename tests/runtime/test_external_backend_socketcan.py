@@ -1,7 +1,7 @@
 """The external backend over SocketCAN (SPEC §5): `arssp-hil sim serve --profile vcan` in one process,
 `arssp-hil run … --profile vcan` in another, over vcan0/vcan1 and ptys — and the same run on the
 in-process bench (`sim` profile), which it must agree with. Every other protocol's cross-process
-comparison runs on udp_multicast in the main suite (tests/test_external_udp_protocols.py); this one
+comparison runs on udp_multicast in the main suite (tests/runtime/test_external_udp_protocols.py); this one
 is the representative that needs the kernel's SocketCAN (run tools/vcan-vm): one variant, since the
 VM emulates its CPU (the udp test runs two, the served plant restarting between them)."""
 

@@ -2,7 +2,7 @@
 udp --clock sync` on udp_multicast groups of this test's own and ptys, `arssp-hil run … --profile udp`
 in another process, and beside it the same run on the in-process bench (`sim` profile), which it must
 agree with (tests/external_agreement.py). The SocketCAN VM runs one of these on vcan0/vcan1
-(tests/test_external_backend_socketcan.py)."""
+(tests/runtime/test_external_backend_socketcan.py)."""
 
 import pytest
 
