@@ -18,6 +18,10 @@ import pytest
 import selection
 
 CHECKOUT = Path(__file__).resolve().parent.parent
+# The tests live in a folder per package (tests/model, tests/drivers, …) and some import helpers from
+# others by module name (`from test_results_db import make_run`): every such folder is on sys.path.
+sys.path += [str(d) for d in sorted(CHECKOUT.joinpath("tests").iterdir())
+             if d.is_dir() and d.name[0].isalpha() and not (d / "__init__.py").exists() and str(d) not in sys.path]
 
 
 def _test_the_installed_package() -> None:
@@ -123,6 +127,52 @@ def private_runtime_dir(tmp_path_factory):
         os.environ.pop("XDG_RUNTIME_DIR", None)
     else:
         os.environ["XDG_RUNTIME_DIR"] = before
+
+
+@pytest.fixture
+def sim_serve(tmp_path):
+    """`sim_serve(profile, *sets, clock=None)`: `arssp-hil sim serve` started in a process of its own
+    (tests/sim_serve.py); each one started is stopped at the test's end and must exit 0."""
+    from sim_serve import SimServe
+
+    started = []
+
+    def start(profile="vcan", *sets, clock=None):
+        started.append(SimServe(tmp_path / f"serve-{len(started)}", profile, *sets, clock=clock))
+        return started[-1]
+
+    yield start
+    for served in started:
+        served.stop()
+
+
+class AmplifierTwins(list):
+    """The amplifier twins (a dict by axis) of every virtual bench a test builds, in order; each
+    `quirks[axis] = {attribute: value}` is set on every later bench's twin of that axis."""
+
+    def __init__(self):
+        super().__init__()
+        self.quirks: dict[str, dict] = {}
+
+
+@pytest.fixture
+def amplifier_twins(monkeypatch) -> AmplifierTwins:
+    """The virtual amplifiers of the benches the test's runs build in this process, kept for a look
+    at their end state (sim/bench.py's VirtualBench, spied on)."""
+    from arssp_hil.sim.bench import VirtualBench
+
+    twins = AmplifierTwins()
+    build = VirtualBench.__init__
+
+    def spying(self, *args, **kwargs):
+        build(self, *args, **kwargs)
+        if self.rig is not None:
+            for axis, values in twins.quirks.items():
+                for name, value in values.items():
+                    setattr(self.rig.amplifiers[axis], name, value)
+            twins.append(self.rig.amplifiers)
+    monkeypatch.setattr(VirtualBench, "__init__", spying)
+    return twins
 
 
 @pytest.fixture
