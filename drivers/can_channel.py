@@ -85,7 +85,7 @@ class CandumpWriter(can.CanutilsLogWriter):
     composed once per channel and ID and its "(seconds)" once per timestamp (in lockstep a cycle's
     frames share one). Every other frame — error, remote, FD, a numbered or missing channel, a
     timestamp going back — goes to python-can's own code; the bytes are the same either way
-    (tests/test_can_channel.py)."""
+    (tests/drivers/test_can_channel.py)."""
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)

@@ -55,9 +55,11 @@ def test_wall_clocked_devices_run_realtime_by_default(served, tmp_path):
     state, sets = served.state, served.bench_sets
     assert state["clock"] == "wall"
     out, record = run(tmp_path, "udp", "paper-sim", "--profile", "vcan", "--controller", "smc",
-                      "--decoupling", "on", "--set", "devices.sensor_boards.frame_deadline_ms=5",
-                      # a consumer time (2 × 500 ms) no scheduler stall of a loaded build host reaches:
-                      # this test is about the pacing; the heartbeat's own margins have tests of their own
+                      "--decoupling", "on",
+                      # a frame deadline (200 ms) and a consumer time (2 × 500 ms) no scheduler stall of
+                      # a loaded build host reaches: this test is about the pacing; frame deadlines and
+                      # the heartbeat's margins have tests of their own
+                      "--set", "devices.sensor_boards.frame_deadline_ms=200",
                       "--set", "devices.amplifiers.bench_heartbeat_ms=500",
                       *SHORT_PAPER_SIM, *sets)
     assert record["pacing"] == "realtime"

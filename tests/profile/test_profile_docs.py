@@ -9,7 +9,7 @@ from arssp_hil.profile import schema
 from arssp_hil.profile.keys import describe, keys
 from arssp_hil.profile.vocabulary import Num, Opt, Str
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "profiles.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "profiles.md"
 ROW = re.compile(r"^\| `([^`]+)` \|(.*)\|$")
 
 
