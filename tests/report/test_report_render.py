@@ -456,9 +456,11 @@ def test_report_leads_with_the_verdict_and_deciding_measurements(tmp_path):
     assert md.index("## Result") < md.index("## Measurements") < md.index("## Run\n") < md.index("## Instruments")
 
 
-def test_compare_run_leads_with_one_off_on_table_in_report_and_console(tmp_path, capsys):
+def test_compare_run_leads_with_one_off_on_table_in_report_and_console(tmp_path, capsys, monkeypatch):
     from arssp_hil.cli import print_verdict
     from arssp_hil.runtime.record_json import read_record
+
+    monkeypatch.delenv("COLUMNS", raising=False)  # a log's width (pytest-xdist's workers set COLUMNS)
 
     run_dir = make_run(tmp_path, "pointing-accuracy", rows=300)
     render(run_dir)
