@@ -200,8 +200,14 @@ class Identify(Protocol):
     variant_type = IdentifyVariant
 
     def plan(self, opts):
+        """Refused before the run directory exists: a controller or decoupling option, and drives
+        not in voltage mode (the fit is the armature voltage law; `--bare` applies voltages)."""
         if opts.controller is not None or opts.decoupling is not None:
             raise UsageError("identify excites the axes with its own law: --controller and --decoupling do not apply")
+        mode = opts.profile.data["devices"]["amplifiers"].get("mode", "voltage")
+        if mode != "voltage" and not opts.bare:
+            raise UsageError("identify fits the armature voltage law: it needs devices.amplifiers.mode: voltage "
+                             f"(this profile says {mode})")
         return "off", [Excitation("identify", False)]
 
     def record_facts(self, opts, record: IdentifyRecord) -> None:
@@ -212,9 +218,6 @@ class Identify(Protocol):
         data = opts.profile.data
         cfg = data["protocols"]["identify"]
         dt_s = data["sample_time_s"]
-        if data["devices"]["amplifiers"].get("mode", "voltage") != "voltage" and not opts.bare:
-            raise UsageError("identify fits the armature voltage law: it needs devices.amplifiers.mode: voltage "
-                             f"(this profile says {data['devices']['amplifiers']['mode']})")
         prior = prior_axes(data)
         plan = build_plan(cfg, data["axes"], prior, dt_s)
         clip = [cfg["voltage_fraction"] * data["axes"][a]["voltage_limit_V"] for a in AXES]

@@ -222,3 +222,15 @@ def test_the_excitation_stays_inside_the_angle_and_voltage_limits():
                 u = peak_voltage_V(prior[axis], plan.refs[j, 1, k], plan.refs[j, 2, k])
                 assert u <= cfg["voltage_fraction"] * data["axes"][axis]["voltage_limit_V"] + 1e-9
         assert plan.refs[j, 0, 0] == 0.0 and abs(plan.refs[j, 0, -1]) < 1e-9  # starts and ends at rest at 0
+
+
+def test_identify_on_torque_drives_is_refused_before_the_run_directory(tmp_path, capsys):
+    """The fit is the armature voltage law: drives in CST cannot give it, which is known from the
+    profile before anything is touched (exit 2, no run directory)."""
+    from arssp_hil.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "identify", "--quiet", "--set", "devices.amplifiers.mode=cst", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "identify fits the armature voltage law: it needs devices.amplifiers.mode: voltage" in err
+    assert "motors stopped" not in err and not out.exists()
