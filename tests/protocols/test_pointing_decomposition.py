@@ -58,10 +58,11 @@ def test_the_drift_is_the_plants_truth_less_the_estimate_and_the_holding_the_est
 
 
 def _steps(tmp_path, name, *args):
-    _, record = run(tmp_path, name, *SHORT, "--decoupling", "compare", *args)
+    out, record = run(tmp_path, name, *SHORT, "--decoupling", "compare", *args)
     assert record["exit_code"] == 0
-    for name in ("holding", "estimate_drift"):  # the compare notes say which part decoupling changed
-        assert any(n.startswith(f"roll_{name}_rms_arcsec: decoupling off ") for n in record["notes"])
+    result = (out / "report.md").read_text().split("## Result", 1)[1].split("\n## ", 1)[0]
+    for part in ("holding", "estimate_drift"):  # the off→on table says which part decoupling changed
+        assert f"| roll_{part}_rms_arcsec |" in result, result
     off, on = record["variants"]
     return off["steps"], on["steps"]
 
